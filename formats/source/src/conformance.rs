@@ -1,0 +1,116 @@
+//! The shared conformance suite: every [`VolumeSource`] implementation runs through these checks
+//! in its own tests (`volbrick_source::conformance::check_source(...)`).
+//!
+//! The functions panic with a descriptive message on the first violation, so they are meant for
+//! tests only.
+use crate::{Header, VolumeSource};
+
+/// Runs the call-order and content checks on a source.
+///
+/// `open` must return a fresh source each time it is called; `expected` is the whole volume as
+/// little-endian bytes, x fastest (computed independently by the test, e.g. from a reference tool).
+pub fn check_source<F>(label: &str, open: F, expected: &[u8])
+where
+    F: Fn() -> Box<dyn VolumeSource>,
+{
+    let src = open();
+    let h = src.header().clone();
+    h.validate(std::path::Path::new(label))
+        .unwrap_or_else(|e| panic!("{label}: header invalid: {e}"));
+    assert_eq!(
+        h.total_bytes(),
+        expected.len() as u64,
+        "{label}: header size vs expected bytes"
+    );
+    let nz = h.dims[2];
+    let sb = h.slice_bytes() as usize;
+
+    // 1. One slab with everything.
+    let mut src = open();
+    let mut all = vec![0u8; expected.len()];
+    src.read_slab(0..nz, &mut all)
+        .unwrap_or_else(|e| panic!("{label}: whole read: {e}"));
+    assert!(
+        all == expected,
+        "{label}: whole-volume read differs from the reference"
+    );
+
+    // 2. Slice by slice.
+    let mut src = open();
+    let mut one = vec![0u8; sb];
+    for z in 0..nz {
+        src.read_slab(z..z + 1, &mut one)
+            .unwrap_or_else(|e| panic!("{label}: slice {z}: {e}"));
+        let s = z as usize * sb;
+        assert!(
+            one == expected[s..s + sb],
+            "{label}: slice {z} differs from the reference"
+        );
+    }
+
+    // 3. Irregular slab heights 1, 2, 3, … (exercises slab boundaries inside compressed streams).
+    let mut src = open();
+    let mut z = 0u64;
+    let mut step = 1u64;
+    while z < nz {
+        let z1 = (z + step).min(nz);
+        let mut buf = vec![0u8; (z1 - z) as usize * sb];
+        src.read_slab(z..z1, &mut buf)
+            .unwrap_or_else(|e| panic!("{label}: slab {z}..{z1}: {e}"));
+        assert!(
+            buf == expected[z as usize * sb..z1 as usize * sb],
+            "{label}: slab {z}..{z1} differs"
+        );
+        z = z1;
+        step += 1;
+    }
+
+    // 4. Bad requests are errors, not panics.
+    let mut src = open();
+    let mut short = vec![0u8; sb.saturating_sub(1)];
+    assert!(
+        src.read_slab(0..1, &mut short).is_err(),
+        "{label}: short buffer accepted"
+    );
+    let mut src = open();
+    let mut past = vec![0u8; sb];
+    assert!(
+        src.read_slab(nz..nz + 1, &mut past).is_err(),
+        "{label}: read past nz accepted"
+    );
+
+    // 5. Empty reads are fine.
+    let mut src = open();
+    src.read_slab(0..0, &mut [])
+        .unwrap_or_else(|e| panic!("{label}: empty read: {e}"));
+}
+
+/// Asserts that the geometry of `h` matches a reference within `tol` (absolute, per number).
+pub fn check_geometry(
+    label: &str,
+    h: &Header,
+    spacing: [f64; 3],
+    origin: [f64; 3],
+    direction: [f64; 9],
+    tol: f64,
+) {
+    let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol);
+    assert!(
+        close(&h.spacing, &spacing),
+        "{label}: spacing {:?} vs reference {:?}",
+        h.spacing,
+        spacing
+    );
+    assert!(
+        close(&h.origin, &origin),
+        "{label}: origin {:?} vs reference {:?}",
+        h.origin,
+        origin
+    );
+    assert!(
+        close(&h.direction, &direction),
+        "{label}: direction {:?} vs reference {:?}",
+        h.direction,
+        direction
+    );
+}

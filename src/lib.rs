@@ -1,0 +1,10 @@
+//! volbrick: streaming bricked multiresolution containers for large 3D scans.
+//!
+//! Data flow: a reader ([`volbrick_source::VolumeSource`]) → the streaming pyramid builder
+//! ([`pyramid`]) → the container writer ([`container`]) → the container reader, which is itself a
+//! `VolumeSource` for any level, feeding `inspect`, `verify`, `extract` and the renderer.
+#![deny(missing_docs)]
+
+pub mod input;
+
+pub use volbrick_source as source;
