@@ -9,6 +9,16 @@ use volbrick_source::{SourceError, VolumeSource};
 pub enum InputFormat {
     /// Headerless raw voxels described by flags.
     Raw,
+    /// NRRD (`.nrrd`, `.nhdr`).
+    Nrrd,
+    /// MetaImage (`.mha`, `.mhd`).
+    MetaImage,
+    /// A DICOM series (a directory).
+    Dicom,
+    /// NIfTI-1 (`.nii`, `.nii.gz`).
+    Nifti,
+    /// Multi-page TIFF or a folder of TIFF slices.
+    Tiff,
 }
 
 impl std::str::FromStr for InputFormat {
@@ -16,7 +26,14 @@ impl std::str::FromStr for InputFormat {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "raw" => Ok(InputFormat::Raw),
-            other => Err(format!("unknown or not yet supported format `{other}`")),
+            "nrrd" => Ok(InputFormat::Nrrd),
+            "metaimage" => Ok(InputFormat::MetaImage),
+            "dicom" => Ok(InputFormat::Dicom),
+            "nifti" => Ok(InputFormat::Nifti),
+            "tiff" => Ok(InputFormat::Tiff),
+            other => Err(format!(
+                "unknown format `{other}` (expected raw, nrrd, metaimage, dicom, nifti or tiff)"
+            )),
         }
     }
 }
@@ -32,6 +49,12 @@ pub struct InputOptions {
     pub spacing: Option<[f64; 3]>,
     /// `--origin` override.
     pub origin: Option<[f64; 3]>,
+    /// DICOM `--series`.
+    pub series: Option<String>,
+    /// DICOM `--keep-phi`.
+    pub keep_phi: bool,
+    /// 4D inputs: `--timestep`.
+    pub timestep: Option<u64>,
 }
 
 /// Opens `inputs` as one volume source, applying geometry overrides.
@@ -62,6 +85,12 @@ pub fn open_input(
             let mut s = RawSource::open(first, raw)?;
             apply_overrides(s.header_mut(), opts, first)?;
             Box::new(s)
+        }
+        other => {
+            return Err(SourceError::unsupported(
+                first,
+                format!("the {other:?} reader is not built into this binary"),
+            ));
         }
     };
     let _ = &mut src;

@@ -5,6 +5,10 @@
 //! `VolumeSource` for any level, feeding `inspect`, `verify`, `extract` and the renderer.
 #![deny(missing_docs)]
 
+pub mod container;
+pub mod convert;
+pub mod extract;
 pub mod input;
+pub mod pyramid;
 
 pub use volbrick_source as source;

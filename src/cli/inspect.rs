@@ -1,0 +1,207 @@
+//! `volbrick inspect`.
+use super::bytes;
+use clap::Args;
+use serde_json::json;
+use std::path::PathBuf;
+use volbrick::container::{ContainerReader, FLAG_CONSTANT, FLAG_HAS_INF, FLAG_HAS_NAN};
+
+/// Arguments of `inspect`.
+#[derive(Args, Debug)]
+pub struct InspectArgs {
+    /// The container.
+    pub file: PathBuf,
+    /// Print one JSON object on stdout instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Also list every brick (offset, sizes, codec, min/max per component).
+    #[arg(long)]
+    pub bricks: bool,
+}
+
+fn flags(f: u32) -> Vec<&'static str> {
+    let mut v = Vec::new();
+    if f & FLAG_CONSTANT != 0 {
+        v.push("constant");
+    }
+    if f & FLAG_HAS_NAN != 0 {
+        v.push("nan");
+    }
+    if f & FLAG_HAS_INF != 0 {
+        v.push("inf");
+    }
+    v
+}
+
+/// Builds the `--json` object (keys of shared/cli.md plus extras).
+pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value {
+    let h = r.header();
+    let c = h.components as usize;
+    let levels: Vec<serde_json::Value> = h
+        .levels
+        .iter()
+        .enumerate()
+        .map(|(l, lv)| {
+            let es = r.level_entries(l);
+            let stored: u64 = es.iter().map(|e| e.stored_len).sum();
+            let raw: u64 = es.iter().map(|e| e.raw_len).sum();
+            let constant = es.iter().filter(|e| e.flags & FLAG_CONSTANT != 0).count();
+            let mut o = json!({
+                "level": l,
+                "dims": lv.dims,
+                "brick_grid": lv.brick_grid,
+                "bricks": es.len(),
+                "stored_bytes": stored,
+                "raw_bytes": raw,
+                "constant_bricks": constant,
+                "spacing": lv.spacing,
+                "origin": lv.origin,
+                "factor": lv.factor,
+            });
+            if with_bricks {
+                let g = lv.brick_grid;
+                let list: Vec<serde_json::Value> = es
+                    .iter()
+                    .enumerate()
+                    .map(|(i, e)| {
+                        let gi = i as u32;
+                        json!({
+                            "grid": [gi % g[0], (gi / g[0]) % g[1], gi / (g[0] * g[1])],
+                            "offset": e.offset,
+                            "stored_bytes": e.stored_len,
+                            "raw_bytes": e.raw_len,
+                            "codec": e.codec_name(),
+                            "min": &e.min[..c],
+                            "max": &e.max[..c],
+                            "flags": flags(e.flags),
+                            "checksum": format!("{:016x}", e.checksum),
+                        })
+                    })
+                    .collect();
+                o["brick_list"] = json!(list);
+            }
+            o
+        })
+        .collect();
+    json!({
+        "file": r.path().to_string_lossy(),
+        "file_bytes": r.file_len(),
+        "format_version": format!("1.{}", h.format_minor),
+        "dims": h.dims,
+        "voxel_type": h.voxel_type.name(),
+        "components": h.components,
+        "spacing": h.spacing,
+        "origin": h.origin,
+        "direction": h.direction,
+        "value_range": h.value_range,
+        "brick_size": h.brick_size,
+        "ghost": h.ghost,
+        "codec": h.codec.name(),
+        "filter": h.filter,
+        "halving": h.halving,
+        "checksum": "xxh3-64",
+        "levels": levels,
+        "provenance": h.metadata["provenance"],
+        "source_metadata": h.metadata["source_metadata"],
+    })
+}
+
+/// Runs `inspect`.
+pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
+    let r =
+        ContainerReader::open(&a.file).map_err(|e| anyhow::anyhow!("{}: {e}", a.file.display()))?;
+    let j = inspect_json(&r, a.bricks);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&j)?);
+        return Ok(0);
+    }
+    let h = r.header();
+    let f3 = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!(
+        "file         {} ({})",
+        a.file.display(),
+        bytes(r.file_len())
+    );
+    println!("format       volbrick container 1.{}", h.format_minor);
+    println!(
+        "volume       {} × {} × {}  {}{}",
+        h.dims[0],
+        h.dims[1],
+        h.dims[2],
+        h.voxel_type,
+        if h.components > 1 {
+            format!(" × {} components", h.components)
+        } else {
+            String::new()
+        }
+    );
+    println!("spacing      {}", f3(&h.spacing));
+    println!("origin       {} (LPS)", f3(&h.origin));
+    println!(
+        "direction    [{}] [{}] [{}]",
+        f3(&h.direction[0..3]),
+        f3(&h.direction[3..6]),
+        f3(&h.direction[6..9])
+    );
+    println!("value range  {} .. {}", h.value_range[0], h.value_range[1]);
+    println!(
+        "bricks       {}³ core + {} ghost, codec {}, filter {}, halving {}",
+        h.brick_size,
+        h.ghost,
+        h.codec.name(),
+        h.filter,
+        h.halving
+    );
+    println!();
+    println!(
+        "level  dims              grid        bricks  constant  stored       raw          ratio"
+    );
+    for (l, lv) in h.levels.iter().enumerate() {
+        let es = r.level_entries(l);
+        let stored: u64 = es.iter().map(|e| e.stored_len).sum();
+        let raw: u64 = es.iter().map(|e| e.raw_len).sum();
+        let constant = es.iter().filter(|e| e.flags & FLAG_CONSTANT != 0).count();
+        println!(
+            "{:<5}  {:<16}  {:<10}  {:>6}  {:>8}  {:<11}  {:<11}  {:>5.2}",
+            l,
+            format!("{}×{}×{}", lv.dims[0], lv.dims[1], lv.dims[2]),
+            format!(
+                "{}×{}×{}",
+                lv.brick_grid[0], lv.brick_grid[1], lv.brick_grid[2]
+            ),
+            es.len(),
+            constant,
+            bytes(stored),
+            bytes(raw),
+            if stored > 0 {
+                raw as f64 / stored as f64
+            } else {
+                f64::INFINITY
+            }
+        );
+        if a.bricks {
+            let g = lv.brick_grid;
+            for (i, e) in es.iter().enumerate() {
+                let gi = i as u32;
+                println!(
+                    "    [{},{},{}] offset {} stored {} raw {} {} min {:?} max {:?} {}",
+                    gi % g[0],
+                    (gi / g[0]) % g[1],
+                    gi / (g[0] * g[1]),
+                    e.offset,
+                    e.stored_len,
+                    e.raw_len,
+                    e.codec_name(),
+                    &e.min[..h.components as usize],
+                    &e.max[..h.components as usize],
+                    flags(e.flags).join(",")
+                );
+            }
+        }
+    }
+    Ok(0)
+}

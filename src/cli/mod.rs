@@ -1,0 +1,79 @@
+//! Argument definitions and dispatch.
+pub mod convert;
+pub mod extract;
+pub mod inspect;
+pub mod verify;
+
+use clap::{Parser, Subcommand};
+
+/// volbrick: bricked multiresolution containers for large 3D scans.
+#[derive(Parser, Debug)]
+#[command(name = "volbrick", version, about, long_about = None)]
+pub struct Cli {
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Convert a scan (raw, NRRD, MetaImage, NIfTI, TIFF, DICOM series) into a .vbk container.
+    Convert(convert::ConvertArgs),
+    /// Show a container's header, levels and bricks (a table, or --json).
+    Inspect(inspect::InspectArgs),
+    /// Check a container's structure and every brick checksum (exit 0 only if all are right).
+    Verify(verify::VerifyArgs),
+    /// Write one level (or a region of it) as .raw, .nrrd/.nhdr or .mha/.mhd.
+    Extract(extract::ExtractArgs),
+}
+
+/// Runs a parsed command; returns the exit code.
+pub fn run(cli: Cli) -> anyhow::Result<i32> {
+    match cli.command {
+        Command::Convert(a) => convert::run(&a),
+        Command::Inspect(a) => inspect::run(&a),
+        Command::Verify(a) => verify::run(&a),
+        Command::Extract(a) => extract::run(&a),
+    }
+}
+
+/// Parses `A,B,C` into three numbers.
+pub fn triple<T: std::str::FromStr>(s: &str) -> Result<[T; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("expected three comma-separated numbers, got `{s}`"));
+    }
+    let mut out = Vec::with_capacity(3);
+    for p in parts {
+        out.push(
+            p.parse::<T>()
+                .map_err(|_| format!("`{p}` is not a valid number"))?,
+        );
+    }
+    let mut it = out.into_iter();
+    Ok([it.next().unwrap(), it.next().unwrap(), it.next().unwrap()])
+}
+
+/// Sets the rayon pool size (`--threads`); 0 means all cores.
+pub fn set_threads(n: usize) {
+    if n > 0 {
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global();
+    }
+}
+
+/// Human-readable bytes.
+pub fn bytes(n: u64) -> String {
+    let f = n as f64;
+    if f >= (1u64 << 30) as f64 {
+        format!("{:.2} GiB", f / (1u64 << 30) as f64)
+    } else if f >= (1u64 << 20) as f64 {
+        format!("{:.1} MiB", f / (1u64 << 20) as f64)
+    } else if f >= 1024.0 {
+        format!("{:.1} KiB", f / 1024.0)
+    } else {
+        format!("{n} B")
+    }
+}

@@ -1,0 +1,221 @@
+//! The bricked container (`.vbk`), format v1: writer, reader and verification.
+//!
+//! docs/container-format.md specifies the layout byte for byte. In short: a superblock at offset
+//! 0 (magic, version, block offsets and checksums), bricks as 4 KiB-aligned payloads written
+//! through 16 MiB aligned requests, then the header block (geometry, levels), the brick index
+//! (fixed-size entries, so any brick is found with O(1) arithmetic) and a JSON metadata block
+//! (provenance, histograms). Checksums are xxHash3-64 over stored bytes.
+pub mod format;
+pub mod reader;
+pub mod writer;
+
+pub use crate::pyramid::stats::{Histogram1D, Histogram2D};
+pub use reader::{ContainerReader, RegionSource, VerifyReport};
+pub use writer::{ContainerWriter, WriteStats, WriterOptions};
+
+use volbrick_source::VoxelType;
+
+/// Per-brick and default codec (`--codec`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Codec {
+    /// Stored as is.
+    None,
+    /// zstd at the given level (1–22; negative levels are zstd's fast modes).
+    Zstd(i32),
+}
+
+impl Codec {
+    /// The CLI spelling (`none`, `zstd:3`).
+    pub fn name(self) -> String {
+        match self {
+            Codec::None => "none".into(),
+            Codec::Zstd(l) => format!("zstd:{l}"),
+        }
+    }
+}
+
+impl std::str::FromStr for Codec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "none" => Ok(Codec::None),
+            "zstd" => Ok(Codec::Zstd(3)),
+            _ => {
+                if let Some(l) = s.strip_prefix("zstd:") {
+                    let l: i32 = l.parse().map_err(|_| format!("bad zstd level in `{s}`"))?;
+                    if !(-7..=22).contains(&l) {
+                        return Err(format!("zstd level {l} is outside -7..=22"));
+                    }
+                    Ok(Codec::Zstd(l))
+                } else {
+                    Err(format!(
+                        "unknown codec `{s}` (expected none, zstd or zstd:LEVEL)"
+                    ))
+                }
+            }
+        }
+    }
+}
+
+/// Brick flag: constant brick (no payload).
+pub const FLAG_CONSTANT: u32 = crate::pyramid::FLAG_CONSTANT as u32;
+/// Brick flag: contains NaN.
+pub const FLAG_HAS_NAN: u32 = crate::pyramid::FLAG_HAS_NAN as u32;
+/// Brick flag: contains ±Inf.
+pub const FLAG_HAS_INF: u32 = crate::pyramid::FLAG_HAS_INF as u32;
+
+/// One level of a container.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LevelInfo {
+    /// Voxels along x, y, z.
+    pub dims: [u64; 3],
+    /// Spacing of this level.
+    pub spacing: [f64; 3],
+    /// World position of this level's first voxel centre.
+    pub origin: [f64; 3],
+    /// Bricks along x, y, z.
+    pub brick_grid: [u32; 3],
+    /// Downsampling factor relative to level 0.
+    pub factor: [u32; 3],
+    /// Index of this level's first entry in the brick index.
+    pub first_entry: u64,
+}
+
+impl LevelInfo {
+    /// Number of bricks of this level.
+    pub fn brick_count(&self) -> u64 {
+        self.brick_grid.iter().map(|&g| g as u64).product()
+    }
+}
+
+/// The decoded header block plus the metadata the renderer needs.
+#[derive(Debug, Clone)]
+pub struct ContainerHeader {
+    /// Minor version of the writer.
+    pub format_minor: u16,
+    /// Level-0 voxels along x, y, z.
+    pub dims: [u64; 3],
+    /// Scalar type.
+    pub voxel_type: VoxelType,
+    /// Components per voxel.
+    pub components: u32,
+    /// Level-0 spacing.
+    pub spacing: [f64; 3],
+    /// Level-0 origin (LPS).
+    pub origin: [f64; 3],
+    /// Direction cosines, row-major, column j = axis j.
+    pub direction: [f64; 9],
+    /// Range of non-NaN values over all components (may be infinite; NaN if all are NaN).
+    pub value_range: [f64; 2],
+    /// Brick core edge.
+    pub brick_size: u32,
+    /// Ghost layer width.
+    pub ghost: u32,
+    /// Default codec the writer used.
+    pub codec: Codec,
+    /// Downsampling filter name.
+    pub filter: String,
+    /// Halving policy name.
+    pub halving: String,
+    /// Levels, finest first.
+    pub levels: Vec<LevelInfo>,
+    /// Histogram of level 0, component 0.
+    pub histogram: Histogram1D,
+    /// Value × gradient magnitude histogram of level 0, component 0.
+    pub histogram2d: Histogram2D,
+    /// The metadata block as JSON (provenance, source metadata, counters).
+    pub metadata: serde_json::Value,
+}
+
+impl ContainerHeader {
+    /// Bytes of one voxel (all components).
+    pub fn voxel_bytes(&self) -> u64 {
+        self.voxel_type.size() as u64 * self.components as u64
+    }
+}
+
+/// One entry of the brick index.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BrickEntry {
+    /// File offset of the payload (0 for constant bricks).
+    pub offset: u64,
+    /// Stored bytes.
+    pub stored_len: u64,
+    /// Decoded bytes.
+    pub raw_len: u64,
+    /// xxHash3-64 of the stored bytes (of the constant voxel for constant bricks).
+    pub checksum: u64,
+    /// `format::CODEC_*`.
+    pub codec: u8,
+    /// `FLAG_*` bits.
+    pub flags: u32,
+    /// Per-component minimum (NaN excluded).
+    pub min: [f64; 4],
+    /// Per-component maximum (NaN excluded).
+    pub max: [f64; 4],
+    /// The voxel of a constant brick (components × type size bytes used).
+    pub constant: [u8; 32],
+}
+
+impl BrickEntry {
+    /// The codec name of this brick (`none`, `zstd`, `constant`).
+    pub fn codec_name(&self) -> &'static str {
+        match self.codec {
+            format::CODEC_NONE => "none",
+            format::CODEC_ZSTD => "zstd",
+            format::CODEC_CONSTANT => "constant",
+            _ => "unknown",
+        }
+    }
+}
+
+/// Errors of the container reader and writer.
+#[derive(Debug, thiserror::Error)]
+pub enum ContainerError {
+    /// I/O failure on the named file.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The file does not start with the container magic.
+    #[error("not a volbrick container (bad magic)")]
+    NotAContainer,
+    /// A major version this reader does not know.
+    #[error("container format version {major}.{minor} is not supported (this reader reads 1.x)")]
+    Version {
+        /// Major version in the file.
+        major: u16,
+        /// Minor version in the file.
+        minor: u16,
+    },
+    /// The file is shorter than its superblock says.
+    #[error("file is truncated: the superblock says {expected} bytes, the file has {found}")]
+    Truncated {
+        /// Length recorded.
+        expected: u64,
+        /// Actual length.
+        found: u64,
+    },
+    /// Structure or checksum failure.
+    #[error("corrupt container: {0}")]
+    Corrupt(String),
+    /// A brick's payload failed its checksum or decoding.
+    #[error("brick level {level} grid [{},{},{}]: {message}", grid[0], grid[1], grid[2])]
+    BadBrick {
+        /// Level.
+        level: usize,
+        /// Grid position.
+        grid: [u32; 3],
+        /// What failed.
+        message: String,
+    },
+    /// A request outside the container.
+    #[error("{0}")]
+    Request(String),
+    /// The output exists and `--force` was not given.
+    #[error("{0} exists (use --force to overwrite)")]
+    Exists(std::path::PathBuf),
+}

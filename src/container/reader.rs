@@ -1,0 +1,655 @@
+//! The container reader: memory-mapped, every block checked against its checksum when opened and
+//! every brick when read. [`RegionSource`] makes any level (or a region of it) a `VolumeSource`.
+use super::format::{self, Cursor, Superblock};
+use super::{
+    BrickEntry, Codec, ContainerError, ContainerHeader, Histogram1D, Histogram2D, LevelInfo,
+};
+use rayon::prelude::*;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use volbrick_source::{check_slab_request, Header, SourceError, VolumeSource};
+
+/// Counters of brick reads.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReadStats {
+    /// Bricks decoded.
+    pub bricks_read: u64,
+    /// Stored bytes read from the file.
+    pub bytes_read: u64,
+}
+
+/// An open container.
+pub struct ContainerReader {
+    path: PathBuf,
+    map: memmap2::Mmap,
+    header: ContainerHeader,
+    entries: Vec<BrickEntry>,
+    problems: Vec<String>,
+    bricks_read: AtomicU64,
+    bytes_read: AtomicU64,
+}
+
+impl std::fmt::Debug for ContainerReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ContainerReader")
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
+/// The result of [`ContainerReader::verify`].
+#[derive(Debug, Clone, Default)]
+pub struct VerifyReport {
+    /// Structural problems (block checksums, lengths).
+    pub problems: Vec<String>,
+    /// Bricks that failed: (level, grid, what failed).
+    pub bad_bricks: Vec<(usize, [u32; 3], String)>,
+    /// Bricks checked.
+    pub bricks_checked: u64,
+}
+
+impl VerifyReport {
+    /// True if nothing failed.
+    pub fn ok(&self) -> bool {
+        self.problems.is_empty() && self.bad_bricks.is_empty()
+    }
+}
+
+fn range_in(len: u64, off: u64, n: u64, what: &str) -> Result<Range<usize>, ContainerError> {
+    let end = off.checked_add(n).filter(|&e| e <= len).ok_or_else(|| {
+        ContainerError::Corrupt(format!(
+            "{what} block {off}+{n} lies outside the file ({len} bytes)"
+        ))
+    })?;
+    Ok(off as usize..end as usize)
+}
+
+impl ContainerReader {
+    /// Opens and checks a container; any checksum mismatch is an error.
+    pub fn open(path: &Path) -> Result<ContainerReader, ContainerError> {
+        let r = Self::open_inner(path, false)?;
+        if let Some(p) = r.problems.first() {
+            return Err(ContainerError::Corrupt(p.clone()));
+        }
+        Ok(r)
+    }
+
+    /// Opens tolerating checksum mismatches of the header, index and metadata blocks (recorded
+    /// for [`ContainerReader::verify`]) as long as the structure still parses.
+    pub fn open_lenient(path: &Path) -> Result<ContainerReader, ContainerError> {
+        Self::open_inner(path, true)
+    }
+
+    fn open_inner(path: &Path, lenient: bool) -> Result<ContainerReader, ContainerError> {
+        let ioe = |e| ContainerError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        };
+        let file = std::fs::File::open(path).map_err(ioe)?;
+        let len = file.metadata().map_err(ioe)?.len();
+        if len < format::SUPERBLOCK_LEN as u64 {
+            if len >= 8 {
+                let mut m = [0u8; 8];
+                use std::os::unix::fs::FileExt;
+                file.read_exact_at(&mut m, 0).map_err(ioe)?;
+                if m == format::MAGIC {
+                    return Err(ContainerError::Truncated {
+                        expected: format::SUPERBLOCK_LEN as u64,
+                        found: len,
+                    });
+                }
+            }
+            return Err(ContainerError::NotAContainer);
+        }
+        // SAFETY: the map is read-only; a concurrent writer truncating the file is outside the
+        // contract (outputs are written to a temporary file and renamed).
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(ioe)?;
+        let sb = Superblock::decode(&map[..(format::SUPERBLOCK_RESERVED as usize).min(map.len())])?;
+        if sb.file_len != len {
+            return Err(ContainerError::Truncated {
+                expected: sb.file_len,
+                found: len,
+            });
+        }
+        let mut problems = Vec::new();
+        let hr = range_in(len, sb.header.0, sb.header.1, "header")?;
+        let ir = range_in(len, sb.index.0, sb.index.1, "brick index")?;
+        let mr = range_in(len, sb.meta.0, sb.meta.1, "metadata")?;
+        for (name, r, sum) in [
+            ("header", &hr, sb.sums[0]),
+            ("brick index", &ir, sb.sums[1]),
+            ("metadata", &mr, sb.sums[2]),
+        ] {
+            if format::checksum(&map[r.clone()]) != sum {
+                problems.push(format!("{name} block checksum mismatch"));
+                if !lenient {
+                    return Err(ContainerError::Corrupt(format!(
+                        "{name} block checksum mismatch"
+                    )));
+                }
+            }
+        }
+        let meta: serde_json::Value = serde_json::from_slice(&map[mr.clone()]).map_err(|e| {
+            ContainerError::Corrupt(format!("metadata block is not valid JSON: {e}"))
+        })?;
+        let (header, entries) = parse(&map[hr.clone()], &map[ir.clone()], sb.minor, meta, len)?;
+        Ok(ContainerReader {
+            path: path.to_path_buf(),
+            map,
+            header,
+            entries,
+            problems,
+            bricks_read: AtomicU64::new(0),
+            bytes_read: AtomicU64::new(0),
+        })
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The header.
+    pub fn header(&self) -> &ContainerHeader {
+        &self.header
+    }
+
+    /// Length of the file.
+    pub fn file_len(&self) -> u64 {
+        self.map.len() as u64
+    }
+
+    fn slot(&self, level: usize, grid: [u32; 3]) -> Option<usize> {
+        let l = self.header.levels.get(level)?;
+        let g = l.brick_grid;
+        if grid.iter().zip(&g).any(|(a, b)| a >= b) {
+            return None;
+        }
+        let i = (grid[2] as u64 * g[1] as u64 + grid[1] as u64) * g[0] as u64 + grid[0] as u64;
+        Some((l.first_entry + i) as usize)
+    }
+
+    /// The index entry of a brick (O(1)).
+    pub fn brick(&self, level: usize, grid: [u32; 3]) -> Option<&BrickEntry> {
+        self.slot(level, grid).and_then(|s| self.entries.get(s))
+    }
+
+    /// All index entries of a level in grid order (x fastest).
+    pub fn level_entries(&self, level: usize) -> &[BrickEntry] {
+        let l = &self.header.levels[level];
+        &self.entries[l.first_entry as usize..(l.first_entry + l.brick_count()) as usize]
+    }
+
+    /// Stored voxel dims of a brick, ghost layer included.
+    pub fn brick_dims(&self, level: usize, grid: [u32; 3]) -> [u64; 3] {
+        brick_dims(&self.header, level, grid)
+    }
+
+    /// Decoded voxels of a brick (ghosts included), checksum verified.
+    pub fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<u8>, ContainerError> {
+        let e = self.brick(level, grid).ok_or_else(|| {
+            ContainerError::Request(format!("no brick {grid:?} at level {level}"))
+        })?;
+        let bad = |m: String| ContainerError::BadBrick {
+            level,
+            grid,
+            message: m,
+        };
+        self.bricks_read.fetch_add(1, Ordering::Relaxed);
+        if e.codec == format::CODEC_CONSTANT {
+            if format::checksum(&e.constant) != e.checksum {
+                return Err(bad("constant value checksum mismatch".into()));
+            }
+            let vb = self.header.voxel_bytes() as usize;
+            let mut out = Vec::with_capacity(e.raw_len as usize);
+            for _ in 0..e.raw_len as usize / vb {
+                out.extend_from_slice(&e.constant[..vb]);
+            }
+            return Ok(out);
+        }
+        let r = range_in(
+            self.map.len() as u64,
+            e.offset,
+            e.stored_len,
+            "brick payload",
+        )
+        .map_err(|x| bad(x.to_string()))?;
+        let stored = &self.map[r];
+        self.bytes_read
+            .fetch_add(stored.len() as u64, Ordering::Relaxed);
+        if format::checksum(stored) != e.checksum {
+            return Err(bad("payload checksum mismatch".into()));
+        }
+        match e.codec {
+            format::CODEC_NONE => Ok(stored.to_vec()),
+            format::CODEC_ZSTD => {
+                let out = zstd::bulk::decompress(stored, e.raw_len as usize)
+                    .map_err(|x| bad(format!("zstd: {x}")))?;
+                if out.len() as u64 != e.raw_len {
+                    return Err(bad(format!(
+                        "decoded {} bytes, index says {}",
+                        out.len(),
+                        e.raw_len
+                    )));
+                }
+                Ok(out)
+            }
+            c => Err(bad(format!("unknown codec id {c}"))),
+        }
+    }
+
+    /// Brick read counters since opening.
+    pub fn stats(&self) -> ReadStats {
+        ReadStats {
+            bricks_read: self.bricks_read.load(Ordering::Relaxed),
+            bytes_read: self.bytes_read.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Checks every block and every brick (in parallel, reported in index order).
+    pub fn verify(&self) -> VerifyReport {
+        let mut rep = VerifyReport {
+            problems: self.problems.clone(),
+            ..Default::default()
+        };
+        for (l, lv) in self.header.levels.iter().enumerate() {
+            let g = lv.brick_grid;
+            let n = lv.brick_count() as usize;
+            let bad: Vec<(usize, [u32; 3], String)> = (0..n)
+                .into_par_iter()
+                .filter_map(|i| {
+                    let grid = [
+                        (i % g[0] as usize) as u32,
+                        ((i / g[0] as usize) % g[1] as usize) as u32,
+                        (i / (g[0] as usize * g[1] as usize)) as u32,
+                    ];
+                    match self.read_brick(l, grid) {
+                        Ok(_) => None,
+                        Err(ContainerError::BadBrick { message, .. }) => Some((l, grid, message)),
+                        Err(e) => Some((l, grid, e.to_string())),
+                    }
+                })
+                .collect();
+            rep.bricks_checked += n as u64;
+            rep.bad_bricks.extend(bad);
+        }
+        rep
+    }
+
+    /// The volume header of `level` (for `VolumeSource` users), with this level's geometry.
+    pub fn level_header(&self, level: usize) -> Header {
+        let h = &self.header;
+        let l = &h.levels[level];
+        let mut out = Header::new(l.dims, h.voxel_type, h.components);
+        out.spacing = l.spacing;
+        out.origin = l.origin;
+        out.direction = h.direction;
+        out.value_range = Some(h.value_range);
+        out
+    }
+}
+
+/// Stored voxel dims of a brick.
+pub fn brick_dims(h: &ContainerHeader, level: usize, grid: [u32; 3]) -> [u64; 3] {
+    let b = h.brick_size as u64;
+    let d = h.levels[level].dims;
+    let g = 2 * h.ghost as u64;
+    [
+        (d[0] - grid[0] as u64 * b).min(b) + g,
+        (d[1] - grid[1] as u64 * b).min(b) + g,
+        (d[2] - grid[2] as u64 * b).min(b) + g,
+    ]
+}
+
+fn parse(
+    hb: &[u8],
+    ib: &[u8],
+    minor: u16,
+    meta: serde_json::Value,
+    file_len: u64,
+) -> Result<(ContainerHeader, Vec<BrickEntry>), ContainerError> {
+    let mut c = Cursor::new(hb, "header");
+    let dims = [c.u64()?, c.u64()?, c.u64()?];
+    let voxel_type = format::voxel_type(c.u8()?)?;
+    let components = c.u8()? as u32;
+    let codec_id = c.u8()?;
+    let codec_level = c.u8()? as i8 as i32;
+    let brick_size = c.u32()?;
+    let ghost = c.u32()?;
+    let nlevels = c.u32()? as usize;
+    let mut f = [0f64; 3 + 3 + 9 + 2];
+    for v in f.iter_mut() {
+        *v = c.f64()?;
+    }
+    let filter = ["mean", "nearest", "min", "max", "mode"]
+        .get(c.u8()? as usize)
+        .copied()
+        .unwrap_or("unknown");
+    let halving = ["auto", "all"]
+        .get(c.u8()? as usize)
+        .copied()
+        .unwrap_or("unknown");
+    let _vflags = c.u16()?;
+    let level_len = c.u32()? as usize;
+    let entry_len = c.u32()? as usize;
+    let corrupt = |m: String| ContainerError::Corrupt(format!("header: {m}"));
+    if !(1..=4).contains(&components) {
+        return Err(corrupt(format!("components {components}")));
+    }
+    if !(16..=512).contains(&brick_size) || !brick_size.is_power_of_two() || ghost > 8 {
+        return Err(corrupt(format!("brick size {brick_size} / ghost {ghost}")));
+    }
+    if nlevels == 0
+        || nlevels > 64
+        || level_len < format::LEVEL_RECORD_LEN
+        || entry_len < format::INDEX_ENTRY_LEN
+    {
+        return Err(corrupt(format!(
+            "{nlevels} levels, record {level_len}, entry {entry_len} bytes"
+        )));
+    }
+    volbrick_source::limits::check_volume(
+        Path::new("container"),
+        dims,
+        voxel_type.size() as u64 * components as u64,
+    )
+    .map_err(|e| corrupt(e.to_string()))?;
+    let mut levels = Vec::with_capacity(nlevels);
+    let mut expect_first = 0u64;
+    for l in 0..nlevels {
+        c.seek(format::HEADER_FIXED_LEN + l * level_len);
+        let ld = [c.u64()?, c.u64()?, c.u64()?];
+        let grid = [c.u32()?, c.u32()?, c.u32()?];
+        let factor = [c.u32()?, c.u32()?, c.u32()?];
+        let first_entry = c.u64()?;
+        let count = c.u64()?;
+        let mut g = [0f64; 6];
+        for v in g.iter_mut() {
+            *v = c.f64()?;
+        }
+        let info = LevelInfo {
+            dims: ld,
+            spacing: [g[0], g[1], g[2]],
+            origin: [g[3], g[4], g[5]],
+            brick_grid: grid,
+            factor,
+            first_entry,
+        };
+        let want_grid = crate::pyramid::brick_grid(ld, brick_size);
+        if ld.iter().zip(&dims).any(|(a, b)| *a == 0 || a > b)
+            || grid != want_grid
+            || count != info.brick_count()
+            || first_entry != expect_first
+        {
+            return Err(corrupt(format!("level {l} record is inconsistent")));
+        }
+        expect_first += count;
+        levels.push(info);
+    }
+    if levels[0].dims != dims {
+        return Err(corrupt("level 0 dims differ from the volume dims".into()));
+    }
+    if (ib.len() / entry_len) as u64 != expect_first || ib.len() % entry_len != 0 {
+        return Err(ContainerError::Corrupt(format!(
+            "brick index holds {} bytes, the levels need {expect_first} entries of {entry_len} bytes",
+            ib.len()
+        )));
+    }
+    let header = ContainerHeader {
+        format_minor: minor,
+        dims,
+        voxel_type,
+        components,
+        spacing: [f[0], f[1], f[2]],
+        origin: [f[3], f[4], f[5]],
+        direction: f[6..15].try_into().unwrap(),
+        value_range: [f[15], f[16]],
+        brick_size,
+        ghost,
+        codec: if codec_id == format::CODEC_ZSTD {
+            Codec::Zstd(codec_level)
+        } else {
+            Codec::None
+        },
+        filter: filter.into(),
+        halving: halving.into(),
+        levels,
+        histogram: hist1d(&meta),
+        histogram2d: hist2d(&meta),
+        metadata: meta,
+    };
+    let vb = header.voxel_bytes();
+    let mut entries = Vec::with_capacity(expect_first as usize);
+    for (l, lv) in header.levels.iter().enumerate() {
+        for k in 0..lv.brick_grid[2] {
+            for j in 0..lv.brick_grid[1] {
+                for i in 0..lv.brick_grid[0] {
+                    let n = entries.len();
+                    let mut c = Cursor::new(&ib[n * entry_len..(n + 1) * entry_len], "brick index");
+                    let offset = c.u64()?;
+                    let stored_len = c.u64()?;
+                    let raw_len = c.u64()?;
+                    let checksum = c.u64()?;
+                    let codec = c.u8()?;
+                    let flags = c.u8()? as u32;
+                    c.take(6)?;
+                    let mut mm = [0f64; 8];
+                    for v in mm.iter_mut() {
+                        *v = c.f64()?;
+                    }
+                    let constant: [u8; 32] = c.take(32)?.try_into().unwrap();
+                    let bd = brick_dims(&header, l, [i, j, k]);
+                    let want_raw = bd[0] * bd[1] * bd[2] * vb;
+                    let fits = offset
+                        .checked_add(stored_len)
+                        .is_some_and(|e| e <= file_len);
+                    if raw_len != want_raw || !fits || codec > format::CODEC_CONSTANT {
+                        return Err(ContainerError::Corrupt(format!(
+                            "brick index entry of level {l} grid [{i},{j},{k}] is inconsistent"
+                        )));
+                    }
+                    entries.push(BrickEntry {
+                        offset,
+                        stored_len,
+                        raw_len,
+                        checksum,
+                        codec,
+                        flags,
+                        min: mm[..4].try_into().unwrap(),
+                        max: mm[4..].try_into().unwrap(),
+                        constant,
+                    });
+                }
+            }
+        }
+    }
+    Ok((header, entries))
+}
+
+fn f64s(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+        .unwrap_or_default()
+}
+
+fn u64s(v: &serde_json::Value) -> Vec<u64> {
+    v.as_array()
+        .map(|a| a.iter().filter_map(|x| x.as_u64()).collect())
+        .unwrap_or_default()
+}
+
+fn hist1d(meta: &serde_json::Value) -> Histogram1D {
+    let h = &meta["histogram"];
+    let r = f64s(&h["range"]);
+    Histogram1D {
+        range: [
+            r.first().copied().unwrap_or(0.0),
+            r.get(1).copied().unwrap_or(0.0),
+        ],
+        counts: u64s(&h["counts"]),
+    }
+}
+
+fn hist2d(meta: &serde_json::Value) -> Histogram2D {
+    let h = &meta["histogram2d"];
+    let vr = f64s(&h["value_range"]);
+    let gr = f64s(&h["grad_range"]);
+    let b = u64s(&h["bins"]);
+    Histogram2D {
+        value_range: [
+            vr.first().copied().unwrap_or(0.0),
+            vr.get(1).copied().unwrap_or(0.0),
+        ],
+        grad_range: [
+            gr.first().copied().unwrap_or(0.0),
+            gr.get(1).copied().unwrap_or(0.0),
+        ],
+        bins: [
+            b.first().copied().unwrap_or(0) as u32,
+            b.get(1).copied().unwrap_or(0) as u32,
+        ],
+        counts: u64s(&h["counts"]),
+    }
+}
+
+/// A level of a container, or a box-shaped region of it, as a [`VolumeSource`] (random access).
+pub struct RegionSource {
+    reader: Arc<ContainerReader>,
+    level: usize,
+    start: [u64; 3],
+    header: Header,
+    row: Option<(u32, Vec<Option<Vec<u8>>>)>,
+}
+
+impl RegionSource {
+    /// The whole of `level`.
+    pub fn level(
+        reader: Arc<ContainerReader>,
+        level: usize,
+    ) -> Result<RegionSource, ContainerError> {
+        let d = reader
+            .header()
+            .levels
+            .get(level)
+            .ok_or_else(|| {
+                ContainerError::Request(format!(
+                    "level {level} does not exist ({} levels)",
+                    reader.header().levels.len()
+                ))
+            })?
+            .dims;
+        Self::region(reader, level, [0, 0, 0], d)
+    }
+
+    /// Voxels `start..end` (end exclusive) of `level`.
+    pub fn region(
+        reader: Arc<ContainerReader>,
+        level: usize,
+        start: [u64; 3],
+        end: [u64; 3],
+    ) -> Result<RegionSource, ContainerError> {
+        let levels = &reader.header().levels;
+        let lv = levels.get(level).ok_or_else(|| {
+            ContainerError::Request(format!(
+                "level {level} does not exist ({} levels)",
+                levels.len()
+            ))
+        })?;
+        for a in 0..3 {
+            if start[a] >= end[a] || end[a] > lv.dims[a] {
+                return Err(ContainerError::Request(format!(
+                    "region {:?}:{:?} is empty or outside level {level}'s dims {:?}",
+                    start, end, lv.dims
+                )));
+            }
+        }
+        let lh = reader.level_header(level);
+        let mut header = lh.clone();
+        header.dims = [end[0] - start[0], end[1] - start[1], end[2] - start[2]];
+        header.origin = lh.index_to_world([start[0] as f64, start[1] as f64, start[2] as f64]);
+        Ok(RegionSource {
+            reader,
+            level,
+            start,
+            header,
+            row: None,
+        })
+    }
+}
+
+impl VolumeSource for RegionSource {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+
+    fn read_slab(&mut self, z: Range<u64>, buf: &mut [u8]) -> Result<(), SourceError> {
+        check_slab_request(&self.header, &z, buf.len())?;
+        let h = self.reader.header().clone();
+        let b = h.brick_size as u64;
+        let g = h.ghost as u64;
+        let vb = h.voxel_bytes() as usize;
+        let grid = h.levels[self.level].brick_grid;
+        let [rx, ry, _] = self.header.dims;
+        let [sx, sy, sz] = self.start;
+        let (i0, i1) = ((sx / b) as u32, ((sx + rx - 1) / b) as u32);
+        let (j0, j1) = ((sy / b) as u32, ((sy + ry - 1) / b) as u32);
+        let plane = (rx * ry) as usize * vb;
+        let path = self.reader.path().to_path_buf();
+        for (n, zz) in z.clone().enumerate() {
+            let gz = sz + zz;
+            let k = (gz / b) as u32;
+            if self.row.as_ref().map(|r| r.0) != Some(k) {
+                let level = self.level;
+                let reader = &self.reader;
+                let bricks: Result<Vec<Option<Vec<u8>>>, ContainerError> = (0..grid[0] as usize
+                    * grid[1] as usize)
+                    .into_par_iter()
+                    .map(|idx| {
+                        let i = (idx % grid[0] as usize) as u32;
+                        let j = (idx / grid[0] as usize) as u32;
+                        if i < i0 || i > i1 || j < j0 || j > j1 {
+                            return Ok(None);
+                        }
+                        reader.read_brick(level, [i, j, k]).map(Some)
+                    })
+                    .collect();
+                let bricks = bricks.map_err(|e| SourceError::Corrupt {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })?;
+                self.row = Some((k, bricks));
+            }
+            let (_, bricks) = self.row.as_ref().unwrap();
+            let out = &mut buf[n * plane..(n + 1) * plane];
+            let lz = gz - k as u64 * b + g;
+            for y in 0..ry {
+                let gy = sy + y;
+                let j = (gy / b) as u32;
+                let ly = gy - j as u64 * b + g;
+                let mut x = 0u64;
+                while x < rx {
+                    let gx = sx + x;
+                    let i = (gx / b) as u32;
+                    let lx = gx - i as u64 * b + g;
+                    let run = ((i as u64 + 1) * b - gx).min(rx - x);
+                    let bd = brick_dims(&h, self.level, [i, j, k]);
+                    let data = bricks[(j * grid[0] + i) as usize]
+                        .as_ref()
+                        .expect("brick in window");
+                    let src = (((lz * bd[1] + ly) * bd[0] + lx) as usize) * vb;
+                    let dst = ((y * rx + x) as usize) * vb;
+                    out[dst..dst + run as usize * vb]
+                        .copy_from_slice(&data[src..src + run as usize * vb]);
+                    x += run;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn format_name(&self) -> &'static str {
+        "vbk"
+    }
+}

@@ -1,0 +1,158 @@
+//! `convert`: source → streaming pyramid → container, with provenance and a summary.
+use crate::container::{ContainerError, ContainerWriter, WriteStats, WriterOptions};
+use crate::input::{open_input, InputOptions};
+use crate::pyramid::{self, BuildError, BuildOptions, BuildSummary};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use volbrick_source::{Header, SourceError};
+
+/// Everything `convert` needs.
+#[derive(Debug, Clone)]
+pub struct ConvertOptions {
+    /// Input files or directories.
+    pub inputs: Vec<PathBuf>,
+    /// How to open them.
+    pub input: InputOptions,
+    /// The output container.
+    pub output: PathBuf,
+    /// Pyramid options.
+    pub build: BuildOptions,
+    /// Writer options.
+    pub writer: WriterOptions,
+    /// The command line as typed, recorded in provenance without flags that do not change the
+    /// output (`--threads`, `--progress`, `--quiet`, `--force`, `--no-fsync`, `-o`).
+    pub command_line: Vec<String>,
+}
+
+/// What `convert` did.
+#[derive(Debug, Clone)]
+pub struct ConvertReport {
+    /// The input's header.
+    pub header: Header,
+    /// Reader name.
+    pub format: &'static str,
+    /// Bytes of voxels read.
+    pub input_bytes: u64,
+    /// Pyramid summary.
+    pub build: BuildSummary,
+    /// Writer statistics.
+    pub write: WriteStats,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Peak resident memory of the process in bytes (VmHWM), if known.
+    pub peak_rss: Option<u64>,
+}
+
+/// Errors of `convert`.
+#[derive(Debug, thiserror::Error)]
+pub enum ConvertError {
+    /// The input could not be read.
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    /// The pyramid failed.
+    #[error(transparent)]
+    Build(#[from] BuildError),
+    /// The container could not be written.
+    #[error(transparent)]
+    Container(#[from] ContainerError),
+}
+
+/// Flags that never change the output and are left out of the recorded command line.
+const NON_CONTENT_FLAGS: &[(&str, bool)] = &[
+    ("--threads", true),
+    ("-o", true),
+    ("--output", true),
+    ("--progress", false),
+    ("--quiet", false),
+    ("-q", false),
+    ("--force", false),
+    ("--no-fsync", false),
+];
+
+/// The command line as recorded in provenance (see [`ConvertOptions::command_line`]).
+pub fn canonical_command(args: &[String]) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut skip = false;
+    for a in args {
+        if skip {
+            skip = false;
+            continue;
+        }
+        let name = a.split('=').next().unwrap_or(a);
+        if let Some(&(_, takes)) = NON_CONTENT_FLAGS.iter().find(|(f, _)| *f == name) {
+            skip = takes && !a.contains('=');
+            continue;
+        }
+        out.push(a.clone());
+    }
+    out
+}
+
+fn input_size(p: &Path) -> u64 {
+    if p.is_dir() {
+        std::fs::read_dir(p)
+            .map(|rd| rd.flatten().map(|e| input_size(&e.path())).sum())
+            .unwrap_or(0)
+    } else {
+        std::fs::metadata(p).map(|m| m.len()).unwrap_or(0)
+    }
+}
+
+/// Peak resident set size of this process (Linux VmHWM), in bytes.
+pub fn peak_rss() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Runs a conversion. `progress(done, total)` is called with level-0 slices.
+pub fn convert(
+    opts: &ConvertOptions,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<ConvertReport, ConvertError> {
+    let t0 = Instant::now();
+    pyramid::check_options(&opts.build)?;
+    let mut src = open_input(&opts.inputs, &opts.input)?;
+    let header = src.header().clone();
+    let format = src.format_name();
+    let levels = pyramid::plan_for(&header, &opts.build);
+    let mut writer =
+        ContainerWriter::create(&opts.output, &header, &levels, &opts.build, opts.writer)?;
+    let nz = header.dims[2];
+    let build = pyramid::build(&mut *src, &mut writer, &opts.build, &|z| progress(z, nz))?;
+    let inputs: Vec<serde_json::Value> = opts
+        .inputs
+        .iter()
+        .map(|p| json!({"name": p.to_string_lossy(), "bytes": input_size(p)}))
+        .collect();
+    let meta = json!({
+        "provenance": {
+            "tool": "volbrick",
+            "version": env!("CARGO_PKG_VERSION"),
+            "command": canonical_command(&opts.command_line),
+            "inputs": inputs,
+            "reader": format,
+        },
+        "pyramid": {
+            "filter": opts.build.filter.name(),
+            "halving": format!("{:?}", opts.build.halving).to_lowercase(),
+            "nan_policy": "mean ignores NaN voxels (NaN only if all are NaN); min/max exclude NaN",
+        },
+        "source_metadata": header.metadata,
+        "counts": {"nan": build.nan_count, "inf": build.inf_count},
+        "histogram": build.histogram,
+        "histogram2d": build.histogram2d,
+    });
+    let write = writer.finish(&build, meta)?;
+    Ok(ConvertReport {
+        header: header.clone(),
+        format,
+        input_bytes: header.total_bytes(),
+        build,
+        write,
+        seconds: t0.elapsed().as_secs_f64(),
+        peak_rss: peak_rss(),
+    })
+}

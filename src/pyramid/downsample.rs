@@ -1,0 +1,79 @@
+//! One downsampling step on one output plane: up to 2 input planes × 2 × 2 voxels per block.
+use super::scalar::Scalar;
+use super::Filter;
+use rayon::prelude::*;
+
+/// Reduces one block of values (1 to 8 of them, in x, y, z order of the block) with `filter`.
+#[inline]
+pub fn reduce<T: Scalar>(filter: Filter, v: &[T]) -> T {
+    match filter {
+        Filter::Mean => T::mean(v),
+        Filter::Nearest => v[0],
+        Filter::Min => {
+            // NaN is ignored unless every value is NaN (total order puts NaN last).
+            *v.iter().min_by(|a, b| T::total_cmp(a, b)).unwrap()
+        }
+        Filter::Max => {
+            let m = v
+                .iter()
+                .filter(|x| !x.is_nan())
+                .max_by(|a, b| T::total_cmp(a, b));
+            *m.unwrap_or(&v[0])
+        }
+        Filter::Mode => {
+            // Most frequent bit pattern; ties go to the smallest value (total order).
+            let mut best = v[0];
+            let mut best_n = 0usize;
+            for &a in v {
+                let n = v.iter().filter(|b| b.bits() == a.bits()).count();
+                if n > best_n || (n == best_n && T::total_cmp(&a, &best).is_lt()) {
+                    best = a;
+                    best_n = n;
+                }
+            }
+            best
+        }
+    }
+}
+
+/// Computes one plane of the next level from one or two planes of this level.
+///
+/// `planes` are this level's planes (1 or 2 of them, the second only if z is halved and the
+/// plane exists), each `nx × ny × c` values; `hx`, `hy` say whether x and y are halved.
+pub fn downsample_plane<T: Scalar>(
+    filter: Filter,
+    planes: &[&[T]],
+    nx: usize,
+    ny: usize,
+    c: usize,
+    hx: bool,
+    hy: bool,
+) -> Vec<T> {
+    let ox = if hx { nx.div_ceil(2) } else { nx };
+    let oy = if hy { ny.div_ceil(2) } else { ny };
+    let fx = if hx { 2 } else { 1 };
+    let fy = if hy { 2 } else { 1 };
+    let mut out = vec![planes[0][0]; ox * oy * c];
+    out.par_chunks_mut(ox * c).enumerate().for_each(|(y, row)| {
+        let mut block = [planes[0][0]; 8];
+        let y0 = y * fy;
+        let y1 = (y0 + fy).min(ny);
+        for x in 0..ox {
+            let x0 = x * fx;
+            let x1 = (x0 + fx).min(nx);
+            for ch in 0..c {
+                let mut k = 0;
+                for p in planes {
+                    for yy in y0..y1 {
+                        for xx in x0..x1 {
+                            block[k] = p[(yy * nx + xx) * c + ch];
+                            k += 1;
+                        }
+                    }
+                }
+                row[x * c + ch] = reduce(filter, &block[..k]);
+            }
+        }
+    });
+    out
+}

@@ -1,0 +1,533 @@
+//! The streaming downsample-by-two pyramid builder.
+//!
+//! It reads the source once, in ascending z-slabs, and keeps per level only a ring of
+//! `brick_size + 2·ghost` planes (plus one pending plane for the next level). Each time a level
+//! has all planes of a row of bricks (with their ghost layer), that row is cut into bricks in
+//! parallel and handed to a [`BrickSink`] in grid order. Memory is therefore bounded by about
+//! `(brick_size + 2·ghost) × nx × ny × voxel size × 4/3` plus one row of bricks in flight, and
+//! does not depend on nz (see docs/architecture.md for the full bound).
+//!
+//! Levels follow the contract in shared/cli.md: level 0 is the input unchanged; a halved axis of
+//! size n becomes ceil(n/2); blocks at an odd edge combine only the voxels that exist.
+pub mod downsample;
+pub mod plan;
+pub mod scalar;
+pub mod stats;
+
+use plan::{plan_levels, Halving, LevelPlan};
+use rayon::prelude::*;
+use scalar::Scalar;
+use stats::{Histogram1D, Histogram2D, StatsAccumulator};
+use std::collections::VecDeque;
+use std::sync::Arc;
+use volbrick_source::{Header, SourceError, VolumeSource, VoxelType};
+
+/// The downsampling filter (`--filter`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Filter {
+    /// Exact mean of the voxels that exist in each block; integers round half to even.
+    #[default]
+    Mean,
+    /// The first voxel of each block (lowest x, y, z).
+    Nearest,
+    /// The smallest value (NaN ignored unless all are NaN).
+    Min,
+    /// The largest value (NaN ignored unless all are NaN).
+    Max,
+    /// The most frequent value (label maps); ties go to the smallest value.
+    Mode,
+}
+
+impl Filter {
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Filter::Mean => "mean",
+            Filter::Nearest => "nearest",
+            Filter::Min => "min",
+            Filter::Max => "max",
+            Filter::Mode => "mode",
+        }
+    }
+}
+
+impl std::str::FromStr for Filter {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "mean" => Ok(Filter::Mean),
+            "nearest" => Ok(Filter::Nearest),
+            "min" => Ok(Filter::Min),
+            "max" => Ok(Filter::Max),
+            "mode" => Ok(Filter::Mode),
+            _ => Err(format!(
+                "unknown filter `{s}` (expected mean, nearest, min, max or mode)"
+            )),
+        }
+    }
+}
+
+/// Brick flag: every stored voxel (ghosts included) has the same bit pattern.
+pub const FLAG_CONSTANT: u8 = 1;
+/// Brick flag: the brick contains at least one NaN.
+pub const FLAG_HAS_NAN: u8 = 2;
+/// Brick flag: the brick contains at least one ±Inf.
+pub const FLAG_HAS_INF: u8 = 4;
+
+/// A finished brick: voxels of one level including the ghost layer, little-endian.
+#[derive(Debug, Clone)]
+pub struct Brick {
+    /// Pyramid level (0 = finest).
+    pub level: u32,
+    /// Position in the level's brick grid.
+    pub grid: [u32; 3],
+    /// Stored voxel dims (core + 2·ghost per axis).
+    pub dims: [u32; 3],
+    /// Voxels, x fastest, components interleaved, little-endian.
+    pub data: Vec<u8>,
+    /// Per-component minimum over the stored voxels, NaN excluded (NaN if all are NaN).
+    pub min: [f64; 4],
+    /// Per-component maximum over the stored voxels, NaN excluded.
+    pub max: [f64; 4],
+    /// `FLAG_*` bits.
+    pub flags: u8,
+}
+
+/// Where finished bricks go. The container writer is one; tests use an in-memory one.
+pub trait BrickSink {
+    /// Receives one row of bricks (same level and grid z), in grid order (x fastest).
+    fn put_bricks(
+        &mut self,
+        bricks: Vec<Brick>,
+    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>>;
+}
+
+/// Options of the pyramid builder.
+#[derive(Debug, Clone, Copy)]
+pub struct BuildOptions {
+    /// Brick core edge (power of two, 16 to 512).
+    pub brick_size: u32,
+    /// Ghost layer width on each side.
+    pub ghost: u32,
+    /// Downsampling filter.
+    pub filter: Filter,
+    /// Which axes each step halves.
+    pub halving: Halving,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        BuildOptions {
+            brick_size: 64,
+            ghost: 2,
+            filter: Filter::Mean,
+            halving: Halving::Auto,
+        }
+    }
+}
+
+/// What the builder learned in its pass.
+#[derive(Debug, Clone)]
+pub struct BuildSummary {
+    /// The level plan.
+    pub levels: Vec<LevelPlan>,
+    /// Range of all non-NaN values (all components) at level 0; `[NaN, NaN]` if none.
+    pub value_range: [f64; 2],
+    /// Histogram of component 0 at level 0.
+    pub histogram: Histogram1D,
+    /// Value × gradient magnitude histogram of component 0 at level 0.
+    pub histogram2d: Histogram2D,
+    /// NaN voxels of component 0 at level 0.
+    pub nan_count: u64,
+    /// Infinite voxels of component 0 at level 0.
+    pub inf_count: u64,
+    /// Bricks produced over all levels.
+    pub bricks: u64,
+}
+
+/// Errors of the pyramid builder.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    /// The source failed.
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    /// The sink failed.
+    #[error("{0}")]
+    Sink(Box<dyn std::error::Error + Send + Sync>),
+    /// Invalid options.
+    #[error("{0}")]
+    Options(String),
+}
+
+/// Checks the brick size and ghost width.
+pub fn check_options(opts: &BuildOptions) -> Result<(), BuildError> {
+    if !(16..=512).contains(&opts.brick_size) || !opts.brick_size.is_power_of_two() {
+        return Err(BuildError::Options(format!(
+            "brick size {} is not a power of two from 16 to 512",
+            opts.brick_size
+        )));
+    }
+    if opts.ghost > 8 {
+        return Err(BuildError::Options(format!(
+            "ghost width {} is larger than 8",
+            opts.ghost
+        )));
+    }
+    Ok(())
+}
+
+/// Plans the levels of `header` under `opts`.
+pub fn plan_for(header: &Header, opts: &BuildOptions) -> Vec<LevelPlan> {
+    plan_levels(
+        header.dims,
+        header.spacing,
+        header.origin,
+        header.direction,
+        opts.brick_size as u64,
+        opts.halving,
+        opts.filter,
+    )
+}
+
+/// Number of bricks along each axis of a level with `dims`.
+pub fn brick_grid(dims: [u64; 3], brick_size: u32) -> [u32; 3] {
+    let b = brick_size as u64;
+    [
+        dims[0].div_ceil(b) as u32,
+        dims[1].div_ceil(b) as u32,
+        dims[2].div_ceil(b) as u32,
+    ]
+}
+
+/// Reads `src` once and pushes every brick of every level into `sink`.
+///
+/// `progress` is called with the number of level-0 slices consumed so far.
+pub fn build(
+    src: &mut dyn VolumeSource,
+    sink: &mut dyn BrickSink,
+    opts: &BuildOptions,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<BuildSummary, BuildError> {
+    check_options(opts)?;
+    let t = src.header().voxel_type;
+    match t {
+        VoxelType::U8 => build_typed::<u8>(src, sink, opts, progress),
+        VoxelType::I8 => build_typed::<i8>(src, sink, opts, progress),
+        VoxelType::U16 => build_typed::<u16>(src, sink, opts, progress),
+        VoxelType::I16 => build_typed::<i16>(src, sink, opts, progress),
+        VoxelType::U32 => build_typed::<u32>(src, sink, opts, progress),
+        VoxelType::I32 => build_typed::<i32>(src, sink, opts, progress),
+        VoxelType::U64 => build_typed::<u64>(src, sink, opts, progress),
+        VoxelType::I64 => build_typed::<i64>(src, sink, opts, progress),
+        VoxelType::F32 => build_typed::<f32>(src, sink, opts, progress),
+        VoxelType::F64 => build_typed::<f64>(src, sink, opts, progress),
+    }
+}
+
+type Plane<T> = Arc<Vec<T>>;
+
+struct LevelState<T> {
+    plan: LevelPlan,
+    ring: VecDeque<Plane<T>>,
+    ring_z0: u64,
+    next_row: u64,
+    pending: Option<Plane<T>>,
+}
+
+struct Ctx<'a> {
+    opts: BuildOptions,
+    c: usize,
+    sink: &'a mut dyn BrickSink,
+    bricks: u64,
+    vmin: f64,
+    vmax: f64,
+}
+
+/// Slices per read request: about 16 MiB worth, at least one.
+fn slab_height(slice_bytes: u64, nz: u64) -> u64 {
+    (volbrick_source::aligned::BULK_ALIGN / slice_bytes.max(1)).clamp(1, nz.max(1))
+}
+
+fn build_typed<T: Scalar>(
+    src: &mut dyn VolumeSource,
+    sink: &mut dyn BrickSink,
+    opts: &BuildOptions,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<BuildSummary, BuildError> {
+    let h = src.header().clone();
+    let levels = plan_for(&h, opts);
+    let c = h.components as usize;
+    let [nx, ny, nz] = h.dims;
+    let (nxu, nyu) = (nx as usize, ny as usize);
+    let plane_len = nxu * nyu * c;
+    let mut states: Vec<LevelState<T>> = levels
+        .iter()
+        .map(|p| LevelState {
+            plan: p.clone(),
+            ring: VecDeque::new(),
+            ring_z0: 0,
+            next_row: 0,
+            pending: None,
+        })
+        .collect();
+    let mut ctx = Ctx {
+        opts: *opts,
+        c,
+        sink,
+        bricks: 0,
+        vmin: f64::INFINITY,
+        vmax: f64::NEG_INFINITY,
+    };
+    let mut stats = StatsAccumulator::new(nxu, nyu, c, h.spacing, !h.voxel_type.is_float());
+    let mut window: VecDeque<Plane<T>> = VecDeque::new(); // level-0 planes z-1, z for gradients
+
+    let sb = h.slice_bytes();
+    let hz = slab_height(sb, nz);
+    // A reader thread keeps one slab in flight while this thread computes.
+    std::thread::scope(|scope| -> Result<(), BuildError> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<u8>), SourceError>>(1);
+        let reader = scope.spawn(move || {
+            let mut z = 0;
+            while z < nz {
+                let z1 = (z + hz).min(nz);
+                let mut buf = vec![0u8; ((z1 - z) * sb) as usize];
+                let r = src.read_slab(z..z1, &mut buf).map(|_| (z, buf));
+                let failed = r.is_err();
+                if tx.send(r).is_err() || failed {
+                    return;
+                }
+                z = z1;
+            }
+        });
+        let mut done = 0u64;
+        for msg in rx.iter() {
+            let (z0, buf) = msg?;
+            for (i, chunk) in buf.chunks_exact(sb as usize).enumerate() {
+                let z = z0 + i as u64;
+                let mut plane = Vec::with_capacity(plane_len);
+                plane.extend(chunk.chunks_exact(T::SIZE).map(T::from_le));
+                let plane = Arc::new(plane);
+                // Statistics for the previous plane, now that its upper neighbour exists.
+                window.push_back(plane.clone());
+                if window.len() == 3 {
+                    stats.add_plane(&window[0], &window[1], &window[2], 1.0, 1.0);
+                    window.pop_front();
+                } else if window.len() == 2 && z == 1 {
+                    stats.add_plane(&window[0], &window[0], &window[1], 0.0, 1.0);
+                }
+                push_plane(&mut states, &mut ctx, 0, z, plane)?;
+            }
+            done = z0 + (buf.len() as u64 / sb);
+            progress(done);
+        }
+        let _ = reader.join();
+        if done != nz {
+            return Err(BuildError::Source(SourceError::BadRequest(format!(
+                "the reader stopped after {done} of {nz} slices"
+            ))));
+        }
+        Ok(())
+    })?;
+    // The last level-0 plane (or the only one).
+    match window.len() {
+        1 => stats.add_plane(&window[0], &window[0], &window[0], 0.0, 0.0),
+        2 => stats.add_plane(&window[0], &window[1], &window[1], 1.0, 0.0),
+        _ => {}
+    }
+    let (histogram, histogram2d, nan_count, inf_count) = stats.finish();
+    let value_range = if ctx.vmin <= ctx.vmax {
+        [ctx.vmin, ctx.vmax]
+    } else {
+        [f64::NAN, f64::NAN]
+    };
+    Ok(BuildSummary {
+        levels,
+        value_range,
+        histogram,
+        histogram2d,
+        nan_count,
+        inf_count,
+        bricks: ctx.bricks,
+    })
+}
+
+/// Adds plane `z` to level `level`, emitting finished brick rows and feeding the next level.
+fn push_plane<T: Scalar>(
+    states: &mut [LevelState<T>],
+    ctx: &mut Ctx<'_>,
+    level: usize,
+    z: u64,
+    plane: Plane<T>,
+) -> Result<(), BuildError> {
+    let mut work = vec![(level, z, plane)];
+    while let Some((l, z, plane)) = work.pop() {
+        let b = ctx.opts.brick_size as u64;
+        let g = ctx.opts.ghost as u64;
+        let st = &mut states[l];
+        let [nx, ny, nz] = st.plan.dims;
+        debug_assert_eq!(st.ring_z0 + st.ring.len() as u64, z);
+        st.ring.push_back(plane.clone());
+        loop {
+            let k = st.next_row;
+            if k * b >= nz {
+                break;
+            }
+            let need_end = ((k + 1) * b + g).min(nz);
+            if z + 1 < need_end {
+                break;
+            }
+            let bricks = cut_row(st, ctx, l as u32, k);
+            if l == 0 {
+                for br in &bricks {
+                    for ch in 0..ctx.c {
+                        if !br.min[ch].is_nan() {
+                            ctx.vmin = ctx.vmin.min(br.min[ch]);
+                            ctx.vmax = ctx.vmax.max(br.max[ch]);
+                        }
+                    }
+                }
+            }
+            ctx.bricks += bricks.len() as u64;
+            ctx.sink.put_bricks(bricks).map_err(BuildError::Sink)?;
+            st.next_row += 1;
+            let keep_from = ((k + 1) * b).saturating_sub(g);
+            while st.ring_z0 < keep_from && !st.ring.is_empty() {
+                st.ring.pop_front();
+                st.ring_z0 += 1;
+            }
+        }
+        if l + 1 < states.len() {
+            let hn = states[l].plan.halve_next;
+            let (nxu, nyu) = (nx as usize, ny as usize);
+            let _ = ny;
+            if hn[2] {
+                if z % 2 == 0 && z + 1 < nz {
+                    states[l].pending = Some(plane);
+                } else {
+                    let out = if z % 2 == 1 {
+                        let first = states[l].pending.take().expect("pending plane of a z pair");
+                        downsample::downsample_plane(
+                            ctx.opts.filter,
+                            &[&first, &plane],
+                            nxu,
+                            nyu,
+                            ctx.c,
+                            hn[0],
+                            hn[1],
+                        )
+                    } else {
+                        downsample::downsample_plane(
+                            ctx.opts.filter,
+                            &[&plane],
+                            nxu,
+                            nyu,
+                            ctx.c,
+                            hn[0],
+                            hn[1],
+                        )
+                    };
+                    work.push((l + 1, z / 2, Arc::new(out)));
+                }
+            } else {
+                let out = downsample::downsample_plane(
+                    ctx.opts.filter,
+                    &[&plane],
+                    nxu,
+                    nyu,
+                    ctx.c,
+                    hn[0],
+                    hn[1],
+                );
+                work.push((l + 1, z, Arc::new(out)));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Cuts brick row `k` (grid z = k) of a level out of its plane ring, in parallel.
+fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &Ctx<'_>, level: u32, k: u64) -> Vec<Brick> {
+    let b = ctx.opts.brick_size as u64;
+    let g = ctx.opts.ghost as i64;
+    let c = ctx.c;
+    let [nx, ny, nz] = st.plan.dims;
+    let grid = brick_grid(st.plan.dims, ctx.opts.brick_size);
+    let count = grid[0] as usize * grid[1] as usize;
+    (0..count)
+        .into_par_iter()
+        .map(|idx| {
+            let i = (idx % grid[0] as usize) as u64;
+            let j = (idx / grid[0] as usize) as u64;
+            let core = [
+                (nx - i * b).min(b),
+                (ny - j * b).min(b),
+                (nz - k * b).min(b),
+            ];
+            let dims = [
+                core[0] + 2 * g as u64,
+                core[1] + 2 * g as u64,
+                core[2] + 2 * g as u64,
+            ];
+            let mut data = vec![0u8; (dims[0] * dims[1] * dims[2]) as usize * c * T::SIZE];
+            let mut min = [f64::NAN; 4];
+            let mut max = [f64::NAN; 4];
+            let mut flags = 0u8;
+            let first = {
+                let z = (k as i64 * b as i64 - g).clamp(0, nz as i64 - 1) as u64;
+                let y = (j as i64 * b as i64 - g).clamp(0, ny as i64 - 1) as u64;
+                let x = (i as i64 * b as i64 - g).clamp(0, nx as i64 - 1) as u64;
+                st.ring[(z - st.ring_z0) as usize][((y * nx + x) as usize) * c].bits()
+            };
+            let mut constant = true;
+            let xs: Vec<usize> = (0..dims[0] as i64)
+                .map(|lx| (i as i64 * b as i64 - g + lx).clamp(0, nx as i64 - 1) as usize)
+                .collect();
+            let mut o = 0usize;
+            for lz in 0..dims[2] as i64 {
+                let z = (k as i64 * b as i64 - g + lz).clamp(0, nz as i64 - 1) as u64;
+                let plane = &st.ring[(z - st.ring_z0) as usize];
+                for ly in 0..dims[1] as i64 {
+                    let y = (j as i64 * b as i64 - g + ly).clamp(0, ny as i64 - 1) as usize;
+                    let row = &plane[y * nx as usize * c..(y + 1) * nx as usize * c];
+                    for &x in &xs {
+                        for ch in 0..c {
+                            let v = row[x * c + ch];
+                            v.put_le(&mut data[o..o + T::SIZE]);
+                            o += T::SIZE;
+                            if v.bits() != first {
+                                constant = false;
+                            }
+                            if v.is_nan() {
+                                flags |= FLAG_HAS_NAN;
+                                continue;
+                            }
+                            if v.is_inf() {
+                                flags |= FLAG_HAS_INF;
+                            }
+                            let f = v.to_f64();
+                            // NaN-initialised: the first value replaces it.
+                            if !(f >= min[ch]) {
+                                min[ch] = f;
+                            }
+                            if !(f <= max[ch]) {
+                                max[ch] = f;
+                            }
+                        }
+                    }
+                }
+            }
+            if constant {
+                flags |= FLAG_CONSTANT;
+            }
+            Brick {
+                level,
+                grid: [i as u32, j as u32, k as u32],
+                dims: [dims[0] as u32, dims[1] as u32, dims[2] as u32],
+                data,
+                min,
+                max,
+                flags,
+            }
+        })
+        .collect()
+}

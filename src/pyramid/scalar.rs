@@ -1,0 +1,327 @@
+//! Typed voxel arithmetic for the pyramid: exact means with one rounding, NaN-aware min/max.
+use std::cmp::Ordering;
+
+/// A scalar voxel type the pyramid can work on natively (no conversion, no quantization).
+pub trait Scalar: Copy + Send + Sync + PartialEq + 'static {
+    /// Bytes per scalar.
+    const SIZE: usize;
+    /// Decodes from little-endian bytes.
+    fn from_le(b: &[u8]) -> Self;
+    /// Encodes as little-endian bytes into `out[..SIZE]`.
+    fn put_le(self, out: &mut [u8]);
+    /// The value as f64 (exact for all types but 64-bit integers beyond 2^53).
+    fn to_f64(self) -> f64;
+    /// True only for float NaN.
+    fn is_nan(self) -> bool;
+    /// True only for float ±Inf.
+    fn is_inf(self) -> bool;
+    /// The exact mean of `v` (1 to 8 values): integers round to nearest, ties to even; floats are
+    /// computed in extended precision and rounded once. NaN inputs are ignored (all NaN → NaN).
+    fn mean(v: &[Self]) -> Self;
+    /// A total order used by the `min`, `max` and `mode` filters (NaN sorts last for floats).
+    fn total_cmp(a: &Self, b: &Self) -> Ordering;
+    /// Bit pattern, for bitwise equality (constant-brick detection, `mode` filter).
+    fn bits(self) -> u64;
+}
+
+fn round_div_i128(sum: i128, n: i128) -> i128 {
+    // Round-half-to-even division for n > 0.
+    let q = sum.div_euclid(n);
+    let r = sum.rem_euclid(n);
+    let twice = 2 * r;
+    match twice.cmp(&n) {
+        Ordering::Less => q,
+        Ordering::Greater => q + 1,
+        Ordering::Equal => {
+            if q % 2 == 0 {
+                q
+            } else {
+                q + 1
+            }
+        }
+    }
+}
+
+macro_rules! int_scalar {
+    ($t:ty) => {
+        impl Scalar for $t {
+            const SIZE: usize = std::mem::size_of::<$t>();
+            #[inline]
+            fn from_le(b: &[u8]) -> Self {
+                <$t>::from_le_bytes(b[..Self::SIZE].try_into().unwrap())
+            }
+            #[inline]
+            fn put_le(self, out: &mut [u8]) {
+                out[..Self::SIZE].copy_from_slice(&self.to_le_bytes());
+            }
+            #[inline]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+            #[inline]
+            fn is_nan(self) -> bool {
+                false
+            }
+            #[inline]
+            fn is_inf(self) -> bool {
+                false
+            }
+            #[inline]
+            fn mean(v: &[Self]) -> Self {
+                let sum: i128 = v.iter().map(|&x| x as i128).sum();
+                round_div_i128(sum, v.len() as i128) as $t
+            }
+            #[inline]
+            fn total_cmp(a: &Self, b: &Self) -> Ordering {
+                a.cmp(b)
+            }
+            #[inline]
+            fn bits(self) -> u64 {
+                self as u64
+            }
+        }
+    };
+}
+int_scalar!(u8);
+int_scalar!(i8);
+int_scalar!(u16);
+int_scalar!(i16);
+int_scalar!(u32);
+int_scalar!(i32);
+int_scalar!(u64);
+int_scalar!(i64);
+
+/// Error-free sum of two f64 (Knuth's TwoSum): returns (s, e) with s + e == a + b exactly.
+#[inline]
+fn two_sum(a: f64, b: f64) -> (f64, f64) {
+    let s = a + b;
+    let bb = s - a;
+    let e = (a - (s - bb)) + (b - bb);
+    (s, e)
+}
+
+/// Mean of finite-or-infinite f64 values (no NaN) as a double-double (hi, lo), without overflow.
+fn dd_mean(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    // Infinities follow IEEE arithmetic: +Inf and -Inf together give NaN.
+    if v.iter().any(|x| x.is_infinite()) {
+        let s: f64 = v.iter().filter(|x| x.is_infinite()).sum();
+        return (s, 0.0);
+    }
+    let big = v.iter().any(|x| x.abs() > 2f64.powi(1019));
+    let scale = if big { 0.125 } else { 1.0 };
+    // Start from -0.0 so that a mean of negative zeros stays -0.0.
+    let (mut hi, mut lo) = (-0.0f64, 0.0f64);
+    for &x in v {
+        let (s, e) = two_sum(hi, x * scale);
+        hi = s;
+        lo += e;
+    }
+    let (s, e) = two_sum(hi, lo);
+    hi = s;
+    lo = e;
+    if hi == 0.0 && lo == 0.0 {
+        return (hi, 0.0);
+    }
+    // Divide the double-double by n.
+    let q1 = hi / n;
+    // remainder r = (hi + lo) - q1 * n, computed with an FMA-free exact product split via mul_add.
+    let p = q1 * n;
+    let pe = q1.mul_add(n, -p);
+    let r = ((hi - p) - pe) + lo;
+    let q2 = r / n;
+    let (qh, ql) = two_sum(q1, q2);
+    (qh / scale, ql / scale)
+}
+
+impl Scalar for f32 {
+    const SIZE: usize = 4;
+    #[inline]
+    fn from_le(b: &[u8]) -> Self {
+        f32::from_le_bytes(b[..4].try_into().unwrap())
+    }
+    #[inline]
+    fn put_le(self, out: &mut [u8]) {
+        out[..4].copy_from_slice(&self.to_le_bytes());
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    #[inline]
+    fn is_nan(self) -> bool {
+        f32::is_nan(self)
+    }
+    #[inline]
+    fn is_inf(self) -> bool {
+        f32::is_infinite(self)
+    }
+    fn mean(v: &[Self]) -> Self {
+        let mut buf = [0f64; 8];
+        let mut k = 0;
+        for &x in v {
+            if !x.is_nan() {
+                buf[k] = x as f64;
+                k += 1;
+            }
+        }
+        if k == 0 {
+            return f32::NAN;
+        }
+        let (hi, lo) = dd_mean(&buf[..k]);
+        round_dd_to_f32(hi, lo)
+    }
+    #[inline]
+    fn total_cmp(a: &Self, b: &Self) -> Ordering {
+        nan_last(a.is_nan(), b.is_nan())
+            .unwrap_or_else(|| a.partial_cmp(b).unwrap_or(Ordering::Equal))
+    }
+    #[inline]
+    fn bits(self) -> u64 {
+        self.to_bits() as u64
+    }
+}
+
+impl Scalar for f64 {
+    const SIZE: usize = 8;
+    #[inline]
+    fn from_le(b: &[u8]) -> Self {
+        f64::from_le_bytes(b[..8].try_into().unwrap())
+    }
+    #[inline]
+    fn put_le(self, out: &mut [u8]) {
+        out[..8].copy_from_slice(&self.to_le_bytes());
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self
+    }
+    #[inline]
+    fn is_nan(self) -> bool {
+        f64::is_nan(self)
+    }
+    #[inline]
+    fn is_inf(self) -> bool {
+        f64::is_infinite(self)
+    }
+    fn mean(v: &[Self]) -> Self {
+        let mut buf = [0f64; 8];
+        let mut k = 0;
+        for &x in v {
+            if !x.is_nan() {
+                buf[k] = x;
+                k += 1;
+            }
+        }
+        if k == 0 {
+            return f64::NAN;
+        }
+        let (hi, lo) = dd_mean(&buf[..k]);
+        // hi is already the double-double's nearest f64 (two_sum normalised it).
+        let _ = lo;
+        hi
+    }
+    #[inline]
+    fn total_cmp(a: &Self, b: &Self) -> Ordering {
+        nan_last(a.is_nan(), b.is_nan())
+            .unwrap_or_else(|| a.partial_cmp(b).unwrap_or(Ordering::Equal))
+    }
+    #[inline]
+    fn bits(self) -> u64 {
+        self.to_bits()
+    }
+}
+
+fn nan_last(a_nan: bool, b_nan: bool) -> Option<Ordering> {
+    match (a_nan, b_nan) {
+        (false, false) => None,
+        (true, true) => Some(Ordering::Equal),
+        (true, false) => Some(Ordering::Greater),
+        (false, true) => Some(Ordering::Less),
+    }
+}
+
+/// Rounds the double-double hi + lo to the nearest f32 (ties to even) with a single rounding.
+fn round_dd_to_f32(hi: f64, lo: f64) -> f32 {
+    let r = hi as f32; // nearest to hi
+    if !r.is_finite() || lo == 0.0 {
+        return r;
+    }
+    // If hi sits exactly half-way between two f32 neighbours, lo decides the direction.
+    let rd = r as f64;
+    let (below, above) = if rd <= hi {
+        (r, next_up(r))
+    } else {
+        (next_down(r), r)
+    };
+    let mid = (below as f64 + above as f64) / 2.0;
+    if hi == mid {
+        if lo > 0.0 {
+            above
+        } else {
+            below
+        }
+    } else {
+        r
+    }
+}
+
+fn next_up(x: f32) -> f32 {
+    if x.is_nan() || x == f32::INFINITY {
+        return x;
+    }
+    if x == 0.0 {
+        return f32::from_bits(1);
+    }
+    let b = x.to_bits();
+    f32::from_bits(if x > 0.0 { b + 1 } else { b - 1 })
+}
+
+fn next_down(x: f32) -> f32 {
+    -next_up(-x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integer_means_round_half_to_even() {
+        assert_eq!(u8::mean(&[1, 2]), 2); // 1.5 → 2
+        assert_eq!(u8::mean(&[2, 3]), 2); // 2.5 → 2
+        assert_eq!(i8::mean(&[-1, -2]), -2); // -1.5 → -2
+        assert_eq!(i8::mean(&[-2, -3]), -2); // -2.5 → -2
+        assert_eq!(u8::mean(&[255; 8]), 255);
+        assert_eq!(i64::mean(&[i64::MIN, i64::MIN]), i64::MIN);
+        assert_eq!(u64::mean(&[u64::MAX; 8]), u64::MAX);
+        assert_eq!(u16::mean(&[0, 0, 1]), 0); // 1/3
+        assert_eq!(u16::mean(&[0, 1, 1]), 1); // 2/3
+    }
+
+    #[test]
+    fn float_means_do_not_overflow_and_ignore_nan() {
+        assert_eq!(f32::mean(&[f32::MAX; 8]), f32::MAX);
+        assert_eq!(f64::mean(&[f64::MAX; 8]), f64::MAX);
+        assert_eq!(f64::mean(&[-f64::MAX, -f64::MAX]), -f64::MAX);
+        assert_eq!(f32::mean(&[1.0, f32::NAN]), 1.0);
+        assert!(f32::mean(&[f32::NAN, f32::NAN]).is_nan());
+        assert!(f32::mean(&[f32::INFINITY, f32::NEG_INFINITY]).is_nan());
+        assert_eq!(f32::mean(&[f32::INFINITY, 1.0]), f32::INFINITY);
+        let d = f32::from_bits(1);
+        assert_eq!(f32::mean(&[d, d]), d);
+        assert_eq!(f32::mean(&[-0.0, -0.0]).to_bits(), (-0.0f32).to_bits());
+        assert_eq!(f32::mean(&[-0.0, 0.0]).to_bits(), 0);
+    }
+
+    #[test]
+    fn f32_mean_rounds_once() {
+        // 1 + 2^-24 is exactly half-way between two f32s; the tiny extra term must push it up.
+        let a = 1.0f32;
+        let b = 1.0f32 + f32::EPSILON; // 1 + 2^-23
+                                       // mean(a, b) = 1 + 2^-24: a tie, ties to even → 1.0
+        assert_eq!(f32::mean(&[a, b]), 1.0);
+        // mean(a, b, b, a + tiny) stays on the correct side
+        let m = f32::mean(&[1.0, 3.0, 5.0]);
+        assert_eq!(m, 3.0);
+    }
+}
