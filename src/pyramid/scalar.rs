@@ -117,12 +117,12 @@ fn dd_mean(v: &[f64]) -> (f64, f64) {
         hi = s;
         lo += e;
     }
+    if hi == 0.0 && lo == 0.0 {
+        return (hi, 0.0); // keeps the sign of an all-negative-zero block
+    }
     let (s, e) = two_sum(hi, lo);
     hi = s;
     lo = e;
-    if hi == 0.0 && lo == 0.0 {
-        return (hi, 0.0);
-    }
     // Divide the double-double by n.
     let q1 = hi / n;
     // remainder r = (hi + lo) - q1 * n, computed with an FMA-free exact product split via mul_add.

@@ -1,0 +1,167 @@
+//! Helpers shared by the integration tests: running the real binary, and a plainly written
+//! reference implementation of the level rule of shared/cli.md.
+#![allow(dead_code)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// Runs the volbrick binary with `args`.
+pub fn volbrick(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_volbrick"))
+        .args(args)
+        .output()
+        .expect("run volbrick")
+}
+
+/// Runs and asserts success, returning stdout.
+pub fn ok(args: &[&str]) -> String {
+    let o = volbrick(args);
+    assert!(
+        o.status.success(),
+        "volbrick {:?} failed ({:?}):\n{}\n{}",
+        args,
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Path as &str.
+pub fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A voxel value for the reference: integers as i128, floats as f64.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum V {
+    I(i128),
+    F(f64),
+}
+
+/// Reference mean of a block, written independently of the library: integers pick the nearer of
+/// floor and ceil of the exact rational mean (ties to the even one); floats ignore NaN and average
+/// in f64 (callers keep block values in a range where the f64 sum is exact).
+pub fn ref_mean(v: &[V]) -> V {
+    match v[0] {
+        V::I(_) => {
+            let n = v.len() as i128;
+            let sum: i128 = v
+                .iter()
+                .map(|x| if let V::I(i) = x { *i } else { unreachable!() })
+                .sum();
+            let fl = sum.div_euclid(n);
+            let ce = fl + if sum.rem_euclid(n) == 0 { 0 } else { 1 };
+            let dfl = (sum - fl * n).abs();
+            let dce = (ce * n - sum).abs();
+            V::I(if dfl < dce {
+                fl
+            } else if dce < dfl {
+                ce
+            } else if fl % 2 == 0 {
+                fl
+            } else {
+                ce
+            })
+        }
+        V::F(_) => {
+            let xs: Vec<f64> = v
+                .iter()
+                .map(|x| if let V::F(f) = x { *f } else { unreachable!() })
+                .filter(|f| !f.is_nan())
+                .collect();
+            if xs.is_empty() {
+                return V::F(f64::NAN);
+            }
+            if xs.iter().all(|x| *x == 0.0 && x.is_sign_negative()) {
+                return V::F(-0.0);
+            }
+            // Scale huge values by 2^-4 (exact) so the sum cannot overflow.
+            let k = if xs.iter().any(|x| x.abs() > 2f64.powi(1000)) {
+                16.0
+            } else {
+                1.0
+            };
+            let s: f64 = xs.iter().map(|x| x / k).sum();
+            V::F(s / xs.len() as f64 * k)
+        }
+    }
+}
+
+/// One level down: `vals` has dims `d` and `c` components; axes with size > 1 are halved when
+/// `halve` says so. Returns the new values and dims.
+pub fn ref_level(vals: &[V], d: [usize; 3], c: usize, halve: [bool; 3]) -> (Vec<V>, [usize; 3]) {
+    let f: Vec<usize> = (0..3)
+        .map(|a| if halve[a] && d[a] > 1 { 2 } else { 1 })
+        .collect();
+    let nd = [
+        d[0].div_ceil(f[0]),
+        d[1].div_ceil(f[1]),
+        d[2].div_ceil(f[2]),
+    ];
+    let mut out = Vec::with_capacity(nd[0] * nd[1] * nd[2] * c);
+    for z in 0..nd[2] {
+        for y in 0..nd[1] {
+            for x in 0..nd[0] {
+                for ch in 0..c {
+                    let mut block = Vec::new();
+                    for zz in z * f[2]..((z + 1) * f[2]).min(d[2]) {
+                        for yy in y * f[1]..((y + 1) * f[1]).min(d[1]) {
+                            for xx in x * f[0]..((x + 1) * f[0]).min(d[0]) {
+                                block.push(vals[((zz * d[1] + yy) * d[0] + xx) * c + ch]);
+                            }
+                        }
+                    }
+                    out.push(ref_mean(&block));
+                }
+            }
+        }
+    }
+    (out, nd)
+}
+
+/// Decodes little-endian bytes of voxel type `t` into reference values.
+pub fn decode(t: &str, b: &[u8]) -> Vec<V> {
+    let w = match t {
+        "u8" | "i8" => 1,
+        "u16" | "i16" => 2,
+        "u32" | "i32" | "f32" => 4,
+        _ => 8,
+    };
+    b.chunks_exact(w)
+        .map(|c| match t {
+            "u8" => V::I(c[0] as i128),
+            "i8" => V::I(c[0] as i8 as i128),
+            "u16" => V::I(u16::from_le_bytes(c.try_into().unwrap()) as i128),
+            "i16" => V::I(i16::from_le_bytes(c.try_into().unwrap()) as i128),
+            "u32" => V::I(u32::from_le_bytes(c.try_into().unwrap()) as i128),
+            "i32" => V::I(i32::from_le_bytes(c.try_into().unwrap()) as i128),
+            "u64" => V::I(u64::from_le_bytes(c.try_into().unwrap()) as i128),
+            "i64" => V::I(i64::from_le_bytes(c.try_into().unwrap()) as i128),
+            "f32" => V::F(f32::from_le_bytes(c.try_into().unwrap()) as f64),
+            "f64" => V::F(f64::from_le_bytes(c.try_into().unwrap())),
+            _ => panic!("type {t}"),
+        })
+        .collect()
+}
+
+/// Compares decoded values: integers exactly; floats bit-exactly after rounding the reference
+/// to the type (`f32` or `f64`), NaN equal to NaN.
+pub fn assert_same(t: &str, got: &[V], want: &[V], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        let same = match (g, w) {
+            (V::I(a), V::I(b)) => a == b,
+            (V::F(a), V::F(b)) => {
+                if t == "f32" {
+                    let (a, b) = (*a as f32, *b as f32);
+                    (a.is_nan() && b.is_nan()) || a.to_bits() == b.to_bits()
+                } else {
+                    (a.is_nan() && b.is_nan()) || a.to_bits() == b.to_bits()
+                }
+            }
+            _ => false,
+        };
+        assert!(same, "{what}: voxel {i}: got {g:?}, reference {w:?}");
+    }
+}
