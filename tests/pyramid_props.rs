@@ -33,9 +33,15 @@ struct MemSink {
 }
 
 impl BrickSink for MemSink {
-    fn put_bricks(&mut self, bricks: Vec<Brick>) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    fn put_bricks(
+        &mut self,
+        bricks: Vec<Brick>,
+    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         for b in bricks {
-            assert!(self.bricks.insert((b.level, b.grid), b).is_none(), "brick written twice");
+            assert!(
+                self.bricks.insert((b.level, b.grid), b).is_none(),
+                "brick written twice"
+            );
         }
         Ok(())
     }
@@ -44,9 +50,17 @@ impl BrickSink for MemSink {
 fn run_case(t: &str, vt: VoxelType, d: [usize; 3], c: usize, bytes: Vec<u8>, brick: u32) {
     let mut h = Header::new([d[0] as u64, d[1] as u64, d[2] as u64], vt, c as u32);
     h.spacing = [1.0, 1.0, 1.0];
-    let mut src = MemSource { h, bytes: bytes.clone() };
+    let mut src = MemSource {
+        h,
+        bytes: bytes.clone(),
+    };
     let mut sink = MemSink::default();
-    let opts = BuildOptions { brick_size: brick, ghost: 2, filter: Filter::Mean, ..Default::default() };
+    let opts = BuildOptions {
+        brick_size: brick,
+        ghost: 2,
+        filter: Filter::Mean,
+        ..Default::default()
+    };
     let summary = build(&mut src, &mut sink, &opts, &|_| {}).unwrap();
     let mut vals = decode(t, &bytes);
     let mut dims = d;
@@ -67,24 +81,42 @@ fn run_case(t: &str, vt: VoxelType, d: [usize; 3], c: usize, bytes: Vec<u8>, bri
         assert_eq!(plan.dims, [dims[0] as u64, dims[1] as u64, dims[2] as u64]);
         let b = brick as usize;
         let g = 2i64;
-        let grid = [dims[0].div_ceil(b), dims[1].div_ceil(b), dims[2].div_ceil(b)];
+        let grid = [
+            dims[0].div_ceil(b),
+            dims[1].div_ceil(b),
+            dims[2].div_ceil(b),
+        ];
         for k in 0..grid[2] {
             for j in 0..grid[1] {
                 for i in 0..grid[0] {
                     let br = &sink.bricks[&(l as u32, [i as u32, j as u32, k as u32])];
-                    let bd = [br.dims[0] as usize, br.dims[1] as usize, br.dims[2] as usize];
+                    let bd = [
+                        br.dims[0] as usize,
+                        br.dims[1] as usize,
+                        br.dims[2] as usize,
+                    ];
                     let got = decode(t, &br.data);
                     assert_eq!(got.len(), bd[0] * bd[1] * bd[2] * c);
                     let _ = w;
                     for lz in 0..bd[2] {
                         for ly in 0..bd[1] {
                             for lx in 0..bd[0] {
-                                let cl = |o: usize, lo: usize, n: usize| ((o * b) as i64 - g + lo as i64).clamp(0, n as i64 - 1) as usize;
-                                let (x, y, z) = (cl(i, lx, dims[0]), cl(j, ly, dims[1]), cl(k, lz, dims[2]));
+                                let cl = |o: usize, lo: usize, n: usize| {
+                                    ((o * b) as i64 - g + lo as i64).clamp(0, n as i64 - 1) as usize
+                                };
+                                let (x, y, z) =
+                                    (cl(i, lx, dims[0]), cl(j, ly, dims[1]), cl(k, lz, dims[2]));
                                 for ch in 0..c {
                                     let want = vals[((z * dims[1] + y) * dims[0] + x) * c + ch];
                                     let gv = got[((lz * bd[1] + ly) * bd[0] + lx) * c + ch];
-                                    assert_same(t, &[gv], &[want], &format!("level {l} brick {i},{j},{k} local {lx},{ly},{lz}"));
+                                    assert_same(
+                                        t,
+                                        &[gv],
+                                        &[want],
+                                        &format!(
+                                            "level {l} brick {i},{j},{k} local {lx},{ly},{lz}"
+                                        ),
+                                    );
                                 }
                             }
                         }

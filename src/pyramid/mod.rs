@@ -279,7 +279,7 @@ fn build_typed<T: Scalar>(
         vmax: f64::NEG_INFINITY,
     };
     let mut stats = StatsAccumulator::new(nxu, nyu, c, h.spacing, !h.voxel_type.is_float());
-    let mut window: VecDeque<Plane<T>> = VecDeque::new(); // level-0 planes z-1, z for gradients
+    let mut window: VecDeque<Vec<f64>> = VecDeque::new(); // level-0 planes z-1, z for gradients
 
     let sb = h.slice_bytes();
     let hz = slab_height(sb, nz);
@@ -308,7 +308,7 @@ fn build_typed<T: Scalar>(
                 plane.extend(chunk.chunks_exact(T::SIZE).map(T::from_le));
                 let plane = Arc::new(plane);
                 // Statistics for the previous plane, now that its upper neighbour exists.
-                window.push_back(plane.clone());
+                window.push_back(stats.component0(&plane));
                 if window.len() == 3 {
                     stats.add_plane(&window[0], &window[1], &window[2], 1.0, 1.0);
                     window.pop_front();
@@ -468,56 +468,38 @@ fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &Ctx<'_>, level: u32, k: u64) -> 
                 core[1] + 2 * g as u64,
                 core[2] + 2 * g as u64,
             ];
-            let mut data = vec![0u8; (dims[0] * dims[1] * dims[2]) as usize * c * T::SIZE];
-            let mut min = [f64::NAN; 4];
-            let mut max = [f64::NAN; 4];
-            let mut flags = 0u8;
-            let first = {
-                let z = (k as i64 * b as i64 - g).clamp(0, nz as i64 - 1) as u64;
-                let y = (j as i64 * b as i64 - g).clamp(0, ny as i64 - 1) as u64;
-                let x = (i as i64 * b as i64 - g).clamp(0, nx as i64 - 1) as u64;
-                st.ring[(z - st.ring_z0) as usize][((y * nx + x) as usize) * c].bits()
-            };
-            let mut constant = true;
-            let xs: Vec<usize> = (0..dims[0] as i64)
-                .map(|lx| (i as i64 * b as i64 - g + lx).clamp(0, nx as i64 - 1) as usize)
-                .collect();
-            let mut o = 0usize;
+            let n = (dims[0] * dims[1] * dims[2]) as usize * c;
+            // Gather the voxels (ghosts clamped to the edge); the interior of each row is one copy.
+            let mut vals: Vec<T> = Vec::with_capacity(n);
+            let xstart = i as i64 * b as i64 - g;
+            let xend = xstart + dims[0] as i64;
+            let left = (-xstart).max(0) as usize;
+            let right = (xend - nx as i64).max(0) as usize;
+            let (ia, ib) = (xstart.max(0) as usize, xend.min(nx as i64) as usize);
             for lz in 0..dims[2] as i64 {
                 let z = (k as i64 * b as i64 - g + lz).clamp(0, nz as i64 - 1) as u64;
                 let plane = &st.ring[(z - st.ring_z0) as usize];
                 for ly in 0..dims[1] as i64 {
                     let y = (j as i64 * b as i64 - g + ly).clamp(0, ny as i64 - 1) as usize;
                     let row = &plane[y * nx as usize * c..(y + 1) * nx as usize * c];
-                    for &x in &xs {
-                        for ch in 0..c {
-                            let v = row[x * c + ch];
-                            v.put_le(&mut data[o..o + T::SIZE]);
-                            o += T::SIZE;
-                            if v.bits() != first {
-                                constant = false;
-                            }
-                            if v.is_nan() {
-                                flags |= FLAG_HAS_NAN;
-                                continue;
-                            }
-                            if v.is_inf() {
-                                flags |= FLAG_HAS_INF;
-                            }
-                            let f = v.to_f64();
-                            // NaN-initialised: the first value replaces it.
-                            if !(f >= min[ch]) {
-                                min[ch] = f;
-                            }
-                            if !(f <= max[ch]) {
-                                max[ch] = f;
-                            }
-                        }
+                    for _ in 0..left {
+                        vals.extend_from_slice(&row[..c]);
+                    }
+                    vals.extend_from_slice(&row[ia * c..ib * c]);
+                    for _ in 0..right {
+                        vals.extend_from_slice(&row[(nx as usize - 1) * c..]);
                     }
                 }
             }
-            if constant {
+            debug_assert_eq!(vals.len(), n);
+            let (min, max, mut flags) = brick_stats(&vals, c);
+            let first = vals[0].bits();
+            if vals.iter().all(|v| v.bits() == first) {
                 flags |= FLAG_CONSTANT;
+            }
+            let mut data = vec![0u8; n * T::SIZE];
+            for (v, out) in vals.iter().zip(data.chunks_exact_mut(T::SIZE)) {
+                v.put_le(out);
             }
             Brick {
                 level,
@@ -530,4 +512,38 @@ fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &Ctx<'_>, level: u32, k: u64) -> 
             }
         })
         .collect()
+}
+
+/// Per-component min and max (NaN excluded; NaN where a component has no other value) and the
+/// NaN/Inf flags of a brick's voxels.
+fn brick_stats<T: Scalar>(vals: &[T], c: usize) -> ([f64; 4], [f64; 4], u8) {
+    let mut min = [f64::NAN; 4];
+    let mut max = [f64::NAN; 4];
+    let mut flags = 0u8;
+    for ch in 0..c {
+        let mut lo: Option<T> = None;
+        let mut hi: Option<T> = None;
+        for &v in vals.iter().skip(ch).step_by(c) {
+            if v.is_nan() {
+                flags |= FLAG_HAS_NAN;
+                continue;
+            }
+            if v.is_inf() {
+                flags |= FLAG_HAS_INF;
+            }
+            match lo {
+                Some(l) if T::total_cmp(&v, &l).is_ge() => {}
+                _ => lo = Some(v),
+            }
+            match hi {
+                Some(h) if T::total_cmp(&v, &h).is_le() => {}
+                _ => hi = Some(v),
+            }
+        }
+        if let (Some(l), Some(h)) = (lo, hi) {
+            min[ch] = l.to_f64();
+            max[ch] = h.to_f64();
+        }
+    }
+    (min, max, flags)
 }

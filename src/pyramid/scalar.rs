@@ -24,6 +24,24 @@ pub trait Scalar: Copy + Send + Sync + PartialEq + 'static {
     fn bits(self) -> u64;
 }
 
+#[inline]
+fn round_div_i64(sum: i64, n: i64) -> i64 {
+    // Round-half-to-even division for n in 1..=8; powers of two use shifts.
+    let (q, r) = match n {
+        1 => return sum,
+        2 => (sum >> 1, sum & 1),
+        4 => (sum >> 2, sum & 3),
+        8 => (sum >> 3, sum & 7),
+        _ => (sum.div_euclid(n), sum.rem_euclid(n)),
+    };
+    let twice = 2 * r;
+    if twice < n || (twice == n && q % 2 == 0) {
+        q
+    } else {
+        q + 1
+    }
+}
+
 fn round_div_i128(sum: i128, n: i128) -> i128 {
     // Round-half-to-even division for n > 0.
     let q = sum.div_euclid(n);
@@ -68,8 +86,14 @@ macro_rules! int_scalar {
             }
             #[inline]
             fn mean(v: &[Self]) -> Self {
-                let sum: i128 = v.iter().map(|&x| x as i128).sum();
-                round_div_i128(sum, v.len() as i128) as $t
+                if Self::SIZE <= 4 {
+                    // Up to 8 values of at most 32 bits: the sum fits an i64 exactly.
+                    let sum: i64 = v.iter().map(|&x| x as i64).sum();
+                    round_div_i64(sum, v.len() as i64) as $t
+                } else {
+                    let sum: i128 = v.iter().map(|&x| x as i128).sum();
+                    round_div_i128(sum, v.len() as i128) as $t
+                }
             }
             #[inline]
             fn total_cmp(a: &Self, b: &Self) -> Ordering {

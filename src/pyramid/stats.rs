@@ -83,14 +83,11 @@ impl Axis {
         merges
     }
 
+    /// Bin of `v`. Callers guarantee `v >= lo` (the axis was made to cover the plane's range),
+    /// so truncation equals floor; `as usize` saturates, and the result is clamped to the last bin.
     #[inline]
-    fn index(&self, v: f64) -> usize {
-        let i = ((v - self.lo) / self.width).floor();
-        if i <= 0.0 {
-            0
-        } else {
-            (i as usize).min(self.n - 1)
-        }
+    fn index(&self, v: f64, inv_width: f64) -> usize {
+        (((v - self.lo) * inv_width) as usize).min(self.n - 1)
     }
 }
 
@@ -167,65 +164,77 @@ impl StatsAccumulator {
         }
     }
 
-    /// Adds plane `cur` given its neighbours below and above (clamped at the volume border: pass
-    /// `cur` itself where a neighbour does not exist).
-    pub fn add_plane<T: Scalar>(
+    /// Component 0 of a plane as f64, the form [`StatsAccumulator::add_plane`] takes.
+    pub fn component0<T: Scalar>(&self, plane: &[T]) -> Vec<f64> {
+        plane.iter().step_by(self.c).map(|v| v.to_f64()).collect()
+    }
+
+    /// Adds plane `cur` (component 0, see [`StatsAccumulator::component0`]) given its neighbours
+    /// below and above. At the volume border pass `cur` itself as the missing neighbour with a
+    /// distance of 0: differences are then one-sided.
+    pub fn add_plane(
         &mut self,
-        below: &[T],
-        cur: &[T],
-        above: &[T],
+        below: &[f64],
+        cur: &[f64],
+        above: &[f64],
         dz_below: f64,
         dz_above: f64,
     ) {
-        let (nx, ny, c) = (self.nx, self.ny, self.c);
+        let (nx, ny) = (self.nx, self.ny);
         let sp = self.spacing;
-        let at = |p: &[T], x: usize, y: usize| p[(y * nx + x) * c].to_f64();
+        let zspan = dz_below + dz_above;
+        let inv_dz = if zspan > 0.0 {
+            1.0 / (zspan * sp[2])
+        } else {
+            0.0
+        };
         // Pass 1: gradient magnitudes and ranges.
         let mut grad = vec![0f64; nx * ny];
         let (vmin, vmax, gmax, nan, inf) = grad
             .par_chunks_mut(nx)
             .enumerate()
+            .with_min_len(8)
             .map(|(y, grow)| {
                 let (mut vmin, mut vmax, mut gmax, mut nan, mut inf) =
                     (f64::INFINITY, f64::NEG_INFINITY, 0f64, 0u64, 0u64);
                 let ym = y.saturating_sub(1);
                 let yp = (y + 1).min(ny - 1);
-                for (x, g) in grow.iter_mut().enumerate() {
-                    let v = at(cur, x, y);
-                    if v.is_nan() {
-                        nan += 1;
-                        *g = f64::NAN;
-                        continue;
-                    }
-                    if v.is_infinite() {
-                        inf += 1;
-                        *g = f64::NAN;
+                let inv_dy = if yp > ym {
+                    1.0 / ((yp - ym) as f64 * sp[1])
+                } else {
+                    0.0
+                };
+                let row = &cur[y * nx..(y + 1) * nx];
+                let rm = &cur[ym * nx..(ym + 1) * nx];
+                let rp = &cur[yp * nx..(yp + 1) * nx];
+                let rb = &below[y * nx..(y + 1) * nx];
+                let ra = &above[y * nx..(y + 1) * nx];
+                let inv_dx_mid = 1.0 / (2.0 * sp[0]);
+                let inv_dx_edge = if nx > 1 { 1.0 / sp[0] } else { 0.0 };
+                for x in 0..nx {
+                    let v = row[x];
+                    if !v.is_finite() {
+                        if v.is_nan() {
+                            nan += 1;
+                        } else {
+                            inf += 1;
+                        }
+                        grow[x] = f64::NAN;
                         continue;
                     }
                     vmin = vmin.min(v);
                     vmax = vmax.max(v);
-                    let xm = x.saturating_sub(1);
-                    let xp = (x + 1).min(nx - 1);
-                    let dx = if xp > xm {
-                        (at(cur, xp, y) - at(cur, xm, y)) / ((xp - xm) as f64 * sp[0])
+                    let dx = if x > 0 && x + 1 < nx {
+                        (row[x + 1] - row[x - 1]) * inv_dx_mid
                     } else {
-                        0.0
+                        (row[(x + 1).min(nx - 1)] - row[x.saturating_sub(1)]) * inv_dx_edge
                     };
-                    let dy = if yp > ym {
-                        (at(cur, x, yp) - at(cur, x, ym)) / ((yp - ym) as f64 * sp[1])
-                    } else {
-                        0.0
-                    };
-                    let span = dz_below + dz_above;
-                    let dz = if span > 0.0 {
-                        (at(above, x, y) - at(below, x, y)) / (span * sp[2])
-                    } else {
-                        0.0
-                    };
+                    let dy = (rp[x] - rm[x]) * inv_dy;
+                    let dz = (ra[x] - rb[x]) * inv_dz;
                     let m = (dx * dx + dy * dy + dz * dz).sqrt();
-                    *g = m;
-                    if m.is_finite() {
-                        gmax = gmax.max(m);
+                    grow[x] = m;
+                    if m > gmax {
+                        gmax = m;
                     }
                 }
                 (vmin, vmax, gmax, nan, inf)
@@ -256,32 +265,31 @@ impl StatsAccumulator {
             self.remap_2d(&vm, &gm);
         }
         // Pass 2: count (integer sums: order-independent, so deterministic for any thread count).
+        // A few large row chunks keep the per-chunk accumulators cheap.
         let (v1, v2, g2) = (self.v1, self.v2, self.g2);
+        let (i1, iv2, ig2) = (1.0 / v1.width, 1.0 / v2.width, 1.0 / g2.width);
         let nv2 = HIST2D_VALUE_BINS;
-        let (h1, h2) = (0..ny)
-            .into_par_iter()
-            .fold(
-                || {
-                    (
-                        vec![0u64; HIST1D_BINS],
-                        vec![0u64; HIST2D_VALUE_BINS * HIST2D_GRAD_BINS],
-                    )
-                },
-                |(mut h1, mut h2), y| {
-                    for x in 0..nx {
-                        let v = at(cur, x, y);
-                        if !v.is_finite() {
-                            continue;
-                        }
-                        h1[v1.index(v)] += 1;
-                        let g = grad[y * nx + x];
-                        if g.is_finite() {
-                            h2[g2.index(g) * nv2 + v2.index(v)] += 1;
-                        }
+        let rows_per_chunk = ny.div_ceil(2 * rayon::current_num_threads()).max(8);
+        let (h1, h2) = grad
+            .par_chunks(rows_per_chunk * nx)
+            .enumerate()
+            .map(|(ci, gchunk)| {
+                let mut h1 = vec![0u64; HIST1D_BINS];
+                let mut h2 = vec![0u64; HIST2D_VALUE_BINS * HIST2D_GRAD_BINS];
+                let y0 = ci * rows_per_chunk;
+                for (k, &g) in gchunk.iter().enumerate() {
+                    let idx = y0 * nx + k;
+                    let v = cur[idx];
+                    if !v.is_finite() {
+                        continue;
                     }
-                    (h1, h2)
-                },
-            )
+                    h1[v1.index(v, i1)] += 1;
+                    if g.is_finite() {
+                        h2[g2.index(g, ig2) * nv2 + v2.index(v, iv2)] += 1;
+                    }
+                }
+                (h1, h2)
+            })
             .reduce(
                 || {
                     (
