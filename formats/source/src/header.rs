@@ -127,8 +127,8 @@ impl Header {
     pub fn index_to_world(&self, ijk: [f64; 3]) -> [f64; 3] {
         let mut p = self.origin;
         for (r, pr) in p.iter_mut().enumerate() {
-            for c in 0..3 {
-                *pr += self.direction[r * 3 + c] * self.spacing[c] * ijk[c];
+            for (c, (&s, &i)) in self.spacing.iter().zip(&ijk).enumerate() {
+                *pr += self.direction[r * 3 + c] * s * i;
             }
         }
         p
