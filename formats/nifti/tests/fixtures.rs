@@ -148,6 +148,9 @@ fn transform_choice_follows_itk() {
     assert_eq!(pick("nib_u16_differ.nii"), "qform");
     assert_eq!(pick("nib_u16_sform_scanner.nii.gz"), "sform");
     assert_eq!(pick("nib_nocodes.nii"), "none");
+    assert_eq!(pick("nib_close_codes2.nii"), "sform");
+    assert_eq!(pick("nib_far_codes2.nii"), "qform");
+    assert_eq!(pick("nib_iso_codes3.nii"), "sform");
 }
 
 #[test]
