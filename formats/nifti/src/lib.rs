@@ -455,11 +455,11 @@ impl VolumeSource for NiftiSource {
 
     fn read_slab(&mut self, z: Range<u64>, buf: &mut [u8]) -> Result<(), SourceError> {
         check_slab_request(&self.header, &z, buf.len())?;
-        if let Data::Gzip { cursor, .. } = &mut self.data {
-            cursor.advance(&z)?;
-        }
         if z.start == z.end {
             return Ok(());
+        }
+        if let Data::Gzip { cursor, .. } = &mut self.data {
+            cursor.advance(&z)?;
         }
         if self.planes == 1 && self.scaling.is_none() {
             return self.read_plane(0, &z, buf);

@@ -167,6 +167,19 @@ fn pair_opens_from_either_half() {
     .unwrap();
     assert_eq!(a.header(), b.header());
     assert!(a.data_path().ends_with("nib_pair_i16.img"));
+    let a = open(
+        &root().join("nifti/nib_pair_gz.hdr.gz"),
+        &NiftiOptions::default(),
+    )
+    .unwrap();
+    let b = open(
+        &root().join("nifti/nib_pair_gz.img.gz"),
+        &NiftiOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(a.header(), b.header());
+    assert!(a.is_compressed());
+    assert!(a.data_path().ends_with("nib_pair_gz.img.gz"));
 }
 
 #[test]
