@@ -1,4 +1,5 @@
 //! Argument definitions and dispatch.
+pub mod compare;
 pub mod convert;
 pub mod extract;
 pub mod inspect;
@@ -26,6 +27,9 @@ pub enum Command {
     Verify(verify::VerifyArgs),
     /// Write one level (or a region of it) as .raw, .nrrd/.nhdr or .mha/.mhd.
     Extract(extract::ExtractArgs),
+    /// Compare two images (PNG or OpenEXR) for CI: exit 0 within tolerance, 1 outside it,
+    /// 2 on error.
+    Compare(compare::CompareArgs),
 }
 
 /// Runs a parsed command; returns the exit code.
@@ -35,6 +39,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Command::Inspect(a) => inspect::run(&a),
         Command::Verify(a) => verify::run(&a),
         Command::Extract(a) => extract::run(&a),
+        Command::Compare(a) => compare::run(&a),
     }
 }
 
