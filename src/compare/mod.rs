@@ -8,6 +8,8 @@
 pub mod diff;
 pub mod metrics;
 pub mod raster;
+#[cfg(test)]
+mod tests;
 
 use metrics::{DiffStats, SsimWindow};
 use raster::{Domain, Mismatch, Raster};
