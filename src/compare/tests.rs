@@ -697,7 +697,14 @@ fn bad_files_fail_cleanly() {
     std::fs::write(&huge, &big).unwrap();
     let e = raster::load(&huge).unwrap_err();
     assert!(
-        matches!(e, CompareError::TooLarge { width: 100_000, height: 100_000, .. }),
+        matches!(
+            e,
+            CompareError::TooLarge {
+                width: 100_000,
+                height: 100_000,
+                ..
+            }
+        ),
         "{e}"
     );
 }
