@@ -30,7 +30,7 @@ pub struct CompareArgs {
     /// Fail if the mean absolute sample difference exceeds X.
     #[arg(long, value_name = "X")]
     pub max_mean_abs: Option<f64>,
-    /// Fail if the PSNR (peak 1) is below X dB.
+    /// Fail if the PSNR (peak 1) is below DB decibels.
     #[arg(long, value_name = "DB")]
     pub min_psnr: Option<f64>,
     /// Fail if the mean SSIM of luminance is below X.
