@@ -169,6 +169,18 @@ fn errors_exit_2() {
     assert_eq!(code(&o), 2, "usage error");
     let o = volbrick(&[s(&a), s(&a), "--threshold", "nan"]);
     assert_eq!(code(&o), 2);
+
+    // --diff naming an input is refused even with --force; the input is untouched.
+    let before = std::fs::read(&a).unwrap();
+    let b = png(d.path(), "b.png", 16, 4, 10);
+    let o = volbrick(&[s(&a), s(&b), "--diff", s(&a), "--force"]);
+    assert_eq!(code(&o), 2);
+    assert!(
+        stderr(&o).contains("is one of the inputs"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(&a).unwrap(), before);
 }
 
 #[test]

@@ -157,6 +157,15 @@ type Computed = (Outcome, Option<PathBuf>);
 fn compute(args: &CompareArgs) -> anyhow::Result<Computed> {
     let opts = args.options()?;
     if let Some(d) = &args.diff {
+        if let Ok(dc) = d.canonicalize() {
+            for input in [&args.reference, &args.test] {
+                anyhow::ensure!(
+                    input.canonicalize().ok().as_ref() != Some(&dc),
+                    "--diff {} is one of the inputs",
+                    d.display()
+                );
+            }
+        }
         anyhow::ensure!(
             args.force || !d.exists(),
             "{}: already exists (use --force to overwrite)",

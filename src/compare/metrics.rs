@@ -159,24 +159,29 @@ fn ssim_from_moments(mx: f64, my: f64, exx: f64, eyy: f64, exy: f64) -> f64 {
 /// Non-finite samples: where both planes hold the same non-finite value (or both NaN) the
 /// samples are set to 0 in both; any other non-finite sample makes the result NaN.
 pub fn ssim(x: &[f64], y: &[f64], width: usize, height: usize, window: SsimWindow) -> f64 {
-    let mut x = x.to_vec();
-    let mut y = y.to_vec();
-    for (a, b) in x.iter_mut().zip(y.iter_mut()) {
-        if !a.is_finite() || !b.is_finite() {
-            if a == b || (a.is_nan() && b.is_nan()) {
-                *a = 0.0;
-                *b = 0.0;
-            } else {
-                return f64::NAN;
+    use rayon::prelude::*;
+    use std::borrow::Cow;
+    let (mut x, mut y) = (Cow::Borrowed(x), Cow::Borrowed(y));
+    if x.iter().chain(y.iter()).any(|v| !v.is_finite()) {
+        let (xm, ym) = (x.to_mut(), y.to_mut());
+        for (a, b) in xm.iter_mut().zip(ym.iter_mut()) {
+            if !a.is_finite() || !b.is_finite() {
+                if a == b || (a.is_nan() && b.is_nan()) {
+                    *a = 0.0;
+                    *b = 0.0;
+                } else {
+                    return f64::NAN;
+                }
             }
         }
     }
+    let (x, y) = (&x[..], &y[..]);
     let w = window.weights();
     let k = w.len();
     if width < k || height < k {
         let n = x.len() as f64;
         let mut m = [0f64; 5];
-        for (&a, &b) in x.iter().zip(&y) {
+        for (&a, &b) in x.iter().zip(y) {
             m[0] += a;
             m[1] += b;
             m[2] += a * a;
@@ -188,43 +193,60 @@ pub fn ssim(x: &[f64], y: &[f64], width: usize, height: usize, window: SsimWindo
     }
     let ow = width - k + 1;
     let oh = height - k + 1;
-    // Ring of k horizontally filtered rows, 5 moments each.
-    let mut ring = vec![[0f64; 5]; k * ow];
-    let hfilter = |row: usize, out: &mut [[f64; 5]]| {
+    // Horizontally filtered moments [x, y, x², y², xy] of input row `row`, valid part only.
+    let hfilter = |row: usize, q: &mut Vec<[f64; 5]>, out: &mut [[f64; 5]]| {
         let xr = &x[row * width..(row + 1) * width];
         let yr = &y[row * width..(row + 1) * width];
-        for (ox, o) in out.iter_mut().enumerate() {
-            let mut m = [0f64; 5];
-            for (i, &wi) in w.iter().enumerate() {
-                let (a, b) = (xr[ox + i], yr[ox + i]);
-                m[0] += wi * a;
-                m[1] += wi * b;
-                m[2] += wi * a * a;
-                m[3] += wi * b * b;
-                m[4] += wi * a * b;
-            }
-            *o = m;
-        }
-    };
-    for r in 0..k - 1 {
-        hfilter(r, &mut ring[r * ow..(r + 1) * ow]);
-    }
-    let mut total = 0f64;
-    for oy in 0..oh {
-        let newest = oy + k - 1;
-        let slot = newest % k;
-        hfilter(newest, &mut ring[slot * ow..(slot + 1) * ow]);
-        for ox in 0..ow {
-            let mut m = [0f64; 5];
-            for (i, &wi) in w.iter().enumerate() {
-                let s = (oy + i) % k;
-                let h = &ring[s * ow + ox];
+        q.clear();
+        q.extend(
+            xr.iter()
+                .zip(yr)
+                .map(|(&a, &b)| [a, b, a * a, b * b, a * b]),
+        );
+        out.fill([0.0; 5]);
+        for (i, &wi) in w.iter().enumerate() {
+            for (o, v) in out.iter_mut().zip(&q[i..i + ow]) {
                 for j in 0..5 {
-                    m[j] += wi * h[j];
+                    o[j] += wi * v[j];
                 }
             }
-            total += ssim_from_moments(m[0], m[1], m[2], m[3], m[4]);
         }
-    }
+    };
+    // Bands of output rows in parallel; each band keeps a ring of k filtered rows.
+    const BAND: usize = 64;
+    let bands = oh.div_ceil(BAND);
+    let total: f64 = (0..bands)
+        .into_par_iter()
+        .map(|band| {
+            let (y0, y1) = (band * BAND, ((band + 1) * BAND).min(oh));
+            let mut ring = vec![[0f64; 5]; k * ow];
+            let mut q = Vec::with_capacity(width);
+            let mut acc = vec![[0f64; 5]; ow];
+            for r in y0..y0 + k - 1 {
+                let slot = r % k;
+                hfilter(r, &mut q, &mut ring[slot * ow..(slot + 1) * ow]);
+            }
+            let mut sum = 0f64;
+            for oy in y0..y1 {
+                let newest = oy + k - 1;
+                let slot = newest % k;
+                hfilter(newest, &mut q, &mut ring[slot * ow..(slot + 1) * ow]);
+                acc.fill([0.0; 5]);
+                for (i, &wi) in w.iter().enumerate() {
+                    let s = (oy + i) % k;
+                    for (a, h) in acc.iter_mut().zip(&ring[s * ow..(s + 1) * ow]) {
+                        for j in 0..5 {
+                            a[j] += wi * h[j];
+                        }
+                    }
+                }
+                sum += acc
+                    .iter()
+                    .map(|m| ssim_from_moments(m[0], m[1], m[2], m[3], m[4]))
+                    .sum::<f64>();
+            }
+            sum
+        })
+        .sum();
     total / (ow * oh) as f64
 }
