@@ -749,3 +749,53 @@ fn diff_colours_and_atomic_write() {
         .collect();
     assert_eq!(names.len(), 1, "no temporary file left: {names:?}");
 }
+
+/// Direct 2D evaluation of every window, for checking the banded separable implementation.
+fn ssim_brute(x: &[f64], y: &[f64], w: usize, h: usize, window: SsimWindow) -> f64 {
+    let wt = window.weights();
+    let k = wt.len();
+    let mut total = 0.0;
+    for oy in 0..=h - k {
+        for ox in 0..=w - k {
+            let mut m = [0f64; 5];
+            for j in 0..k {
+                for i in 0..k {
+                    let p = (oy + j) * w + ox + i;
+                    let c = wt[i] * wt[j];
+                    m[0] += c * x[p];
+                    m[1] += c * y[p];
+                    m[2] += c * x[p] * x[p];
+                    m[3] += c * y[p] * y[p];
+                    m[4] += c * x[p] * y[p];
+                }
+            }
+            total += ssim_by_hand(
+                m[0],
+                m[1],
+                m[2] - m[0] * m[0],
+                m[3] - m[1] * m[1],
+                m[4] - m[0] * m[1],
+            );
+        }
+    }
+    total / ((w - k + 1) * (h - k + 1)) as f64
+}
+
+#[test]
+fn ssim_banded_matches_direct_evaluation() {
+    // 150 rows: several 64-row bands.
+    let (w, h) = (23, 150);
+    let x: Vec<f64> = (0..w * h)
+        .map(|i| f64::from(pattern(i % w, i / w)))
+        .collect();
+    let y: Vec<f64> = (0..w * h)
+        .map(|i| f64::from(pattern((i % w + 3) % w, i / w)) * 0.8 + ((i * 31) % 7) as f64 * 0.01)
+        .collect();
+    for window in [SsimWindow::Gaussian11, SsimWindow::Box8] {
+        close(
+            metrics::ssim(&x, &y, w, h, window),
+            ssim_brute(&x, &y, w, h, window),
+            1e-12,
+        );
+    }
+}
