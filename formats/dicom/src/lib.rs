@@ -1,1 +1,504 @@
-//! x
+//! DICOM series reader for volbrick, built on dicom-rs.
+//!
+//! * [`scan`] lists the series under a folder from headers only (PixelData is never read), in
+//!   parallel; it backs `volbrick list-series`.
+//! * [`open`] turns one series (or one file) into a [`DicomSource`], a
+//!   [`volbrick_source::VolumeSource`] that decodes only the files of the slices asked for.
+//!
+//! Slices are ordered by ImagePositionPatient projected on the slice normal (the cross product of
+//! the ImageOrientationPatient row and column cosines), never by InstanceNumber or file name; the
+//! slice spacing comes from those positions. Missing slices, non-uniform spacing and gantry tilt
+//! are errors. Geometry equals what SimpleITK's ImageSeriesReader (GDCM) reports. See
+//! `docs/dicom.md` for the voxel type rules, supported transfer syntaxes and the privacy rules.
+#![deny(missing_docs)]
+
+mod file;
+mod geometry;
+mod pixels;
+
+use file::FileHeader;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use volbrick_source::{check_slab_request, Header, SourceError, VolumeSource, VoxelType};
+
+pub use file::{PHI_ATTRIBUTES, PUBLIC_ATTRIBUTES};
+
+/// Options of [`open`].
+#[derive(Debug, Clone, Default)]
+pub struct DicomOptions {
+    /// Which series to read: a [`SeriesInfo::id`] (or a SeriesInstanceUID when that UID is not
+    /// split). Required when the input holds more than one series.
+    pub series: Option<String>,
+    /// Keep patient-identifying attributes (names, IDs, dates, institution, comments, UIDs) in
+    /// `Header::metadata`. Off by default.
+    pub keep_phi: bool,
+}
+
+/// One series found by [`scan`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SeriesInfo {
+    /// The key to pass as [`DicomOptions::series`]: the SeriesInstanceUID, followed by `#2`,
+    /// `#3`, … when one UID holds images of different orientation or size (each part is a
+    /// series of its own).
+    pub id: String,
+    /// SeriesInstanceUID.
+    pub uid: String,
+    /// SeriesDescription (may be empty).
+    pub description: String,
+    /// Modality (CT, MR, …; may be empty).
+    pub modality: String,
+    /// Number of slices (files, or frames of a multi-frame file; copies of the same
+    /// SOPInstanceUID counted once).
+    pub slices: u64,
+    /// Voxels along x (Columns), y (Rows) and z (slices).
+    pub dims: [u64; 3],
+    /// Components per voxel (1, or 3 for RGB).
+    pub components: u32,
+    /// The files in slice order (by position along the slice normal; by path where positions
+    /// are missing).
+    pub files: Vec<PathBuf>,
+}
+
+/// All files under `dir`, recursively, sorted by path.
+fn walk(dir: &Path) -> Result<Vec<PathBuf>, SourceError> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let rd = std::fs::read_dir(&d).map_err(|e| SourceError::io(&d, e))?;
+        for entry in rd {
+            let entry = entry.map_err(|e| SourceError::io(&d, e))?;
+            let p = entry.path();
+            let ft = entry.file_type().map_err(|e| SourceError::io(&p, e))?;
+            if ft.is_dir() {
+                stack.push(p);
+            } else if ft.is_file() || (ft.is_symlink() && p.is_file()) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Reads every header under `path` (a folder, recursively, or one file), in parallel.
+fn read_headers(path: &Path) -> Result<Vec<FileHeader>, SourceError> {
+    let meta = std::fs::metadata(path).map_err(|e| SourceError::io(path, e))?;
+    let files = if meta.is_dir() {
+        walk(path)?
+    } else {
+        vec![path.to_path_buf()]
+    };
+    let results: Vec<Result<Option<FileHeader>, SourceError>> =
+        files.par_iter().map(|f| file::read_header(f)).collect();
+    let mut out = Vec::new();
+    for r in results {
+        if let Some(h) = r? {
+            out.push(h);
+        }
+    }
+    if out.is_empty() {
+        return Err(SourceError::malformed(
+            path,
+            if meta.is_dir() {
+                format!("no DICOM image found ({} files looked at)", files.len())
+            } else {
+                "not a DICOM image file".to_string()
+            },
+        ));
+    }
+    Ok(out)
+}
+
+/// A group of files that forms one series.
+struct Group {
+    id: String,
+    files: Vec<FileHeader>,
+}
+
+fn orientation_key(h: &FileHeader) -> Vec<i64> {
+    h.orientation
+        .map(|o| o.iter().map(|v| (v * 1e4).round() as i64).collect())
+        .unwrap_or_default()
+}
+
+/// Orientation (rounded), Rows, Columns: what splits one SeriesInstanceUID into parts.
+type PartKey = (Vec<i64>, u32, u32);
+
+/// Groups by SeriesInstanceUID, then by orientation and Rows/Columns; sorts each group.
+fn group(headers: Vec<FileHeader>) -> Vec<Group> {
+    let mut by_uid: BTreeMap<String, Vec<FileHeader>> = BTreeMap::new();
+    for h in headers {
+        by_uid.entry(h.series_uid.clone()).or_default().push(h);
+    }
+    let mut out = Vec::new();
+    for (uid, hs) in by_uid {
+        let mut parts: Vec<(PartKey, Vec<FileHeader>)> = Vec::new();
+        for h in hs {
+            let key = (orientation_key(&h), h.rows, h.columns);
+            match parts.iter_mut().find(|(k, _)| *k == key) {
+                Some((_, v)) => v.push(h),
+                None => parts.push((key, vec![h])),
+            }
+        }
+        // Largest part first, so the `#k` suffixes are stable.
+        parts.sort_by(|a, b| {
+            b.1.len()
+                .cmp(&a.1.len())
+                .then_with(|| a.1[0].path.cmp(&b.1[0].path))
+        });
+        let n = parts.len();
+        for (k, (_, mut files)) in parts.into_iter().enumerate() {
+            geometry::sort_files(&mut files);
+            let id = if n == 1 || k == 0 {
+                uid.clone()
+            } else {
+                format!("{uid}#{}", k + 1)
+            };
+            out.push(Group { id, files });
+        }
+    }
+    out
+}
+
+fn info(g: &Group) -> SeriesInfo {
+    let h = &g.files[0];
+    let mut seen = std::collections::HashSet::new();
+    let distinct = g
+        .files
+        .iter()
+        .filter(|f| f.sop_instance_uid.is_empty() || seen.insert(f.sop_instance_uid.clone()))
+        .count() as u64;
+    let slices = if g.files.len() == 1 {
+        h.frames as u64
+    } else {
+        distinct
+    };
+    SeriesInfo {
+        id: g.id.clone(),
+        uid: h.series_uid.clone(),
+        description: h.description.clone(),
+        modality: h.modality.clone(),
+        slices,
+        dims: [h.columns as u64, h.rows as u64, slices],
+        components: h.samples as u32,
+        files: g.files.iter().map(|f| f.path.clone()).collect(),
+    }
+}
+
+/// Lists every DICOM series under `dir` (recursively) from headers only, in parallel. Files
+/// that are not DICOM, and DICOM objects without an image, are skipped; a DICOM file whose
+/// header cannot be parsed is an error naming it.
+pub fn scan(dir: &Path) -> Result<Vec<SeriesInfo>, SourceError> {
+    let groups = group(read_headers(dir)?);
+    Ok(groups.iter().map(info).collect())
+}
+
+fn list_series(groups: &[Group]) -> String {
+    groups
+        .iter()
+        .map(|g| {
+            let i = info(g);
+            format!(
+                "\n  {}  \"{}\"  {} {} slices of {}x{}",
+                i.id, i.description, i.modality, i.slices, i.dims[0], i.dims[1]
+            )
+        })
+        .collect()
+}
+
+/// Per-slice facts kept by an open [`DicomSource`].
+#[derive(Debug, Clone)]
+struct Slice {
+    header: FileHeader,
+    rescale: pixels::Rescale,
+}
+
+/// An open DICOM series: the validated header and the sorted slice files.
+#[derive(Debug)]
+pub struct DicomSource {
+    header: Header,
+    slices: Vec<Slice>,
+    series: SeriesInfo,
+}
+
+impl DicomSource {
+    /// The series this source reads (its files in slice order).
+    pub fn series(&self) -> &SeriesInfo {
+        &self.series
+    }
+
+    /// Mutable access to the header (for geometry overrides after opening).
+    pub fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+}
+
+/// Opens one series under a folder (recursively), or one file.
+///
+/// With several series and no [`DicomOptions::series`] this is an error listing each (id,
+/// description, slice count). Everything is validated here, from headers only: consistent
+/// pixel formats, positions, spacing, sizes within [`volbrick_source::limits`].
+pub fn open(dir_or_files: &Path, opts: &DicomOptions) -> Result<DicomSource, SourceError> {
+    let path = dir_or_files;
+    let groups = group(read_headers(path)?);
+    let g = match &opts.series {
+        Some(want) => {
+            let exact: Vec<&Group> = groups.iter().filter(|g| &g.id == want).collect();
+            match exact.as_slice() {
+                [g] => *g,
+                _ => {
+                    return Err(SourceError::InvalidOption(format!(
+                        "{}: no series `{want}`; the series are:{}",
+                        path.display(),
+                        list_series(&groups)
+                    )))
+                }
+            }
+        }
+        None if groups.len() == 1 => &groups[0],
+        None => {
+            return Err(SourceError::InvalidOption(format!(
+                "{}: {} series found; pick one with --series:{}",
+                path.display(),
+                groups.len(),
+                list_series(&groups)
+            )))
+        }
+    };
+    let series = info(g);
+    let files = g.files.clone();
+    build(path, files, series, opts)
+}
+
+fn build(
+    path: &Path,
+    files: Vec<FileHeader>,
+    mut series: SeriesInfo,
+    opts: &DicomOptions,
+) -> Result<DicomSource, SourceError> {
+    let first = files[0].clone();
+    // One pixel format across the series.
+    for f in &files {
+        let same = f.samples == first.samples
+            && f.bits_allocated == first.bits_allocated
+            && f.bits_stored == first.bits_stored
+            && f.signed == first.signed
+            && f.photometric == first.photometric;
+        if !same {
+            return Err(SourceError::field(
+                &f.path,
+                "BitsAllocated/BitsStored/PixelRepresentation/SamplesPerPixel/PhotometricInterpretation",
+                format!(
+                    "differs from {} in the same series ({}/{}/{}/{}/{} vs {}/{}/{}/{}/{})",
+                    first.path.display(),
+                    f.bits_allocated,
+                    f.bits_stored,
+                    f.signed as u8,
+                    f.samples,
+                    f.photometric,
+                    first.bits_allocated,
+                    first.bits_stored,
+                    first.signed as u8,
+                    first.samples,
+                    first.photometric
+                ),
+            ));
+        }
+        if f.frames != 1 {
+            return Err(SourceError::unsupported(
+                &f.path,
+                format!(
+                    "multi-frame image (NumberOfFrames {}): enhanced multi-frame CT/MR is not supported yet",
+                    f.frames
+                ),
+            ));
+        }
+        pixels::check_decodable(&f.path, &f.transfer_syntax, f.bits_allocated)?;
+    }
+    check_pixel_format(&first)?;
+    let geo = geometry::layout(files)?;
+    let files = geo.files;
+
+    // Output type: the narrowest type that holds every rescaled value exactly.
+    let components = first.samples as u32;
+    let bits = first.bits_stored as u32;
+    let (lo, hi) = if first.signed {
+        (-(1i64 << (bits - 1)), (1i64 << (bits - 1)) - 1)
+    } else {
+        (0, (1i64 << bits) - 1)
+    };
+    let resc: Vec<pixels::Rescale> = files
+        .iter()
+        .map(|f| {
+            if components == 1 {
+                pixels::Rescale {
+                    slope: f.slope,
+                    intercept: f.intercept,
+                }
+            } else {
+                pixels::Rescale {
+                    slope: 1.0,
+                    intercept: 0.0,
+                }
+            }
+        })
+        .collect();
+    let uniform = resc
+        .iter()
+        .all(|r| r.slope == resc[0].slope && r.intercept == resc[0].intercept);
+    let integral = |v: f64| v.fract() == 0.0 && v.abs() < (1u64 << 53) as f64;
+    let voxel_type = if uniform && integral(resc[0].slope) && integral(resc[0].intercept) {
+        let (s, c) = (resc[0].slope as i128, resc[0].intercept as i128);
+        let a = lo as i128 * s + c;
+        let b = hi as i128 * s + c;
+        let (a, b) = (a.min(b), a.max(b));
+        if a < i64::MIN as i128 || b > i64::MAX as i128 {
+            VoxelType::F64
+        } else {
+            pixels::narrowest_int(a as i64, b as i64)
+        }
+    } else if bits <= 16 {
+        VoxelType::F32
+    } else {
+        VoxelType::F64
+    };
+
+    let mut header = Header::new(
+        [first.columns as u64, first.rows as u64, files.len() as u64],
+        voxel_type,
+        components,
+    );
+    header.spacing = geo.spacing;
+    header.origin = geo.origin;
+    header.direction = geo.direction;
+    let mut md = first.public.clone();
+    if opts.keep_phi {
+        md.extend(first.phi.clone());
+    }
+    md.insert(
+        "dicom.transfer_syntax".into(),
+        first.transfer_syntax.clone(),
+    );
+    md.insert("dicom.photometric".into(), first.photometric.clone());
+    if uniform {
+        md.insert("dicom.rescale_slope".into(), format!("{}", resc[0].slope));
+        md.insert(
+            "dicom.rescale_intercept".into(),
+            format!("{}", resc[0].intercept),
+        );
+    } else {
+        md.insert("dicom.rescale_slope".into(), "varies by slice".into());
+        md.insert("dicom.rescale_intercept".into(), "varies by slice".into());
+    }
+    header.metadata = md;
+    header.validate(&first.path)?;
+    let _ = path;
+
+    series.files = files.iter().map(|f| f.path.clone()).collect();
+    series.slices = files.len() as u64;
+    series.dims = header.dims;
+    let slices = files
+        .into_iter()
+        .zip(resc)
+        .map(|(header, rescale)| Slice { header, rescale })
+        .collect();
+    Ok(DicomSource {
+        header,
+        slices,
+        series,
+    })
+}
+
+fn check_pixel_format(f: &FileHeader) -> Result<(), SourceError> {
+    let p = &f.path;
+    if f.rows == 0 || f.columns == 0 {
+        return Err(SourceError::field(
+            p,
+            "Rows/Columns",
+            format!("{}x{}: an image has at least one pixel", f.columns, f.rows),
+        ));
+    }
+    if !matches!(f.bits_allocated, 8 | 16 | 32) {
+        return Err(SourceError::unsupported(
+            p,
+            format!(
+                "BitsAllocated {} (8, 16 and 32 are supported)",
+                f.bits_allocated
+            ),
+        ));
+    }
+    if f.bits_stored == 0
+        || f.bits_stored > f.bits_allocated
+        || f.high_bit >= f.bits_allocated
+        || f.high_bit + 1 < f.bits_stored
+    {
+        return Err(SourceError::field(
+            p,
+            "BitsStored/HighBit",
+            format!(
+                "BitsStored {} HighBit {} do not fit BitsAllocated {}",
+                f.bits_stored, f.high_bit, f.bits_allocated
+            ),
+        ));
+    }
+    match (f.samples, f.photometric.as_str()) {
+        (1, "MONOCHROME1" | "MONOCHROME2") => {}
+        (3, "RGB") => {}
+        (3, pi) if pi.starts_with("YBR") && !pixels::is_native(&f.transfer_syntax) => {}
+        (s, pi) => {
+            return Err(SourceError::unsupported(
+                p,
+                format!("SamplesPerPixel {s} with PhotometricInterpretation `{pi}` (MONOCHROME1/2 and RGB are supported)"),
+            ))
+        }
+    }
+    if f.samples == 3 && f.bits_allocated != 8 && f.bits_allocated != 16 {
+        return Err(SourceError::unsupported(
+            p,
+            "RGB with more than 16 bits per sample",
+        ));
+    }
+    Ok(())
+}
+
+impl VolumeSource for DicomSource {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+
+    /// Decodes only the files of slices `z` (in parallel, one file per slice).
+    fn read_slab(&mut self, z: Range<u64>, buf: &mut [u8]) -> Result<(), SourceError> {
+        check_slab_request(&self.header, &z, buf.len())?;
+        if z.is_empty() {
+            return Ok(());
+        }
+        let sb = self.header.slice_bytes() as usize;
+        let vt = self.header.voxel_type;
+        let slices = &self.slices[z.start as usize..z.end as usize];
+        buf.par_chunks_mut(sb)
+            .zip(slices.par_iter())
+            .try_for_each(|(out, s)| pixels::decode_slice(&s.header, vt, s.rescale, out))
+    }
+
+    fn format_name(&self) -> &'static str {
+        "dicom"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn narrowest_integer_types() {
+        use pixels::narrowest_int as n;
+        assert_eq!(n(0, 255), VoxelType::U8);
+        assert_eq!(n(-1024, 3071), VoxelType::I16);
+        assert_eq!(n(0, 4095), VoxelType::U16);
+        assert_eq!(n(-33792, 31743), VoxelType::I32);
+        assert_eq!(n(-1, 127), VoxelType::I8);
+        assert_eq!(n(0, 70000), VoxelType::U32);
+    }
+}

@@ -1,0 +1,378 @@
+//! One DICOM file: detection, header-only reading, and the attributes the reader needs.
+use dicom_core::Tag;
+use dicom_dictionary_std::tags;
+use dicom_encoding::TransferSyntaxIndex;
+use dicom_object::file::ReadPreamble;
+use dicom_object::{InMemDicomObject, OpenFileOptions};
+use dicom_transfer_syntax_registry::TransferSyntaxRegistry;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::{Path, PathBuf};
+use volbrick_source::SourceError;
+
+/// Implicit VR Little Endian, the transfer syntax assumed for files without a meta header.
+pub const IMPLICIT_VR_LE: &str = "1.2.840.10008.1.2";
+/// Explicit VR Little Endian.
+pub const EXPLICIT_VR_LE: &str = "1.2.840.10008.1.2.1";
+/// Explicit VR Big Endian (retired).
+pub const EXPLICIT_VR_BE: &str = "1.2.840.10008.1.2.2";
+
+/// How a file starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    /// 128-byte preamble, "DICM", file meta group.
+    Part10,
+    /// A bare data set (no preamble, no meta group) in the given transfer syntax.
+    Bare(&'static str),
+}
+
+/// Looks at the first bytes: a Part 10 file, a bare data set starting with a group 0008 element
+/// (implicit or explicit VR little endian), or not DICOM at all (`None`).
+pub fn sniff(path: &Path) -> Result<Option<Layout>, SourceError> {
+    let mut f = File::open(path).map_err(|e| SourceError::io(path, e))?;
+    let mut b = [0u8; 132];
+    let mut n = 0;
+    while n < b.len() {
+        match f.read(&mut b[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(SourceError::io(path, e)),
+        }
+    }
+    if n >= 132 && &b[128..132] == b"DICM" {
+        return Ok(Some(Layout::Part10));
+    }
+    if n >= 8 && b[0] == 0x08 && b[1] == 0x00 {
+        // Group 0008 first. Explicit VR if bytes 4..6 are a known two-letter VR.
+        let vr = &b[4..6];
+        const VRS: [&[u8; 2]; 16] = [
+            b"AE", b"AS", b"CS", b"DA", b"DS", b"DT", b"IS", b"LO", b"LT", b"PN", b"SH", b"ST",
+            b"TM", b"UI", b"UL", b"US",
+        ];
+        if VRS.iter().any(|v| &v[..] == vr) {
+            return Ok(Some(Layout::Bare(EXPLICIT_VR_LE)));
+        }
+        let elem = u16::from_le_bytes([b[2], b[3]]);
+        let len = u32::from_le_bytes([b[4], b[5], b[6], b[7]]);
+        // Plausible first element of a bare implicit data set: a small, even length.
+        if elem < 0x0100 && len < 4096 && len % 2 == 0 {
+            return Ok(Some(Layout::Bare(IMPLICIT_VR_LE)));
+        }
+    }
+    Ok(None)
+}
+
+/// The parsed header of one file, as far as the reader needs it.
+#[derive(Debug, Clone)]
+pub struct FileHeader {
+    pub path: PathBuf,
+    pub layout: Layout,
+    pub transfer_syntax: String,
+    pub sop_instance_uid: String,
+    pub series_uid: String,
+    pub description: String,
+    pub modality: String,
+    pub rows: u32,
+    pub columns: u32,
+    pub samples: u16,
+    pub bits_allocated: u16,
+    pub bits_stored: u16,
+    pub high_bit: u16,
+    pub signed: bool,
+    pub photometric: String,
+    pub planar: u16,
+    pub frames: u32,
+    pub position: Option<[f64; 3]>,
+    pub orientation: Option<[f64; 6]>,
+    pub pixel_spacing: Option<[f64; 2]>,
+    pub spacing_between_slices: Option<f64>,
+    pub slope: f64,
+    pub intercept: f64,
+    /// Non-identifying attributes (kept by default), keyed `dicom.*`.
+    pub public: BTreeMap<String, String>,
+    /// Identifying attributes (kept only with `keep_phi`), keyed `dicom.*`.
+    pub phi: BTreeMap<String, String>,
+}
+
+/// Attributes copied into `Header::metadata` by default: none of them identifies a patient.
+pub const PUBLIC_ATTRIBUTES: &[(Tag, &str)] = &[
+    (tags::MODALITY, "dicom.modality"),
+    (tags::SERIES_DESCRIPTION, "dicom.series_description"),
+    (tags::MANUFACTURER, "dicom.manufacturer"),
+    (tags::MANUFACTURER_MODEL_NAME, "dicom.manufacturer_model"),
+    (tags::BODY_PART_EXAMINED, "dicom.body_part"),
+    (tags::SOP_CLASS_UID, "dicom.sop_class_uid"),
+    (tags::IMAGE_TYPE, "dicom.image_type"),
+    (tags::PHOTOMETRIC_INTERPRETATION, "dicom.photometric"),
+    (tags::BITS_ALLOCATED, "dicom.bits_allocated"),
+    (tags::BITS_STORED, "dicom.bits_stored"),
+    (tags::PIXEL_REPRESENTATION, "dicom.pixel_representation"),
+    (tags::RESCALE_TYPE, "dicom.rescale_type"),
+    (tags::WINDOW_CENTER, "dicom.window_center"),
+    (tags::WINDOW_WIDTH, "dicom.window_width"),
+    (tags::SLICE_THICKNESS, "dicom.slice_thickness"),
+    (tags::KVP, "dicom.kvp"),
+    (tags::CONVOLUTION_KERNEL, "dicom.convolution_kernel"),
+    (
+        tags::MAGNETIC_FIELD_STRENGTH,
+        "dicom.magnetic_field_strength",
+    ),
+];
+
+/// Identifying attributes: copied only with `keep_phi`.
+pub const PHI_ATTRIBUTES: &[(Tag, &str)] = &[
+    (tags::PATIENT_NAME, "dicom.patient_name"),
+    (tags::PATIENT_ID, "dicom.patient_id"),
+    (tags::PATIENT_BIRTH_DATE, "dicom.patient_birth_date"),
+    (tags::PATIENT_SEX, "dicom.patient_sex"),
+    (tags::PATIENT_AGE, "dicom.patient_age"),
+    (tags::PATIENT_ADDRESS, "dicom.patient_address"),
+    (Tag(0x0010, 0x1000), "dicom.other_patient_ids"),
+    (tags::ACCESSION_NUMBER, "dicom.accession_number"),
+    (tags::INSTITUTION_NAME, "dicom.institution_name"),
+    (tags::INSTITUTION_ADDRESS, "dicom.institution_address"),
+    (tags::REFERRING_PHYSICIAN_NAME, "dicom.referring_physician"),
+    (
+        tags::PERFORMING_PHYSICIAN_NAME,
+        "dicom.performing_physician",
+    ),
+    (tags::OPERATORS_NAME, "dicom.operators_name"),
+    (tags::STATION_NAME, "dicom.station_name"),
+    (tags::STUDY_DATE, "dicom.study_date"),
+    (tags::STUDY_TIME, "dicom.study_time"),
+    (tags::SERIES_DATE, "dicom.series_date"),
+    (tags::ACQUISITION_DATE, "dicom.acquisition_date"),
+    (tags::STUDY_DESCRIPTION, "dicom.study_description"),
+    (tags::STUDY_ID, "dicom.study_id"),
+    (tags::STUDY_INSTANCE_UID, "dicom.study_instance_uid"),
+    (tags::SERIES_INSTANCE_UID, "dicom.series_instance_uid"),
+    (tags::FRAME_OF_REFERENCE_UID, "dicom.frame_of_reference_uid"),
+    (tags::IMAGE_COMMENTS, "dicom.image_comments"),
+    (tags::PATIENT_COMMENTS, "dicom.patient_comments"),
+];
+
+/// Opens a file completely (pixel data included) or up to the pixel data.
+pub fn open_object(
+    path: &Path,
+    layout: Layout,
+    headers_only: bool,
+) -> Result<(InMemDicomObject, String), SourceError> {
+    match layout {
+        Layout::Part10 => {
+            let mut o = OpenFileOptions::new().read_preamble(ReadPreamble::Always);
+            if headers_only {
+                o = o.read_until(tags::PIXEL_DATA);
+            }
+            let obj = o.open_file(path).map_err(|e| {
+                SourceError::malformed(path, format!("not a readable DICOM file: {e}"))
+            })?;
+            let ts = obj
+                .meta()
+                .transfer_syntax()
+                .trim_end_matches(['\0', ' '])
+                .to_string();
+            Ok((obj.into_inner(), ts))
+        }
+        Layout::Bare(ts) => {
+            let entry = TransferSyntaxRegistry
+                .get(ts)
+                .ok_or_else(|| SourceError::unsupported(path, format!("transfer syntax {ts}")))?;
+            let f = File::open(path).map_err(|e| SourceError::io(path, e))?;
+            let obj =
+                InMemDicomObject::read_dataset_with_ts(BufReader::new(f), entry).map_err(|e| {
+                    SourceError::malformed(
+                        path,
+                        format!(
+                            "no file meta header; reading it as a bare {ts} data set failed: {e}"
+                        ),
+                    )
+                })?;
+            Ok((obj, ts.to_string()))
+        }
+    }
+}
+
+fn text(obj: &InMemDicomObject, tag: Tag) -> Option<String> {
+    let e = obj.get(tag)?;
+    let s = e.value().to_str().ok()?;
+    let s = s.trim_matches(|c: char| c == '\0' || c.is_whitespace());
+    Some(s.to_string())
+}
+
+fn floats(obj: &InMemDicomObject, tag: Tag) -> Option<Vec<f64>> {
+    obj.get(tag)?.value().to_multi_float64().ok()
+}
+
+fn uint(
+    path: &Path,
+    obj: &InMemDicomObject,
+    tag: Tag,
+    name: &str,
+) -> Result<Option<u32>, SourceError> {
+    match obj.get(tag) {
+        None => Ok(None),
+        Some(e) => e.value().to_int::<u32>().map(Some).map_err(|err| {
+            SourceError::field(path, name, format!("not an unsigned integer: {err}"))
+        }),
+    }
+}
+
+fn req_u16(path: &Path, obj: &InMemDicomObject, tag: Tag, name: &str) -> Result<u16, SourceError> {
+    let v = uint(path, obj, tag, name)?.ok_or_else(|| SourceError::field(path, name, "missing"))?;
+    u16::try_from(v)
+        .map_err(|_| SourceError::field(path, name, format!("{v} does not fit 16 bits")))
+}
+
+/// Reads the header of one file (everything before PixelData). `Ok(None)`: not DICOM, or a
+/// DICOM object that holds no image (a DICOMDIR, a structured report, …).
+pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
+    let Some(layout) = sniff(path)? else {
+        return Ok(None);
+    };
+    let (obj, ts) = open_object(path, layout, true)?;
+    if obj.get(tags::ROWS).is_none() || obj.get(tags::SERIES_INSTANCE_UID).is_none() {
+        return Ok(None);
+    }
+    let rows = req_u16(path, &obj, tags::ROWS, "Rows")? as u32;
+    let columns = req_u16(path, &obj, tags::COLUMNS, "Columns")? as u32;
+    let samples = uint(path, &obj, tags::SAMPLES_PER_PIXEL, "SamplesPerPixel")?.unwrap_or(1);
+    let samples = u16::try_from(samples)
+        .map_err(|_| SourceError::field(path, "SamplesPerPixel", format!("{samples} is absurd")))?;
+    let bits_allocated = req_u16(path, &obj, tags::BITS_ALLOCATED, "BitsAllocated")?;
+    let bits_stored = uint(path, &obj, tags::BITS_STORED, "BitsStored")?
+        .map(|v| v as u16)
+        .unwrap_or(bits_allocated);
+    let high_bit = uint(path, &obj, tags::HIGH_BIT, "HighBit")?
+        .map(|v| v as u16)
+        .unwrap_or(bits_stored.saturating_sub(1));
+    let signed = match uint(
+        path,
+        &obj,
+        tags::PIXEL_REPRESENTATION,
+        "PixelRepresentation",
+    )? {
+        None | Some(0) => false,
+        Some(1) => true,
+        Some(v) => {
+            return Err(SourceError::field(
+                path,
+                "PixelRepresentation",
+                format!("{v}; only 0 (unsigned) and 1 (signed) exist"),
+            ))
+        }
+    };
+    let planar = uint(
+        path,
+        &obj,
+        tags::PLANAR_CONFIGURATION,
+        "PlanarConfiguration",
+    )?
+    .unwrap_or(0) as u16;
+    let frames = match text(&obj, tags::NUMBER_OF_FRAMES) {
+        None => 1,
+        Some(s) if s.is_empty() => 1,
+        Some(s) => s.parse::<u32>().map_err(|_| {
+            SourceError::field(path, "NumberOfFrames", format!("`{s}` is not a number"))
+        })?,
+    };
+    let vec3 = |tag: Tag, name: &str, n: usize| -> Result<Option<Vec<f64>>, SourceError> {
+        match floats(&obj, tag) {
+            None => {
+                if obj.get(tag).is_some() && text(&obj, tag).is_some_and(|s| !s.is_empty()) {
+                    return Err(SourceError::field(path, name, "not a list of numbers"));
+                }
+                Ok(None)
+            }
+            Some(v) if v.is_empty() => Ok(None),
+            Some(v) if v.len() == n && v.iter().all(|x| x.is_finite()) => Ok(Some(v)),
+            Some(v) => Err(SourceError::field(
+                path,
+                name,
+                format!("expected {n} finite numbers, found {v:?}"),
+            )),
+        }
+    };
+    let position =
+        vec3(tags::IMAGE_POSITION_PATIENT, "ImagePositionPatient", 3)?.map(|v| [v[0], v[1], v[2]]);
+    let orientation = vec3(
+        tags::IMAGE_ORIENTATION_PATIENT,
+        "ImageOrientationPatient",
+        6,
+    )?
+    .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]]);
+    let pixel_spacing = vec3(tags::PIXEL_SPACING, "PixelSpacing", 2)?.map(|v| [v[0], v[1]]);
+    if let Some(ps) = pixel_spacing {
+        if ps.iter().any(|&s| s <= 0.0) {
+            return Err(SourceError::field(
+                path,
+                "PixelSpacing",
+                format!("{ps:?}: spacing must be positive"),
+            ));
+        }
+    }
+    let spacing_between_slices = floats(&obj, tags::SPACING_BETWEEN_SLICES)
+        .and_then(|v| v.first().copied())
+        .filter(|v| v.is_finite() && *v > 0.0);
+    let one = |tag: Tag, name: &str, default: f64| -> Result<f64, SourceError> {
+        match floats(&obj, tag) {
+            None => Ok(default),
+            Some(v) if v.is_empty() => Ok(default),
+            Some(v) if v[0].is_finite() => Ok(v[0]),
+            Some(v) => Err(SourceError::field(
+                path,
+                name,
+                format!("{v:?} is not finite"),
+            )),
+        }
+    };
+    let slope = one(tags::RESCALE_SLOPE, "RescaleSlope", 1.0)?;
+    let intercept = one(tags::RESCALE_INTERCEPT, "RescaleIntercept", 0.0)?;
+    if slope == 0.0 {
+        return Err(SourceError::field(
+            path,
+            "RescaleSlope",
+            "0 would erase every value",
+        ));
+    }
+    let mut public = BTreeMap::new();
+    for &(tag, key) in PUBLIC_ATTRIBUTES {
+        if let Some(v) = text(&obj, tag).filter(|s| !s.is_empty()) {
+            public.insert(key.to_string(), v);
+        }
+    }
+    let mut phi = BTreeMap::new();
+    for &(tag, key) in PHI_ATTRIBUTES {
+        if let Some(v) = text(&obj, tag).filter(|s| !s.is_empty()) {
+            phi.insert(key.to_string(), v);
+        }
+    }
+    Ok(Some(FileHeader {
+        path: path.to_path_buf(),
+        layout,
+        transfer_syntax: ts,
+        sop_instance_uid: text(&obj, tags::SOP_INSTANCE_UID).unwrap_or_default(),
+        series_uid: text(&obj, tags::SERIES_INSTANCE_UID).unwrap_or_default(),
+        description: text(&obj, tags::SERIES_DESCRIPTION).unwrap_or_default(),
+        modality: text(&obj, tags::MODALITY).unwrap_or_default(),
+        rows,
+        columns,
+        samples,
+        bits_allocated,
+        bits_stored,
+        high_bit,
+        signed,
+        photometric: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default(),
+        planar,
+        frames,
+        position,
+        orientation,
+        pixel_spacing,
+        spacing_between_slices,
+        slope,
+        intercept,
+        public,
+        phi,
+    }))
+}

@@ -1,0 +1,415 @@
+//! Decoding one slice: stored samples (native or through a dicom-rs codec), then bit masking,
+//! sign extension, planar reordering and the modality rescale into the output type.
+use crate::file::{open_object, FileHeader, EXPLICIT_VR_BE, EXPLICIT_VR_LE, IMPLICIT_VR_LE};
+use dicom_core::value::{PrimitiveValue, Value};
+use dicom_dictionary_std::tags;
+use dicom_encoding::TransferSyntaxIndex;
+use dicom_object::file::ReadPreamble;
+use dicom_object::OpenFileOptions;
+use dicom_pixeldata::PixelDecoder;
+use dicom_transfer_syntax_registry::TransferSyntaxRegistry;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
+use volbrick_raw::RawSource;
+use volbrick_source::endian::Endian;
+use volbrick_source::{Header, SourceError, VolumeSource, VoxelType};
+
+/// How stored values become output values.
+#[derive(Debug, Clone, Copy)]
+pub struct Rescale {
+    /// RescaleSlope of this slice.
+    pub slope: f64,
+    /// RescaleIntercept of this slice.
+    pub intercept: f64,
+}
+
+/// True for the transfer syntaxes whose pixel data is stored uncompressed in the file.
+pub fn is_native(ts: &str) -> bool {
+    ts == IMPLICIT_VR_LE || ts == EXPLICIT_VR_LE || ts == EXPLICIT_VR_BE
+}
+
+/// A human name for the transfer syntaxes we cannot decode, for error messages.
+pub fn ts_name(ts: &str) -> &'static str {
+    match ts {
+        "1.2.840.10008.1.2.4.80" => "JPEG-LS Lossless",
+        "1.2.840.10008.1.2.4.81" => "JPEG-LS Near-Lossless",
+        "1.2.840.10008.1.2.4.100"
+        | "1.2.840.10008.1.2.4.101"
+        | "1.2.840.10008.1.2.4.102"
+        | "1.2.840.10008.1.2.4.103"
+        | "1.2.840.10008.1.2.4.104"
+        | "1.2.840.10008.1.2.4.105"
+        | "1.2.840.10008.1.2.4.106"
+        | "1.2.840.10008.1.2.4.107"
+        | "1.2.840.10008.1.2.4.108" => "MPEG/HEVC video",
+        "1.2.840.10008.1.2.4.110" | "1.2.840.10008.1.2.4.111" | "1.2.840.10008.1.2.4.112" => {
+            "JPEG XL"
+        }
+        _ => "an unsupported encoding",
+    }
+}
+
+/// Checks that pixel data in `ts` with `bits_allocated`-bit samples can be decoded by this
+/// build.
+pub fn check_decodable(path: &Path, ts: &str, bits_allocated: u16) -> Result<(), SourceError> {
+    if is_native(ts) {
+        return Ok(());
+    }
+    // JPEG Baseline/Extended (DCT): jpeg-decoder decodes 8-bit precision only.
+    if (ts == "1.2.840.10008.1.2.4.50" || ts == "1.2.840.10008.1.2.4.51") && bits_allocated > 8 {
+        return Err(SourceError::unsupported(
+            path,
+            format!(
+                "transfer syntax {ts} (JPEG Extended, 12-bit DCT): the pure-Rust JPEG decoder handles 8-bit DCT JPEG only (BitsAllocated here is {bits_allocated})"
+            ),
+        ));
+    }
+    match TransferSyntaxRegistry.get(ts) {
+        Some(t) if t.can_decode_all() => Ok(()),
+        Some(t) => Err(SourceError::unsupported(
+            path,
+            format!(
+                "transfer syntax {ts} ({}): no pure-Rust decoder is built in (JPEG-LS needs CharLS, which needs cmake)",
+                t.name()
+            ),
+        )),
+        None => Err(SourceError::unsupported(
+            path,
+            format!("unknown transfer syntax {ts} ({})", ts_name(ts)),
+        )),
+    }
+}
+
+fn bytes_per_sample(fh: &FileHeader) -> usize {
+    (fh.bits_allocated as usize).div_ceil(8)
+}
+
+/// Bytes of stored samples of one frame.
+pub fn frame_bytes(fh: &FileHeader) -> u64 {
+    fh.rows as u64 * fh.columns as u64 * fh.samples as u64 * bytes_per_sample(fh) as u64
+}
+
+/// For native pixel data that is the last element of the file, finds where its value starts
+/// by checking the element header just before `file_len - length`. Returns the offset and the
+/// size of the byte-swapping unit (1 for OB, 2 for OW, else the sample size).
+fn locate_native(fh: &FileHeader, want: u64) -> Result<Option<(u64, usize)>, SourceError> {
+    let path = &fh.path;
+    let mut f = File::open(path).map_err(|e| SourceError::io(path, e))?;
+    let len = f.metadata().map_err(|e| SourceError::io(path, e))?.len();
+    let be = fh.transfer_syntax == EXPLICIT_VR_BE;
+    let explicit = fh.transfer_syntax != IMPLICIT_VR_LE;
+    for pad in [0u64, 1] {
+        let Some(start) = len.checked_sub(want + pad) else {
+            return Ok(None);
+        };
+        let hl = if explicit { 12 } else { 8 };
+        if start < hl {
+            continue;
+        }
+        let mut h = [0u8; 12];
+        f.seek(SeekFrom::Start(start - hl))
+            .map_err(|e| SourceError::io(path, e))?;
+        f.read_exact(&mut h[..hl as usize])
+            .map_err(|e| SourceError::io(path, e))?;
+        let (tag_ok, vlen, unit) = if explicit {
+            let tag_ok = if be {
+                h[..4] == [0x7F, 0xE0, 0x00, 0x10]
+            } else {
+                h[..4] == [0xE0, 0x7F, 0x10, 0x00]
+            };
+            let vlen = if be {
+                u32::from_be_bytes([h[8], h[9], h[10], h[11]])
+            } else {
+                u32::from_le_bytes([h[8], h[9], h[10], h[11]])
+            };
+            let unit = match &h[4..6] {
+                b"OB" => 1,
+                b"OW" => 2,
+                _ => bytes_per_sample(fh),
+            };
+            (tag_ok && h[6] == 0 && h[7] == 0, vlen, unit)
+        } else {
+            let tag_ok = h[..4] == [0xE0, 0x7F, 0x10, 0x00];
+            (
+                tag_ok,
+                u32::from_le_bytes([h[4], h[5], h[6], h[7]]),
+                bytes_per_sample(fh),
+            )
+        };
+        if tag_ok && vlen as u64 == want + pad {
+            return Ok(Some((start, unit)));
+        }
+    }
+    Ok(None)
+}
+
+/// Reads the stored samples of frame 0 as little-endian bytes of BitsAllocated each, samples of
+/// one pixel adjacent (planar configuration resolved). Also says whether the samples came out of
+/// a codec (whose output is already right-aligned).
+fn stored_samples(fh: &FileHeader) -> Result<(Vec<u8>, bool), SourceError> {
+    let path = &fh.path;
+    let want = frame_bytes(fh);
+    if is_native(&fh.transfer_syntax) {
+        if let Some((offset, unit)) = locate_native(fh, want)? {
+            // The uncompressed payload goes through the shared 16 MiB aligned reader.
+            let row_bytes = fh.columns as u64 * fh.samples as u64 * bytes_per_sample(fh) as u64;
+            let unit_type = match unit {
+                1 => VoxelType::U8,
+                2 => VoxelType::U16,
+                4 => VoxelType::U32,
+                _ => VoxelType::U64,
+            };
+            if row_bytes % unit as u64 == 0 {
+                let h = Header::new([row_bytes / unit as u64, fh.rows as u64, 1], unit_type, 1);
+                let endian = if fh.transfer_syntax == EXPLICIT_VR_BE {
+                    Endian::Big
+                } else {
+                    Endian::Little
+                };
+                let mut src = RawSource::from_header(path, h, offset, endian, "dicom")?;
+                let mut buf = vec![0u8; want as usize];
+                src.read_slab(0..1, &mut buf)?;
+                let buf = if fh.planar == 1 && fh.samples > 1 {
+                    interleave(&buf, fh)
+                } else {
+                    buf
+                };
+                return Ok((buf, false));
+            }
+        }
+        // Pixel data not at the end of the file (or deflated): parse the whole object.
+        let (obj, _) = open_object(path, fh.layout, false)?;
+        let e = obj
+            .get(tags::PIXEL_DATA)
+            .ok_or_else(|| SourceError::field(path, "PixelData", "missing"))?;
+        let mut buf = match e.value() {
+            Value::Primitive(p) => le_bytes(p),
+            _ => {
+                return Err(SourceError::field(
+                    path,
+                    "PixelData",
+                    "encapsulated pixel data in a native transfer syntax",
+                ))
+            }
+        };
+        if (buf.len() as u64) < want {
+            return Err(SourceError::malformed(
+                path,
+                format!("PixelData holds {} bytes; Rows × Columns × SamplesPerPixel × BitsAllocated need {want}", buf.len()),
+            ));
+        }
+        buf.truncate(want as usize);
+        let buf = if fh.planar == 1 && fh.samples > 1 {
+            interleave(&buf, fh)
+        } else {
+            buf
+        };
+        return Ok((buf, false));
+    }
+    if fh.transfer_syntax == "1.2.840.10008.1.2.1.99"
+        || fh.transfer_syntax == "1.2.840.10008.1.2.1.98"
+    {
+        // Deflated explicit VR LE: the data set is one deflate stream; dicom-object inflates it
+        // while parsing.
+        let (obj, _) = open_object(path, fh.layout, false)?;
+        let e = obj
+            .get(tags::PIXEL_DATA)
+            .ok_or_else(|| SourceError::field(path, "PixelData", "missing"))?;
+        let mut buf = match e.value() {
+            Value::Primitive(p) => le_bytes(p),
+            _ => {
+                return Err(SourceError::field(
+                    path,
+                    "PixelData",
+                    "unexpected encapsulation",
+                ))
+            }
+        };
+        if (buf.len() as u64) < want {
+            return Err(SourceError::malformed(
+                path,
+                format!("PixelData holds {} bytes; {want} expected", buf.len()),
+            ));
+        }
+        buf.truncate(want as usize);
+        let buf = if fh.planar == 1 && fh.samples > 1 {
+            interleave(&buf, fh)
+        } else {
+            buf
+        };
+        return Ok((buf, false));
+    }
+    check_decodable(path, &fh.transfer_syntax, fh.bits_allocated)?;
+    let obj = OpenFileOptions::new()
+        .read_preamble(ReadPreamble::Always)
+        .open_file(path)
+        .map_err(|e| SourceError::malformed(path, format!("not a readable DICOM file: {e}")))?;
+    let decoded = obj.decode_pixel_data_frame(0).map_err(|e| {
+        SourceError::malformed(
+            path,
+            format!(
+                "decoding pixel data ({}) failed: {}",
+                fh.transfer_syntax,
+                error_chain(&e)
+            ),
+        )
+    })?;
+    let data = decoded.data();
+    if (data.len() as u64) < want {
+        return Err(SourceError::malformed(
+            path,
+            format!(
+                "the codec returned {} bytes for the frame; {want} expected",
+                data.len()
+            ),
+        ));
+    }
+    Ok((data[..want as usize].to_vec(), true))
+}
+
+fn le_bytes(p: &PrimitiveValue) -> Vec<u8> {
+    match p {
+        PrimitiveValue::U16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        PrimitiveValue::I16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        PrimitiveValue::U32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        PrimitiveValue::I32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        PrimitiveValue::F32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        other => other.to_bytes().into_owned(),
+    }
+}
+
+/// Planar configuration 1 (RRR…GGG…BBB…) → interleaved (RGBRGB…).
+fn interleave(buf: &[u8], fh: &FileHeader) -> Vec<u8> {
+    let bps = bytes_per_sample(fh);
+    let n = fh.rows as usize * fh.columns as usize;
+    let s = fh.samples as usize;
+    let mut out = vec![0u8; buf.len()];
+    for c in 0..s {
+        for i in 0..n {
+            let src = (c * n + i) * bps;
+            let dst = (i * s + c) * bps;
+            out[dst..dst + bps].copy_from_slice(&buf[src..src + bps]);
+        }
+    }
+    out
+}
+
+/// Decodes slice `fh` into `out` (exactly one output slice of `out_type`).
+pub fn decode_slice(
+    fh: &FileHeader,
+    out_type: VoxelType,
+    rescale: Rescale,
+    out: &mut [u8],
+) -> Result<(), SourceError> {
+    let (raw, from_codec) = stored_samples(fh)?;
+    let bps = bytes_per_sample(fh);
+    let n = raw.len() / bps;
+    if out.len() != n * out_type.size() {
+        return Err(SourceError::malformed(
+            &fh.path,
+            format!(
+                "slice has {n} samples, the series expects {}",
+                out.len() / out_type.size()
+            ),
+        ));
+    }
+    let bits = fh.bits_stored as u32;
+    let shift = if from_codec {
+        0
+    } else {
+        (fh.high_bit as u32 + 1).saturating_sub(bits)
+    };
+    let mask: u64 = if bits >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << bits) - 1
+    };
+    let signed = fh.signed;
+    let stored = |i: usize| -> i64 {
+        let b = &raw[i * bps..i * bps + bps];
+        let u: u64 = match bps {
+            1 => b[0] as u64,
+            2 => u16::from_le_bytes([b[0], b[1]]) as u64,
+            4 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64,
+            _ => 0,
+        };
+        let v = (u >> shift) & mask;
+        if signed && bits < 64 && (v >> (bits - 1)) & 1 == 1 {
+            v as i64 - (1i64 << bits)
+        } else {
+            v as i64
+        }
+    };
+    let os = out_type.size();
+    if out_type.is_float() {
+        for (i, o) in out.chunks_exact_mut(os).enumerate() {
+            let f = stored(i) as f64 * rescale.slope + rescale.intercept;
+            if out_type == VoxelType::F32 {
+                o.copy_from_slice(&(f as f32).to_le_bytes());
+            } else {
+                o.copy_from_slice(&f.to_le_bytes());
+            }
+        }
+        return Ok(());
+    }
+    let s = rescale.slope as i64;
+    let c = rescale.intercept as i64;
+    for (i, o) in out.chunks_exact_mut(os).enumerate() {
+        let v = stored(i) * s + c;
+        match out_type {
+            VoxelType::U8 => o[0] = v as u8,
+            VoxelType::I8 => o[0] = v as i8 as u8,
+            VoxelType::U16 => o.copy_from_slice(&(v as u16).to_le_bytes()),
+            VoxelType::I16 => o.copy_from_slice(&(v as i16).to_le_bytes()),
+            VoxelType::U32 => o.copy_from_slice(&(v as u32).to_le_bytes()),
+            VoxelType::I32 => o.copy_from_slice(&(v as i32).to_le_bytes()),
+            VoxelType::U64 => o.copy_from_slice(&(v as u64).to_le_bytes()),
+            _ => o.copy_from_slice(&v.to_le_bytes()),
+        }
+    }
+    Ok(())
+}
+
+/// Decodes the stored samples of two files and says whether they are identical.
+pub fn same_pixels(a: &FileHeader, b: &FileHeader) -> Result<bool, SourceError> {
+    Ok(stored_samples(a)?.0 == stored_samples(b)?.0)
+}
+
+/// The narrowest integer type holding `lo..=hi`, if any.
+pub fn narrowest_int(lo: i64, hi: i64) -> VoxelType {
+    if lo >= 0 {
+        if hi <= u8::MAX as i64 {
+            VoxelType::U8
+        } else if hi <= u16::MAX as i64 {
+            VoxelType::U16
+        } else if hi <= u32::MAX as i64 {
+            VoxelType::U32
+        } else {
+            VoxelType::I64
+        }
+    } else if lo >= i8::MIN as i64 && hi <= i8::MAX as i64 {
+        VoxelType::I8
+    } else if lo >= i16::MIN as i64 && hi <= i16::MAX as i64 {
+        VoxelType::I16
+    } else if lo >= i32::MIN as i64 && hi <= i32::MAX as i64 {
+        VoxelType::I32
+    } else {
+        VoxelType::I64
+    }
+}
+
+/// An error and its sources, joined with `: `.
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        let t = c.to_string();
+        if !s.contains(&t) {
+            s.push_str(": ");
+            s.push_str(&t);
+        }
+        cur = c.source();
+    }
+    s
+}

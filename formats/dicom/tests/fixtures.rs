@@ -1,0 +1,333 @@
+//! Every fixture in fixtures/dicom against the voxels and geometry SimpleITK (or, where noted in
+//! the reference, pydicom) recorded when `fixtures/dicom/make_fixtures.py` made it.
+use serde_json::Value;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use volbrick_dicom::{open, scan, DicomOptions};
+use volbrick_source::conformance::{check_geometry, check_source};
+use volbrick_source::{VolumeSource, VoxelType};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
+}
+
+fn cases() -> Vec<Value> {
+    let s = std::fs::read_to_string(root().join("dicom/cases.json")).unwrap();
+    serde_json::from_str::<Value>(&s)
+        .unwrap()
+        .as_array()
+        .unwrap()
+        .clone()
+}
+
+fn reference(name: &str) -> (Value, Vec<f64>) {
+    let dir = root().join("dicom/refs");
+    let j: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{name}.json"))).unwrap())
+            .unwrap();
+    let mut gz = flate2::read::GzDecoder::new(
+        std::fs::File::open(dir.join(format!("{name}.f64.gz"))).unwrap(),
+    );
+    let mut bytes = Vec::new();
+    gz.read_to_end(&mut bytes).unwrap();
+    let vals = bytes
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    (j, vals)
+}
+
+fn arr<const N: usize>(v: &Value) -> [f64; N] {
+    let a = v.as_array().unwrap();
+    assert_eq!(a.len(), N);
+    std::array::from_fn(|i| a[i].as_f64().unwrap())
+}
+
+fn opts(case: &Value) -> DicomOptions {
+    DicomOptions {
+        series: case["series"].as_str().map(String::from),
+        keep_phi: false,
+    }
+}
+
+fn to_bytes(vt: VoxelType, vals: &[f64]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(vals.len() * vt.size());
+    for &v in vals {
+        match vt {
+            VoxelType::U8 => out.push(v as u8),
+            VoxelType::I8 => out.push(v as i8 as u8),
+            VoxelType::U16 => out.extend((v as u16).to_le_bytes()),
+            VoxelType::I16 => out.extend((v as i16).to_le_bytes()),
+            VoxelType::U32 => out.extend((v as u32).to_le_bytes()),
+            VoxelType::I32 => out.extend((v as i32).to_le_bytes()),
+            VoxelType::F32 => out.extend((v as f32).to_le_bytes()),
+            VoxelType::F64 => out.extend(v.to_le_bytes()),
+            other => panic!("unexpected type {other}"),
+        }
+    }
+    out
+}
+
+#[test]
+fn fixtures_match_references() {
+    let mut checked = 0;
+    for case in cases() {
+        if case.get("error").is_some() {
+            continue;
+        }
+        let name = case["name"].as_str().unwrap();
+        let input = root().join("dicom").join(case["input"].as_str().unwrap());
+        let o = opts(&case);
+        let (r, ref_vals) = reference(name);
+        let mut src = open(&input, &o).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let h = src.header().clone();
+        let dims = arr::<3>(&r["dims"]);
+        assert_eq!(h.dims.map(|d| d as f64), dims, "{name}: dims");
+        assert_eq!(
+            h.components as u64,
+            r["components"].as_u64().unwrap(),
+            "{name}: components"
+        );
+        assert_eq!(
+            h.voxel_type.name(),
+            case["type"].as_str().unwrap(),
+            "{name}: voxel type"
+        );
+        check_geometry(
+            name,
+            &h,
+            arr::<3>(&r["spacing"]),
+            arr::<3>(&r["origin"]),
+            arr::<9>(&r["direction"]),
+            1e-6,
+        );
+        if let Some(order) = r.get("sorted_files").and_then(|v| v.as_array()) {
+            let ours: Vec<String> = src
+                .series()
+                .files
+                .iter()
+                .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+                // A dropped exact duplicate may be either copy.
+                .map(|n| match r.get("duplicate").and_then(|d| d.get(&n)) {
+                    Some(orig) => orig.as_str().unwrap().to_string(),
+                    None => n,
+                })
+                .collect();
+            let theirs: Vec<String> = order
+                .iter()
+                .map(|v| v.as_str().unwrap().to_string())
+                .collect();
+            assert_eq!(ours, theirs, "{name}: slice order vs SimpleITK/GDCM");
+        }
+        let mut all = vec![0u8; h.total_bytes() as usize];
+        src.read_slab(0..h.dims[2], &mut all)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let vt = h.voxel_type;
+        let ours: Vec<f64> = all
+            .chunks_exact(vt.size())
+            .map(|c| vt.read_f64_le(c))
+            .collect();
+        assert_eq!(ours.len(), ref_vals.len(), "{name}: voxel count");
+        let tol = case["tolerance"].as_f64().unwrap();
+        let mut worst = 0f64;
+        for (i, (a, b)) in ours.iter().zip(&ref_vals).enumerate() {
+            let d = (a - b).abs();
+            let lim = if tol < 1e-3 {
+                tol * b.abs().max(1.0)
+            } else {
+                tol
+            };
+            assert!(d <= lim, "{name}: voxel {i}: ours {a}, reference {b}");
+            worst = worst.max(d);
+        }
+        // The shared suite, against the reference voxels in our type (exact cases), or against
+        // our own whole read (the lossy JPEG case, already checked within tolerance above).
+        let expected = if tol == 0.0 {
+            to_bytes(vt, &ref_vals)
+        } else {
+            all.clone()
+        };
+        if tol == 0.0 {
+            assert!(expected == all, "{name}: bytes differ from the reference");
+        }
+        check_source(name, || Box::new(open(&input, &o).unwrap()), &expected);
+        eprintln!(
+            "{name}: ok ({} voxels, {vt}, worst diff {worst})",
+            ours.len()
+        );
+        checked += 1;
+    }
+    assert!(checked >= 20, "only {checked} cases checked");
+}
+
+#[test]
+fn error_cases_name_the_problem() {
+    let mut checked = 0;
+    for case in cases() {
+        let Some(words) = case.get("error").and_then(|v| v.as_array()) else {
+            continue;
+        };
+        let name = case["name"].as_str().unwrap();
+        let input = root().join("dicom").join(case["input"].as_str().unwrap());
+        let t = std::time::Instant::now();
+        let e = match open(&input, &opts(&case)) {
+            Ok(_) => panic!("{name}: opened, but must fail"),
+            Err(e) => e.to_string(),
+        };
+        for w in words {
+            let w = w.as_str().unwrap();
+            assert!(e.contains(w), "{name}: error `{e}` does not mention `{w}`");
+        }
+        assert!(t.elapsed().as_secs() < 5, "{name}: too slow");
+        eprintln!("{name}: {e}");
+        checked += 1;
+    }
+    assert!(checked >= 5);
+}
+
+#[test]
+fn scan_lists_both_series_from_headers() {
+    let dir = root().join("dicom/series/two_series");
+    let mut s = scan(&dir).unwrap();
+    s.sort_by_key(|a| std::cmp::Reverse(a.slices));
+    assert_eq!(s.len(), 2);
+    assert_eq!(s[0].description, "first series");
+    assert_eq!(s[0].dims, [24, 20, 4]);
+    assert_eq!(s[0].modality, "CT");
+    assert_eq!(s[1].description, "second series");
+    assert_eq!(s[1].dims, [16, 16, 3]);
+    assert_eq!(s[1].files.len(), 3);
+    // The listed order is the slice order SimpleITK (GDCM) chose.
+    let (r, _) = reference("two_series_b");
+    let names: Vec<String> = s[1]
+        .files
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    let want: Vec<String> = r["sorted_files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().into())
+        .collect();
+    assert_eq!(names, want);
+    // Picking by id works.
+    let src = open(
+        &dir,
+        &DicomOptions {
+            series: Some(s[1].id.clone()),
+            keep_phi: false,
+        },
+    )
+    .unwrap();
+    assert_eq!(src.header().dims, [16, 16, 3]);
+    // An unknown id lists the series.
+    let e = open(
+        &dir,
+        &DicomOptions {
+            series: Some("1.2.3".into()),
+            keep_phi: false,
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains(&s[0].uid) && e.contains("no series `1.2.3`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn duplicates_are_dropped() {
+    let dir = root().join("dicom/series/duplicates");
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 6);
+    let src = open(&dir, &DicomOptions::default()).unwrap();
+    assert_eq!(src.header().dims[2], 5);
+    let s = scan(&dir).unwrap();
+    assert_eq!(s[0].slices, 5);
+}
+
+#[test]
+fn metadata_has_no_phi_by_default() {
+    let dir = root().join("dicom/series/ct_shuffled");
+    let src = open(&dir, &DicomOptions::default()).unwrap();
+    let md = &src.header().metadata;
+    let all: String = md.iter().map(|(k, v)| format!("{k}={v}\n")).collect();
+    for secret in [
+        "Doe",
+        "PID-0012345",
+        "19700101",
+        "General Hospital",
+        "ACC-998877",
+        "free text",
+        "patient",
+    ] {
+        assert!(!all.contains(secret), "metadata leaks `{secret}`:\n{all}");
+    }
+    assert_eq!(md["dicom.modality"], "CT");
+    assert_eq!(md["dicom.series_description"], "ct_shuffled");
+    assert_eq!(md["dicom.manufacturer"], "volbrick-fixtures");
+    assert_eq!(md["dicom.rescale_intercept"], "-1024");
+    assert_eq!(md["dicom.window_center"], "40");
+    let src = open(
+        &dir,
+        &DicomOptions {
+            series: None,
+            keep_phi: true,
+        },
+    )
+    .unwrap();
+    let md = &src.header().metadata;
+    assert_eq!(md["dicom.patient_name"], "Doe^Jane");
+    assert_eq!(md["dicom.patient_id"], "PID-0012345");
+    assert_eq!(md["dicom.institution_name"], "General Hospital");
+    assert_eq!(md["dicom.accession_number"], "ACC-998877");
+}
+
+#[test]
+fn monochrome1_is_recorded_not_inverted() {
+    let src = open(
+        &root().join("dicom/series/rescale_int"),
+        &DicomOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(src.header().metadata["dicom.photometric"], "MONOCHROME1");
+    // The voxels equal pydicom's (not inverted), checked in fixtures_match_references.
+    let (r, _) = reference("rescale_int");
+    assert_eq!(r["voxels_from"], "pydicom");
+}
+
+fn bad(name: &str) -> PathBuf {
+    root().join("bad").join(name)
+}
+
+fn open_and_read(p: &Path) -> Result<(), String> {
+    let t = std::time::Instant::now();
+    let r = (|| {
+        let mut s = open(p, &DicomOptions::default())?;
+        let h = s.header().clone();
+        let mut buf = vec![0u8; h.total_bytes() as usize];
+        s.read_slab(0..h.dims[2], &mut buf)
+    })();
+    assert!(t.elapsed().as_secs() < 5, "{}: too slow", p.display());
+    r.map_err(|e| e.to_string())
+}
+
+#[test]
+fn bad_inputs_fail_clearly() {
+    let e = open_and_read(&bad("dicom-nodicom")).unwrap_err();
+    assert!(e.contains("no DICOM image found"), "{e}");
+    assert!(scan(&bad("dicom-nodicom")).is_err());
+    let e = open_and_read(&bad("dicom-truncated.dcm")).unwrap_err();
+    assert!(e.contains("dicom-truncated.dcm"), "{e}");
+    let e = open_and_read(&bad("dicom-truncated-header.dcm")).unwrap_err();
+    assert!(e.contains("dicom-truncated-header.dcm"), "{e}");
+    let e = open_and_read(&bad("dicom-absurd-dims.dcm")).unwrap_err();
+    assert!(
+        e.contains("dicom-absurd-dims.dcm") && e.contains("limit"),
+        "{e}"
+    );
+    // A non-DICOM file given directly.
+    let e = open_and_read(&bad("dicom-nodicom/readme.txt")).unwrap_err();
+    assert!(e.contains("not a DICOM"), "{e}");
+}
