@@ -231,7 +231,12 @@ pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
     let Some(layout) = sniff(path)? else {
         return Ok(None);
     };
-    let (obj, ts) = open_object(path, layout, true)?;
+    let (obj, ts) = match open_object(path, layout, true) {
+        Ok(v) => v,
+        // Without "DICM" the guess may be wrong: a file that does not parse is not DICOM.
+        Err(_) if layout != Layout::Part10 => return Ok(None),
+        Err(e) => return Err(e),
+    };
     if obj.get(tags::ROWS).is_none() || obj.get(tags::SERIES_INSTANCE_UID).is_none() {
         return Ok(None);
     }

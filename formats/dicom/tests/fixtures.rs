@@ -331,3 +331,60 @@ fn bad_inputs_fail_clearly() {
     let e = open_and_read(&bad("dicom-nodicom/readme.txt")).unwrap_err();
     assert!(e.contains("not a DICOM"), "{e}");
 }
+
+#[test]
+fn native_pixels_go_through_the_aligned_reader() {
+    let before = volbrick_source::aligned::read_stats();
+    let mut src = open(
+        &root().join("dicom/series/oblique"),
+        &DicomOptions::default(),
+    )
+    .unwrap();
+    let h = src.header().clone();
+    let mut buf = vec![0u8; h.total_bytes() as usize];
+    src.read_slab(0..h.dims[2], &mut buf).unwrap();
+    let after = volbrick_source::aligned::read_stats();
+    // One aligned request per slice file at least (other tests may add to the counters).
+    assert!(
+        after.aligned_requests >= before.aligned_requests + h.dims[2],
+        "{before:?} -> {after:?}"
+    );
+}
+
+#[test]
+fn read_slab_decodes_only_the_requested_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src_dir = root().join("dicom/series/ct_shuffled");
+    for e in std::fs::read_dir(&src_dir).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, tmp.path().join(p.file_name().unwrap())).unwrap();
+    }
+    let mut src = open(tmp.path(), &DicomOptions::default()).unwrap();
+    let files = src.series().files.clone();
+    let sb = src.header().slice_bytes() as usize;
+    // Damage the last slice after opening: the first slices still read, the last one fails
+    // with an error naming that file.
+    let last = files.last().unwrap();
+    let len = std::fs::metadata(last).unwrap().len();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(last)
+        .unwrap()
+        .set_len(len - 100)
+        .unwrap();
+    let mut buf = vec![0u8; 3 * sb];
+    src.read_slab(0..3, &mut buf).unwrap();
+    let (_, want) = reference("ct_shuffled");
+    let ours: Vec<f64> = buf
+        .chunks_exact(2)
+        .map(|c| i16::from_le_bytes([c[0], c[1]]) as f64)
+        .collect();
+    assert_eq!(ours, want[..ours.len()]);
+    let n = files.len() as u64;
+    let mut rest = vec![0u8; (n as usize - 3) * sb];
+    let e = src.read_slab(3..n, &mut rest).unwrap_err().to_string();
+    assert!(
+        e.contains(last.file_name().unwrap().to_str().unwrap()),
+        "{e}"
+    );
+}
