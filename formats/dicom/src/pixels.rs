@@ -325,48 +325,55 @@ pub fn decode_slice(
     } else {
         (1u64 << bits) - 1
     };
-    let signed = fh.signed;
-    let stored = |i: usize| -> i64 {
-        let b = &raw[i * bps..i * bps + bps];
-        let u: u64 = match bps {
-            1 => b[0] as u64,
-            2 => u16::from_le_bytes([b[0], b[1]]) as u64,
-            4 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64,
-            _ => 0,
-        };
+    let signed = fh.signed && bits < 64;
+    // Stage 1: stored values, right-aligned, masked and sign-extended.
+    let fix = |u: u64| -> i64 {
         let v = (u >> shift) & mask;
-        if signed && bits < 64 && (v >> (bits - 1)) & 1 == 1 {
+        if signed && (v >> (bits - 1)) & 1 == 1 {
             v as i64 - (1i64 << bits)
         } else {
             v as i64
         }
     };
+    let vals: Vec<i64> = match bps {
+        1 => raw.iter().map(|&b| fix(b as u64)).collect(),
+        2 => raw
+            .chunks_exact(2)
+            .map(|b| fix(u16::from_le_bytes([b[0], b[1]]) as u64))
+            .collect(),
+        _ => raw
+            .chunks_exact(4)
+            .map(|b| fix(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64))
+            .collect(),
+    };
+    // Stage 2: rescale into the output type.
     let os = out_type.size();
+    let outs = out.chunks_exact_mut(os);
     if out_type.is_float() {
-        for (i, o) in out.chunks_exact_mut(os).enumerate() {
-            let f = stored(i) as f64 * rescale.slope + rescale.intercept;
-            if out_type == VoxelType::F32 {
-                o.copy_from_slice(&(f as f32).to_le_bytes());
-            } else {
-                o.copy_from_slice(&f.to_le_bytes());
+        let (m, c) = (rescale.slope, rescale.intercept);
+        if out_type == VoxelType::F32 {
+            for (o, &v) in outs.zip(&vals) {
+                o.copy_from_slice(&((v as f64 * m + c) as f32).to_le_bytes());
+            }
+        } else {
+            for (o, &v) in outs.zip(&vals) {
+                o.copy_from_slice(&(v as f64 * m + c).to_le_bytes());
             }
         }
         return Ok(());
     }
-    let s = rescale.slope as i64;
+    let m = rescale.slope as i64;
     let c = rescale.intercept as i64;
-    for (i, o) in out.chunks_exact_mut(os).enumerate() {
-        let v = stored(i) * s + c;
-        match out_type {
-            VoxelType::U8 => o[0] = v as u8,
-            VoxelType::I8 => o[0] = v as i8 as u8,
-            VoxelType::U16 => o.copy_from_slice(&(v as u16).to_le_bytes()),
-            VoxelType::I16 => o.copy_from_slice(&(v as i16).to_le_bytes()),
-            VoxelType::U32 => o.copy_from_slice(&(v as u32).to_le_bytes()),
-            VoxelType::I32 => o.copy_from_slice(&(v as i32).to_le_bytes()),
-            VoxelType::U64 => o.copy_from_slice(&(v as u64).to_le_bytes()),
-            _ => o.copy_from_slice(&v.to_le_bytes()),
-        }
+    let it = outs.zip(vals.iter().map(|&v| v * m + c));
+    match out_type {
+        VoxelType::U8 => it.for_each(|(o, v)| o[0] = v as u8),
+        VoxelType::I8 => it.for_each(|(o, v)| o[0] = v as i8 as u8),
+        VoxelType::U16 => it.for_each(|(o, v)| o.copy_from_slice(&(v as u16).to_le_bytes())),
+        VoxelType::I16 => it.for_each(|(o, v)| o.copy_from_slice(&(v as i16).to_le_bytes())),
+        VoxelType::U32 => it.for_each(|(o, v)| o.copy_from_slice(&(v as u32).to_le_bytes())),
+        VoxelType::I32 => it.for_each(|(o, v)| o.copy_from_slice(&(v as i32).to_le_bytes())),
+        VoxelType::U64 => it.for_each(|(o, v)| o.copy_from_slice(&(v as u64).to_le_bytes())),
+        _ => it.for_each(|(o, v)| o.copy_from_slice(&v.to_le_bytes())),
     }
     Ok(())
 }
