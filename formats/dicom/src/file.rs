@@ -84,6 +84,11 @@ pub struct FileHeader {
     pub photometric: String,
     pub planar: u16,
     pub frames: u32,
+    /// Which frame of the file this slice is (0 for single-frame files).
+    pub frame: u32,
+    /// Per-frame geometry and rescale of a multi-frame file (functional groups); taken apart
+    /// by [`expand_frames`].
+    pub frame_info: Option<Vec<FrameInfo>>,
     pub position: Option<[f64; 3]>,
     pub orientation: Option<[f64; 6]>,
     pub pixel_spacing: Option<[f64; 2]>,
@@ -94,6 +99,129 @@ pub struct FileHeader {
     pub public: BTreeMap<String, String>,
     /// Identifying attributes (kept only with `keep_phi`), keyed `dicom.*`.
     pub phi: BTreeMap<String, String>,
+}
+
+/// What the functional groups say about one frame of a multi-frame file.
+#[derive(Debug, Clone, Default)]
+pub struct FrameInfo {
+    pub position: Option<[f64; 3]>,
+    pub orientation: Option<[f64; 6]>,
+    pub pixel_spacing: Option<[f64; 2]>,
+    pub spacing_between_slices: Option<f64>,
+    pub slope: Option<f64>,
+    pub intercept: Option<f64>,
+}
+
+fn first_item(obj: &InMemDicomObject, tag: Tag) -> Option<&InMemDicomObject> {
+    obj.get(tag)?.items()?.first()
+}
+
+fn fixed<const N: usize>(v: Option<Vec<f64>>) -> Option<[f64; N]> {
+    let v = v?;
+    if v.len() == N && v.iter().all(|x| x.is_finite()) {
+        Some(std::array::from_fn(|i| v[i]))
+    } else {
+        None
+    }
+}
+
+/// Reads the shared and per-frame functional groups (enhanced CT/MR and other multi-frame IODs).
+fn functional_groups(
+    path: &Path,
+    obj: &InMemDicomObject,
+    frames: u32,
+) -> Result<Option<Vec<FrameInfo>>, SourceError> {
+    let shared = first_item(obj, tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE);
+    let per = obj
+        .get(tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE)
+        .and_then(|e| e.items());
+    if shared.is_none() && per.is_none() {
+        return Ok(None);
+    }
+    if let Some(per) = per {
+        if per.len() != frames as usize {
+            return Err(SourceError::field(
+                path,
+                "PerFrameFunctionalGroupsSequence",
+                format!("{} items for NumberOfFrames {frames}", per.len()),
+            ));
+        }
+    }
+    let mut out = Vec::with_capacity(frames.min(1 << 16) as usize);
+    for k in 0..frames as usize {
+        let groups: Vec<&InMemDicomObject> = per
+            .and_then(|p| p.get(k))
+            .into_iter()
+            .chain(shared)
+            .collect();
+        let find = |seq: Tag, tag: Tag| -> Option<Vec<f64>> {
+            groups
+                .iter()
+                .find_map(|g| first_item(g, seq).and_then(|i| floats(i, tag)))
+        };
+        out.push(FrameInfo {
+            position: fixed::<3>(find(
+                tags::PLANE_POSITION_SEQUENCE,
+                tags::IMAGE_POSITION_PATIENT,
+            )),
+            orientation: fixed::<6>(find(
+                tags::PLANE_ORIENTATION_SEQUENCE,
+                tags::IMAGE_ORIENTATION_PATIENT,
+            )),
+            pixel_spacing: fixed::<2>(find(tags::PIXEL_MEASURES_SEQUENCE, tags::PIXEL_SPACING)),
+            spacing_between_slices: find(
+                tags::PIXEL_MEASURES_SEQUENCE,
+                tags::SPACING_BETWEEN_SLICES,
+            )
+            .and_then(|v| v.first().copied())
+            .filter(|v| v.is_finite() && *v > 0.0),
+            slope: find(
+                tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE,
+                tags::RESCALE_SLOPE,
+            )
+            .and_then(|v| v.first().copied()),
+            intercept: find(
+                tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE,
+                tags::RESCALE_INTERCEPT,
+            )
+            .and_then(|v| v.first().copied()),
+        });
+    }
+    Ok(Some(out))
+}
+
+/// One header per frame of a multi-frame file (per-frame geometry and rescale filled in from
+/// the functional groups where present); a single-frame file is returned as it is.
+pub fn expand_frames(fh: FileHeader) -> Result<Vec<FileHeader>, SourceError> {
+    if fh.frames <= 1 {
+        return Ok(vec![fh]);
+    }
+    let mut out = Vec::with_capacity(fh.frames as usize);
+    let info = fh.frame_info.clone();
+    for k in 0..fh.frames {
+        let mut f = fh.clone();
+        f.frame = k;
+        f.frame_info = None;
+        if let Some(i) = info.as_ref().and_then(|v| v.get(k as usize)) {
+            f.position = i.position.or(f.position);
+            f.orientation = i.orientation.or(f.orientation);
+            f.pixel_spacing = i.pixel_spacing.or(f.pixel_spacing);
+            f.spacing_between_slices = i.spacing_between_slices.or(f.spacing_between_slices);
+            let slope = i.slope.unwrap_or(f.slope);
+            let intercept = i.intercept.unwrap_or(f.intercept);
+            if !slope.is_finite() || slope == 0.0 || !intercept.is_finite() {
+                return Err(SourceError::field(
+                    &fh.path,
+                    "PixelValueTransformationSequence",
+                    format!("frame {k}: RescaleSlope {slope} RescaleIntercept {intercept}"),
+                ));
+            }
+            f.slope = slope;
+            f.intercept = intercept;
+        }
+        out.push(f);
+    }
+    Ok(out)
 }
 
 /// Attributes copied into `Header::metadata` by default: none of them identifies a patient.
@@ -341,6 +469,14 @@ pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
             "0 would erase every value",
         ));
     }
+    if frames == 0 {
+        return Err(SourceError::field(path, "NumberOfFrames", "0"));
+    }
+    let frame_info = if frames > 1 {
+        functional_groups(path, &obj, frames)?
+    } else {
+        None
+    };
     let mut public = BTreeMap::new();
     for &(tag, key) in PUBLIC_ATTRIBUTES {
         if let Some(v) = text(&obj, tag).filter(|s| !s.is_empty()) {
@@ -371,6 +507,8 @@ pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
         photometric: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default(),
         planar,
         frames,
+        frame: 0,
+        frame_info,
         position,
         orientation,
         pixel_spacing,

@@ -104,6 +104,22 @@ pub fn layout(mut files: Vec<FileHeader>) -> Result<Geometry, SourceError> {
             direction,
         });
     }
+    if files.iter().all(|f| f.position.is_none()) && files.iter().all(|f| f.path == first.path) {
+        // Frames of one multi-frame file without positions: file order, nominal spacing.
+        let direction = match first.orientation {
+            Some(o) => {
+                let (r, c, n) = axes(&first, o)?;
+                direction(r, c, n)
+            }
+            None => IDENTITY_DIRECTION,
+        };
+        return Ok(Geometry {
+            spacing: [sx, sy, first.spacing_between_slices.unwrap_or(1.0)],
+            origin: [0.0; 3],
+            direction,
+            files,
+        });
+    }
     let o = first.orientation.ok_or_else(|| {
         SourceError::field(
             &first.path,
@@ -145,8 +161,9 @@ pub fn layout(mut files: Vec<FileHeader>) -> Result<Geometry, SourceError> {
         if let Some(last) = kept.last() {
             let gap = dot(sub(pos(&f), pos(last)), n).abs();
             if gap < 1e-4 && norm(sub(pos(&f), pos(last))) < 1e-4 {
-                let same_uid =
-                    !f.sop_instance_uid.is_empty() && f.sop_instance_uid == last.sop_instance_uid;
+                let same_uid = !f.sop_instance_uid.is_empty()
+                    && f.sop_instance_uid == last.sop_instance_uid
+                    && f.frame == last.frame;
                 if same_uid || pixels::same_pixels(&f, last)? {
                     continue;
                 }

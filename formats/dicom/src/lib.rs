@@ -221,6 +221,8 @@ pub struct DicomSource {
     header: Header,
     slices: Vec<Slice>,
     series: SeriesInfo,
+    /// All slices are frames of one file.
+    multiframe: bool,
 }
 
 impl DicomSource {
@@ -306,11 +308,11 @@ fn build(
                 ),
             ));
         }
-        if f.frames != 1 {
+        if f.frames != 1 && files.len() > 1 {
             return Err(SourceError::unsupported(
                 &f.path,
                 format!(
-                    "multi-frame image (NumberOfFrames {}): enhanced multi-frame CT/MR is not supported yet",
+                    "a series of several multi-frame files (this one has NumberOfFrames {}); open one file at a time",
                     f.frames
                 ),
             ));
@@ -318,6 +320,19 @@ fn build(
         pixels::check_decodable(&f.path, &f.transfer_syntax, f.bits_allocated)?;
     }
     check_pixel_format(&first)?;
+    let multiframe = files.len() == 1 && first.frames > 1;
+    let files = if multiframe {
+        // Bounded by the file: frames × frame bytes must be in it (checked when reading), and
+        // the header limits below are checked before any voxel buffer exists.
+        volbrick_source::limits::check_volume(
+            &first.path,
+            [first.columns as u64, first.rows as u64, first.frames as u64],
+            1,
+        )?;
+        file::expand_frames(first.clone())?
+    } else {
+        files
+    };
     let geo = geometry::layout(files)?;
     let files = geo.files;
 
@@ -408,6 +423,7 @@ fn build(
         header,
         slices,
         series,
+        multiframe,
     })
 }
 
@@ -477,9 +493,34 @@ impl VolumeSource for DicomSource {
         let sb = self.header.slice_bytes() as usize;
         let vt = self.header.voxel_type;
         let slices = &self.slices[z.start as usize..z.end as usize];
-        buf.par_chunks_mut(sb)
-            .zip(slices.par_iter())
-            .try_for_each(|(out, s)| pixels::decode_slice(&s.header, vt, s.rescale, out))
+        if !self.multiframe {
+            // One file per slice: open, decode and convert each in parallel.
+            return buf
+                .par_chunks_mut(sb)
+                .zip(slices.par_iter())
+                .try_for_each(|(out, s)| pixels::decode_slice(&s.header, vt, s.rescale, out));
+        }
+        // Frames of one file: open it once for this slab.
+        match pixels::open_access(&slices[0].header)? {
+            pixels::Access::Raw(mut src) => {
+                let raws = slices
+                    .iter()
+                    .map(|s| pixels::frame_raw(&s.header, &mut src))
+                    .collect::<Result<Vec<_>, _>>()?;
+                buf.par_chunks_mut(sb)
+                    .zip(slices.par_iter().zip(raws.par_iter()))
+                    .try_for_each(|(out, (s, (raw, codec)))| {
+                        pixels::convert(&s.header, raw, *codec, vt, s.rescale, out)
+                    })
+            }
+            access => buf
+                .par_chunks_mut(sb)
+                .zip(slices.par_iter())
+                .try_for_each(|(out, s)| {
+                    let (raw, codec) = pixels::frame_shared(&s.header, &access)?;
+                    pixels::convert(&s.header, &raw, codec, vt, s.rescale, out)
+                }),
+        }
     }
 
     fn format_name(&self) -> &'static str {

@@ -5,7 +5,7 @@ use dicom_core::value::{PrimitiveValue, Value};
 use dicom_dictionary_std::tags;
 use dicom_encoding::TransferSyntaxIndex;
 use dicom_object::file::ReadPreamble;
-use dicom_object::OpenFileOptions;
+use dicom_object::{DefaultDicomObject, InMemDicomObject, OpenFileOptions};
 use dicom_pixeldata::PixelDecoder;
 use dicom_transfer_syntax_registry::TransferSyntaxRegistry;
 use std::fs::File;
@@ -144,15 +144,27 @@ fn locate_native(fh: &FileHeader, want: u64) -> Result<Option<(u64, usize)>, Sou
     Ok(None)
 }
 
-/// Reads the stored samples of frame 0 as little-endian bytes of BitsAllocated each, samples of
-/// one pixel adjacent (planar configuration resolved). Also says whether the samples came out of
-/// a codec (whose output is already right-aligned).
-fn stored_samples(fh: &FileHeader) -> Result<(Vec<u8>, bool), SourceError> {
+/// A file opened for taking frames out of it.
+pub enum Access {
+    /// Native pixel data at a known offset, all frames as z-slices of a raw payload read
+    /// through the shared 16 MiB aligned reader.
+    Raw(RawSource),
+    /// The whole data set parsed (native pixel data not at the end of the file, deflate, or
+    /// files without meta header), pixel data in memory.
+    Parsed(InMemDicomObject),
+    /// A Part 10 file with encapsulated (compressed) pixel data, decoded frame by frame.
+    Encapsulated(Box<DefaultDicomObject>),
+}
+
+/// Opens `fh`'s file the cheapest way that gives its frames.
+pub fn open_access(fh: &FileHeader) -> Result<Access, SourceError> {
     let path = &fh.path;
-    let want = frame_bytes(fh);
+    let fb = frame_bytes(fh);
+    let total = fb
+        .checked_mul(fh.frames as u64)
+        .ok_or_else(|| SourceError::field(path, "NumberOfFrames", "pixel data size overflows"))?;
     if is_native(&fh.transfer_syntax) {
-        if let Some((offset, unit)) = locate_native(fh, want)? {
-            // The uncompressed payload goes through the shared 16 MiB aligned reader.
+        if let Some((offset, unit)) = locate_native(fh, total)? {
             let row_bytes = fh.columns as u64 * fh.samples as u64 * bytes_per_sample(fh) as u64;
             let unit_type = match unit {
                 1 => VoxelType::U8,
@@ -161,111 +173,124 @@ fn stored_samples(fh: &FileHeader) -> Result<(Vec<u8>, bool), SourceError> {
                 _ => VoxelType::U64,
             };
             if row_bytes % unit as u64 == 0 {
-                let h = Header::new([row_bytes / unit as u64, fh.rows as u64, 1], unit_type, 1);
+                let h = Header::new(
+                    [row_bytes / unit as u64, fh.rows as u64, fh.frames as u64],
+                    unit_type,
+                    1,
+                );
                 let endian = if fh.transfer_syntax == EXPLICIT_VR_BE {
                     Endian::Big
                 } else {
                     Endian::Little
                 };
-                let mut src = RawSource::from_header(path, h, offset, endian, "dicom")?;
-                let mut buf = vec![0u8; want as usize];
-                src.read_slab(0..1, &mut buf)?;
-                let buf = if fh.planar == 1 && fh.samples > 1 {
-                    interleave(&buf, fh)
-                } else {
-                    buf
-                };
-                return Ok((buf, false));
+                return Ok(Access::Raw(RawSource::from_header(
+                    path, h, offset, endian, "dicom",
+                )?));
             }
         }
-        // Pixel data not at the end of the file (or deflated): parse the whole object.
-        let (obj, _) = open_object(path, fh.layout, false)?;
-        let e = obj
-            .get(tags::PIXEL_DATA)
-            .ok_or_else(|| SourceError::field(path, "PixelData", "missing"))?;
-        let mut buf = match e.value() {
-            Value::Primitive(p) => le_bytes(p),
-            _ => {
-                return Err(SourceError::field(
-                    path,
-                    "PixelData",
-                    "encapsulated pixel data in a native transfer syntax",
-                ))
-            }
-        };
-        if (buf.len() as u64) < want {
-            return Err(SourceError::malformed(
-                path,
-                format!("PixelData holds {} bytes; Rows × Columns × SamplesPerPixel × BitsAllocated need {want}", buf.len()),
-            ));
-        }
-        buf.truncate(want as usize);
-        let buf = if fh.planar == 1 && fh.samples > 1 {
-            interleave(&buf, fh)
-        } else {
-            buf
-        };
-        return Ok((buf, false));
     }
-    if fh.transfer_syntax == "1.2.840.10008.1.2.1.99"
-        || fh.transfer_syntax == "1.2.840.10008.1.2.1.98"
-    {
-        // Deflated explicit VR LE: the data set is one deflate stream; dicom-object inflates it
-        // while parsing.
-        let (obj, _) = open_object(path, fh.layout, false)?;
-        let e = obj
-            .get(tags::PIXEL_DATA)
-            .ok_or_else(|| SourceError::field(path, "PixelData", "missing"))?;
-        let mut buf = match e.value() {
-            Value::Primitive(p) => le_bytes(p),
-            _ => {
-                return Err(SourceError::field(
-                    path,
-                    "PixelData",
-                    "unexpected encapsulation",
-                ))
-            }
-        };
-        if (buf.len() as u64) < want {
-            return Err(SourceError::malformed(
-                path,
-                format!("PixelData holds {} bytes; {want} expected", buf.len()),
-            ));
-        }
-        buf.truncate(want as usize);
-        let buf = if fh.planar == 1 && fh.samples > 1 {
-            interleave(&buf, fh)
-        } else {
-            buf
-        };
-        return Ok((buf, false));
+    if is_native(&fh.transfer_syntax) || !matches!(fh.layout, crate::file::Layout::Part10) {
+        return Ok(Access::Parsed(open_object(path, fh.layout, false)?.0));
+    }
+    if fh.transfer_syntax == "1.2.840.10008.1.2.1.99" {
+        // Deflated explicit VR LE: one deflate stream, inflated by dicom-object while parsing.
+        return Ok(Access::Parsed(open_object(path, fh.layout, false)?.0));
     }
     check_decodable(path, &fh.transfer_syntax, fh.bits_allocated)?;
     let obj = OpenFileOptions::new()
         .read_preamble(ReadPreamble::Always)
         .open_file(path)
         .map_err(|e| SourceError::malformed(path, format!("not a readable DICOM file: {e}")))?;
-    let decoded = obj.decode_pixel_data_frame(0).map_err(|e| {
-        SourceError::malformed(
-            path,
-            format!(
-                "decoding pixel data ({}) failed: {}",
-                fh.transfer_syntax,
-                error_chain(&e)
-            ),
-        )
-    })?;
-    let data = decoded.data();
-    if (data.len() as u64) < want {
-        return Err(SourceError::malformed(
-            path,
-            format!(
-                "the codec returned {} bytes for the frame; {want} expected",
-                data.len()
-            ),
-        ));
+    Ok(Access::Encapsulated(Box::new(obj)))
+}
+
+/// Reads the stored samples of frame `fh.frame` as little-endian bytes of BitsAllocated each,
+/// samples of one pixel adjacent (planar configuration resolved). Also says whether the samples
+/// came out of a codec (whose output is already right-aligned). `Raw` access needs `&mut`;
+/// the others can be shared between threads (see [`frame_shared`]).
+pub fn frame_raw(fh: &FileHeader, src: &mut RawSource) -> Result<(Vec<u8>, bool), SourceError> {
+    let mut buf = vec![0u8; frame_bytes(fh) as usize];
+    let k = fh.frame as u64;
+    src.read_slab(k..k + 1, &mut buf)?;
+    Ok((planar(buf, fh), false))
+}
+
+/// Frame `fh.frame` from a parsed or encapsulated file (see [`frame_raw`]).
+pub fn frame_shared(fh: &FileHeader, access: &Access) -> Result<(Vec<u8>, bool), SourceError> {
+    let path = &fh.path;
+    let want = frame_bytes(fh);
+    let start = want * fh.frame as u64;
+    match access {
+        Access::Raw(_) => Err(SourceError::BadRequest("raw access needs frame_raw".into())),
+        Access::Parsed(obj) => {
+            let e = obj
+                .get(tags::PIXEL_DATA)
+                .ok_or_else(|| SourceError::field(path, "PixelData", "missing"))?;
+            let buf = match e.value() {
+                Value::Primitive(p) => le_bytes(p),
+                _ => {
+                    return Err(SourceError::field(
+                        path,
+                        "PixelData",
+                        "encapsulated pixel data in a native transfer syntax",
+                    ))
+                }
+            };
+            if (buf.len() as u64) < start + want {
+                return Err(SourceError::malformed(
+                    path,
+                    format!(
+                        "file is truncated: PixelData holds {} bytes; Rows × Columns × SamplesPerPixel × BitsAllocated × NumberOfFrames need {}",
+                        buf.len(),
+                        want * fh.frames as u64
+                    ),
+                ));
+            }
+            let frame = buf[start as usize..(start + want) as usize].to_vec();
+            Ok((planar(frame, fh), false))
+        }
+        Access::Encapsulated(obj) => {
+            let decoded = obj.decode_pixel_data_frame(fh.frame).map_err(|e| {
+                SourceError::malformed(
+                    path,
+                    format!(
+                        "decoding frame {} of the pixel data ({}) failed: {}",
+                        fh.frame,
+                        fh.transfer_syntax,
+                        error_chain(&e)
+                    ),
+                )
+            })?;
+            let data = decoded.data();
+            if (data.len() as u64) < want {
+                return Err(SourceError::malformed(
+                    path,
+                    format!(
+                        "the codec returned {} bytes for frame {}; {want} expected",
+                        data.len(),
+                        fh.frame
+                    ),
+                ));
+            }
+            Ok((data[..want as usize].to_vec(), true))
+        }
     }
-    Ok((data[..want as usize].to_vec(), true))
+}
+
+/// One frame of `fh`, opening its file for it.
+fn stored_samples(fh: &FileHeader) -> Result<(Vec<u8>, bool), SourceError> {
+    match open_access(fh)? {
+        Access::Raw(mut src) => frame_raw(fh, &mut src),
+        other => frame_shared(fh, &other),
+    }
+}
+
+fn planar(buf: Vec<u8>, fh: &FileHeader) -> Vec<u8> {
+    if fh.planar == 1 && fh.samples > 1 {
+        interleave(&buf, fh)
+    } else {
+        buf
+    }
 }
 
 fn le_bytes(p: &PrimitiveValue) -> Vec<u8> {
@@ -295,7 +320,7 @@ fn interleave(buf: &[u8], fh: &FileHeader) -> Vec<u8> {
     out
 }
 
-/// Decodes slice `fh` into `out` (exactly one output slice of `out_type`).
+/// Decodes slice `fh` into `out` (exactly one output slice of `out_type`), opening its file.
 pub fn decode_slice(
     fh: &FileHeader,
     out_type: VoxelType,
@@ -303,6 +328,18 @@ pub fn decode_slice(
     out: &mut [u8],
 ) -> Result<(), SourceError> {
     let (raw, from_codec) = stored_samples(fh)?;
+    convert(fh, &raw, from_codec, out_type, rescale, out)
+}
+
+/// Turns stored samples (see [`frame_raw`]) into one output slice of `out_type`.
+pub fn convert(
+    fh: &FileHeader,
+    raw: &[u8],
+    from_codec: bool,
+    out_type: VoxelType,
+    rescale: Rescale,
+    out: &mut [u8],
+) -> Result<(), SourceError> {
     let bps = bytes_per_sample(fh);
     let n = raw.len() / bps;
     if out.len() != n * out_type.size() {
