@@ -148,7 +148,7 @@ fn locate_native(fh: &FileHeader, want: u64) -> Result<Option<(u64, usize)>, Sou
 pub enum Access {
     /// Native pixel data at a known offset, all frames as z-slices of a raw payload read
     /// through the shared 16 MiB aligned reader.
-    Raw(RawSource),
+    Raw(Box<RawSource>),
     /// The whole data set parsed (native pixel data not at the end of the file, deflate, or
     /// files without meta header), pixel data in memory.
     Parsed(InMemDicomObject),
@@ -183,9 +183,9 @@ pub fn open_access(fh: &FileHeader) -> Result<Access, SourceError> {
                 } else {
                     Endian::Little
                 };
-                return Ok(Access::Raw(RawSource::from_header(
+                return Ok(Access::Raw(Box::new(RawSource::from_header(
                     path, h, offset, endian, "dicom",
-                )?));
+                )?)));
             }
         }
     }
