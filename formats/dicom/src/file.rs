@@ -147,8 +147,11 @@ fn functional_groups(
             ));
         }
     }
-    let mut out = Vec::with_capacity(frames.min(1 << 16) as usize);
-    for k in 0..frames as usize {
+    // Without per-frame groups every frame has the shared values: one entry serves them all
+    // (and an absurd NumberOfFrames allocates nothing).
+    let count = per.map_or(1, |p| p.len());
+    let mut out = Vec::with_capacity(count);
+    for k in 0..count {
         let groups: Vec<&InMemDicomObject> = per
             .and_then(|p| p.get(k))
             .into_iter()
@@ -202,7 +205,14 @@ pub fn expand_frames(fh: FileHeader) -> Result<Vec<FileHeader>, SourceError> {
         let mut f = fh.clone();
         f.frame = k;
         f.frame_info = None;
-        if let Some(i) = info.as_ref().and_then(|v| v.get(k as usize)) {
+        let i = info.as_ref().and_then(|v| {
+            if v.len() == 1 {
+                v.first()
+            } else {
+                v.get(k as usize)
+            }
+        });
+        if let Some(i) = i {
             f.position = i.position.or(f.position);
             f.orientation = i.orientation.or(f.orientation);
             f.pixel_spacing = i.pixel_spacing.or(f.pixel_spacing);

@@ -321,6 +321,28 @@ fn build(
     }
     check_pixel_format(&first)?;
     let multiframe = files.len() == 1 && first.frames > 1;
+    if multiframe {
+        // Every frame takes bytes of the file: a NumberOfFrames beyond that is a lie, caught
+        // before one header per frame is made.
+        let len = std::fs::metadata(&first.path)
+            .map_err(|e| SourceError::io(&first.path, e))?
+            .len();
+        let need = if pixels::is_native(&first.transfer_syntax) {
+            pixels::frame_bytes(&first).saturating_mul(first.frames as u64)
+        } else {
+            8 * first.frames as u64
+        };
+        if need > len {
+            return Err(SourceError::field(
+                &first.path,
+                "NumberOfFrames",
+                format!(
+                    "{} frames need at least {need} bytes, the file has {len}",
+                    first.frames
+                ),
+            ));
+        }
+    }
     let files = if multiframe {
         // Bounded by the file: frames × frame bytes must be in it (checked when reading), and
         // the header limits below are checked before any voxel buffer exists.

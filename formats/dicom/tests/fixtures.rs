@@ -327,6 +327,11 @@ fn bad_inputs_fail_clearly() {
         e.contains("dicom-absurd-dims.dcm") && e.contains("limit"),
         "{e}"
     );
+    let e = open_and_read(&bad("dicom-absurd-frames.dcm")).unwrap_err();
+    assert!(
+        e.contains("dicom-absurd-frames.dcm") && e.contains("NumberOfFrames"),
+        "{e}"
+    );
     // A non-DICOM file given directly.
     let e = open_and_read(&bad("dicom-nodicom/readme.txt")).unwrap_err();
     assert!(e.contains("not a DICOM"), "{e}");
@@ -359,8 +364,16 @@ fn read_slab_decodes_only_the_requested_files() {
         let p = e.unwrap().path();
         std::fs::copy(&p, tmp.path().join(p.file_name().unwrap())).unwrap();
     }
+    // Files that are not DICOM are skipped.
+    std::fs::write(tmp.path().join("notes.txt"), "scan notes\n").unwrap();
+    std::fs::write(
+        tmp.path().join("DICM-looking-but-short"),
+        [0x08u8, 0x00, 0x10],
+    )
+    .unwrap();
     let mut src = open(tmp.path(), &DicomOptions::default()).unwrap();
     let files = src.series().files.clone();
+    assert_eq!(files.len(), 10);
     let sb = src.header().slice_bytes() as usize;
     // Damage the last slice after opening: the first slices still read, the last one fails
     // with an error naming that file.
@@ -387,4 +400,26 @@ fn read_slab_decodes_only_the_requested_files() {
         e.contains(last.file_name().unwrap().to_str().unwrap()),
         "{e}"
     );
+}
+
+#[test]
+fn one_uid_with_two_sizes_is_split() {
+    let dir = root().join("dicom/series/split_uid");
+    let s = scan(&dir).unwrap();
+    assert_eq!(s.len(), 2);
+    assert_eq!(s[0].uid, s[1].uid);
+    assert_eq!(s[0].id, s[0].uid);
+    assert_eq!(s[1].id, format!("{}#2", s[1].uid));
+    assert_eq!((s[0].dims, s[1].dims), ([24, 20, 3], [16, 16, 2]));
+    let src = open(
+        &dir,
+        &DicomOptions {
+            series: Some(s[1].id.clone()),
+            keep_phi: false,
+        },
+    )
+    .unwrap();
+    assert_eq!(src.header().dims, [16, 16, 2]);
+    // The oblique part's direction is not the identity.
+    assert!((src.header().direction[0] - 1.0).abs() > 1e-3);
 }
