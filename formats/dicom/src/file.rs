@@ -375,7 +375,8 @@ pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
         Err(_) if layout != Layout::Part10 => return Ok(None),
         Err(e) => return Err(e),
     };
-    if obj.get(tags::ROWS).is_none() || obj.get(tags::SERIES_INSTANCE_UID).is_none() {
+    if obj.get(tags::ROWS).is_none() || obj.get(tags::COLUMNS).is_none() {
+        // No image (DICOMDIR, structured report, presentation state, …).
         return Ok(None);
     }
     let rows = req_u16(path, &obj, tags::ROWS, "Rows")? as u32;

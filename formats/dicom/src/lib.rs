@@ -82,6 +82,23 @@ fn walk(dir: &Path) -> Result<Vec<PathBuf>, SourceError> {
     Ok(out)
 }
 
+/// Content detection for `convert`: true for a file that starts like DICOM ("DICM" at byte
+/// 128, or a bare data set beginning with a group 0008 element), and for a directory in which
+/// one of the first 64 files (by path, recursively) does. Reads at most 132 bytes per file.
+pub fn looks_like_dicom(path: &Path) -> bool {
+    if path.is_dir() {
+        return walk(path)
+            .map(|files| {
+                files
+                    .iter()
+                    .take(64)
+                    .any(|f| matches!(file::sniff(f), Ok(Some(_))))
+            })
+            .unwrap_or(false);
+    }
+    matches!(file::sniff(path), Ok(Some(_)))
+}
+
 /// Reads every header under `path` (a folder, recursively, or one file), in parallel.
 fn read_headers(path: &Path) -> Result<Vec<FileHeader>, SourceError> {
     let meta = std::fs::metadata(path).map_err(|e| SourceError::io(path, e))?;

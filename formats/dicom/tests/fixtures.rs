@@ -3,7 +3,7 @@
 use serde_json::Value;
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use volbrick_dicom::{open, scan, DicomOptions};
+use volbrick_dicom::{looks_like_dicom, open, scan, DicomOptions};
 use volbrick_source::conformance::{check_geometry, check_source};
 use volbrick_source::{VolumeSource, VoxelType};
 
@@ -422,4 +422,17 @@ fn one_uid_with_two_sizes_is_split() {
     assert_eq!(src.header().dims, [16, 16, 2]);
     // The oblique part's direction is not the identity.
     assert!((src.header().direction[0] - 1.0).abs() > 1e-3);
+}
+
+#[test]
+fn content_detection() {
+    assert!(looks_like_dicom(&root().join("dicom/series/ct_shuffled")));
+    assert!(looks_like_dicom(&root().join("dicom/pydicom/CT_small.dcm")));
+    assert!(looks_like_dicom(
+        &root().join("dicom/pydicom/MR_small_nometa.dcm")
+    ));
+    assert!(looks_like_dicom(&root().join("dicom/series/two_series")));
+    assert!(!looks_like_dicom(&bad("dicom-nodicom")));
+    assert!(!looks_like_dicom(&bad("dicom-nodicom/readme.txt")));
+    assert!(!looks_like_dicom(&root().join("dicom/cases.json")));
 }
