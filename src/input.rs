@@ -1,8 +1,9 @@
 //! Opening user inputs: format detection (content first, extension second) and dispatch to the
 //! reader crates under `formats/`.
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use volbrick_raw::{RawOptions, RawSource};
-use volbrick_source::{SourceError, VolumeSource};
+use volbrick_source::{Header, SourceError, VolumeSource};
 
 /// Input formats `convert` understands (`--format`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -13,12 +14,26 @@ pub enum InputFormat {
     Nrrd,
     /// MetaImage (`.mha`, `.mhd`).
     MetaImage,
-    /// A DICOM series (a directory).
+    /// A DICOM series (a directory) or one DICOM file.
     Dicom,
-    /// NIfTI-1 (`.nii`, `.nii.gz`).
+    /// NIfTI-1 (`.nii`, `.nii.gz`, `.hdr`/`.img`).
     Nifti,
     /// Multi-page TIFF or a folder of TIFF slices.
     Tiff,
+}
+
+impl InputFormat {
+    /// The `--format` spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            InputFormat::Raw => "raw",
+            InputFormat::Nrrd => "nrrd",
+            InputFormat::MetaImage => "metaimage",
+            InputFormat::Dicom => "dicom",
+            InputFormat::Nifti => "nifti",
+            InputFormat::Tiff => "tiff",
+        }
+    }
 }
 
 impl std::str::FromStr for InputFormat {
@@ -27,7 +42,7 @@ impl std::str::FromStr for InputFormat {
         match s {
             "raw" => Ok(InputFormat::Raw),
             "nrrd" => Ok(InputFormat::Nrrd),
-            "metaimage" => Ok(InputFormat::MetaImage),
+            "metaimage" | "mha" | "mhd" => Ok(InputFormat::MetaImage),
             "dicom" => Ok(InputFormat::Dicom),
             "nifti" => Ok(InputFormat::Nifti),
             "tiff" => Ok(InputFormat::Tiff),
@@ -57,6 +72,24 @@ pub struct InputOptions {
     pub timestep: Option<u64>,
 }
 
+/// A source whose header can be adjusted (geometry overrides) after opening.
+struct Overridden {
+    inner: Box<dyn VolumeSource>,
+    header: Header,
+}
+
+impl VolumeSource for Overridden {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn read_slab(&mut self, z: std::ops::Range<u64>, buf: &mut [u8]) -> Result<(), SourceError> {
+        self.inner.read_slab(z, buf)
+    }
+    fn format_name(&self) -> &'static str {
+        self.inner.format_name()
+    }
+}
+
 /// Opens `inputs` as one volume source, applying geometry overrides.
 pub fn open_input(
     inputs: &[PathBuf],
@@ -65,11 +98,26 @@ pub fn open_input(
     let first = inputs
         .first()
         .ok_or_else(|| SourceError::InvalidOption("no input given".into()))?;
+    for p in inputs {
+        if !p.exists() {
+            return Err(SourceError::io(
+                p,
+                std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or directory"),
+            ));
+        }
+    }
     let format = match opts.format {
         Some(f) => f,
+        None if opts.raw.is_some() => InputFormat::Raw,
         None => detect(first)?,
     };
-    let mut src: Box<dyn VolumeSource> = match format {
+    if inputs.len() > 1 && format != InputFormat::Tiff {
+        return Err(SourceError::InvalidOption(format!(
+            "{} input takes one file or directory; several inputs are only accepted as TIFF slices",
+            format.name()
+        )));
+    }
+    let src: Box<dyn VolumeSource> = match format {
         InputFormat::Raw => {
             let raw = opts.raw.as_ref().ok_or_else(|| {
                 SourceError::InvalidOption(format!(
@@ -77,47 +125,116 @@ pub fn open_input(
                     first.display()
                 ))
             })?;
-            if inputs.len() != 1 {
-                return Err(SourceError::InvalidOption(
-                    "raw input takes exactly one file".into(),
-                ));
-            }
-            let mut s = RawSource::open(first, raw)?;
-            apply_overrides(s.header_mut(), opts, first)?;
-            Box::new(s)
+            Box::new(RawSource::open(first, raw)?)
         }
+        InputFormat::Nifti => Box::new(volbrick_nifti::open(
+            first,
+            &volbrick_nifti::NiftiOptions::default(),
+        )?),
+        InputFormat::Tiff => {
+            let o = volbrick_tiff::TiffOptions::default();
+            if inputs.len() > 1 {
+                Box::new(volbrick_tiff::open_slices(inputs, &o)?)
+            } else {
+                Box::new(volbrick_tiff::open(first, &o)?)
+            }
+        }
+        InputFormat::Dicom => Box::new(volbrick_dicom::open(
+            first,
+            &volbrick_dicom::DicomOptions {
+                series: opts.series.clone(),
+                keep_phi: opts.keep_phi,
+            },
+        )?),
         other => {
             return Err(SourceError::unsupported(
                 first,
-                format!("the {other:?} reader is not built into this binary"),
+                format!("the {} reader is not built into this binary", other.name()),
             ));
         }
     };
-    let _ = &mut src;
-    Ok(src)
-}
-
-fn apply_overrides(
-    h: &mut volbrick_source::Header,
-    opts: &InputOptions,
-    path: &Path,
-) -> Result<(), SourceError> {
-    if let Some(s) = opts.spacing {
-        h.spacing = s;
-    }
-    if let Some(o) = opts.origin {
-        h.origin = o;
-    }
-    h.validate(path)
-}
-
-/// Guesses the format of `path` from its content, then its extension.
-pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
-    if !path.exists() {
-        return Err(SourceError::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or directory"),
+    if opts.raw.is_some() && format != InputFormat::Raw {
+        return Err(SourceError::InvalidOption(
+            "--dims/--type only apply to raw input".into(),
         ));
     }
-    Ok(InputFormat::Raw)
+    let mut header = src.header().clone();
+    if let Some(s) = opts.spacing {
+        header.spacing = s;
+    }
+    if let Some(o) = opts.origin {
+        header.origin = o;
+    }
+    header.validate(first)?;
+    Ok(Box::new(Overridden { inner: src, header }))
+}
+
+fn has_ext(p: &Path, exts: &[&str]) -> bool {
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    exts.iter().any(|e| name.ends_with(e))
+}
+
+/// Guesses the format of `path`: a directory is a DICOM series or a TIFF stack; a file is
+/// recognised by its magic bytes first, then by its extension.
+pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
+    if path.is_dir() {
+        if volbrick_dicom::looks_like_dicom(path) {
+            return Ok(InputFormat::Dicom);
+        }
+        if volbrick_tiff::list_slices(path).is_ok_and(|v| !v.is_empty()) {
+            return Ok(InputFormat::Tiff);
+        }
+        return Err(SourceError::malformed(
+            path,
+            "the directory holds neither DICOM files nor TIFF slices",
+        ));
+    }
+    let mut head = Vec::with_capacity(4096);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(4096).read_to_end(&mut head))
+        .map_err(|e| SourceError::io(path, e))?;
+    if head.is_empty() {
+        return Err(SourceError::malformed(path, "the file is empty"));
+    }
+    if head.starts_with(b"NRRD000") {
+        return Ok(InputFormat::Nrrd);
+    }
+    if volbrick_tiff::sniff(&head) {
+        return Ok(InputFormat::Tiff);
+    }
+    if volbrick_nifti::sniff(&head) {
+        return Ok(InputFormat::Nifti);
+    }
+    if head.len() >= 132 && &head[128..132] == b"DICM" {
+        return Ok(InputFormat::Dicom);
+    }
+    let text = String::from_utf8_lossy(&head[..head.len().min(1024)]);
+    if text.lines().take(30).any(|l| {
+        let k = l.split('=').next().unwrap_or("").trim();
+        matches!(k, "ObjectType" | "NDims" | "DimSize" | "ElementType")
+    }) {
+        return Ok(InputFormat::MetaImage);
+    }
+    if has_ext(path, &[".nrrd", ".nhdr"]) {
+        return Ok(InputFormat::Nrrd);
+    }
+    if has_ext(path, &[".mha", ".mhd"]) {
+        return Ok(InputFormat::MetaImage);
+    }
+    if volbrick_nifti::has_nifti_extension(path) {
+        return Ok(InputFormat::Nifti);
+    }
+    if volbrick_tiff::has_tiff_extension(path) {
+        return Ok(InputFormat::Tiff);
+    }
+    if volbrick_dicom::looks_like_dicom(path) || has_ext(path, &[".dcm"]) {
+        return Ok(InputFormat::Dicom);
+    }
+    Err(SourceError::InvalidOption(format!(
+        "{}: cannot tell the format from its content or extension; give --format, or --dims and --type for raw data",
+        path.display()
+    )))
 }

@@ -3,6 +3,7 @@ pub mod compare;
 pub mod convert;
 pub mod extract;
 pub mod inspect;
+pub mod list_series;
 pub mod verify;
 
 use clap::{Parser, Subcommand};
@@ -21,6 +22,8 @@ pub struct Cli {
 pub enum Command {
     /// Convert a scan (raw, NRRD, MetaImage, NIfTI, TIFF, DICOM series) into a .vbk container.
     Convert(convert::ConvertArgs),
+    /// List every DICOM series under a directory (UID, description, modality, slices, dims).
+    ListSeries(list_series::ListSeriesArgs),
     /// Show a container's header, levels and bricks (a table, or --json).
     Inspect(inspect::InspectArgs),
     /// Check a container's structure and every brick checksum (exit 0 only if all are right).
@@ -37,6 +40,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Convert(a) => convert::run(&a),
         Command::Inspect(a) => inspect::run(&a),
+        Command::ListSeries(a) => list_series::run(&a),
         Command::Verify(a) => verify::run(&a),
         Command::Extract(a) => extract::run(&a),
         Command::Compare(a) => compare::run(&a),
