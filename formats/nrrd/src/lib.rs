@@ -783,8 +783,8 @@ impl Parsed {
                 };
             }
             for (c, col) in cols.iter().enumerate() {
-                for r in 0..3 {
-                    header.direction[r * 3 + c] = col[r];
+                for (r, v) in col.iter().enumerate() {
+                    header.direction[r * 3 + c] = *v;
                 }
             }
         } else {
@@ -799,9 +799,9 @@ impl Parsed {
         }
         if space_dim.is_some() {
             if let Some(o) = &space_origin {
-                for j in 0..3 {
+                for (j, (out, f)) in header.origin.iter_mut().zip(flip).enumerate() {
                     let v = o.get(j).copied().unwrap_or(0.0);
-                    header.origin[j] = if v.is_finite() { v * flip[j] } else { 0.0 };
+                    *out = if v.is_finite() { v * f } else { 0.0 };
                 }
             }
         } else if let Some(mins) = &mins {
@@ -872,6 +872,15 @@ impl Parsed {
                 }
             }
         }
+        volbrick_source::limits::check_volume(path, header.dims, header.voxel_bytes()).map_err(
+            |e| match e {
+                SourceError::Limit { path, message } => SourceError::Limit {
+                    path,
+                    message: format!("header field `sizes`: {message}"),
+                },
+                other => other,
+            },
+        )?;
         header.validate(path)?;
 
         // --- payload --------------------------------------------------------------------------

@@ -186,7 +186,7 @@ fn bad_files_fail_fast_with_clear_errors() {
         ("nrrd-truncated.nrrd", &["truncated"]),
         ("nrrd-corrupt-gzip.nrrd", &["gzip"]),
         ("nrrd-truncated-gzip.nrrd", &["gzip"]),
-        ("nrrd-absurd-size.nrrd", &["limit"]),
+        ("nrrd-absurd-size.nrrd", &["limit", "sizes"]),
         (
             "nrrd-missing-datafile.nhdr",
             &["data file", "does-not-exist.raw"],
