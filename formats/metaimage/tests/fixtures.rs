@@ -170,3 +170,44 @@ fn bad_files_fail_fast_with_clear_errors() {
         }
     }
 }
+
+#[test]
+fn truncated_and_corrupted_copies_never_panic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let names = [
+        "sitk_u16_z.mha",
+        "sitk_vec3_f32_z.mha",
+        "hand_text.mha",
+        "hand_msb_f32.mha",
+        "hand_zlib_nosize.mha",
+        "hand_gzip.mha",
+        "hand_array.mha",
+    ];
+    let mut failures = 0;
+    for name in names {
+        let data = std::fs::read(dir().join(name)).unwrap();
+        let p = tmp.path().join(name);
+        let mut variants: Vec<Vec<u8>> =
+            [0, 8, 20, 60, data.len() / 3, data.len() / 2, data.len() - 1]
+                .iter()
+                .map(|&n| data[..n.min(data.len())].to_vec())
+                .collect();
+        for k in 0..24usize {
+            let mut d = data.clone();
+            let i = (k * 7919 + 13) % d.len();
+            d[i] ^= 0xA5;
+            variants.push(d);
+        }
+        for v in variants {
+            std::fs::write(&p, &v).unwrap();
+            let t = Instant::now();
+            let r = open(&p, &opts()).and_then(|mut s| read_all(&mut s));
+            assert!(t.elapsed() < Duration::from_secs(2), "{name}: slow");
+            if let Err(e) = r {
+                failures += 1;
+                assert!(e.to_string().contains(name), "{name}: {e}");
+            }
+        }
+    }
+    assert!(failures > names.len() * 7, "{failures} failures");
+}

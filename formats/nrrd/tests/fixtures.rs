@@ -235,3 +235,48 @@ fn bad_files_fail_fast_with_clear_errors() {
         }
     }
 }
+
+#[test]
+fn truncated_and_corrupted_copies_never_panic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let names = [
+        "sitk_u16_gz.nrrd",
+        "pynrrd_bzip2_i16.nrrd",
+        "pynrrd_ascii_f32.nrrd",
+        "unu_save_hex.nrrd",
+        "sitk_f64.nrrd",
+        "sitk_vec3_u8_gz.nrrd",
+        "pynrrd_time_first.nrrd",
+        "pynrrd_time_last_gz.nrrd",
+        "hand_aliases.nrrd",
+    ];
+    let opts = NrrdOptions { timestep: Some(1) };
+    let mut failures = 0;
+    for name in names {
+        let data = std::fs::read(dir().join(name)).unwrap();
+        let p = tmp.path().join(name);
+        let mut variants: Vec<Vec<u8>> =
+            [0, 8, 20, 60, data.len() / 3, data.len() / 2, data.len() - 1]
+                .iter()
+                .map(|&n| data[..n.min(data.len())].to_vec())
+                .collect();
+        for k in 0..24usize {
+            let mut d = data.clone();
+            let i = (k * 7919 + 13) % d.len();
+            d[i] ^= 0xA5;
+            variants.push(d);
+        }
+        for v in variants {
+            std::fs::write(&p, &v).unwrap();
+            let t = Instant::now();
+            let r = open(&p, &opts).and_then(|mut s| read_all(&mut s));
+            assert!(t.elapsed() < Duration::from_secs(2), "{name}: slow");
+            if let Err(e) = r {
+                failures += 1;
+                assert!(e.to_string().contains(name), "{name}: {e}");
+            }
+        }
+    }
+    // Most of the damaged copies are rejected (a flipped byte inside raw voxels is not).
+    assert!(failures > names.len() * 7, "{failures} failures");
+}
