@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use volbrick_nrrd::{open, NrrdOptions};
 use volbrick_raw::{RawOptions, RawSource};
+use volbrick_source::aligned::read_stats;
 use volbrick_source::endian::Endian;
 use volbrick_source::{VolumeSource, VoxelType};
 
@@ -43,17 +44,26 @@ fn read_whole(src: &mut dyn VolumeSource) -> u64 {
 fn best_rate<F: FnMut() -> Box<dyn VolumeSource>>(label: &str, bytes: u64, mut open: F) {
     let mut best = f64::MAX;
     let mut check = 0;
+    let mut io = (0, 0);
     for _ in 0..5 {
+        let before = read_stats();
         let t = Instant::now();
         let mut s = open();
         check = read_whole(&mut *s);
         best = best.min(t.elapsed().as_secs_f64());
+        let after = read_stats();
+        io = (
+            after.requests - before.requests,
+            after.aligned_requests - before.aligned_requests,
+        );
     }
     println!(
-        "{label:<28} {:>8.1} MB/s  ({:.3} s for {} MB, check {check})",
+        "{label:<28} {:>8.1} MB/s  ({:.3} s for {} MB, check {check}; aligned reads {}/{})",
         bytes as f64 / best / 1e6,
         best,
-        bytes / 1_000_000
+        bytes / 1_000_000,
+        io.1,
+        io.0
     );
 }
 
@@ -69,6 +79,67 @@ fn main() {
     };
     let n: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(256);
     std::fs::create_dir_all(&dir).expect("dir");
+    // `reuse` as the third argument keeps the files of an earlier run (to compare builds on
+    // the identical gzip stream).
+    let reuse = args.get(3).is_some_and(|a| a == "reuse") && dir.join("vol_gz.nrrd").exists();
+    if !reuse {
+        write_files(&dir, n);
+    }
+    let bytes = n * n * n * 2;
+    let raw = dir.join("vol.raw");
+    let nrrd_raw = dir.join("vol.nrrd");
+    let nrrd_gz = dir.join("vol_gz.nrrd");
+    let gz_len = std::fs::metadata(dir.join("vol.raw.gz")).expect("gz").len();
+    println!(
+        "{n}^3 u16 = {} MB; gzip stream {} MB (ratio {:.2}); files in {}",
+        bytes / 1_000_000,
+        gz_len / 1_000_000,
+        bytes as f64 / gz_len as f64,
+        dir.display()
+    );
+    let opts = RawOptions {
+        dims: [n, n, n],
+        voxel_type: VoxelType::U16,
+        endian: Endian::Little,
+        header_bytes: 0,
+        components: 1,
+    };
+    let p: &Path = &raw;
+    best_rate("raw file via RawSource", bytes, || {
+        Box::new(RawSource::open(p, &opts).expect("raw"))
+    });
+    best_rate("raw-encoded NRRD", bytes, || {
+        Box::new(open(&nrrd_raw, &NrrdOptions::default()).expect("nrrd"))
+    });
+    best_rate("gzip-encoded NRRD", bytes, || {
+        Box::new(open(&nrrd_gz, &NrrdOptions::default()).expect("nrrd gz"))
+    });
+    // The same gzip stream through the system's gzip, in the same run.
+    let gz_path = dir.join("vol.raw.gz");
+    let mut best = f64::MAX;
+    for _ in 0..5 {
+        let t = Instant::now();
+        let ok = std::process::Command::new("gzip")
+            .arg("-dc")
+            .arg(&gz_path)
+            .stdout(std::process::Stdio::null())
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        if !ok {
+            println!("gzip -dc: not available");
+            return;
+        }
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    println!(
+        "{:<28} {:>8.1} MB/s  ({best:.3} s)",
+        "gzip -dc > /dev/null",
+        bytes as f64 / best / 1e6
+    );
+}
+
+fn write_files(dir: &Path, n: u64) {
     // Constant shells plus a little noise: compresses about like a CT scan.
     let mut vol = Vec::with_capacity((n * n * n * 2) as usize);
     let mut rng = 0x2545F4914F6CDD1Du64;
@@ -85,7 +156,6 @@ fn main() {
             }
         }
     }
-    let bytes = vol.len() as u64;
     let raw = dir.join("vol.raw");
     std::fs::write(&raw, &vol).expect("write raw");
     let head = format!(
@@ -106,28 +176,4 @@ fn main() {
         .unwrap();
     f.write_all(&gz).unwrap();
     drop(f);
-    println!(
-        "{n}^3 u16 = {} MB; gzip stream {} MB (ratio {:.2}); files in {}",
-        bytes / 1_000_000,
-        gz.len() / 1_000_000,
-        bytes as f64 / gz.len() as f64,
-        dir.display()
-    );
-    let opts = RawOptions {
-        dims: [n, n, n],
-        voxel_type: VoxelType::U16,
-        endian: Endian::Little,
-        header_bytes: 0,
-        components: 1,
-    };
-    let p: &Path = &raw;
-    best_rate("raw file via RawSource", bytes, || {
-        Box::new(RawSource::open(p, &opts).expect("raw"))
-    });
-    best_rate("raw-encoded NRRD", bytes, || {
-        Box::new(open(&nrrd_raw, &NrrdOptions::default()).expect("nrrd"))
-    });
-    best_rate("gzip-encoded NRRD", bytes, || {
-        Box::new(open(&nrrd_gz, &NrrdOptions::default()).expect("nrrd gz"))
-    });
 }

@@ -15,6 +15,14 @@
 //! The payload of all files concatenated, in file order, is the format's array in its own axis
 //! order; a [`Selection`] picks the part of it that is the volume (all of it, a contiguous range
 //! such as one time step of a time-slowest file, or a strided pick).
+//!
+//! # Deflate backend
+//! gzip and zlib go through `flate2` with the `zlib-rs` backend (feature `zlib-rs`, the
+//! default): pure Rust like the default `miniz_oxide`, so no C toolchain is needed, and the
+//! faster decoder of the two on the same stream in `examples/nrrd_bench.rs` of volbrick-nrrd
+//! (256³ u16, 2-core shared machine: zlib-rs 98–135 MB/s, miniz_oxide 91–103 MB/s, system
+//! `gzip -dc` 66–69 MB/s in the same runs). `--no-default-features --features miniz` switches
+//! to miniz_oxide for comparison. bzip2 uses the `bzip2` crate's pure-Rust `libbz2-rs-sys`.
 #![deny(missing_docs)]
 
 mod decode;
