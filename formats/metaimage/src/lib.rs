@@ -35,6 +35,9 @@ use volbrick_source::{Header, SourceError, VolumeSource, VoxelType};
 #[derive(Debug, Clone, Default)]
 pub struct MetaImageOptions {}
 
+/// File name extensions of MetaImage files (data after the header, separate data), lower case.
+pub const EXTENSIONS: &[&str] = &["mha", "mhd"];
+
 /// True if `first_bytes` look like a MetaImage text header: `Key = Value` lines whose keys
 /// include at least two of `ObjectType`, `NDims`, `DimSize` (case-insensitive).
 pub fn sniff(first_bytes: &[u8]) -> bool {

@@ -43,6 +43,9 @@ pub struct NrrdOptions {
     pub timestep: Option<u64>,
 }
 
+/// File name extensions of NRRD files (attached and detached header), lower case.
+pub const EXTENSIONS: &[&str] = &["nrrd", "nhdr"];
+
 /// True if `first_bytes` (the first few bytes of a file) start with the NRRD magic `NRRD000`
 /// (or the early `NRRD00.01`).
 pub fn sniff(first_bytes: &[u8]) -> bool {
