@@ -199,7 +199,7 @@ pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
     if head.is_empty() {
         return Err(SourceError::malformed(path, "the file is empty"));
     }
-    if head.starts_with(b"NRRD000") {
+    if volbrick_nrrd::sniff(&head) {
         return Ok(InputFormat::Nrrd);
     }
     if volbrick_tiff::sniff(&head) {
@@ -211,11 +211,7 @@ pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
     if head.len() >= 132 && &head[128..132] == b"DICM" {
         return Ok(InputFormat::Dicom);
     }
-    let text = String::from_utf8_lossy(&head[..head.len().min(1024)]);
-    if text.lines().take(30).any(|l| {
-        let k = l.split('=').next().unwrap_or("").trim();
-        matches!(k, "ObjectType" | "NDims" | "DimSize" | "ElementType")
-    }) {
+    if volbrick_metaimage::sniff(&head) {
         return Ok(InputFormat::MetaImage);
     }
     if has_ext(path, &[".nrrd", ".nhdr"]) {
