@@ -146,12 +146,16 @@ pub fn open_input(
                 keep_phi: opts.keep_phi,
             },
         )?),
-        other => {
-            return Err(SourceError::unsupported(
-                first,
-                format!("the {} reader is not built into this binary", other.name()),
-            ));
-        }
+        InputFormat::Nrrd => Box::new(volbrick_nrrd::open(
+            first,
+            &volbrick_nrrd::NrrdOptions {
+                timestep: opts.timestep,
+            },
+        )?),
+        InputFormat::MetaImage => Box::new(volbrick_metaimage::open(
+            first,
+            &volbrick_metaimage::MetaImageOptions::default(),
+        )?),
     };
     if opts.raw.is_some() && format != InputFormat::Raw {
         return Err(SourceError::InvalidOption(
