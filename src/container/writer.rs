@@ -45,10 +45,48 @@ pub struct WriteStats {
     pub fsync_seconds: f64,
 }
 
+/// Writes chunks on a thread of its own, so that the kernel's copy overlaps the pyramid.
+struct ChunkWriter {
+    tx: std::sync::mpsc::SyncSender<(Vec<u8>, u64)>,
+    recycled: std::sync::mpsc::Receiver<Vec<u8>>,
+    handle: std::thread::JoinHandle<(File, std::io::Result<()>)>,
+}
+
+impl ChunkWriter {
+    fn start(file: File) -> ChunkWriter {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(Vec<u8>, u64)>(1);
+        let (back_tx, recycled) = std::sync::mpsc::sync_channel::<Vec<u8>>(2);
+        let handle = std::thread::spawn(move || {
+            for (chunk, at) in rx.iter() {
+                if let Err(e) = file.write_all_at(&chunk, at) {
+                    return (file, Err(e));
+                }
+                let _ = back_tx.try_send(chunk);
+            }
+            (file, Ok(()))
+        });
+        ChunkWriter {
+            tx,
+            recycled,
+            handle,
+        }
+    }
+
+    /// Waits for every queued chunk and gives the file back.
+    fn finish(self) -> (File, std::io::Result<()>) {
+        drop(self.tx);
+        match self.handle.join() {
+            Ok(r) => r,
+            Err(_) => panic!("chunk writer thread panicked"),
+        }
+    }
+}
+
 /// Streams a container to disk. Dropping it without [`ContainerWriter::finish`] removes the
 /// temporary file, so a failed conversion leaves nothing under the output name.
 pub struct ContainerWriter {
     file: Option<File>,
+    chunks: Option<ChunkWriter>,
     tmp: PathBuf,
     target: PathBuf,
     opts: WriterOptions,
@@ -109,8 +147,10 @@ impl ContainerWriter {
             total += g.iter().map(|&v| v as u64).product::<u64>();
         }
         let n = levels.len();
+        let chunks = Some(ChunkWriter::start(file.try_clone().map_err(io(&tmp))?));
         Ok(ContainerWriter {
             file: Some(file),
+            chunks,
             tmp,
             target: target.to_path_buf(),
             opts,
@@ -162,13 +202,29 @@ impl ContainerWriter {
         if self.chunk.is_empty() {
             return Ok(());
         }
-        self.file()
-            .write_all_at(&self.chunk, self.chunk_start)
-            .map_err(io(&self.tmp))?;
+        let w = self
+            .chunks
+            .as_ref()
+            .expect("chunk writer runs until finish");
+        let mut next = w
+            .recycled
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(BULK_ALIGN as usize));
+        next.clear();
+        let full = std::mem::replace(&mut self.chunk, next);
+        let len = full.len() as u64;
+        if w.tx.send((full, self.chunk_start)).is_err() {
+            // The thread stopped on an error: collect it.
+            let (_, r) = self.chunks.take().expect("chunk writer").finish();
+            r.map_err(io(&self.tmp))?;
+            return Err(ContainerError::Io {
+                path: self.tmp.clone(),
+                source: std::io::Error::other("chunk writer stopped"),
+            });
+        }
         self.stats.bulk_requests += 1;
-        self.stats.bulk_bytes += self.chunk.len() as u64;
-        self.chunk_start += self.chunk.len() as u64;
-        self.chunk.clear();
+        self.stats.bulk_bytes += len;
+        self.chunk_start += len;
         Ok(())
     }
 
@@ -180,7 +236,7 @@ impl ContainerWriter {
         Ok(())
     }
 
-    fn encode(&self, b: Brick) -> (Brick, BrickEntry, Option<Vec<u8>>) {
+    fn encode(codec: Codec, voxel_bytes: usize, b: Brick) -> (Brick, BrickEntry, Option<Vec<u8>>) {
         let raw_len = b.data.len() as u64;
         let mut e = BrickEntry {
             offset: 0,
@@ -194,7 +250,7 @@ impl ContainerWriter {
             constant: [0; 32],
         };
         if b.flags & FLAG_CONSTANT != 0 {
-            let vb = self.header.voxel_bytes() as usize;
+            let vb = voxel_bytes;
             e.constant[..vb].copy_from_slice(&b.data[..vb]);
             e.codec = format::CODEC_CONSTANT;
             e.checksum = format::checksum(&e.constant);
@@ -207,7 +263,7 @@ impl ContainerWriter {
                 None,
             );
         }
-        let compressed = match self.opts.codec {
+        let compressed = match codec {
             Codec::None => None,
             Codec::Zstd(level) => zstd::bulk::compress(&b.data, level)
                 .ok()
@@ -361,6 +417,8 @@ impl ContainerWriter {
         self.append(&mb)?;
         let file_len = self.pos;
         self.flush_chunk()?;
+        let (_, r) = self.chunks.take().expect("chunk writer").finish();
+        r.map_err(io(&self.tmp))?;
         let sb = Superblock {
             minor: format::VERSION_MINOR,
             header: (header_off, hb.len() as u64),
@@ -404,8 +462,13 @@ impl BrickSink for ContainerWriter {
         &mut self,
         bricks: Vec<Brick>,
     ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
-        let encoded: Vec<(Brick, BrickEntry, Option<Vec<u8>>)> =
-            bricks.into_par_iter().map(|b| self.encode(b)).collect();
+        let encoded: Vec<(Brick, BrickEntry, Option<Vec<u8>>)> = {
+            let (codec, vb) = (self.opts.codec, self.header.voxel_bytes() as usize);
+            bricks
+                .into_par_iter()
+                .map(|b| Self::encode(codec, vb, b))
+                .collect()
+        };
         for (b, mut e, comp) in encoded {
             let slot = self.entry_slot(b.level, b.grid)?;
             if self.entries[slot].is_some() {
@@ -432,6 +495,9 @@ impl BrickSink for ContainerWriter {
 
 impl Drop for ContainerWriter {
     fn drop(&mut self) {
+        if let Some(w) = self.chunks.take() {
+            let _ = w.finish();
+        }
         if self.file.take().is_some() {
             let _ = std::fs::remove_file(&self.tmp);
         }

@@ -19,7 +19,22 @@ use rayon::prelude::*;
 use scalar::Scalar;
 use stats::{Histogram1D, Histogram2D, StatsAccumulator};
 use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
+use std::time::Instant;
+
+/// Nanoseconds spent per phase (printed with `VOLBRICK_TIMINGS=1`): planes, stats, cut, downsample, sink.
+pub static PHASE_NS: [AtomicU64; 5] = [
+    AtomicU64::new(0),
+    AtomicU64::new(0),
+    AtomicU64::new(0),
+    AtomicU64::new(0),
+    AtomicU64::new(0),
+];
+
+fn phase(i: usize, t: Instant) {
+    PHASE_NS[i].fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
+}
 use volbrick_source::{Header, SourceError, VolumeSource, VoxelType};
 
 /// The downsampling filter (`--filter`).
@@ -279,12 +294,36 @@ fn build_typed<T: Scalar>(
         vmax: f64::NEG_INFINITY,
     };
     let mut stats = StatsAccumulator::new(nxu, nyu, c, h.spacing, !h.voxel_type.is_float());
-    let mut window: VecDeque<Vec<f64>> = VecDeque::new(); // level-0 planes z-1, z for gradients
 
     let sb = h.slice_bytes();
     let hz = slab_height(sb, nz);
-    // A reader thread keeps one slab in flight while this thread computes.
-    std::thread::scope(|scope| -> Result<(), BuildError> {
+    // A reader thread keeps one slab in flight while this thread computes; a statistics thread
+    // folds level-0 planes into the histograms in z order, overlapped with the pyramid.
+    let stats_out = std::thread::scope(|scope| -> Result<_, BuildError> {
+        let (stx, srx) = std::sync::mpsc::sync_channel::<Plane<T>>(4);
+        let stats_thread = scope.spawn(move || {
+            let mut window: VecDeque<Vec<f32>> = VecDeque::new(); // planes z-1, z for gradients
+            for (z, plane) in srx.iter().enumerate() {
+                let t = Instant::now();
+                window.push_back(stats.component0(&plane));
+                drop(plane);
+                // Statistics for the previous plane, now that its upper neighbour exists.
+                if window.len() == 3 {
+                    stats.add_plane(&window[0], &window[1], &window[2], 1.0, 1.0);
+                    window.pop_front();
+                } else if window.len() == 2 && z == 1 {
+                    stats.add_plane(&window[0], &window[0], &window[1], 0.0, 1.0);
+                }
+                phase(1, t);
+            }
+            // The last level-0 plane (or the only one).
+            match window.len() {
+                1 => stats.add_plane(&window[0], &window[0], &window[0], 0.0, 0.0),
+                2 => stats.add_plane(&window[0], &window[1], &window[1], 1.0, 0.0),
+                _ => {}
+            }
+            stats.finish()
+        });
         let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<u8>), SourceError>>(1);
         let reader = scope.spawn(move || {
             let mut z = 0;
@@ -304,16 +343,13 @@ fn build_typed<T: Scalar>(
             let (z0, buf) = msg?;
             for (i, chunk) in buf.chunks_exact(sb as usize).enumerate() {
                 let z = z0 + i as u64;
+                let t = Instant::now();
                 let mut plane = Vec::with_capacity(plane_len);
                 plane.extend(chunk.chunks_exact(T::SIZE).map(T::from_le));
                 let plane = Arc::new(plane);
-                // Statistics for the previous plane, now that its upper neighbour exists.
-                window.push_back(stats.component0(&plane));
-                if window.len() == 3 {
-                    stats.add_plane(&window[0], &window[1], &window[2], 1.0, 1.0);
-                    window.pop_front();
-                } else if window.len() == 2 && z == 1 {
-                    stats.add_plane(&window[0], &window[0], &window[1], 0.0, 1.0);
+                phase(0, t);
+                if stx.send(plane.clone()).is_err() {
+                    return Err(BuildError::Options("the statistics thread stopped".into()));
                 }
                 push_plane(&mut states, &mut ctx, 0, z, plane)?;
             }
@@ -321,20 +357,26 @@ fn build_typed<T: Scalar>(
             progress(done);
         }
         let _ = reader.join();
+        drop(stx);
+        let out = stats_thread
+            .join()
+            .map_err(|_| BuildError::Options("the statistics thread panicked".into()))?;
         if done != nz {
             return Err(BuildError::Source(SourceError::BadRequest(format!(
                 "the reader stopped after {done} of {nz} slices"
             ))));
         }
-        Ok(())
+        Ok(out)
     })?;
-    // The last level-0 plane (or the only one).
-    match window.len() {
-        1 => stats.add_plane(&window[0], &window[0], &window[0], 0.0, 0.0),
-        2 => stats.add_plane(&window[0], &window[1], &window[1], 1.0, 0.0),
-        _ => {}
+    let (histogram, histogram2d, nan_count, inf_count) = stats_out;
+    if std::env::var_os("VOLBRICK_TIMINGS").is_some() {
+        let n: Vec<String> = ["planes", "stats", "cut", "downsample", "sink"]
+            .iter()
+            .zip(&PHASE_NS)
+            .map(|(k, v)| format!("{k} {:.3}s", v.load(Ordering::Relaxed) as f64 * 1e-9))
+            .collect();
+        eprintln!("timings: {}", n.join(", "));
     }
-    let (histogram, histogram2d, nan_count, inf_count) = stats.finish();
     let value_range = if ctx.vmin <= ctx.vmax {
         [ctx.vmin, ctx.vmax]
     } else {
@@ -376,7 +418,9 @@ fn push_plane<T: Scalar>(
             if z + 1 < need_end {
                 break;
             }
+            let t = Instant::now();
             let bricks = cut_row(st, ctx, l as u32, k);
+            phase(2, t);
             if l == 0 {
                 for br in &bricks {
                     for ch in 0..ctx.c {
@@ -388,7 +432,9 @@ fn push_plane<T: Scalar>(
                 }
             }
             ctx.bricks += bricks.len() as u64;
+            let t = Instant::now();
             ctx.sink.put_bricks(bricks).map_err(BuildError::Sink)?;
+            phase(4, t);
             st.next_row += 1;
             let keep_from = ((k + 1) * b).saturating_sub(g);
             while st.ring_z0 < keep_from && !st.ring.is_empty() {
@@ -396,6 +442,7 @@ fn push_plane<T: Scalar>(
                 st.ring_z0 += 1;
             }
         }
+        let t = Instant::now();
         if l + 1 < states.len() {
             let hn = states[l].plan.halve_next;
             let (nxu, nyu) = (nx as usize, ny as usize);
@@ -441,6 +488,7 @@ fn push_plane<T: Scalar>(
                 work.push((l + 1, z, Arc::new(out)));
             }
         }
+        phase(3, t);
     }
     Ok(())
 }

@@ -143,6 +143,39 @@ pub struct StatsAccumulator {
     h2: Vec<u64>,
     nan: u64,
     inf: u64,
+    grad: Vec<f32>,
+}
+
+/// What one row chunk of a plane produced.
+struct ChunkOut {
+    vmin: f32,
+    vmax: f32,
+    gmax: f32,
+    nan: u64,
+    inf: u64,
+    counting: bool,
+    h1: Vec<u32>,
+    h2: Vec<u32>,
+}
+
+impl ChunkOut {
+    fn new(counting: bool) -> ChunkOut {
+        let (n1, n2) = if counting {
+            (HIST1D_BINS, HIST2D_VALUE_BINS * HIST2D_GRAD_BINS)
+        } else {
+            (0, 0)
+        };
+        ChunkOut {
+            vmin: f32::INFINITY,
+            vmax: f32::NEG_INFINITY,
+            gmax: 0.0,
+            nan: 0,
+            inf: 0,
+            counting,
+            h1: vec![0; n1],
+            h2: vec![0; n2],
+        }
+    }
 }
 
 impl StatsAccumulator {
@@ -161,22 +194,32 @@ impl StatsAccumulator {
             h2: vec![0; HIST2D_VALUE_BINS * HIST2D_GRAD_BINS],
             nan: 0,
             inf: 0,
+            grad: Vec::new(),
         }
     }
 
-    /// Component 0 of a plane as f64, the form [`StatsAccumulator::add_plane`] takes.
-    pub fn component0<T: Scalar>(&self, plane: &[T]) -> Vec<f64> {
-        plane.iter().step_by(self.c).map(|v| v.to_f64()).collect()
+    /// Component 0 of a plane as f32, the form [`StatsAccumulator::add_plane`] takes (histogram
+    /// binning does not need more precision).
+    pub fn component0<T: Scalar>(&self, plane: &[T]) -> Vec<f32> {
+        plane
+            .iter()
+            .step_by(self.c)
+            .map(|v| v.to_f64() as f32)
+            .collect()
     }
 
     /// Adds plane `cur` (component 0, see [`StatsAccumulator::component0`]) given its neighbours
     /// below and above. At the volume border pass `cur` itself as the missing neighbour with a
     /// distance of 0: differences are then one-sided.
+    ///
+    /// One pass computes gradients and counts them into the current bins; only when a value falls
+    /// outside the bins (rare after the first planes) do the bins grow and the plane is counted
+    /// again from the stored gradients.
     pub fn add_plane(
         &mut self,
-        below: &[f64],
-        cur: &[f64],
-        above: &[f64],
+        below: &[f32],
+        cur: &[f32],
+        above: &[f32],
         dz_below: f64,
         dz_above: f64,
     ) {
@@ -184,78 +227,121 @@ impl StatsAccumulator {
         let sp = self.spacing;
         let zspan = dz_below + dz_above;
         let inv_dz = if zspan > 0.0 {
-            1.0 / (zspan * sp[2])
+            (1.0 / (zspan * sp[2])) as f32
         } else {
             0.0
         };
-        // Pass 1: gradient magnitudes and ranges.
-        let mut grad = vec![0f64; nx * ny];
-        let (vmin, vmax, gmax, nan, inf) = grad
-            .par_chunks_mut(nx)
+        let inv_dy_mid = (1.0 / (2.0 * sp[1])) as f32;
+        let inv_dy_edge = if ny > 1 { (1.0 / sp[1]) as f32 } else { 0.0 };
+        let inv_dx_mid = (1.0 / (2.0 * sp[0])) as f32;
+        let inv_dx_edge = if nx > 1 { (1.0 / sp[0]) as f32 } else { 0.0 };
+        let rows_per_chunk = ny.div_ceil(2 * rayon::current_num_threads()).max(4);
+        let mut grad = std::mem::take(&mut self.grad);
+        grad.resize(nx * ny, 0.0);
+        let spec = self.v1.ready && self.v2.ready && self.g2.ready;
+        let (v1, v2, g2) = (self.v1, self.v2, self.g2);
+        let (i1, iv2, ig2) = (1.0 / v1.width, 1.0 / v2.width, 1.0 / g2.width);
+        let (lo, hi) = (v1.lo.max(v2.lo), v1.hi().min(v2.hi()));
+        let ghi = g2.hi();
+        let nv2 = HIST2D_VALUE_BINS;
+        let chunks: Vec<ChunkOut> = grad
+            .par_chunks_mut(rows_per_chunk * nx)
             .enumerate()
-            .with_min_len(8)
-            .map(|(y, grow)| {
-                let (mut vmin, mut vmax, mut gmax, mut nan, mut inf) =
-                    (f64::INFINITY, f64::NEG_INFINITY, 0f64, 0u64, 0u64);
-                let ym = y.saturating_sub(1);
-                let yp = (y + 1).min(ny - 1);
-                let inv_dy = if yp > ym {
-                    1.0 / ((yp - ym) as f64 * sp[1])
-                } else {
-                    0.0
-                };
-                let row = &cur[y * nx..(y + 1) * nx];
-                let rm = &cur[ym * nx..(ym + 1) * nx];
-                let rp = &cur[yp * nx..(yp + 1) * nx];
-                let rb = &below[y * nx..(y + 1) * nx];
-                let ra = &above[y * nx..(y + 1) * nx];
-                let inv_dx_mid = 1.0 / (2.0 * sp[0]);
-                let inv_dx_edge = if nx > 1 { 1.0 / sp[0] } else { 0.0 };
-                for x in 0..nx {
-                    let v = row[x];
-                    if !v.is_finite() {
-                        if v.is_nan() {
-                            nan += 1;
-                        } else {
-                            inf += 1;
-                        }
-                        grow[x] = f64::NAN;
-                        continue;
-                    }
-                    vmin = vmin.min(v);
-                    vmax = vmax.max(v);
-                    let dx = if x > 0 && x + 1 < nx {
-                        (row[x + 1] - row[x - 1]) * inv_dx_mid
+            .map(|(ci, gchunk)| {
+                let mut o = ChunkOut::new(spec);
+                for (r, grow) in gchunk.chunks_mut(nx).enumerate() {
+                    let y = ci * rows_per_chunk + r;
+                    let (ym, yp) = (y.saturating_sub(1), (y + 1).min(ny - 1));
+                    let inv_dy = if y > 0 && y + 1 < ny {
+                        inv_dy_mid
                     } else {
-                        (row[(x + 1).min(nx - 1)] - row[x.saturating_sub(1)]) * inv_dx_edge
+                        inv_dy_edge
                     };
-                    let dy = (rp[x] - rm[x]) * inv_dy;
-                    let dz = (ra[x] - rb[x]) * inv_dz;
-                    let m = (dx * dx + dy * dy + dz * dz).sqrt();
-                    grow[x] = m;
-                    if m > gmax {
-                        gmax = m;
+                    let row = &cur[y * nx..(y + 1) * nx];
+                    let rm = &cur[ym * nx..(ym + 1) * nx];
+                    let rp = &cur[yp * nx..(yp + 1) * nx];
+                    let rb = &below[y * nx..(y + 1) * nx];
+                    let ra = &above[y * nx..(y + 1) * nx];
+                    for x in 0..nx {
+                        let v = row[x];
+                        if !v.is_finite() {
+                            if v.is_nan() {
+                                o.nan += 1;
+                            } else {
+                                o.inf += 1;
+                            }
+                            grow[x] = f32::NAN;
+                            continue;
+                        }
+                        o.vmin = o.vmin.min(v);
+                        o.vmax = o.vmax.max(v);
+                        let dx = if x > 0 && x + 1 < nx {
+                            (row[x + 1] - row[x - 1]) * inv_dx_mid
+                        } else {
+                            (row[(x + 1).min(nx - 1)] - row[x.saturating_sub(1)]) * inv_dx_edge
+                        };
+                        let dy = (rp[x] - rm[x]) * inv_dy;
+                        let dz = (ra[x] - rb[x]) * inv_dz;
+                        let m = (dx * dx + dy * dy + dz * dz).sqrt();
+                        grow[x] = m;
+                        if m > o.gmax {
+                            o.gmax = m;
+                        }
+                        if o.counting {
+                            let vd = v as f64;
+                            let gd = m as f64;
+                            if vd >= lo && vd < hi && gd < ghi {
+                                o.h1[v1.index(vd, i1)] += 1;
+                                if gd.is_finite() {
+                                    o.h2[g2.index(gd, ig2) * nv2 + v2.index(vd, iv2)] += 1;
+                                }
+                            } else if !gd.is_finite() && vd >= lo && vd < hi {
+                                o.h1[v1.index(vd, i1)] += 1;
+                            } else {
+                                o.counting = false;
+                            }
+                        }
                     }
                 }
-                (vmin, vmax, gmax, nan, inf)
+                o
             })
-            .reduce(
-                || (f64::INFINITY, f64::NEG_INFINITY, 0f64, 0u64, 0u64),
-                |a, b| {
-                    (
-                        a.0.min(b.0),
-                        a.1.max(b.1),
-                        a.2.max(b.2),
-                        a.3 + b.3,
-                        a.4 + b.4,
-                    )
-                },
-            );
-        self.nan += nan;
-        self.inf += inf;
+            .collect();
+        let mut vmin = f32::INFINITY;
+        let mut vmax = f32::NEG_INFINITY;
+        let mut gmax = 0f32;
+        let mut all_counted = spec;
+        for c in &chunks {
+            self.nan += c.nan;
+            self.inf += c.inf;
+            vmin = vmin.min(c.vmin);
+            vmax = vmax.max(c.vmax);
+            gmax = gmax.max(c.gmax);
+            all_counted &= c.counting;
+        }
         if vmin > vmax {
+            self.grad = grad;
             return; // nothing finite in this plane
         }
+        if all_counted {
+            for c in &chunks {
+                self.h1
+                    .iter_mut()
+                    .zip(&c.h1)
+                    .for_each(|(a, &b)| *a += b as u64);
+                self.h2
+                    .iter_mut()
+                    .zip(&c.h2)
+                    .for_each(|(a, &b)| *a += b as u64);
+            }
+            self.grad = grad;
+            return;
+        }
+        drop(chunks);
+        let (vmin, vmax, gmax) = (
+            vmin as f64,
+            vmax as f64,
+            if gmax.is_finite() { gmax as f64 } else { 0.0 },
+        );
         for off in self.v1.cover(vmin, vmax) {
             merge_1d(&mut self.h1, off);
         }
@@ -264,47 +350,40 @@ impl StatsAccumulator {
         if !vm.is_empty() || !gm.is_empty() {
             self.remap_2d(&vm, &gm);
         }
-        // Pass 2: count (integer sums: order-independent, so deterministic for any thread count).
-        // A few large row chunks keep the per-chunk accumulators cheap.
+        // Count again with the grown bins (integer sums: deterministic for any thread count).
         let (v1, v2, g2) = (self.v1, self.v2, self.g2);
         let (i1, iv2, ig2) = (1.0 / v1.width, 1.0 / v2.width, 1.0 / g2.width);
-        let nv2 = HIST2D_VALUE_BINS;
-        let rows_per_chunk = ny.div_ceil(2 * rayon::current_num_threads()).max(8);
-        let (h1, h2) = grad
+        let counted: Vec<ChunkOut> = grad
             .par_chunks(rows_per_chunk * nx)
             .enumerate()
             .map(|(ci, gchunk)| {
-                let mut h1 = vec![0u64; HIST1D_BINS];
-                let mut h2 = vec![0u64; HIST2D_VALUE_BINS * HIST2D_GRAD_BINS];
-                let y0 = ci * rows_per_chunk;
+                let mut o = ChunkOut::new(true);
+                let base = ci * rows_per_chunk * nx;
                 for (k, &g) in gchunk.iter().enumerate() {
-                    let idx = y0 * nx + k;
-                    let v = cur[idx];
+                    let v = cur[base + k];
                     if !v.is_finite() {
                         continue;
                     }
-                    h1[v1.index(v, i1)] += 1;
+                    let vd = v as f64;
+                    o.h1[v1.index(vd, i1)] += 1;
                     if g.is_finite() {
-                        h2[g2.index(g, ig2) * nv2 + v2.index(v, iv2)] += 1;
+                        o.h2[g2.index(g as f64, ig2) * nv2 + v2.index(vd, iv2)] += 1;
                     }
                 }
-                (h1, h2)
+                o
             })
-            .reduce(
-                || {
-                    (
-                        vec![0u64; HIST1D_BINS],
-                        vec![0u64; HIST2D_VALUE_BINS * HIST2D_GRAD_BINS],
-                    )
-                },
-                |(mut a1, mut a2), (b1, b2)| {
-                    a1.iter_mut().zip(&b1).for_each(|(a, b)| *a += b);
-                    a2.iter_mut().zip(&b2).for_each(|(a, b)| *a += b);
-                    (a1, a2)
-                },
-            );
-        self.h1.iter_mut().zip(&h1).for_each(|(a, b)| *a += b);
-        self.h2.iter_mut().zip(&h2).for_each(|(a, b)| *a += b);
+            .collect();
+        for c in &counted {
+            self.h1
+                .iter_mut()
+                .zip(&c.h1)
+                .for_each(|(a, &b)| *a += b as u64);
+            self.h2
+                .iter_mut()
+                .zip(&c.h2)
+                .for_each(|(a, &b)| *a += b as u64);
+        }
+        self.grad = grad;
         let _ = self.integer;
     }
 
