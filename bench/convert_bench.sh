@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Conversion benchmarks for docs/performance.md (not run in CI).
+# usage: bench/convert_bench.sh [WORKDIR]   (default /tmp/vbk-bench; needs ~4 GiB free)
+# Optional peer: a Python with tensorstore and numpy in $TS_PYTHON (pip install tensorstore numpy).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+W=${1:-/tmp/vbk-bench}
+mkdir -p "$W"
+cargo build --release --quiet
+cargo build --release --quiet --example gen_ct
+V=$PWD/target/release/volbrick
+G=$PWD/target/release/examples/gen_ct
+[ -f "$W/ct512.raw" ] || "$G" "$W/ct512.raw" 512 512 512
+[ -f "$W/ct2048.raw" ] || "$G" "$W/ct2048.raw" 512 512 2048
+cat "$W/ct512.raw" > /dev/null
+t() { local s e; s=$(date +%s.%N); "$@" > /dev/null; e=$(date +%s.%N); echo "$e - $s" | bc; }
+conv() { "$V" convert "$W/ct512.raw" --dims 512,512,512 --type u16 -q --force "$@"; }
+echo "round cp cat none none+fsync zstd3 tensorstore (seconds)"
+for r in 1 2 3; do
+  a=$(t cp "$W/ct512.raw" "$W/cp.raw"); rm -f "$W/cp.raw"
+  b=$(t sh -c "cat '$W/ct512.raw' > '$W/cat.raw'"); rm -f "$W/cat.raw"
+  c=$(t conv --codec none --no-fsync -o "$W/none.vbk")
+  d=$(t conv --codec none -o "$W/fsync.vbk")
+  e=$(t conv --codec zstd:3 --no-fsync -o "$W/z3.vbk")
+  f=-
+  if [ -n "${TS_PYTHON:-}" ]; then
+    f=$(t "$TS_PYTHON" bench/tensorstore_pyramid.py "$W/ct512.raw" 512 512 512 "$W/ts")
+  fi
+  echo "$r $a $b $c $d $e $f"
+done
+ls -l "$W/none.vbk" "$W/z3.vbk" "$W/ct512.raw"
+[ -d "$W/ts" ] && du -sb "$W/ts"
+echo "peak RSS (KiB): 512^3 and 512x512x2048, default brick size, zstd:3"
+/usr/bin/time -f "512^3 %M" "$V" convert "$W/ct512.raw" --dims 512,512,512 --type u16 -q --force --no-fsync -o "$W/a.vbk"
+/usr/bin/time -f "512x512x2048 %M" "$V" convert "$W/ct2048.raw" --dims 512,512,2048 --type u16 -q --force --no-fsync -o "$W/b.vbk"
+if command -v strace > /dev/null; then
+  strace -f -e trace=pread64,pwrite64 -o "$W/trace.txt" "$V" convert "$W/ct512.raw" --dims 512,512,512 --type u16 -q --force --no-fsync --codec none -o "$W/c.vbk"
+  python3 bench/iostats.py "$W/trace.txt"
+fi

@@ -1,0 +1,22 @@
+"""Summarises `strace -f -e trace=pread64,pwrite64,read,write` output: bytes moved by requests
+of exactly 16 MiB at 16 MiB-aligned offsets (or shorter last requests) versus all bulk bytes."""
+import re
+import sys
+
+M = 16 << 20
+rx = re.compile(r"(pread64|pwrite64)\((\d+), .*?, (\d+), (\d+)\)\s+=\s+(\d+)")
+tot = {"pread64": 0, "pwrite64": 0}
+ali = {"pread64": 0, "pwrite64": 0}
+n = {"pread64": 0, "pwrite64": 0}
+for line in open(sys.argv[1]):
+    m = rx.search(line)
+    if not m:
+        continue
+    call, _fd, size, off, got = m.group(1), m.group(2), int(m.group(3)), int(m.group(4)), int(m.group(5))
+    n[call] += 1
+    tot[call] += got
+    if off % M == 0 and (size == M or size < M):
+        ali[call] += got
+for c in tot:
+    if tot[c]:
+        print(f"{c}: {n[c]} calls, {tot[c]} bytes, {100 * ali[c] / tot[c]:.2f}% in 16 MiB-aligned requests")
