@@ -206,6 +206,7 @@ impl Atomic {
             path: tmp.clone(),
             source: e,
         })?;
+        crate::tempfiles::register(&tmp);
         Ok((
             Atomic {
                 tmp,
@@ -229,6 +230,7 @@ impl Atomic {
             source: e,
         })?;
         self.done = true;
+        crate::tempfiles::unregister(&self.tmp);
         Ok(())
     }
 }
@@ -237,6 +239,7 @@ impl Drop for Atomic {
     fn drop(&mut self) {
         if !self.done {
             let _ = std::fs::remove_file(&self.tmp);
+            crate::tempfiles::unregister(&self.tmp);
         }
     }
 }

@@ -11,5 +11,6 @@ pub mod convert;
 pub mod extract;
 pub mod input;
 pub mod pyramid;
+pub mod tempfiles;
 
 pub use volbrick_source as source;

@@ -7,6 +7,13 @@ use clap::Parser;
 
 fn main() {
     let args = cli::Cli::parse();
+    // Ctrl-C / SIGTERM: remove temporary outputs, then exit 130 (nothing is left under the
+    // output name either way, since outputs only appear by rename).
+    let _ = ctrlc::set_handler(|| {
+        volbrick::tempfiles::remove_all();
+        eprintln!("volbrick: interrupted; temporary files removed");
+        std::process::exit(130);
+    });
     let code = match cli::run(args) {
         Ok(code) => code,
         Err(e) => {

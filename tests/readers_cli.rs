@@ -339,13 +339,21 @@ fn extracted_headers_read_back_with_geometry() {
 fn readme_sample_converts_with_simpleitk_geometry() {
     let dir = tempfile::tempdir().unwrap();
     let base = fixtures().join("sample");
-    let r: Value = serde_json::from_str(&std::fs::read_to_string(base.join("ct_phantom.json")).unwrap()).unwrap();
+    let r: Value =
+        serde_json::from_str(&std::fs::read_to_string(base.join("ct_phantom.json")).unwrap())
+            .unwrap();
     let (j, got) = convert_and_extract(&base.join("ct_phantom.nrrd"), dir.path());
     let vals = decode("i16", &got);
-    let sum: i128 = vals.iter().map(|v| if let V::I(i) = v { *i } else { 0 }).sum();
+    let sum: i128 = vals
+        .iter()
+        .map(|v| if let V::I(i) = v { *i } else { 0 })
+        .sum();
     assert_eq!(sum, r["sum"].as_i64().unwrap() as i128);
     assert_eq!(j["dims"], r["dims"]);
-    assert_eq!(j["value_range"], serde_json::json!([r["min"].as_f64().unwrap(), r["max"].as_f64().unwrap()]));
+    assert_eq!(
+        j["value_range"],
+        serde_json::json!([r["min"].as_f64().unwrap(), r["max"].as_f64().unwrap()])
+    );
     close(&j["spacing"], &r["spacing"], 1e-12, "spacing");
     close(&j["origin"], &r["origin"], 1e-12, "origin");
     close(&j["direction"], &r["direction"], 1e-12, "direction");

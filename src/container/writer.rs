@@ -136,6 +136,7 @@ impl ContainerWriter {
             .truncate(true)
             .open(&tmp)
             .map_err(io(&tmp))?;
+        crate::tempfiles::register(&tmp);
         let grids: Vec<[u32; 3]> = levels
             .iter()
             .map(|l| brick_grid(l.dims, build.brick_size))
@@ -445,6 +446,7 @@ impl ContainerWriter {
         }
         drop(self.file.take());
         std::fs::rename(&self.tmp, &self.target).map_err(io(&self.target))?;
+        crate::tempfiles::unregister(&self.tmp);
         if self.opts.fsync {
             if let Some(dir) = self.target.parent().filter(|p| !p.as_os_str().is_empty()) {
                 if let Ok(d) = File::open(dir) {
@@ -500,6 +502,7 @@ impl Drop for ContainerWriter {
         }
         if self.file.take().is_some() {
             let _ = std::fs::remove_file(&self.tmp);
+            crate::tempfiles::unregister(&self.tmp);
         }
     }
 }
