@@ -129,8 +129,12 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
         },
         command_line: std::env::args().collect(),
     };
-    let show = !a.quiet && (a.progress || std::io::stderr().is_terminal());
-    let bar = if show {
+    let tty = std::io::stderr().is_terminal();
+    let show = !a.quiet && (a.progress || tty);
+    // Off a terminal, `--progress` prints a plain line every 10 %.
+    let plain = show && !tty;
+    let last_decile = std::sync::atomic::AtomicU64::new(u64::MAX);
+    let bar = if show && tty {
         let b = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
         b.set_style(
             ProgressStyle::with_template(
@@ -147,6 +151,12 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
         if let Some(b) = &bar {
             b.set_length(total);
             b.set_position(done);
+        }
+        if plain && total > 0 {
+            let decile = done * 10 / total;
+            if last_decile.swap(decile, std::sync::atomic::Ordering::Relaxed) != decile {
+                eprintln!("converting: {}% ({done}/{total} slices)", decile * 10);
+            }
         }
     });
     if let Some(b) = &bar {
