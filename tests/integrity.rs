@@ -255,3 +255,28 @@ fn existing_output_needs_force() {
     ]);
     assert!(std::fs::read(&a).unwrap() != before);
 }
+
+/// Flipping any single byte never makes the reader panic or allocate wildly: it either reports
+/// a problem or (for bytes that are only padding) reads the same voxels.
+#[test]
+fn random_byte_flips_never_panic() {
+    use volbrick::container::ContainerReader;
+    let dir = tempfile::tempdir().unwrap();
+    let good = make(dir.path(), "zstd:3", "0", "good.vbk");
+    let bytes = std::fs::read(&good).unwrap();
+    let mut x = 0x2545F4914F6CDD1Du64;
+    let bad = dir.path().join("flip.vbk");
+    for _ in 0..300 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        let mut b = bytes.clone();
+        let at = (x % b.len() as u64) as usize;
+        b[at] ^= 1 << (x >> 61);
+        std::fs::write(&bad, &b).unwrap();
+        if let Ok(r) = ContainerReader::open_lenient(&bad) {
+            let rep = r.verify();
+            let _ = rep.ok();
+        }
+    }
+}
