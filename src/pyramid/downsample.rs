@@ -54,26 +54,51 @@ pub fn downsample_plane<T: Scalar>(
     let fx = if hx { 2 } else { 1 };
     let fy = if hy { 2 } else { 1 };
     let mut out = vec![planes[0][0]; ox * oy * c];
-    out.par_chunks_mut(ox * c).enumerate().for_each(|(y, row)| {
-        let mut block = [planes[0][0]; 8];
-        let y0 = y * fy;
-        let y1 = (y0 + fy).min(ny);
-        for x in 0..ox {
-            let x0 = x * fx;
-            let x1 = (x0 + fx).min(nx);
-            for ch in 0..c {
-                let mut k = 0;
-                for p in planes {
-                    for yy in y0..y1 {
-                        for xx in x0..x1 {
-                            block[k] = p[(yy * nx + xx) * c + ch];
-                            k += 1;
+    let full3d = filter == Filter::Mean && hx && hy && planes.len() == 2 && c == 1;
+    out.par_chunks_mut(ox * c)
+        .enumerate()
+        .with_min_len(4)
+        .for_each(|(y, row)| {
+            let mut block = [planes[0][0]; 8];
+            let y0 = y * fy;
+            let y1 = (y0 + fy).min(ny);
+            let mut start = 0;
+            if full3d && y1 == y0 + 2 {
+                // Fast path: complete 2×2×2 blocks of a scalar volume, no index arithmetic per value.
+                let (a, b) = (planes[0], planes[1]);
+                let (r0, r1) = (y0 * nx, (y0 + 1) * nx);
+                let full = nx / 2;
+                for (x, o) in row[..full].iter_mut().enumerate() {
+                    let i = 2 * x;
+                    *o = T::mean(&[
+                        a[r0 + i],
+                        a[r0 + i + 1],
+                        a[r1 + i],
+                        a[r1 + i + 1],
+                        b[r0 + i],
+                        b[r0 + i + 1],
+                        b[r1 + i],
+                        b[r1 + i + 1],
+                    ]);
+                }
+                start = full;
+            }
+            for x in start..ox {
+                let x0 = x * fx;
+                let x1 = (x0 + fx).min(nx);
+                for ch in 0..c {
+                    let mut k = 0;
+                    for p in planes {
+                        for yy in y0..y1 {
+                            for xx in x0..x1 {
+                                block[k] = p[(yy * nx + xx) * c + ch];
+                                k += 1;
+                            }
                         }
                     }
+                    row[x * c + ch] = reduce(filter, &block[..k]);
                 }
-                row[x * c + ch] = reduce(filter, &block[..k]);
             }
-        }
-    });
+        });
     out
 }
