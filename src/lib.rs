@@ -6,5 +6,6 @@
 #![deny(missing_docs)]
 
 pub mod input;
+pub mod render;
 
 pub use volbrick_source as source;

@@ -1,0 +1,133 @@
+//! Cameras: pinhole perspective and orthographic, built from the scene's orbit or look-at.
+
+use super::geometry::{add, cross, dot, normalize, scale, sub, V3};
+use super::scene::Projection;
+
+/// A camera producing world-space rays for continuous pixel coordinates.
+#[derive(Debug, Clone)]
+pub struct Camera {
+    /// Eye position (for orthographic: the centre of the image plane).
+    pub eye: V3,
+    /// Unit view direction.
+    pub forward: V3,
+    /// Unit image-right direction.
+    pub right: V3,
+    /// Unit image-up direction.
+    pub up: V3,
+    /// Projection.
+    pub projection: Projection,
+    /// tan(fov/2) (perspective).
+    pub tan_half: f64,
+    /// Half the view height in world units (orthographic).
+    pub half_height: f64,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Distance from the eye to the point looked at.
+    pub focus_distance: f64,
+}
+
+impl Camera {
+    /// Builds a camera looking from `eye` at `target` with approximate `up`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn look_at(
+        eye: V3,
+        target: V3,
+        up: V3,
+        projection: Projection,
+        fov_deg: f64,
+        ortho_height: f64,
+        width: u32,
+        height: u32,
+    ) -> Result<Camera, String> {
+        let fwd = normalize(sub(target, eye)).ok_or("camera eye equals its look-at point")?;
+        let right = normalize(cross(fwd, up))
+            .or_else(|| normalize(cross(fwd, [0.0, 1.0, 0.0])))
+            .or_else(|| normalize(cross(fwd, [1.0, 0.0, 0.0])))
+            .ok_or("camera up vector is parallel to the view direction")?;
+        let up2 = cross(right, fwd);
+        if !(fov_deg > 0.0 && fov_deg < 179.0) {
+            return Err(format!("fov {fov_deg} must be in (0, 179) degrees"));
+        }
+        Ok(Camera {
+            eye,
+            forward: fwd,
+            right,
+            up: up2,
+            projection,
+            tan_half: (fov_deg.to_radians() * 0.5).tan(),
+            half_height: 0.5 * ortho_height,
+            width,
+            height,
+            focus_distance: crate::render::geometry::length(sub(target, eye)),
+        })
+    }
+
+    /// Ray (origin, unit direction) through continuous pixel position (x right, y down).
+    pub fn ray(&self, px: f64, py: f64) -> (V3, V3) {
+        let aspect = self.width as f64 / self.height as f64;
+        let sx = (2.0 * px / self.width as f64 - 1.0) * aspect;
+        let sy = 1.0 - 2.0 * py / self.height as f64;
+        match self.projection {
+            Projection::Perspective => {
+                let d = add(
+                    self.forward,
+                    add(
+                        scale(self.right, sx * self.tan_half),
+                        scale(self.up, sy * self.tan_half),
+                    ),
+                );
+                let d = normalize(d).unwrap_or(self.forward);
+                (self.eye, d)
+            }
+            Projection::Orthographic => {
+                let o = add(
+                    self.eye,
+                    add(
+                        scale(self.right, sx * self.half_height),
+                        scale(self.up, sy * self.half_height),
+                    ),
+                );
+                (o, self.forward)
+            }
+        }
+    }
+
+    /// World size of one pixel at distance `d` from the eye.
+    pub fn pixel_footprint(&self, d: f64) -> f64 {
+        match self.projection {
+            Projection::Perspective => 2.0 * d * self.tan_half / self.height as f64,
+            Projection::Orthographic => 2.0 * self.half_height / self.height as f64,
+        }
+    }
+
+    /// True when every point in `pts` lies outside one and the same frustum side plane.
+    pub fn all_outside(&self, pts: &[V3]) -> bool {
+        let aspect = self.width as f64 / self.height as f64;
+        let mut out = [true; 5];
+        for &p in pts {
+            let q = sub(p, self.eye);
+            let x = dot(q, self.right);
+            let y = dot(q, self.up);
+            let z = dot(q, self.forward);
+            let (hx, hy) = match self.projection {
+                Projection::Perspective => (z * self.tan_half * aspect, z * self.tan_half),
+                Projection::Orthographic => (self.half_height * aspect, self.half_height),
+            };
+            let tests = [
+                x <= hx,
+                x >= -hx,
+                y <= hy,
+                y >= -hy,
+                self.projection == Projection::Orthographic || z >= 0.0,
+            ];
+            for (o, t) in out.iter_mut().zip(tests) {
+                if t {
+                    *o = false;
+                }
+            }
+        }
+        out.iter().any(|&o| o)
+    }
+}

@@ -1,0 +1,152 @@
+//! The film: premultiplied linear RGBA + depth + measured value per pixel, and its output as PNG
+//! (8-bit sRGB, straight alpha) or OpenEXR (f32 linear premultiplied RGBA, optional Z).
+
+use super::RenderError;
+use std::io::Write;
+use std::path::Path;
+
+/// A rendered image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Film {
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+    /// Premultiplied linear RGBA, row-major from the top-left.
+    pub rgba: Vec<[f32; 4]>,
+    /// World distance from the eye to the hit/first half-opaque point (+inf none).
+    pub depth: Vec<f32>,
+    /// Scalar measured by mip/slice (NaN elsewhere).
+    pub value: Vec<f32>,
+}
+
+impl Film {
+    /// Pixel `(x, y)` RGBA.
+    pub fn at(&self, x: u32, y: u32) -> [f32; 4] {
+        self.rgba[(y * self.width + x) as usize]
+    }
+
+    /// Composites the background (linear straight RGBA) under every pixel.
+    pub fn composite_background(&mut self, bg: [f64; 4]) {
+        let b = [
+            (bg[0] * bg[3]) as f32,
+            (bg[1] * bg[3]) as f32,
+            (bg[2] * bg[3]) as f32,
+            bg[3] as f32,
+        ];
+        for p in &mut self.rgba {
+            let k = 1.0 - p[3];
+            for c in 0..4 {
+                p[c] += k * b[c];
+            }
+        }
+    }
+
+    /// Writes PNG or EXR by the extension of `path` (through a temporary file renamed into place,
+    /// so nothing partial is left). `depth` adds a Z channel to EXR.
+    pub fn write(&self, path: &Path, depth: bool) -> Result<(), RenderError> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .unwrap_or_default();
+        let tmp = tmp_name(path);
+        let res = match ext.as_str() {
+            "png" => self.write_png(&tmp),
+            "exr" => self.write_exr(&tmp, depth),
+            _ => {
+                return Err(RenderError::Output(format!(
+                    "{}: output must end in .png or .exr",
+                    path.display()
+                )))
+            }
+        };
+        match res.and_then(|_| {
+            std::fs::rename(&tmp, path)
+                .map_err(|e| RenderError::Output(format!("{}: {e}", path.display())))
+        }) {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                Err(e)
+            }
+        }
+    }
+
+    /// 8-bit sRGB with straight alpha.
+    pub fn to_srgb8(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.rgba.len() * 4);
+        for p in &self.rgba {
+            let a = p[3].clamp(0.0, 1.0);
+            for &c in &p[..3] {
+                let s = if a > 0.0 {
+                    (c / a).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                out.push((srgb_encode(s) * 255.0 + 0.5) as u8);
+            }
+            out.push((a * 255.0 + 0.5) as u8);
+        }
+        out
+    }
+
+    fn write_png(&self, tmp: &Path) -> Result<(), RenderError> {
+        use image::ImageEncoder;
+        let err = |e: String| RenderError::Output(format!("{}: {e}", tmp.display()));
+        let f = std::fs::File::create(tmp).map_err(|e| err(e.to_string()))?;
+        let mut w = std::io::BufWriter::new(f);
+        image::codecs::png::PngEncoder::new(&mut w)
+            .write_image(
+                &self.to_srgb8(),
+                self.width,
+                self.height,
+                image::ExtendedColorType::Rgba8,
+            )
+            .map_err(|e| err(e.to_string()))?;
+        w.flush().map_err(|e| err(e.to_string()))?;
+        Ok(())
+    }
+
+    fn write_exr(&self, tmp: &Path, depth: bool) -> Result<(), RenderError> {
+        use exr::prelude::*;
+        let ch = |name: &str, k: usize| {
+            AnyChannel::new(
+                name,
+                FlatSamples::F32(self.rgba.iter().map(|p| p[k]).collect()),
+            )
+        };
+        let mut list = vec![ch("R", 0), ch("G", 1), ch("B", 2), ch("A", 3)];
+        if depth {
+            list.push(AnyChannel::new("Z", FlatSamples::F32(self.depth.clone())));
+        }
+        let layer = Layer::new(
+            (self.width as usize, self.height as usize),
+            LayerAttributes::named("volbrick"),
+            Encoding::FAST_LOSSLESS,
+            AnyChannels::sort(SmallVec::from_vec(list)),
+        );
+        Image::from_layer(layer)
+            .write()
+            .to_file(tmp)
+            .map_err(|e| RenderError::Output(format!("{}: {e}", tmp.display())))
+    }
+}
+
+fn tmp_name(path: &Path) -> std::path::PathBuf {
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(format!(".tmp-{}", std::process::id()));
+    path.with_file_name(name)
+}
+
+/// Linear → sRGB transfer curve.
+pub fn srgb_encode(c: f32) -> f32 {
+    if c <= 0.003_130_8 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
+}

@@ -1,0 +1,575 @@
+//! Integrators: what happens along one ray, one enum variant per mode. The shared ray marcher
+//! ([`march`]) places samples at fixed positions `t_k = (k + u)·Δ` from the ray origin (u the
+//! pixel's jitter), so skipping empty bricks removes samples without moving the others.
+
+use super::camera::Camera;
+use super::geometry::{add, dot, length, normalize, ray_box, scale, sub, V3};
+use super::tf::{correct_opacity, Tf1d, Tf2d};
+use super::volume::LevelView;
+
+/// Result for one pixel: premultiplied linear RGBA, depth (world distance from the eye, +inf
+/// when nothing was hit) and the scalar the mode measured (mip maximum, slice value; NaN else).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PixelOut {
+    /// Premultiplied RGBA.
+    pub rgba: [f32; 4],
+    /// Depth.
+    pub depth: f32,
+    /// Measured scalar.
+    pub value: f32,
+}
+
+impl PixelOut {
+    /// Nothing hit.
+    pub const EMPTY: PixelOut = PixelOut {
+        rgba: [0.0; 4],
+        depth: f32::INFINITY,
+        value: f32::NAN,
+    };
+}
+
+/// A directional light: unit vector *towards* the light (None = headlight) and colour.
+#[derive(Debug, Clone)]
+pub struct Light {
+    /// Towards the light; `None` for a headlight.
+    pub to_light: Option<V3>,
+    /// Linear RGB.
+    pub color: V3,
+}
+
+/// Blinn-Phong parameters and lights.
+#[derive(Debug, Clone)]
+pub struct Shading {
+    /// Ambient.
+    pub ka: f64,
+    /// Diffuse.
+    pub kd: f64,
+    /// Specular.
+    pub ks: f64,
+    /// Exponent.
+    pub shininess: f64,
+    /// Lights.
+    pub lights: Vec<Light>,
+}
+
+impl Shading {
+    /// Shades `base` with the (unnormalised) world gradient `g`, two-sided, for a ray travelling
+    /// along `view`. A zero (or non-finite) gradient returns `base` unshaded — never NaN.
+    pub fn shade(&self, base: V3, g: V3, view: V3) -> V3 {
+        let Some(mut n) = normalize(g) else {
+            return base;
+        };
+        let v = scale(view, -1.0);
+        if dot(n, v) < 0.0 {
+            n = scale(n, -1.0);
+        }
+        let mut c = scale(base, self.ka);
+        for l in &self.lights {
+            let ld = l.to_light.unwrap_or(v);
+            let diff = dot(n, ld).max(0.0);
+            let spec = match normalize(add(ld, v)) {
+                Some(h) if diff > 0.0 => dot(n, h).max(0.0).powf(self.shininess),
+                _ => 0.0,
+            };
+            for k in 0..3 {
+                c[k] += l.color[k] * (self.kd * diff * base[k] + self.ks * spec);
+            }
+        }
+        c
+    }
+}
+
+/// The arbitrary slice plane: world position of image coordinate (0,0) and per-pixel steps.
+#[derive(Debug, Clone)]
+pub struct SlicePlane {
+    /// World position at the centre of pixel (0, 0).
+    pub origin: V3,
+    /// World step per pixel to the right.
+    pub du: V3,
+    /// World step per pixel down.
+    pub dv: V3,
+}
+
+/// One integrator per mode.
+#[derive(Debug, Clone)]
+pub enum Integrator {
+    /// Emission–absorption with a 1D TF.
+    Dvr {
+        /// TF.
+        tf: Tf1d,
+        /// Optional shading.
+        shading: Option<Shading>,
+    },
+    /// Emission–absorption with a 2D TF.
+    Tf2d {
+        /// TF.
+        tf: Tf2d,
+        /// Optional shading.
+        shading: Option<Shading>,
+    },
+    /// First hit of `iso` (values ≥ iso are inside).
+    Iso {
+        /// Isovalue.
+        iso: f64,
+        /// Surface colour.
+        color: V3,
+        /// Shading.
+        shading: Shading,
+    },
+    /// Context + focus isosurfaces.
+    ClearView {
+        /// Context isovalue.
+        context_iso: f64,
+        /// Focus isovalue.
+        focus_iso: f64,
+        /// Focus point (world).
+        focus_point: V3,
+        /// Lens radius (world).
+        lens_radius: f64,
+        /// Curvature weight.
+        curvature_weight: f64,
+        /// Context colour.
+        context_color: V3,
+        /// Focus colour.
+        focus_color: V3,
+        /// Shading.
+        shading: Shading,
+    },
+    /// Maximum intensity projection with a window `[lo, hi]`.
+    Mip {
+        /// Window.
+        window: [f64; 2],
+    },
+    /// A slice sampled on a plane.
+    Slice {
+        /// The plane.
+        plane: SlicePlane,
+        /// Window `[lo, hi]`.
+        window: [f64; 2],
+        /// Nearest-voxel instead of trilinear.
+        nearest: bool,
+    },
+}
+
+/// Per-frame constants every ray needs.
+pub struct FrameCtx<'a> {
+    /// The level rendered.
+    pub view: &'a LevelView,
+    /// Camera.
+    pub camera: &'a Camera,
+    /// Clip planes (normal, offset): removed where `n·x > offset`.
+    pub clips: &'a [(V3, f64)],
+    /// Step along the ray (world).
+    pub step: f64,
+    /// Δ/Δ0 for opacity correction.
+    pub ratio: f64,
+    /// Early-termination threshold on transmittance.
+    pub epsilon: f64,
+    /// Skip non-resident bricks by jumping (true) or by sampling them as empty (false).
+    pub skip: bool,
+}
+
+/// Ray parameter interval inside the level box and all clip half-spaces.
+fn ray_interval(ctx: &FrameCtx, o: V3, d: V3) -> (f64, f64) {
+    let g = &ctx.view.geom;
+    let oi = g.index(o);
+    let di = g.index_dir(d);
+    let hi: V3 = std::array::from_fn(|a| g.dims[a] as f64 - 0.5);
+    let (mut t0, mut t1) = ray_box(oi, di, [-0.5; 3], hi);
+    for &(n, off) in ctx.clips {
+        let dn = dot(n, d);
+        let on = dot(n, o) - off;
+        if dn.abs() < 1e-300 {
+            if on > 0.0 {
+                return (1.0, 0.0);
+            }
+        } else {
+            let t = -on / dn;
+            if dn > 0.0 {
+                t1 = t1.min(t);
+            } else {
+                t0 = t0.max(t);
+            }
+        }
+    }
+    if ctx.camera.projection == super::scene::Projection::Perspective {
+        t0 = t0.max(0.0);
+    }
+    (t0, t1)
+}
+
+/// Marches from `t0` to `t1` calling `f(t, index_position, value)` at every sample in a resident
+/// brick; `f` returns false to stop. Returns nothing; state lives in the closure.
+fn march(ctx: &FrameCtx, o: V3, d: V3, u: f64, mut f: impl FnMut(f64, V3, f32) -> bool) {
+    let (t0, t1) = ray_interval(ctx, o, d);
+    if t0.is_nan() || t1.is_nan() || t0 > t1 {
+        return;
+    }
+    let g = &ctx.view.geom;
+    let oi = g.index(o);
+    let di = g.index_dir(d);
+    let step = ctx.step;
+    let mut k = (t0 / step - u).ceil() as i64;
+    let b = ctx.view.b as f64;
+    loop {
+        let t = (k as f64 + u) * step;
+        if t > t1 {
+            break;
+        }
+        let p = add(oi, scale(di, t));
+        match ctx.view.sample(p) {
+            Some(v) => {
+                if !f(t, p, v) {
+                    return;
+                }
+                k += 1;
+            }
+            None if ctx.skip => {
+                // jump to the exit of this brick's lookup domain (one sample of margin)
+                let gb = ctx.view.brick_of(p);
+                let lo: V3 =
+                    std::array::from_fn(|a| if gb[a] == 0 { -1e30 } else { gb[a] as f64 * b });
+                let hi: V3 = std::array::from_fn(|a| {
+                    if gb[a] + 1 >= ctx.view.grid[a] as i64 {
+                        1e30
+                    } else {
+                        (gb[a] + 1) as f64 * b
+                    }
+                });
+                let (_, te) = ray_box(oi, di, lo, hi);
+                let kn = (te / step - u).ceil() as i64 - 1;
+                k = (k + 1).max(kn);
+            }
+            None => k += 1,
+        }
+    }
+}
+
+/// Front-to-back accumulation state.
+struct Accum {
+    c: [f64; 3],
+    t: f64,
+    depth: f64,
+}
+
+impl Accum {
+    fn add(&mut self, col: V3, alpha: f64, t: f64) {
+        if alpha <= 0.0 {
+            return;
+        }
+        let w = self.t * alpha;
+        for k in 0..3 {
+            self.c[k] += w * col[k];
+        }
+        self.t *= 1.0 - alpha;
+        if self.depth.is_infinite() && self.t < 0.5 {
+            self.depth = t;
+        }
+    }
+    fn out(&self) -> PixelOut {
+        PixelOut {
+            rgba: [
+                self.c[0] as f32,
+                self.c[1] as f32,
+                self.c[2] as f32,
+                (1.0 - self.t) as f32,
+            ],
+            depth: self.depth as f32,
+            value: f32::NAN,
+        }
+    }
+}
+
+impl Integrator {
+    /// Whether a brick with core-neighbourhood value range `[min, max]` can change a pixel.
+    pub fn brick_may_contribute(&self, min: f64, max: f64) -> bool {
+        if min > max {
+            return false; // all NaN: transparent under every mode
+        }
+        match self {
+            Integrator::Dvr { tf, .. } => tf.max_opacity(min, max) > 0.0,
+            Integrator::Tf2d { tf, .. } => tf.may_be_visible(min, max),
+            Integrator::Iso { iso, .. } => max >= *iso,
+            Integrator::ClearView {
+                context_iso,
+                focus_iso,
+                ..
+            } => max >= context_iso.min(*focus_iso),
+            Integrator::Mip { window } => max > window[0],
+            Integrator::Slice { .. } => true,
+        }
+    }
+
+    /// Radiance for pixel centre (px, py) with jitter `u` ∈ [0, 1).
+    pub fn li(&self, ctx: &FrameCtx, px: f64, py: f64, u: f64) -> PixelOut {
+        if let Integrator::Slice {
+            plane,
+            window,
+            nearest,
+        } = self
+        {
+            return slice_pixel(ctx, plane, *window, *nearest, px, py);
+        }
+        let (o, d) = ctx.camera.ray(px, py);
+        let view = ctx.view;
+        match self {
+            Integrator::Dvr { tf, shading } => {
+                let mut acc = Accum {
+                    c: [0.0; 3],
+                    t: 1.0,
+                    depth: f64::INFINITY,
+                };
+                march(ctx, o, d, u, |t, p, v| {
+                    let (col, a) = tf.eval(v as f64);
+                    if a > 0.0 {
+                        let a = correct_opacity(a, ctx.ratio);
+                        let col = match shading {
+                            Some(s) => s.shade(col, view.gradient(p), d),
+                            None => col,
+                        };
+                        acc.add(col, a, t);
+                    }
+                    acc.t >= ctx.epsilon
+                });
+                acc.out()
+            }
+            Integrator::Tf2d { tf, shading } => {
+                let mut acc = Accum {
+                    c: [0.0; 3],
+                    t: 1.0,
+                    depth: f64::INFINITY,
+                };
+                march(ctx, o, d, u, |t, p, v| {
+                    if v.is_nan() {
+                        return true;
+                    }
+                    let g = view.gradient(p);
+                    let (col, a) = tf.eval(v as f64, length(g));
+                    if a > 0.0 {
+                        let a = correct_opacity(a, ctx.ratio);
+                        let col = match shading {
+                            Some(s) => s.shade(col, g, d),
+                            None => col,
+                        };
+                        acc.add(col, a, t);
+                    }
+                    acc.t >= ctx.epsilon
+                });
+                acc.out()
+            }
+            Integrator::Iso {
+                iso,
+                color,
+                shading,
+            } => match first_hit(ctx, o, d, u, *iso) {
+                Some((t, p)) => {
+                    let c = shading.shade(*color, view.gradient(p), d);
+                    PixelOut {
+                        rgba: [c[0] as f32, c[1] as f32, c[2] as f32, 1.0],
+                        depth: t as f32,
+                        value: f32::NAN,
+                    }
+                }
+                None => PixelOut::EMPTY,
+            },
+            Integrator::ClearView {
+                context_iso,
+                focus_iso,
+                focus_point,
+                lens_radius,
+                curvature_weight,
+                context_color,
+                focus_color,
+                shading,
+            } => {
+                let ctxh = first_hit(ctx, o, d, u, *context_iso);
+                let foch = first_hit(ctx, o, d, u, *focus_iso);
+                let shade_at = |p: V3, col: &V3| shading.shade(*col, view.gradient(p), d);
+                match (ctxh, foch) {
+                    (None, None) => PixelOut::EMPTY,
+                    (Some((tc, pc)), f) if f.map_or(true, |(tf, _)| tf > tc) => {
+                        let cc = shade_at(pc, context_color);
+                        // importance of the context: distance to the focus line and curvature
+                        let wc = view.geom.world(pc);
+                        let q = sub(wc, *focus_point);
+                        let fwd = ctx.camera.forward;
+                        let dperp = length(sub(q, scale(fwd, dot(q, fwd))));
+                        let x = (dperp / lens_radius.max(1e-300)).clamp(0.0, 1.0);
+                        let dist_term = x * x * (3.0 - 2.0 * x);
+                        let h = view.geom.min_spacing();
+                        let curv = (curvature_weight * mean_curvature(view, pc).abs() * 4.0 * h)
+                            .clamp(0.0, 1.0);
+                        let ac = dist_term.max(curv);
+                        let (fc, fa, depth) = match f {
+                            Some((tf, pf)) => (
+                                shade_at(pf, focus_color),
+                                1.0,
+                                if ac >= 0.5 { tc } else { tf },
+                            ),
+                            None => ([0.0; 3], 0.0, tc),
+                        };
+                        let col: [f32; 3] =
+                            std::array::from_fn(|k| (ac * cc[k] + (1.0 - ac) * fa * fc[k]) as f32);
+                        PixelOut {
+                            rgba: [col[0], col[1], col[2], (ac + (1.0 - ac) * fa) as f32],
+                            depth: depth as f32,
+                            value: f32::NAN,
+                        }
+                    }
+                    (_, Some((tf, pf))) => {
+                        let c = shade_at(pf, focus_color);
+                        PixelOut {
+                            rgba: [c[0] as f32, c[1] as f32, c[2] as f32, 1.0],
+                            depth: tf as f32,
+                            value: f32::NAN,
+                        }
+                    }
+                    (Some(_), None) => PixelOut::EMPTY, // unreachable by the guard above
+                }
+            }
+            Integrator::Mip { window } => {
+                let (t0, t1) = ray_interval(ctx, o, d);
+                if t0.is_nan() || t1.is_nan() || t0 > t1 {
+                    return PixelOut::EMPTY;
+                }
+                let mut best = f32::NEG_INFINITY;
+                let mut bt = f64::INFINITY;
+                march(ctx, o, d, u, |t, _, v| {
+                    if v > best {
+                        best = v;
+                        bt = t;
+                    }
+                    true
+                });
+                let w = (window[1] - window[0]).max(f64::MIN_POSITIVE);
+                let gval = if best.is_finite() {
+                    ((best as f64 - window[0]) / w).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let g = gval as f32;
+                PixelOut {
+                    rgba: [g, g, g, 1.0],
+                    depth: if gval > 0.0 { bt as f32 } else { f32::INFINITY },
+                    value: if gval > 0.0 { best } else { f32::NAN },
+                }
+            }
+            Integrator::Slice { .. } => PixelOut::EMPTY,
+        }
+    }
+}
+
+/// First crossing into `v ≥ iso` along the ray, refined by bisection (12 halvings) and a final
+/// secant step; a ray starting inside hits at its first sample.
+fn first_hit(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)> {
+    let view = ctx.view;
+    let g = &view.geom;
+    let oi = g.index(o);
+    let di = g.index_dir(d);
+    let mut prev: Option<(f64, f64)> = None;
+    let mut hit = None;
+    let t_enter = ray_interval(ctx, o, d).0;
+    let mut first = true;
+    march(ctx, o, d, u, |t, p, v| {
+        let v = v as f64;
+        if v.is_nan() {
+            prev = None;
+            first = false;
+            return true;
+        }
+        if v >= iso {
+            match prev {
+                // the ray enters inside (through the box or a clip plane): hit the entry face
+                None if first && t_enter.is_finite() => {
+                    hit = Some((t_enter, add(oi, scale(di, t_enter))))
+                }
+                None => hit = Some((t, p)),
+                Some((ta, va)) => {
+                    let (mut a, mut fa, mut b, mut fb) = (ta, va - iso, t, v - iso);
+                    for _ in 0..12 {
+                        let m = 0.5 * (a + b);
+                        let fm = match view.sample(add(oi, scale(di, m))) {
+                            Some(x) if !x.is_nan() => x as f64 - iso,
+                            _ => break,
+                        };
+                        if fm >= 0.0 {
+                            b = m;
+                            fb = fm;
+                        } else {
+                            a = m;
+                            fa = fm;
+                        }
+                    }
+                    let ts = if fb - fa > 0.0 {
+                        a + (b - a) * (-fa) / (fb - fa)
+                    } else {
+                        b
+                    };
+                    hit = Some((ts, add(oi, scale(di, ts))));
+                }
+            }
+            return false;
+        }
+        prev = Some((t, v));
+        first = false;
+        true
+    });
+    hit
+}
+
+/// Mean curvature −½ ∇·(∇f/|∇f|) in world units (0 where the gradient vanishes).
+fn mean_curvature(view: &LevelView, p: V3) -> f64 {
+    let ti = &view.geom.to_index;
+    let mut div = 0.0;
+    for a in 0..3 {
+        let mut hi = p;
+        let mut lo = p;
+        hi[a] += 1.0;
+        lo[a] -= 1.0;
+        let (Some(nh), Some(nl)) = (normalize(view.gradient(hi)), normalize(view.gradient(lo)))
+        else {
+            return 0.0;
+        };
+        for j in 0..3 {
+            div += ti[a * 3 + j] * 0.5 * (nh[j] - nl[j]);
+        }
+    }
+    -0.5 * div
+}
+
+fn slice_pixel(
+    ctx: &FrameCtx,
+    plane: &SlicePlane,
+    window: [f64; 2],
+    nearest: bool,
+    px: f64,
+    py: f64,
+) -> PixelOut {
+    let w = add(
+        plane.origin,
+        add(scale(plane.du, px - 0.5), scale(plane.dv, py - 0.5)),
+    );
+    let g = &ctx.view.geom;
+    let p = g.index(w);
+    let eps = 1e-9;
+    if (0..3).any(|a| p[a] < -0.5 - eps || p[a] > g.dims[a] as f64 - 0.5 + eps) {
+        return PixelOut::EMPTY;
+    }
+    let s = if nearest {
+        ctx.view.sample_nearest(p)
+    } else {
+        ctx.view.sample(p)
+    };
+    match s {
+        Some(v) if !v.is_nan() => {
+            let ww = (window[1] - window[0]).max(f64::MIN_POSITIVE);
+            let gv = ((v as f64 - window[0]) / ww).clamp(0.0, 1.0) as f32;
+            PixelOut {
+                rgba: [gv, gv, gv, 1.0],
+                depth: f32::INFINITY,
+                value: v,
+            }
+        }
+        _ => PixelOut::EMPTY,
+    }
+}

@@ -1,0 +1,815 @@
+//! The offline CPU renderer behind `volbrick render`.
+//!
+//! Roles as in pbrt: a [`camera::Camera`] makes rays, a deterministic per-pixel sampler gives
+//! each pixel its ray-start jitter, an [`integrator::Integrator`] (one enum variant per mode)
+//! decides what happens along a ray, and the [`film::Film`] collects pixels and writes PNG/EXR.
+//! Tiling and rayon parallelism live once in [`Renderer::render`]. Every pixel is computed
+//! independently with no reduction across threads, so images are bit-identical for any thread
+//! count.
+//!
+//! Per frame the renderer picks one level (LoD from the screen-space footprint), decides which
+//! bricks the frame needs (inside the view frustum and clip planes, and able to contribute under
+//! the transfer function / isovalue), loads the missing ones through a byte-capped cache, then
+//! renders from the resident bricks only.
+//!
+//! Voxel values are component 0 converted to f32. NaN voxels are transparent: a sample whose
+//! trilinear stencil has a NaN with non-zero weight is skipped by every mode.
+
+#![allow(clippy::needless_range_loop)]
+
+pub mod camera;
+pub mod film;
+pub mod geometry;
+pub mod integrator;
+pub mod scene;
+pub mod source;
+pub mod tf;
+pub mod volume;
+
+use camera::Camera;
+use film::Film;
+use geometry::{add, cross, dot, length, normalize, scale, sub, LevelGeom, V3};
+use integrator::{FrameCtx, Integrator, Light, PixelOut, Shading, SlicePlane};
+use rayon::prelude::*;
+use scene::{Lod, Mode, Projection, Scene, SliceOrientation};
+use source::{brick_dims, BrickSource};
+use std::collections::HashMap;
+use std::sync::Arc;
+use volume::{BrickData, LevelView};
+
+/// Renderer errors.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// Bad scene or flag value.
+    #[error("scene: {0}")]
+    Scene(String),
+    /// The volume cannot be rendered as described.
+    #[error("volume: {0}")]
+    Invalid(String),
+    /// Reading a brick failed.
+    #[error("brick read failed: {0}")]
+    Read(String),
+    /// Writing the image failed.
+    #[error("output: {0}")]
+    Output(String),
+}
+
+/// What one frame did (printed by `--stats`).
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FrameStats {
+    /// Level rendered.
+    pub level: usize,
+    /// Bricks in that level.
+    pub bricks_in_level: u64,
+    /// Bricks outside the view frustum, clip planes or slice plane.
+    pub culled: u64,
+    /// Bricks skipped because they cannot contribute (TF / isovalue / window).
+    pub skipped_empty: u64,
+    /// Bricks the frame used (resident during the frame).
+    pub touched: u64,
+    /// Of those, already in the cache.
+    pub cache_hits: u64,
+    /// Bricks read from the source.
+    pub read: u64,
+    /// Bricks decoded (equal to `read`: the source decodes while reading).
+    pub decoded: u64,
+    /// Stored bytes read from the source.
+    pub bytes_read: u64,
+    /// Bricks evicted from the cache for this frame.
+    pub evicted: u64,
+    /// Bytes held by the cache after loading.
+    pub cache_bytes: u64,
+    /// Wall time of the frame (load + render), milliseconds.
+    pub millis: u64,
+}
+
+type Key = (usize, [u32; 3]);
+
+/// Decoded-brick cache with a byte cap. Between frames the least recently used bricks go first
+/// (by the frame that last used them, ties by key: deterministic); a frame's own working set is
+/// never evicted while it renders, so a frame whose working set exceeds the cap is refused
+/// (`auto` LoD then moves to a coarser level).
+pub struct BrickCache {
+    cap: u64,
+    used: u64,
+    map: HashMap<Key, (BrickData, u64)>,
+}
+
+impl BrickCache {
+    /// An empty cache holding at most `cap` bytes.
+    pub fn new(cap: u64) -> BrickCache {
+        BrickCache {
+            cap,
+            used: 0,
+            map: HashMap::new(),
+        }
+    }
+    /// Bytes held.
+    pub fn used(&self) -> u64 {
+        self.used
+    }
+}
+
+fn brick_bytes(d: [u64; 3]) -> u64 {
+    d[0].saturating_mul(d[1])
+        .saturating_mul(d[2])
+        .saturating_mul(4)
+}
+
+/// Everything resolved for one frame.
+pub struct FramePlan {
+    /// Camera.
+    pub camera: Camera,
+    /// Integrator.
+    pub integrator: Integrator,
+    /// Level.
+    pub level: usize,
+    /// Clip planes as (unit normal, offset).
+    pub clips: Vec<(V3, f64)>,
+    /// Step (world).
+    pub step: f64,
+    /// Δ/Δ0.
+    pub ratio: f64,
+    /// Early termination ε.
+    pub epsilon: f64,
+    /// Empty-space skipping.
+    pub skip: bool,
+    /// Jitter.
+    pub jitter: bool,
+    /// Background.
+    pub background: [f64; 4],
+    /// Image size.
+    pub size: [u32; 2],
+}
+
+/// The renderer: a source, a thread pool and a brick cache kept across frames.
+pub struct Renderer<'a> {
+    source: &'a dyn BrickSource,
+    pool: rayon::ThreadPool,
+    cache: BrickCache,
+    frame_no: u64,
+    geoms: Vec<LevelGeom>,
+}
+
+pub(crate) fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Deterministic per-pixel jitter in [0, 1).
+pub fn pixel_jitter(x: u32, y: u32) -> f64 {
+    (splitmix(((y as u64) << 32) | x as u64) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+impl<'a> Renderer<'a> {
+    /// A renderer over `source` using `threads` worker threads (0 = all cores) and a cache of
+    /// `cache_bytes`.
+    pub fn new(
+        source: &'a dyn BrickSource,
+        threads: usize,
+        cache_bytes: u64,
+    ) -> Result<Renderer<'a>, RenderError> {
+        let info = source.info();
+        if info.levels.is_empty() {
+            return Err(RenderError::Invalid("volume has no levels".into()));
+        }
+        if info.ghost < 1 || info.brick_size == 0 {
+            return Err(RenderError::Invalid(format!(
+                "renderer needs ghost ≥ 1 and brick_size > 0 (ghost {}, brick_size {})",
+                info.ghost, info.brick_size
+            )));
+        }
+        let mut geoms = Vec::new();
+        for (i, l) in info.levels.iter().enumerate() {
+            if l.dims.contains(&0) {
+                return Err(RenderError::Invalid(format!(
+                    "level {i} has a zero dimension"
+                )));
+            }
+            for a in 0..3 {
+                let want = l.dims[a].div_ceil(info.brick_size as u64);
+                if want != l.brick_grid[a] as u64 {
+                    return Err(RenderError::Invalid(format!(
+                        "level {i}: brick_grid {:?} does not match dims {:?}",
+                        l.brick_grid, l.dims
+                    )));
+                }
+            }
+            geoms.push(
+                LevelGeom::new(l.dims, l.origin, l.spacing, &info.direction).ok_or_else(|| {
+                    RenderError::Invalid(format!("level {i}: direction·spacing is singular"))
+                })?,
+            );
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| RenderError::Invalid(format!("thread pool: {e}")))?;
+        Ok(Renderer {
+            source,
+            pool,
+            cache: BrickCache::new(cache_bytes),
+            frame_no: 0,
+            geoms,
+        })
+    }
+
+    /// Bytes held by the brick cache.
+    pub fn cache_bytes(&self) -> u64 {
+        self.cache.used()
+    }
+
+    /// Volume centre and bounding-sphere radius (level 0, world).
+    fn bounds(&self) -> (V3, f64) {
+        let g = &self.geoms[0];
+        let n: V3 = std::array::from_fn(|a| g.dims[a] as f64);
+        let c = g.world(std::array::from_fn(|a| 0.5 * (n[a] - 1.0)));
+        let corners = g.box_corners([-0.5; 3], std::array::from_fn(|a| n[a] - 0.5));
+        let r = corners
+            .iter()
+            .map(|&p| length(sub(p, c)))
+            .fold(0.0, f64::max);
+        (c, r.max(1e-9))
+    }
+
+    /// Resolves a scene into a frame plan (defaults from the data). `turn` ∈ [0, 1) adds that
+    /// fraction of a full turn to the azimuth (turntable).
+    pub fn plan(&self, scene: &Scene, turn: f64) -> Result<FramePlan, RenderError> {
+        let info = self.source.info();
+        let serr = |s: String| RenderError::Scene(s);
+        let mode = scene.mode.unwrap_or_default();
+        let (centre, radius) = self.bounds();
+        let cam = &scene.camera;
+        let projection = cam.projection.unwrap_or_default();
+        let fov = cam.fov.unwrap_or(30.0);
+        let target = cam.look_at.unwrap_or(centre);
+        let up = cam.up.unwrap_or([0.0, 0.0, 1.0]);
+        let eye = match cam.eye {
+            Some(e) => e,
+            None => {
+                let az = (cam.azimuth.unwrap_or(0.0) + 360.0 * turn).to_radians();
+                let el = cam.elevation.unwrap_or(0.0).to_radians();
+                let dir = [az.sin() * el.cos(), -az.cos() * el.cos(), el.sin()];
+                let dist = cam.distance.unwrap_or(match projection {
+                    Projection::Perspective => 1.05 * radius / (0.5 * fov.to_radians()).sin(),
+                    Projection::Orthographic => 2.0 * radius,
+                });
+                add(target, scale(dir, dist))
+            }
+        };
+        let ortho_h = cam.ortho_height.unwrap_or(2.1 * radius);
+        let lod_sel = scene.lod.unwrap_or_default();
+        let nlev = info.levels.len();
+        // slice plane and default size
+        let mut size = scene.size;
+        let mut slice_plane = None;
+        let mut slice_level = 0usize;
+        if mode == Mode::Slice {
+            slice_level = match lod_sel {
+                Lod::Level(n) => n.min(nlev - 1),
+                Lod::Auto => 0,
+            };
+            let g = &self.geoms[slice_level];
+            let n: V3 = std::array::from_fn(|a| g.dims[a] as f64);
+            let ori = scene.slice.orientation.unwrap_or_default();
+            let (plane, dflt) = match ori {
+                SliceOrientation::Arbitrary => {
+                    let p = scene.slice.point.unwrap_or(centre);
+                    let nn = normalize(scene.slice.normal.unwrap_or([0.0, 0.0, 1.0]))
+                        .ok_or_else(|| serr("slice normal is zero".into()))?;
+                    let u = normalize(cross(nn, [0.0, 0.0, 1.0]))
+                        .or_else(|| normalize(cross([0.0, 1.0, 0.0], nn)))
+                        .ok_or_else(|| serr("slice normal".into()))?;
+                    let u = if dot(u, [1.0, 0.0, 0.0]) < 0.0 {
+                        scale(u, -1.0)
+                    } else {
+                        u
+                    };
+                    let v = cross(nn, u);
+                    let v = if dot(v, [0.0, 0.0, 1.0]) > 0.0 {
+                        scale(v, -1.0)
+                    } else {
+                        v
+                    };
+                    let corners = g.box_corners([-0.5; 3], std::array::from_fn(|a| n[a] - 0.5));
+                    let hu = corners
+                        .iter()
+                        .map(|&c| dot(sub(c, p), u).abs())
+                        .fold(0.0, f64::max);
+                    let hv = corners
+                        .iter()
+                        .map(|&c| dot(sub(c, p), v).abs())
+                        .fold(0.0, f64::max);
+                    let h = g.min_spacing();
+                    let dw = ((2.0 * hu / h).ceil() as u32).clamp(1, 4096);
+                    let dh = ((2.0 * hv / h).ceil() as u32).clamp(1, 4096);
+                    let [w, hgt] = size.unwrap_or([dw, dh]);
+                    let du = scale(u, 2.0 * hu / w as f64);
+                    let dv = scale(v, 2.0 * hv / hgt as f64);
+                    let o = add(p, add(scale(u, -hu), scale(v, -hv)));
+                    let o = add(o, add(scale(du, 0.5), scale(dv, 0.5)));
+                    (SlicePlane { origin: o, du, dv }, [dw, dh])
+                }
+                _ => {
+                    // (image-right axis, image-down axis, normal axis, flip down axis)
+                    let (a, b, c, flip) = match ori {
+                        SliceOrientation::Axial => (0, 1, 2, false),
+                        SliceOrientation::Coronal => (0, 2, 1, true),
+                        _ => (1, 2, 0, true),
+                    };
+                    let idx = scene.slice.index.unwrap_or(((n[c] - 1.0) / 2.0).floor());
+                    let dflt = [g.dims[a].min(8192) as u32, g.dims[b].min(8192) as u32];
+                    let [w, hgt] = size.unwrap_or(dflt);
+                    // pixel centre i ↦ index (i + 0.5)·n/W − 0.5
+                    let mut p0 = [0.0; 3];
+                    p0[c] = idx;
+                    p0[a] = 0.5 * n[a] / w as f64 - 0.5;
+                    let mut pu = [0.0; 3];
+                    pu[a] = n[a] / w as f64;
+                    let mut pv = [0.0; 3];
+                    if flip {
+                        p0[b] = n[b] - 0.5 - 0.5 * n[b] / hgt as f64;
+                        pv[b] = -n[b] / hgt as f64;
+                    } else {
+                        p0[b] = 0.5 * n[b] / hgt as f64 - 0.5;
+                        pv[b] = n[b] / hgt as f64;
+                    }
+                    let o = g.world(p0);
+                    let du = sub(g.world(add(p0, pu)), o);
+                    let dv = sub(g.world(add(p0, pv)), o);
+                    (SlicePlane { origin: o, du, dv }, dflt)
+                }
+            };
+            size = Some(size.unwrap_or(dflt));
+            slice_plane = Some(plane);
+        }
+        let [w, h] = size.unwrap_or([512, 512]);
+        if w == 0 || h == 0 || w > 16384 || h > 16384 {
+            return Err(serr(format!(
+                "image size {w}x{h} must be 1..16384 per side"
+            )));
+        }
+        let camera =
+            Camera::look_at(eye, target, up, projection, fov, ortho_h, w, h).map_err(serr)?;
+
+        // level of detail
+        let level = match (mode, lod_sel) {
+            (Mode::Slice, _) => slice_level,
+            (_, Lod::Level(n)) => n.min(nlev - 1),
+            (_, Lod::Auto) => {
+                let d = length(sub(target, eye)).max(1e-9);
+                let fp = camera.pixel_footprint(d) * 2f64.powf(scene.lod_bias.unwrap_or(0.0));
+                let mut l = 0;
+                for (i, g) in self.geoms.iter().enumerate() {
+                    if g.min_spacing() <= fp * (1.0 + 1e-9) {
+                        l = i;
+                    }
+                }
+                l
+            }
+        };
+
+        // shading and lights
+        let sd = &scene.shading;
+        let lights = match &scene.lights {
+            None => vec![Light {
+                to_light: None,
+                color: [1.0; 3],
+            }],
+            Some(ls) => ls
+                .iter()
+                .map(|l| {
+                    let to_light = if l.headlight {
+                        None
+                    } else {
+                        Some(
+                            normalize(scale(l.direction.unwrap_or([0.0, 1.0, 0.0]), -1.0))
+                                .ok_or_else(|| serr("light direction is zero".into()))?,
+                        )
+                    };
+                    Ok(Light {
+                        to_light,
+                        color: l.color.unwrap_or([1.0; 3]),
+                    })
+                })
+                .collect::<Result<Vec<_>, RenderError>>()?,
+        };
+        let shading = Shading {
+            ka: sd.ambient.unwrap_or(0.25),
+            kd: sd.diffuse.unwrap_or(0.75),
+            ks: sd.specular.unwrap_or(0.3),
+            shininess: sd.shininess.unwrap_or(32.0),
+            lights,
+        };
+        let shade_opt = if sd.enabled.unwrap_or(true) {
+            Some(shading.clone())
+        } else {
+            None
+        };
+        let [vlo, vhi] = info.value_range;
+        let window = match scene.window {
+            Some([l, wdt]) => [l - 0.5 * wdt, l + 0.5 * wdt],
+            None => [vlo, vhi],
+        };
+        let iso_default = tf::default_isovalue(info);
+        let integrator = match mode {
+            Mode::Dvr => {
+                let t = match (&scene.tf.points, &scene.tf.preset) {
+                    (Some(p), _) => tf::Tf1d::new(p.clone()).map_err(serr)?,
+                    (None, Some(name)) => tf::Tf1d::preset(name, info).map_err(serr)?,
+                    (None, None) => tf::default_tf(info),
+                };
+                Integrator::Dvr {
+                    tf: t,
+                    shading: shade_opt,
+                }
+            }
+            Mode::Tf2d => Integrator::Tf2d {
+                tf: match &scene.tf2d {
+                    Some(wg) => tf::Tf2d {
+                        widgets: wg.clone(),
+                    },
+                    None => tf::Tf2d::from_histogram(info),
+                },
+                shading: shade_opt,
+            },
+            Mode::Iso => Integrator::Iso {
+                iso: scene.isovalue.unwrap_or(iso_default),
+                color: scene.iso_color.unwrap_or([0.85, 0.85, 0.8]),
+                shading,
+            },
+            Mode::Clearview => {
+                let cv = &scene.clearview;
+                let bg = tf::background_value(info);
+                let ctx_iso = cv.context_iso.unwrap_or(bg + 0.5 * (iso_default - bg));
+                let foc_iso = cv
+                    .focus_iso
+                    .unwrap_or(iso_default + 0.5 * (iso_default - bg));
+                Integrator::ClearView {
+                    context_iso: ctx_iso,
+                    focus_iso: foc_iso,
+                    focus_point: cv.focus_point.unwrap_or(centre),
+                    lens_radius: cv.lens_radius.unwrap_or(0.5 * radius),
+                    curvature_weight: cv.curvature_weight.unwrap_or(1.0),
+                    context_color: cv.context_color.unwrap_or([0.9, 0.7, 0.6]),
+                    focus_color: cv.focus_color.unwrap_or([0.95, 0.95, 0.85]),
+                    shading,
+                }
+            }
+            Mode::Mip => Integrator::Mip { window },
+            Mode::Slice => Integrator::Slice {
+                plane: slice_plane.ok_or_else(|| serr("slice plane".into()))?,
+                window,
+                nearest: match scene.slice.interpolation.as_deref() {
+                    None | Some("linear") => false,
+                    Some("nearest") => true,
+                    Some(o) => {
+                        return Err(serr(format!("slice interpolation `{o}` (nearest|linear)")))
+                    }
+                },
+            },
+        };
+        let clips = scene
+            .clip_planes
+            .iter()
+            .map(|c| {
+                let n =
+                    normalize(c.normal).ok_or_else(|| serr("clip plane normal is zero".into()))?;
+                Ok((n, dot(n, c.point)))
+            })
+            .collect::<Result<Vec<_>, RenderError>>()?;
+        let rate = scene.sampling_rate.unwrap_or(1.0);
+        if !(rate > 0.0 && rate <= 1024.0) {
+            return Err(serr(format!("sampling_rate {rate} must be in (0, 1024]")));
+        }
+        let step = self.geoms[level].min_spacing() / rate;
+        let d0 = scene.tf.opacity_unit.unwrap_or(self.geoms[0].min_spacing());
+        if d0.is_nan() || d0 <= 0.0 {
+            return Err(serr("tf.opacity_unit must be > 0".into()));
+        }
+        let epsilon = scene.early_termination.unwrap_or(1e-3);
+        let background = scene.background.unwrap_or([0.0, 0.0, 0.0, 1.0]);
+        Ok(FramePlan {
+            camera,
+            integrator,
+            level,
+            clips,
+            step,
+            ratio: step / d0,
+            epsilon,
+            skip: scene.empty_space_skipping.unwrap_or(true),
+            jitter: scene.jitter.unwrap_or(true),
+            background,
+            size: [w, h],
+        })
+    }
+
+    /// Bricks of `level` the plan needs, sorted by grid index; also counts culled/skipped.
+    fn needed(
+        &self,
+        plan: &FramePlan,
+        level: usize,
+        st: &mut FrameStats,
+    ) -> Result<Vec<[u32; 3]>, RenderError> {
+        let info = self.source.info();
+        let g = &self.geoms[level];
+        let grid = info.levels[level].brick_grid;
+        let b = info.brick_size as u64;
+        let count = grid[0] as usize * grid[1] as usize * grid[2] as usize;
+        let mut metas = Vec::with_capacity(count);
+        for k in 0..grid[2] {
+            for j in 0..grid[1] {
+                for i in 0..grid[0] {
+                    let m = self.source.brick_meta(level, [i, j, k]).ok_or_else(|| {
+                        RenderError::Invalid(format!("level {level} brick [{i},{j},{k}] missing"))
+                    })?;
+                    metas.push(m);
+                }
+            }
+        }
+        let at = |i: i64, j: i64, k: i64| (i + grid[0] as i64 * (j + grid[1] as i64 * k)) as usize;
+        st.bricks_in_level = count as u64;
+        let mut out = Vec::new();
+        for k in 0..grid[2] as i64 {
+            for j in 0..grid[1] as i64 {
+                for i in 0..grid[0] as i64 {
+                    let gi = [i, j, k];
+                    let lo: V3 = std::array::from_fn(|a| (gi[a] as u64 * b) as f64 - 1.5);
+                    let hi: V3 = std::array::from_fn(|a| {
+                        (((gi[a] as u64 + 1) * b).min(g.dims[a])) as f64 + 0.5
+                    });
+                    let corners = g.box_corners(lo, hi);
+                    let culled = match &plan.integrator {
+                        Integrator::Slice { plane, .. } => {
+                            let nrm = cross(plane.du, plane.dv);
+                            let s: Vec<f64> = corners
+                                .iter()
+                                .map(|&c| dot(sub(c, plane.origin), nrm))
+                                .collect();
+                            s.iter().all(|&x| x > 0.0) || s.iter().all(|&x| x < 0.0)
+                        }
+                        _ => {
+                            plan.camera.all_outside(&corners)
+                                || plan
+                                    .clips
+                                    .iter()
+                                    .any(|&(n, off)| corners.iter().all(|&c| dot(n, c) > off))
+                        }
+                    };
+                    if culled {
+                        st.culled += 1;
+                        continue;
+                    }
+                    if plan.skip {
+                        let mut mn = f64::INFINITY;
+                        let mut mx = f64::NEG_INFINITY;
+                        for dk in -1..=1 {
+                            for dj in -1..=1 {
+                                for di in -1..=1 {
+                                    let (x, y, z) = (i + di, j + dj, k + dk);
+                                    if x < 0
+                                        || y < 0
+                                        || z < 0
+                                        || x >= grid[0] as i64
+                                        || y >= grid[1] as i64
+                                        || z >= grid[2] as i64
+                                    {
+                                        continue;
+                                    }
+                                    let m = &metas[at(x, y, z)];
+                                    mn = mn.min(m.min);
+                                    mx = mx.max(m.max);
+                                }
+                            }
+                        }
+                        if !plan.integrator.brick_may_contribute(mn, mx) {
+                            st.skipped_empty += 1;
+                            continue;
+                        }
+                    }
+                    out.push([i as u32, j as u32, k as u32]);
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn working_set_bytes(&self, level: usize, bricks: &[[u32; 3]]) -> u64 {
+        let info = self.source.info();
+        let d = info.levels[level].dims;
+        bricks
+            .iter()
+            .map(|&gr| brick_bytes(brick_dims(d, info.brick_size, info.ghost, gr)))
+            .fold(0u64, |a, x| a.saturating_add(x))
+    }
+
+    /// Renders frame `index` of `frames` (turntable: azimuth advances 360°/frames per frame).
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        index: u32,
+        frames: u32,
+    ) -> Result<(Film, FrameStats), RenderError> {
+        let start = std::time::Instant::now();
+        let turn = if frames > 1 {
+            index as f64 / frames as f64
+        } else {
+            0.0
+        };
+        let mut plan = self.plan(scene, turn)?;
+        let auto = !matches!(scene.lod, Some(Lod::Level(_))) && scene.mode != Some(Mode::Slice);
+        let nlev = self.geoms.len();
+        let (level, needed, mut st) = loop {
+            let mut st = FrameStats {
+                level: plan.level,
+                ..Default::default()
+            };
+            let need = self.needed(&plan, plan.level, &mut st)?;
+            let ws = self.working_set_bytes(plan.level, &need);
+            if ws <= self.cache.cap {
+                break (plan.level, need, st);
+            }
+            if auto && plan.level + 1 < nlev {
+                let ratio_per_step = plan.ratio / plan.step;
+                plan.level += 1;
+                plan.step =
+                    self.geoms[plan.level].min_spacing() / scene.sampling_rate.unwrap_or(1.0);
+                plan.ratio = ratio_per_step * plan.step;
+                continue;
+            }
+            return Err(RenderError::Invalid(format!(
+                "working set of level {} is {} MiB, over the cache cap of {} MiB (raise --cache-mb or pick a coarser --lod)",
+                plan.level,
+                ws >> 20,
+                self.cache.cap >> 20
+            )));
+        };
+        self.frame_no += 1;
+        let view = self.load(level, &needed, &mut st)?;
+        let ctx = FrameCtx {
+            view: &view,
+            camera: &plan.camera,
+            clips: &plan.clips,
+            step: plan.step,
+            ratio: plan.ratio,
+            epsilon: plan.epsilon,
+            skip: plan.skip,
+        };
+        let [w, h] = plan.size;
+        let mut film = render_tiles(&self.pool, &plan.integrator, &ctx, w, h, plan.jitter);
+        film.composite_background(plan.background);
+        st.cache_bytes = self.cache.used;
+        st.millis = start.elapsed().as_millis() as u64;
+        Ok((film, st))
+    }
+
+    /// Makes `needed` resident (evicting least recently used bricks of earlier frames) and builds
+    /// the frame's level view.
+    fn load(
+        &mut self,
+        level: usize,
+        needed: &[[u32; 3]],
+        st: &mut FrameStats,
+    ) -> Result<LevelView, RenderError> {
+        let info = self.source.info();
+        let d = info.levels[level].dims;
+        let grid = info.levels[level].brick_grid;
+        let frame = self.frame_no;
+        let want: std::collections::HashSet<Key> = needed.iter().map(|&g| (level, g)).collect();
+        let mut misses = Vec::new();
+        for &g in needed {
+            match self.cache.map.get_mut(&(level, g)) {
+                Some(e) => {
+                    e.1 = frame;
+                    st.cache_hits += 1;
+                }
+                None => misses.push(g),
+            }
+        }
+        let miss_bytes: u64 = self.working_set_bytes(level, &misses);
+        if self.cache.used.saturating_add(miss_bytes) > self.cache.cap {
+            let mut cand: Vec<(u64, Key)> = self
+                .cache
+                .map
+                .iter()
+                .filter(|(k, _)| !want.contains(k))
+                .map(|(k, v)| (v.1, *k))
+                .collect();
+            cand.sort();
+            for (_, k) in cand {
+                if self.cache.used.saturating_add(miss_bytes) <= self.cache.cap {
+                    break;
+                }
+                if let Some((bd, _)) = self.cache.map.remove(&k) {
+                    self.cache.used -= (bd.voxels.len() * 4) as u64;
+                    st.evicted += 1;
+                }
+            }
+        }
+        let src = self.source;
+        let loaded: Vec<Result<BrickData, RenderError>> = self.pool.install(|| {
+            misses
+                .par_iter()
+                .map(|&g| {
+                    let bd = brick_dims(d, info.brick_size, info.ghost, g);
+                    let v = src.read_brick(level, g)?;
+                    if v.len() as u64 != bd[0] * bd[1] * bd[2] {
+                        return Err(RenderError::Read(format!(
+                            "level {level} brick {g:?}: {} voxels, expected {:?}",
+                            v.len(),
+                            bd
+                        )));
+                    }
+                    Ok(BrickData {
+                        voxels: Arc::from(v),
+                        dims: [bd[0] as usize, bd[1] as usize, bd[2] as usize],
+                    })
+                })
+                .collect()
+        });
+        for (&g, r) in misses.iter().zip(loaded) {
+            let bd = r?;
+            st.read += 1;
+            st.decoded += 1;
+            st.bytes_read += src
+                .brick_meta(level, g)
+                .map(|m| m.stored_bytes)
+                .unwrap_or(0);
+            self.cache.used += (bd.voxels.len() * 4) as u64;
+            self.cache.map.insert((level, g), (bd, frame));
+        }
+        st.touched = needed.len() as u64;
+        let mut bricks = vec![None; grid[0] as usize * grid[1] as usize * grid[2] as usize];
+        for &g in needed {
+            let i = g[0] as usize
+                + grid[0] as usize * (g[1] as usize + grid[1] as usize * g[2] as usize);
+            bricks[i] = self.cache.map.get(&(level, g)).map(|e| e.0.clone());
+        }
+        Ok(LevelView {
+            geom: self.geoms[level].clone(),
+            b: info.brick_size as i64,
+            ghost: info.ghost as i64,
+            grid,
+            bricks,
+        })
+    }
+}
+
+/// Renders all pixels in 16×16 tiles in parallel; each pixel depends only on its coordinates.
+fn render_tiles(
+    pool: &rayon::ThreadPool,
+    integ: &Integrator,
+    ctx: &FrameCtx,
+    w: u32,
+    h: u32,
+    jitter: bool,
+) -> Film {
+    const T: u32 = 16;
+    let tx = w.div_ceil(T);
+    let ty = h.div_ceil(T);
+    let tiles: Vec<Vec<PixelOut>> = pool.install(|| {
+        (0..tx * ty)
+            .into_par_iter()
+            .map(|t| {
+                let (x0, y0) = ((t % tx) * T, (t / tx) * T);
+                let mut out = Vec::with_capacity((T * T) as usize);
+                for y in y0..(y0 + T).min(h) {
+                    for x in x0..(x0 + T).min(w) {
+                        let u = if jitter { pixel_jitter(x, y) } else { 0.5 };
+                        out.push(integ.li(ctx, x as f64 + 0.5, y as f64 + 0.5, u));
+                    }
+                }
+                out
+            })
+            .collect()
+    });
+    let n = (w * h) as usize;
+    let mut film = Film {
+        width: w,
+        height: h,
+        rgba: vec![[0.0; 4]; n],
+        depth: vec![f32::INFINITY; n],
+        value: vec![f32::NAN; n],
+    };
+    for (t, px) in tiles.into_iter().enumerate() {
+        let t = t as u32;
+        let (x0, y0) = ((t % tx) * T, (t / tx) * T);
+        let mut it = px.into_iter();
+        for y in y0..(y0 + T).min(h) {
+            for x in x0..(x0 + T).min(w) {
+                if let Some(p) = it.next() {
+                    let i = (y * w + x) as usize;
+                    film.rgba[i] = p.rgba;
+                    film.depth[i] = p.depth;
+                    film.value[i] = p.value;
+                }
+            }
+        }
+    }
+    film
+}
+
+#[cfg(test)]
+mod tests;

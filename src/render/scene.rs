@@ -1,0 +1,305 @@
+//! The scene description (JSON or TOML, same schema; see docs/render.md). Every field is
+//! optional; what is missing is chosen from the data when the frame is set up.
+
+use super::tf::{ControlPoint, Widget};
+use super::RenderError;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Rendering mode (one integrator each).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Emission–absorption direct volume rendering with a 1D TF.
+    #[default]
+    Dvr,
+    /// DVR with a 2D (value × gradient magnitude) TF.
+    Tf2d,
+    /// First-hit isosurface.
+    Iso,
+    /// ClearView focus + context (Krüger et al. 2006).
+    Clearview,
+    /// Maximum intensity projection.
+    Mip,
+    /// A planar slice.
+    Slice,
+}
+
+impl std::str::FromStr for Mode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Mode, String> {
+        Ok(match s {
+            "dvr" => Mode::Dvr,
+            "tf2d" => Mode::Tf2d,
+            "iso" => Mode::Iso,
+            "clearview" => Mode::Clearview,
+            "mip" => Mode::Mip,
+            "slice" => Mode::Slice,
+            o => {
+                return Err(format!(
+                    "unknown mode `{o}` (dvr|tf2d|iso|clearview|mip|slice)"
+                ))
+            }
+        })
+    }
+}
+
+/// Perspective or orthographic projection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Projection {
+    /// Pinhole camera with vertical field of view `fov`.
+    #[default]
+    Perspective,
+    /// Parallel rays; `ortho_height` world units fill the image height.
+    Orthographic,
+}
+
+/// Camera. Either orbit (`azimuth`, `elevation`, `distance` around `look_at`, default the volume
+/// centre) or explicit `eye` + `look_at`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraDesc {
+    /// Projection (default perspective).
+    pub projection: Option<Projection>,
+    /// Degrees about the superior (+z) axis; 0 looks from anterior (−y) towards posterior.
+    pub azimuth: Option<f64>,
+    /// Degrees above the axial plane.
+    pub elevation: Option<f64>,
+    /// Distance from `look_at` (default: the volume's bounding sphere fills the view).
+    pub distance: Option<f64>,
+    /// Vertical field of view in degrees (default 30).
+    pub fov: Option<f64>,
+    /// World point looked at (default volume centre).
+    pub look_at: Option<[f64; 3]>,
+    /// Explicit eye position (overrides the orbit).
+    pub eye: Option<[f64; 3]>,
+    /// Up vector (default superior, +z).
+    pub up: Option<[f64; 3]>,
+    /// Orthographic view height in world units (default bounding-sphere diameter).
+    pub ortho_height: Option<f64>,
+}
+
+/// A directional light; `headlight: true` shines along the view direction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightDesc {
+    /// Direction the light travels, world space (ignored for a headlight).
+    pub direction: Option<[f64; 3]>,
+    /// Attach to the camera.
+    #[serde(default)]
+    pub headlight: bool,
+    /// Linear RGB intensity (default white 1).
+    pub color: Option<[f64; 3]>,
+}
+
+/// Blinn-Phong shading parameters.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShadingDesc {
+    /// Shade DVR/tf2d samples (default true for dvr/tf2d; iso and clearview always shade).
+    pub enabled: Option<bool>,
+    /// Ambient coefficient (0.25).
+    pub ambient: Option<f64>,
+    /// Diffuse coefficient (0.75).
+    pub diffuse: Option<f64>,
+    /// Specular coefficient (0.3).
+    pub specular: Option<f64>,
+    /// Blinn-Phong exponent (32).
+    pub shininess: Option<f64>,
+}
+
+/// 1D transfer function: a preset or control points.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TfDesc {
+    /// `ct-bone`, `ct-skin`, `mr` or `default`.
+    pub preset: Option<String>,
+    /// Control points (override the preset).
+    pub points: Option<Vec<ControlPoint>>,
+    /// Reference distance Δ0 for opacities, world units (default level-0 smallest spacing).
+    pub opacity_unit: Option<f64>,
+}
+
+/// A clip plane: points with `(x − point)·normal > 0` are removed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipPlane {
+    /// A point on the plane (world).
+    pub point: [f64; 3],
+    /// Normal pointing into the removed half-space.
+    pub normal: [f64; 3],
+}
+
+/// Slice plane orientation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SliceOrientation {
+    /// Constant voxel z.
+    #[default]
+    Axial,
+    /// Constant voxel y.
+    Coronal,
+    /// Constant voxel x.
+    Sagittal,
+    /// `point` + `normal` in world space.
+    Arbitrary,
+}
+
+/// Slice parameters.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SliceDesc {
+    /// Orientation (default axial).
+    pub orientation: Option<SliceOrientation>,
+    /// Voxel index along the normal axis for axial/coronal/sagittal (default middle).
+    pub index: Option<f64>,
+    /// Arbitrary plane point (world; default volume centre).
+    pub point: Option<[f64; 3]>,
+    /// Arbitrary plane normal (world).
+    pub normal: Option<[f64; 3]>,
+    /// `nearest` or `linear` (default linear).
+    pub interpolation: Option<String>,
+}
+
+/// ClearView parameters.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClearViewDesc {
+    /// Context isovalue (default: a quarter of the way from background to the far end).
+    pub context_iso: Option<f64>,
+    /// Focus isovalue (default: the default isovalue, further in).
+    pub focus_iso: Option<f64>,
+    /// Focus point, world (default volume centre).
+    pub focus_point: Option<[f64; 3]>,
+    /// Lens radius, world units (default a quarter of the bounding-sphere radius... ×2).
+    pub lens_radius: Option<f64>,
+    /// Weight of curvature in the context importance (default 1).
+    pub curvature_weight: Option<f64>,
+    /// Context surface colour.
+    pub context_color: Option<[f64; 3]>,
+    /// Focus surface colour.
+    pub focus_color: Option<[f64; 3]>,
+}
+
+/// LoD selection: `"auto"` or a level number.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Lod {
+    /// From the screen-space footprint.
+    #[default]
+    Auto,
+    /// A fixed level (clamped to the coarsest).
+    Level(usize),
+}
+
+impl std::str::FromStr for Lod {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Lod, String> {
+        if s == "auto" {
+            Ok(Lod::Auto)
+        } else {
+            s.parse()
+                .map(Lod::Level)
+                .map_err(|_| format!("bad LoD `{s}` (auto or a level number)"))
+        }
+    }
+}
+
+impl Serialize for Lod {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Lod::Auto => s.serialize_str("auto"),
+            Lod::Level(n) => s.serialize_u64(*n as u64),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Lod {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Lod, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            N(u64),
+            S(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::N(n) => Ok(Lod::Level(n as usize)),
+            Raw::S(s) => s.parse().map_err(serde::de::Error::custom),
+        }
+    }
+}
+
+/// The whole scene. See docs/render.md for the schema with examples.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Mode (default dvr).
+    pub mode: Option<Mode>,
+    /// Image width, height (default 512×512).
+    pub size: Option<[u32; 2]>,
+    /// Camera.
+    #[serde(default)]
+    pub camera: CameraDesc,
+    /// Background, linear RGBA (default opaque black).
+    pub background: Option<[f64; 4]>,
+    /// 1D transfer function (dvr).
+    #[serde(default)]
+    pub tf: TfDesc,
+    /// 2D transfer function widgets (tf2d; default from the 2D histogram).
+    pub tf2d: Option<Vec<Widget>>,
+    /// Shading.
+    #[serde(default)]
+    pub shading: ShadingDesc,
+    /// Lights (default one headlight).
+    pub lights: Option<Vec<LightDesc>>,
+    /// Isovalue for iso (default from the data).
+    pub isovalue: Option<f64>,
+    /// Iso surface colour (default light grey).
+    pub iso_color: Option<[f64; 3]>,
+    /// ClearView.
+    #[serde(default)]
+    pub clearview: ClearViewDesc,
+    /// Window `[level, width]` for mip and slice (default the value range).
+    pub window: Option<[f64; 2]>,
+    /// Slice.
+    #[serde(default)]
+    pub slice: SliceDesc,
+    /// Clip planes.
+    #[serde(default)]
+    pub clip_planes: Vec<ClipPlane>,
+    /// Samples per voxel of the rendered level along a ray (default 1).
+    pub sampling_rate: Option<f64>,
+    /// LoD (default auto).
+    pub lod: Option<Lod>,
+    /// LoD bias in levels: positive = coarser (default 0).
+    pub lod_bias: Option<f64>,
+    /// Brick cache cap in MiB (default 1024).
+    pub cache_mb: Option<u64>,
+    /// Transmittance below which a ray stops (default 1e-3).
+    pub early_termination: Option<f64>,
+    /// Skip bricks that cannot contribute (default true).
+    pub empty_space_skipping: Option<bool>,
+    /// Per-pixel deterministic jitter of the ray start (default true).
+    pub jitter: Option<bool>,
+    /// Turntable frames (default 1).
+    pub frames: Option<u32>,
+}
+
+impl Scene {
+    /// Reads a scene from `.json` or `.toml` (by extension; other names are tried as JSON).
+    pub fn load(path: &Path) -> Result<Scene, RenderError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| RenderError::Scene(format!("{}: {e}", path.display())))?;
+        let is_toml = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+        if is_toml {
+            toml::from_str(&text)
+                .map_err(|e| RenderError::Scene(format!("{}: {e}", path.display())))
+        } else {
+            serde_json::from_str(&text)
+                .map_err(|e| RenderError::Scene(format!("{}: {e}", path.display())))
+        }
+    }
+}

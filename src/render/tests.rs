@@ -1,0 +1,674 @@
+//! Analytic scenes with closed-form answers.
+
+use super::scene::*;
+use super::source::{BrickSource, MemoryVolume};
+use super::tf::ControlPoint;
+use super::*;
+
+const ID: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+
+fn vol(
+    dims: [u64; 3],
+    sp: [f64; 3],
+    b: u32,
+    levels: usize,
+    f: impl Fn(f64, f64, f64) -> f32,
+) -> MemoryVolume {
+    let mut v = Vec::new();
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                v.push(f(x as f64, y as f64, z as f64));
+            }
+        }
+    }
+    MemoryVolume::new(dims, v, sp, [0.0; 3], ID, b, levels).unwrap()
+}
+
+fn render(src: &dyn BrickSource, scene: &Scene, threads: usize) -> (Film, FrameStats) {
+    let mut r = Renderer::new(src, threads, 1 << 30).unwrap();
+    r.render(scene, 0, 1).unwrap()
+}
+
+fn ortho(size: u32, height: f64) -> Scene {
+    Scene {
+        size: Some([size, size]),
+        camera: CameraDesc {
+            projection: Some(Projection::Orthographic),
+            ortho_height: Some(height),
+            ..Default::default()
+        },
+        background: Some([0.0, 0.0, 0.0, 0.0]),
+        lod: Some(Lod::Level(0)),
+        ..Default::default()
+    }
+}
+
+fn const_tf(c: [f64; 3], a: f64) -> TfDesc {
+    TfDesc {
+        points: Some(vec![ControlPoint {
+            value: 0.0,
+            color: c,
+            opacity: a,
+        }]),
+        ..Default::default()
+    }
+}
+
+/// Constant density, constant emission: C = c·(1 − e^(−κL)), κ = −ln(1 − α0)/Δ0, along chords
+/// L computed here in closed form for an oblique orthographic view; the discrete sum is off by at
+/// most one sample's opacity, and the RMS error over pixels falls first order in Δ.
+#[test]
+fn constant_cube_matches_closed_form_and_converges_first_order() {
+    let n = 20u64;
+    let s = 1.5;
+    let v = vol([n; 3], [s; 3], 16, 1, |_, _, _| 1.0);
+    let (a0, c) = (0.05, [0.9, 0.6, 0.3]);
+    let kappa = -(1.0f64 - a0).ln() / s;
+    let w = 32u32;
+    let hh = 0.6 * n as f64 * s * 1.8;
+    let th = 20f64.to_radians();
+    let centre = [(n as f64 - 1.0) * s / 2.0; 3];
+    let fwd = [-th.sin(), th.cos(), 0.0];
+    let right = [th.cos(), th.sin(), 0.0];
+    let chord = |x: u32, y: u32| -> f64 {
+        let sx = 2.0 * (x as f64 + 0.5) / w as f64 - 1.0;
+        let sy = 1.0 - 2.0 * (y as f64 + 0.5) / w as f64;
+        let o = [
+            centre[0] + right[0] * sx * hh / 2.0,
+            centre[1] + right[1] * sx * hh / 2.0,
+            centre[2] + sy * hh / 2.0,
+        ];
+        let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+        for a in 0..3 {
+            let (lo, hi) = (-0.5 * s, (n as f64 - 0.5) * s);
+            if fwd[a].abs() < 1e-12 {
+                if o[a] < lo || o[a] > hi {
+                    return 0.0;
+                }
+                continue;
+            }
+            let (ta, tb) = ((lo - o[a]) / fwd[a], (hi - o[a]) / fwd[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+        (t1 - t0).max(0.0)
+    };
+    let mut rms = Vec::new();
+    for rate in [1.0, 2.0, 4.0, 8.0] {
+        let mut sc = ortho(w, hh);
+        sc.camera.azimuth = Some(20.0);
+        sc.tf = const_tf(c, a0);
+        sc.shading.enabled = Some(false);
+        sc.sampling_rate = Some(rate);
+        sc.early_termination = Some(0.0);
+        let (f, _) = render(&v, &sc, 2);
+        let mut e2 = 0.0;
+        let mut cnt = 0.0;
+        let one = 1.0 - (1.0 - a0).powf(1.0 / rate);
+        for y in 0..w {
+            for x in 0..w {
+                let l = chord(x, y);
+                let exact = 1.0 - (-kappa * l).exp();
+                let p = f.at(x, y);
+                for k in 0..3 {
+                    assert!(
+                        (p[k] as f64 - c[k] * exact).abs() <= c[k] * one + 1e-6,
+                        "rate {rate} px {x},{y}"
+                    );
+                }
+                assert!(
+                    (p[3] as f64 - exact).abs() <= one + 1e-6,
+                    "rate {rate} px {x},{y}: {} vs {exact}",
+                    p[3]
+                );
+                if l > 0.0 {
+                    e2 += (p[3] as f64 - exact).powi(2);
+                    cnt += 1.0;
+                }
+            }
+        }
+        rms.push((e2 / cnt).sqrt());
+    }
+    // first order: each doubling of the rate should about halve the error (require 1.5×)
+    for p in rms.windows(2) {
+        assert!(p[1] < p[0] / 1.5, "rms errors {rms:?}");
+    }
+    // axis-aligned chord n·s holds an integer number of steps: exact to f32 rounding
+    let mut sc = ortho(32, 1.2 * n as f64 * s);
+    sc.tf = const_tf(c, a0);
+    sc.shading.enabled = Some(false);
+    let (f, _) = render(&v, &sc, 1);
+    let exact = 1.0 - (-kappa * n as f64 * s).exp();
+    assert!((f.at(16, 16)[3] as f64 - exact).abs() < 1e-6);
+    assert_eq!(f.at(0, 0), [0.0; 4]);
+}
+
+/// Oblique chord: at azimuth 45° the centre ray crosses the cube diagonally (L·√2).
+#[test]
+fn constant_cube_oblique_chord() {
+    let n = 24u64;
+    let v = vol([n; 3], [1.0; 3], 16, 1, |_, _, _| 1.0);
+    let a0 = 0.02;
+    let mut sc = ortho(33, 40.0);
+    sc.camera.azimuth = Some(45.0);
+    sc.tf = const_tf([1.0; 3], a0);
+    sc.shading.enabled = Some(false);
+    sc.sampling_rate = Some(16.0);
+    sc.jitter = Some(false);
+    let (f, _) = render(&v, &sc, 2);
+    let l = n as f64 * 2f64.sqrt();
+    let exact = 1.0 - (1.0 - a0).powf(l);
+    let got = f.at(16, 16)[3] as f64;
+    assert!((got - exact).abs() < 2e-3, "{got} vs {exact}");
+}
+
+fn sphere_vol(n: u64, r: f64, b: u32) -> MemoryVolume {
+    let c = (n as f64 - 1.0) / 2.0;
+    vol([n; 3], [1.0; 3], b, 4, move |x, y, z| {
+        (r - ((x - c).powi(2) + (y - c).powi(2) + (z - c).powi(2)).sqrt()) as f32
+    })
+}
+
+/// Sphere isosurface: silhouette, hit depth and normal (headlight Lambert = n·v) in closed form.
+#[test]
+fn sphere_isosurface_silhouette_depth_normal() {
+    let n = 48u64;
+    let r = 15.0;
+    let v = sphere_vol(n, r, 16);
+    let w = 48u32;
+    let mut sc = ortho(w, n as f64);
+    sc.mode = Some(Mode::Iso);
+    sc.isovalue = Some(0.0);
+    sc.iso_color = Some([1.0; 3]);
+    sc.shading = ShadingDesc {
+        enabled: Some(true),
+        ambient: Some(0.0),
+        diffuse: Some(1.0),
+        specular: Some(0.0),
+        shininess: Some(1.0),
+    };
+    let dist = 100.0;
+    sc.camera.distance = Some(dist);
+    sc.sampling_rate = Some(2.0);
+    let (f, _) = render(&v, &sc, 2);
+    let mut checked = 0;
+    for y in 0..w {
+        for x in 0..w {
+            // pixel centre ↦ world (x, z) at voxel centres (ortho height = n voxels)
+            let dx = x as f64 - (n as f64 - 1.0) / 2.0;
+            let dz = (n as f64 - 1.0) / 2.0 - y as f64;
+            let rr = (dx * dx + dz * dz).sqrt();
+            let p = f.at(x, y);
+            if rr < r - 1.0 {
+                assert_eq!(p[3], 1.0, "pixel {x},{y} should hit");
+                let want_depth = dist - (r * r - rr * rr).sqrt();
+                assert!(
+                    (f.depth[(y * w + x) as usize] as f64 - want_depth).abs() < 0.05,
+                    "depth at {x},{y}"
+                );
+                let cos = (r * r - rr * rr).sqrt() / r;
+                assert!(
+                    (p[0] as f64 - cos).abs() < 0.03,
+                    "normal at {x},{y}: {} vs {cos}",
+                    p[0]
+                );
+                checked += 1;
+            } else if rr > r + 1.0 {
+                assert_eq!(p[3], 0.0, "pixel {x},{y} should miss");
+            }
+        }
+    }
+    assert!(checked > 500);
+}
+
+/// MIP of a linear field along +y: max = f(x, n−1, z), exact up to f32 rounding.
+#[test]
+fn mip_of_linear_field() {
+    let n = 24u64;
+    let v = vol([n; 3], [1.0; 3], 16, 1, |x, y, z| {
+        (x + 2.0 * y + 3.0 * z) as f32
+    });
+    let mut sc = ortho(n as u32, n as f64);
+    sc.mode = Some(Mode::Mip);
+    sc.sampling_rate = Some(4.0);
+    let top = (n - 1) as f64 * 6.0;
+    sc.window = Some([top / 2.0, top]);
+    let (f, _) = render(&v, &sc, 2);
+    for j in 0..n as u32 {
+        for i in 0..n as u32 {
+            let z = (n - 1) as f64 - j as f64;
+            let want = i as f64 + 2.0 * (n - 1) as f64 + 3.0 * z;
+            let got = f.value[(j * n as u32 + i) as usize] as f64;
+            assert!((got - want).abs() < 1e-3, "{i},{j}: {got} vs {want}");
+            let g = (want / top).clamp(0.0, 1.0) as f32;
+            assert!((f.at(i, j)[0] - g).abs() < 1e-5);
+        }
+    }
+}
+
+/// Slices reproduce voxel values exactly at voxel centres, oblique direction and odd spacing.
+#[test]
+fn slice_values_exact_at_voxel_centres() {
+    let dims = [13u64, 11, 7];
+    let mut vals = Vec::new();
+    let mut s = 12345u64;
+    for _ in 0..dims[0] * dims[1] * dims[2] {
+        s = super::splitmix(s);
+        vals.push((s % 4000) as f32 - 1000.5);
+    }
+    let (c, sn) = (0.6, 0.8);
+    let dir = [c, -sn, 0.0, sn, c, 0.0, 0.0, 0.0, 1.0];
+    let v = MemoryVolume::new(
+        dims,
+        vals.clone(),
+        [0.7, 1.3, 2.1],
+        [5.0, -3.0, 2.0],
+        dir,
+        16,
+        2,
+    )
+    .unwrap();
+    let at = |x: u64, y: u64, z: u64| vals[(x + dims[0] * (y + dims[1] * z)) as usize];
+    for interp in ["linear", "nearest"] {
+        for (ori, idx) in [
+            (SliceOrientation::Axial, 3u64),
+            (SliceOrientation::Coronal, 5),
+            (SliceOrientation::Sagittal, 9),
+        ] {
+            let sc = Scene {
+                mode: Some(Mode::Slice),
+                slice: SliceDesc {
+                    orientation: Some(ori),
+                    index: Some(idx as f64),
+                    interpolation: Some(interp.into()),
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let (f, _) = render(&v, &sc, 2);
+            for j in 0..f.height as u64 {
+                for i in 0..f.width as u64 {
+                    let want = match ori {
+                        SliceOrientation::Axial => at(i, j, idx),
+                        SliceOrientation::Coronal => at(i, idx, dims[2] - 1 - j),
+                        _ => at(idx, i, dims[2] - 1 - j),
+                    };
+                    assert_eq!(
+                        f.value[(j * f.width as u64 + i) as usize],
+                        want,
+                        "{ori:?} {interp} {i},{j}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+fn blob(x: f64, y: f64, z: f64) -> f32 {
+    let d = |a: f64, b: f64, c: f64| ((x - a).powi(2) + (y - b).powi(2) + (z - c).powi(2)).sqrt();
+    (100.0 * (-(d(20.0, 25.0, 30.0) / 12.0).powi(2)).exp()
+        + 60.0 * (-(d(50.0, 40.0, 20.0) / 8.0).powi(2)).exp()) as f32
+}
+
+fn dvr_scene() -> Scene {
+    Scene {
+        size: Some([64, 64]),
+        camera: CameraDesc {
+            azimuth: Some(30.0),
+            elevation: Some(20.0),
+            ..Default::default()
+        },
+        tf: TfDesc {
+            points: Some(vec![
+                ControlPoint {
+                    value: 10.0,
+                    color: [1.0, 0.5, 0.2],
+                    opacity: 0.0,
+                },
+                ControlPoint {
+                    value: 50.0,
+                    color: [1.0, 0.9, 0.7],
+                    opacity: 0.3,
+                },
+                ControlPoint {
+                    value: 100.0,
+                    color: [1.0, 1.0, 1.0],
+                    opacity: 0.8,
+                },
+            ]),
+            ..Default::default()
+        },
+        lod: Some(Lod::Level(0)),
+        ..Default::default()
+    }
+}
+
+fn same(a: &Film, b: &Film) -> bool {
+    let bits = |f: &Film| -> Vec<u32> {
+        f.rgba
+            .iter()
+            .flat_map(|p| p.map(f32::to_bits))
+            .chain(f.depth.iter().map(|d| d.to_bits()))
+            .collect()
+    };
+    bits(a) == bits(b)
+}
+
+fn max_diff(a: &Film, b: &Film) -> f32 {
+    a.rgba
+        .iter()
+        .zip(&b.rgba)
+        .flat_map(|(p, q)| (0..4).map(move |k| (p[k] - q[k]).abs()))
+        .fold(0.0, f32::max)
+}
+
+/// Brick size 16 vs 64: the ghost layer makes every sample identical (tolerance 1e-6, observed 0).
+#[test]
+fn brick_size_16_vs_64_no_seams() {
+    let d = [70u64, 66, 58];
+    let a = vol(d, [1.0; 3], 16, 1, blob);
+    let b = vol(d, [1.0; 3], 64, 1, blob);
+    for mode in [Mode::Dvr, Mode::Iso, Mode::Mip, Mode::Tf2d] {
+        let mut sc = dvr_scene();
+        sc.mode = Some(mode);
+        sc.isovalue = Some(40.0);
+        let (fa, _) = render(&a, &sc, 2);
+        let (fb, _) = render(&b, &sc, 2);
+        let m = max_diff(&fa, &fb);
+        assert!(m <= 1e-6, "{mode:?}: max diff {m}");
+        assert!(fa.rgba.iter().any(|p| p[3] > 0.1), "{mode:?}: empty image");
+    }
+}
+
+/// Empty-space skipping gives the identical image while reading fewer bricks.
+#[test]
+fn empty_space_skipping_identical_and_reads_less() {
+    let v = vol([80, 80, 64], [1.0; 3], 16, 1, blob);
+    for mode in [Mode::Dvr, Mode::Iso, Mode::Mip, Mode::Tf2d, Mode::Clearview] {
+        let mut sc = dvr_scene();
+        sc.mode = Some(mode);
+        sc.isovalue = Some(40.0);
+        sc.window = Some([60.0, 40.0]);
+        sc.clearview.context_iso = Some(20.0);
+        sc.clearview.focus_iso = Some(70.0);
+        sc.tf2d = Some(vec![super::tf::Widget::Rectangle {
+            value: [30.0, 200.0],
+            gradient: [0.0, 100.0],
+            color: [1.0, 0.8, 0.5],
+            opacity: 0.2,
+        }]);
+        let (on, st_on) = render(&v, &sc, 2);
+        sc.empty_space_skipping = Some(false);
+        let (off, st_off) = render(&v, &sc, 2);
+        assert!(same(&on, &off), "{mode:?} differs");
+        assert!(
+            st_on.read < st_off.read,
+            "{mode:?}: {} vs {}",
+            st_on.read,
+            st_off.read
+        );
+        assert!(st_on.skipped_empty > 0);
+    }
+}
+
+/// Every mode renders bit-identically for 1, 2 and 3 threads.
+#[test]
+fn thread_count_determinism_every_mode() {
+    let v = vol([40, 36, 33], [1.0, 1.2, 0.9], 16, 3, blob);
+    for mode in [
+        Mode::Dvr,
+        Mode::Tf2d,
+        Mode::Iso,
+        Mode::Clearview,
+        Mode::Mip,
+        Mode::Slice,
+    ] {
+        let mut sc = dvr_scene();
+        sc.mode = Some(mode);
+        sc.lod = None;
+        sc.tf = TfDesc::default();
+        let (a, _) = render(&v, &sc, 1);
+        let (b, _) = render(&v, &sc, 2);
+        let (c, _) = render(&v, &sc, 3);
+        assert!(
+            a.rgba.iter().all(|p| p.iter().all(|x| x.is_finite())),
+            "{mode:?}"
+        );
+        let ba: Vec<u32> = a.rgba.iter().flat_map(|p| p.map(f32::to_bits)).collect();
+        let bb: Vec<u32> = b.rgba.iter().flat_map(|p| p.map(f32::to_bits)).collect();
+        let bc: Vec<u32> = c.rgba.iter().flat_map(|p| p.map(f32::to_bits)).collect();
+        assert_eq!(ba, bb, "{mode:?}");
+        assert_eq!(ba, bc, "{mode:?}");
+        // defaults alone give a picture: something visible that is not the background
+        let visible = a.rgba.iter().filter(|p| p[0] > 0.02).count();
+        assert!(visible > 20, "{mode:?}: only {visible} visible pixels");
+    }
+}
+
+/// Early termination at ε changes no channel by more than ε (the remaining transmittance).
+#[test]
+fn early_termination_error_bound() {
+    let v = vol([40; 3], [1.0; 3], 16, 1, |_, _, _| 1.0);
+    let mut sc = ortho(16, 50.0);
+    sc.tf = const_tf([1.0; 3], 0.3);
+    sc.early_termination = Some(0.0);
+    let (exact, _) = render(&v, &sc, 1);
+    sc.early_termination = Some(1e-3);
+    let (et, _) = render(&v, &sc, 1);
+    let m = max_diff(&exact, &et);
+    assert!(m > 0.0 && m <= 1e-3, "{m}");
+}
+
+/// NaN voxels are transparent; a constant volume (zero gradient) shades without NaN.
+#[test]
+fn nan_voxels_and_zero_gradient_give_finite_pixels() {
+    let v = vol([24; 3], [1.0; 3], 16, 1, |x, y, _| {
+        if (x as u64 + y as u64) % 5 == 0 {
+            f32::NAN
+        } else {
+            50.0
+        }
+    });
+    for mode in [
+        Mode::Dvr,
+        Mode::Tf2d,
+        Mode::Iso,
+        Mode::Clearview,
+        Mode::Mip,
+        Mode::Slice,
+    ] {
+        let mut sc = dvr_scene();
+        sc.mode = Some(mode);
+        let (f, _) = render(&v, &sc, 2);
+        assert!(
+            f.rgba.iter().all(|p| p.iter().all(|x| x.is_finite())),
+            "{mode:?}"
+        );
+        assert!(f.rgba.iter().any(|p| p[3] > 0.0), "{mode:?} empty");
+    }
+}
+
+/// Auto LoD picks a coarser level for a small image; the cache serves a turntable's later frames
+/// partly from memory and evicts least recently used bricks under a small cap.
+#[test]
+fn lod_and_cache_policy() {
+    let v = vol([64; 3], [1.0; 3], 16, 4, blob);
+    let mut sc = dvr_scene();
+    sc.lod = None;
+    sc.size = Some([16, 16]);
+    let mut r = Renderer::new(&v, 2, 1 << 30).unwrap();
+    let (_, st) = r.render(&sc, 0, 1).unwrap();
+    assert!(st.level >= 1, "level {}", st.level);
+    sc.size = Some([256, 256]);
+    let (_, st) = r.render(&sc, 0, 1).unwrap();
+    assert_eq!(st.level, 0);
+    // turntable with a roomy cache: second pass is all hits
+    let mut r = Renderer::new(&v, 2, 1 << 30).unwrap();
+    sc.size = Some([32, 32]);
+    sc.lod = Some(Lod::Level(0));
+    let mut first = Vec::new();
+    for i in 0..4 {
+        first.push(r.render(&sc, i, 4).unwrap().1);
+    }
+    let (_, again) = r.render(&sc, 0, 4).unwrap();
+    assert_eq!(again.read, 0);
+    assert_eq!(again.cache_hits, again.touched);
+    // tight cap: alternating levels 0 and 1 evicts the least recently used bricks
+    let ws0 = first[0].cache_bytes;
+    sc.lod = Some(Lod::Level(1));
+    let ws1 = Renderer::new(&v, 1, 1 << 30)
+        .unwrap()
+        .render(&sc, 0, 1)
+        .unwrap()
+        .1
+        .cache_bytes;
+    let cap = ws0.max(ws1) + ws1 / 2;
+    let mut r = Renderer::new(&v, 2, cap).unwrap();
+    let mut evicted = 0;
+    for i in 0..4 {
+        sc.lod = Some(Lod::Level(i % 2));
+        let (_, st) = r.render(&sc, 0, 1).unwrap();
+        evicted += st.evicted;
+        assert!(r.cache_bytes() <= cap);
+        if i >= 2 {
+            assert!(st.cache_hits > 0 && st.read > 0, "{st:?}");
+        }
+    }
+    assert!(evicted > 0);
+    sc.lod = Some(Lod::Level(0));
+    // a fixed level whose working set exceeds the cap is refused with a clear message
+    let mut r = Renderer::new(&v, 1, 1000).unwrap();
+    let e = r.render(&sc, 0, 1).unwrap_err().to_string();
+    assert!(e.contains("cache"), "{e}");
+}
+
+/// Clip planes remove geometry: clipping the half y < centre of a sphere iso keeps the cut face.
+#[test]
+fn clip_plane_cuts_sphere() {
+    let v = sphere_vol(40, 14.0, 16);
+    let mut sc = ortho(40, 40.0);
+    sc.mode = Some(Mode::Iso);
+    sc.isovalue = Some(0.0);
+    sc.camera.distance = Some(100.0);
+    let (full, _) = render(&v, &sc, 1);
+    sc.clip_planes = vec![ClipPlane {
+        point: [19.5, 19.5, 19.5],
+        normal: [0.0, -1.0, 0.0],
+    }];
+    let (cut, _) = render(&v, &sc, 1);
+    let i = (20 * 40 + 20) as usize;
+    assert!(
+        (full.depth[i] - (100.0 - 14.0)).abs() < 0.1,
+        "{}",
+        full.depth[i]
+    );
+    // the ray starts inside the surface at the cut: the hit is the cut face itself
+    assert!((cut.depth[i] - 100.0).abs() < 1e-9, "{}", cut.depth[i]);
+}
+
+/// ClearView shows the focus surface inside the lens and the context outside it.
+#[test]
+fn clearview_lens_reveals_focus() {
+    // nested spheres: value 1 inside r=15 (context), 2 inside r=7 (focus), smoothed ramps
+    let n = 48u64;
+    let c = (n as f64 - 1.0) / 2.0;
+    let v = vol([n; 3], [1.0; 3], 16, 1, move |x, y, z| {
+        let r = ((x - c).powi(2) + (y - c).powi(2) + (z - c).powi(2)).sqrt();
+        ((15.0 - r).clamp(-1.0, 1.0) * 0.5 + 0.5 + (7.0 - r).clamp(-1.0, 1.0) * 0.5 + 0.5) as f32
+    });
+    let mut sc = ortho(48, 48.0);
+    sc.mode = Some(Mode::Clearview);
+    sc.camera.distance = Some(100.0);
+    sc.clearview.context_iso = Some(0.5);
+    sc.clearview.focus_iso = Some(1.5);
+    sc.clearview.lens_radius = Some(10.0);
+    sc.clearview.curvature_weight = Some(0.0);
+    let (f, _) = render(&v, &sc, 2);
+    let centre = (24 * 48 + 24) as usize;
+    assert!(
+        (f.depth[centre] - (100.0 - 7.0)).abs() < 0.6,
+        "centre depth {}",
+        f.depth[centre]
+    );
+    let out = (24 * 48 + 24 + 12) as usize; // 12 voxels off-centre: outside the lens, on the context
+    let r = 12.5f32; // pixel centre 36.5 − 24
+    assert!(
+        (f.depth[out] - (100.0 - (225.0 - r * r).sqrt())).abs() < 0.6,
+        "context depth {}",
+        f.depth[out]
+    );
+}
+
+/// The documented scene examples parse (JSON and TOML) into the same scene.
+#[test]
+fn scene_json_and_toml_agree() {
+    let json = r#"{ "mode": "dvr", "size": [640, 480],
+        "camera": { "projection": "perspective", "azimuth": 30, "elevation": 15, "fov": 35 },
+        "background": [0.1, 0.1, 0.12, 1.0],
+        "tf": { "points": [ {"value": 100, "color": [1,0.5,0.2], "opacity": 0},
+                            {"value": 400, "color": [1,1,1], "opacity": 0.6} ] },
+        "clip_planes": [ {"point": [0,0,0], "normal": [0,0,1]} ],
+        "lod": "auto", "lod_bias": 0.5, "sampling_rate": 2 }"#;
+    let toml_s = r#"mode = "dvr"
+size = [640, 480]
+background = [0.1, 0.1, 0.12, 1.0]
+lod = "auto"
+lod_bias = 0.5
+sampling_rate = 2.0
+[camera]
+projection = "perspective"
+azimuth = 30.0
+elevation = 15.0
+fov = 35.0
+[[tf.points]]
+value = 100.0
+color = [1.0, 0.5, 0.2]
+opacity = 0.0
+[[tf.points]]
+value = 400.0
+color = [1.0, 1.0, 1.0]
+opacity = 0.6
+[[clip_planes]]
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+"#;
+    let a: Scene = serde_json::from_str(json).unwrap();
+    let b: Scene = toml::from_str(toml_s).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.lod, Some(Lod::Auto));
+    let bad = serde_json::from_str::<Scene>(r#"{"mode":"dvr","sise":[1,1]}"#);
+    assert!(bad.is_err());
+}
+
+/// PNG (sRGB 8-bit) and EXR (f32 premultiplied + Z) round trips.
+#[test]
+fn png_and_exr_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let film = Film {
+        width: 2,
+        height: 1,
+        rgba: vec![[0.25, 0.5, 0.0, 0.5], [1.0, 1.0, 1.0, 1.0]],
+        depth: vec![3.5, f32::INFINITY],
+        value: vec![f32::NAN; 2],
+    };
+    let p = dir.path().join("a.png");
+    film.write(&p, false).unwrap();
+    let img = image::open(&p).unwrap().to_rgba8();
+    // 0.25/0.5 = 0.5 linear → sRGB 0.7354 → 188
+    assert_eq!(img.get_pixel(0, 0).0, [188, 255, 0, 128]);
+    assert_eq!(img.get_pixel(1, 0).0, [255, 255, 255, 255]);
+    let e = dir.path().join("a.exr");
+    film.write(&e, true).unwrap();
+    use exr::prelude::*;
+    let im = read_all_flat_layers_from_file(&e).unwrap();
+    let ch = &im.layer_data[0].channel_data.list;
+    let names: Vec<String> = ch.iter().map(|c| c.name.to_string()).collect();
+    assert_eq!(names, ["A", "B", "G", "R", "Z"]);
+    let r: Vec<f32> = ch[3].sample_data.values_as_f32().collect();
+    let z: Vec<f32> = ch[4].sample_data.values_as_f32().collect();
+    assert_eq!(r, [0.25, 1.0]);
+    assert_eq!(z[0], 3.5);
+    assert!(film.write(&dir.path().join("a.jpg"), false).is_err());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+}
