@@ -18,6 +18,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod camera;
+pub mod container;
 pub mod film;
 pub mod geometry;
 pub mod integrator;

@@ -1,0 +1,121 @@
+//! [`BrickSource`] over a `.vbk` container ([`crate::container::ContainerReader`]).
+
+use super::source::{BrickMeta, BrickSource, Histogram1D, Histogram2D, LevelInfo, VolumeInfo};
+use super::RenderError;
+use crate::container::{ContainerReader, FLAG_HAS_NAN};
+use volbrick_source::VoxelType;
+
+/// A container opened for rendering: component 0 of every brick, converted to f32.
+pub struct ContainerSource {
+    reader: ContainerReader,
+    info: VolumeInfo,
+}
+
+impl ContainerSource {
+    /// Wraps an open reader.
+    pub fn new(reader: ContainerReader) -> Result<ContainerSource, RenderError> {
+        let h = reader.header();
+        let name = reader.path().display().to_string();
+        if h.components == 0 {
+            return Err(RenderError::Invalid(format!(
+                "{name}: header field components is 0"
+            )));
+        }
+        let mut vr = h.value_range;
+        if !(vr[0].is_finite() && vr[1].is_finite()) || vr[0] > vr[1] {
+            // all-NaN or infinite data: fall back to the histogram range, then [0, 1]
+            vr = h.histogram.range;
+            if !(vr[0].is_finite() && vr[1].is_finite()) || vr[0] > vr[1] {
+                vr = [0.0, 1.0];
+            }
+        }
+        let info = VolumeInfo {
+            dims: h.dims,
+            direction: h.direction,
+            value_range: vr,
+            brick_size: h.brick_size,
+            ghost: h.ghost,
+            levels: h
+                .levels
+                .iter()
+                .map(|l| LevelInfo {
+                    dims: l.dims,
+                    spacing: l.spacing,
+                    origin: l.origin,
+                    brick_grid: l.brick_grid,
+                })
+                .collect(),
+            histogram: Some(Histogram1D {
+                range: h.histogram.range,
+                counts: h.histogram.counts.clone(),
+            }),
+            histogram2d: Some(Histogram2D {
+                value_range: h.histogram2d.value_range,
+                grad_range: h.histogram2d.grad_range,
+                bins: h.histogram2d.bins,
+                counts: h.histogram2d.counts.clone(),
+            }),
+        };
+        Ok(ContainerSource { reader, info })
+    }
+
+    /// The underlying reader.
+    pub fn reader(&self) -> &ContainerReader {
+        &self.reader
+    }
+}
+
+impl BrickSource for ContainerSource {
+    fn info(&self) -> &VolumeInfo {
+        &self.info
+    }
+    fn brick_meta(&self, level: usize, grid: [u32; 3]) -> Option<BrickMeta> {
+        let e = self.reader.brick(level, grid)?;
+        let (mut mn, mut mx) = (e.min[0], e.max[0]);
+        if mn.is_nan() || mx.is_nan() {
+            // every voxel NaN: an empty range
+            mn = f64::INFINITY;
+            mx = f64::NEG_INFINITY;
+        }
+        Some(BrickMeta {
+            min: mn,
+            max: mx,
+            has_nan: e.flags & FLAG_HAS_NAN != 0,
+            stored_bytes: e.stored_len,
+        })
+    }
+    fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<f32>, RenderError> {
+        let h = self.reader.header();
+        let bytes = self.reader.read_brick(level, grid).map_err(|e| {
+            RenderError::Read(format!(
+                "{}: level {level} brick {grid:?}: {e}",
+                self.reader.path().display()
+            ))
+        })?;
+        let t = h.voxel_type;
+        let sz = t.size();
+        let stride = sz * h.components as usize;
+        let n = bytes.len() / stride;
+        let mut out = Vec::with_capacity(n);
+        match (t, h.components) {
+            (VoxelType::U8, 1) => out.extend(bytes.iter().map(|&b| b as f32)),
+            (VoxelType::U16, 1) => out.extend(
+                bytes
+                    .chunks_exact(2)
+                    .map(|c| u16::from_le_bytes([c[0], c[1]]) as f32),
+            ),
+            (VoxelType::I16, 1) => out.extend(
+                bytes
+                    .chunks_exact(2)
+                    .map(|c| i16::from_le_bytes([c[0], c[1]]) as f32),
+            ),
+            (VoxelType::F32, 1) => out.extend(
+                bytes
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+            ),
+            _ => out.extend(bytes.chunks_exact(stride).map(|c| t.read_f64_le(c) as f32)),
+        }
+        Ok(out)
+    }
+}

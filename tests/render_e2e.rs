@@ -1,0 +1,192 @@
+//! End to end: a synthetic raw volume → `volbrick convert` → `volbrick render`.
+mod common;
+use common::{ok, s, volbrick};
+use std::path::Path;
+
+/// u8 sphere (value 200 inside radius 14 of the centre of a 40³ grid, 20 outside, a 2-voxel
+/// linear ramp between), so the 110 isosurface lies at radius 14.
+fn make(dir: &Path, brick: u32) -> std::path::PathBuf {
+    let n = 40usize;
+    let c = (n as f64 - 1.0) / 2.0;
+    let mut v = Vec::with_capacity(n * n * n);
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let r = ((x as f64 - c).powi(2) + (y as f64 - c).powi(2) + (z as f64 - c).powi(2))
+                    .sqrt();
+                let t = ((14.0 - r) / 2.0 + 0.5).clamp(0.0, 1.0);
+                v.push((20.0 + 180.0 * t).round() as u8);
+            }
+        }
+    }
+    let raw = dir.join("sphere.raw");
+    std::fs::write(&raw, &v).unwrap();
+    let out = dir.join(format!("sphere{brick}.vbk"));
+    ok(&[
+        "convert",
+        s(&raw),
+        "-o",
+        s(&out),
+        "--dims",
+        "40,40,40",
+        "--type",
+        "u8",
+        "--brick-size",
+        &brick.to_string(),
+        "--quiet",
+        "--no-fsync",
+    ]);
+    out
+}
+
+fn png(p: &Path) -> image::RgbaImage {
+    image::open(p).unwrap().to_rgba8()
+}
+
+#[test]
+fn every_mode_renders_a_picture_from_defaults() {
+    let d = tempfile::tempdir().unwrap();
+    let vbk = make(d.path(), 16);
+    for mode in ["dvr", "tf2d", "iso", "clearview", "mip", "slice"] {
+        let out = d.path().join(format!("{mode}.png"));
+        let o = volbrick(&[
+            "render",
+            s(&vbk),
+            "-o",
+            s(&out),
+            "--mode",
+            mode,
+            "--size",
+            "64x48",
+            "--stats",
+        ]);
+        assert!(
+            o.status.success(),
+            "{mode}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("read=") && err.contains("cache_hits="),
+            "{err}"
+        );
+        let img = png(&out);
+        assert_eq!(img.dimensions(), (64, 48));
+        let bright = img.pixels().filter(|p| p.0[0] > 10).count();
+        assert!(bright > 50, "{mode}: {bright} bright pixels");
+    }
+    // slice without --size: the plane's voxel dims
+    let out = d.path().join("slice_default.png");
+    ok(&["render", s(&vbk), "-o", s(&out), "--mode", "slice"]);
+    assert_eq!(png(&out).dimensions(), (40, 40));
+    // exists without --force → exit 1; with --force → 0
+    assert_eq!(
+        volbrick(&["render", s(&vbk), "-o", s(&out), "--mode", "slice"])
+            .status
+            .code(),
+        Some(1)
+    );
+    ok(&[
+        "render",
+        s(&vbk),
+        "-o",
+        s(&out),
+        "--mode",
+        "slice",
+        "--force",
+    ]);
+    // bad flag value → usage error 2
+    assert_eq!(
+        volbrick(&["render", s(&vbk), "-o", s(&out), "--mode", "nope"])
+            .status
+            .code(),
+        Some(2)
+    );
+    assert_eq!(
+        volbrick(&["render", s(&vbk), "-o", "x.jpg"]).status.code(),
+        Some(2)
+    );
+}
+
+#[test]
+fn iso_depth_from_container_and_brick_size_and_threads_do_not_matter() {
+    let d = tempfile::tempdir().unwrap();
+    let a = make(d.path(), 16);
+    let b = make(d.path(), 32);
+    let args = |vbk: &Path, out: &Path, threads: &str| {
+        ok(&[
+            "render",
+            s(vbk),
+            "-o",
+            s(out),
+            "--mode",
+            "iso",
+            "--isovalue",
+            "110",
+            "--projection",
+            "orthographic",
+            "--ortho-height",
+            "40",
+            "--size",
+            "40x40",
+            "--distance",
+            "100",
+            "--depth",
+            "--threads",
+            threads,
+        ]);
+    };
+    let (ea, eb, ec) = (
+        d.path().join("a.exr"),
+        d.path().join("b.exr"),
+        d.path().join("c.exr"),
+    );
+    args(&a, &ea, "1");
+    args(&b, &eb, "2");
+    args(&a, &ec, "2");
+    let fa = std::fs::read(&ea).unwrap();
+    assert_eq!(fa, std::fs::read(&eb).unwrap(), "brick size 16 vs 32");
+    assert_eq!(fa, std::fs::read(&ec).unwrap(), "threads 1 vs 2");
+    use exr::prelude::*;
+    let im = read_all_flat_layers_from_file(&ea).unwrap();
+    let ch = &im.layer_data[0].channel_data.list;
+    let z = ch.iter().find(|c| c.name.to_string() == "Z").unwrap();
+    let z: Vec<f32> = z.sample_data.values_as_f32().collect();
+    // pixel (20, 20) is 0.5 voxel off the centre in x and z: depth 100 − √(14² − 0.5)
+    let want = 100.0 - (196.0f32 - 0.5).sqrt();
+    assert!(
+        (z[20 * 40 + 20] - want).abs() < 0.15,
+        "{} vs {want}",
+        z[20 * 40 + 20]
+    );
+    assert!(z[0].is_infinite());
+}
+
+#[test]
+fn turntable_frames_use_the_cache() {
+    let d = tempfile::tempdir().unwrap();
+    let vbk = make(d.path(), 16);
+    let out = d.path().join("turn.png");
+    let o = volbrick(&[
+        "render",
+        s(&vbk),
+        "-o",
+        s(&out),
+        "--frames",
+        "3",
+        "--size",
+        "32x32",
+        "--lod",
+        "0",
+        "--stats",
+        "--quiet",
+    ]);
+    assert!(o.status.success());
+    for i in 0..3 {
+        assert!(d.path().join(format!("turn_{i:04}.png")).exists());
+    }
+    let err = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("stats")).collect();
+    assert_eq!(lines.len(), 3);
+    assert!(lines[1].contains(" read=0 "), "{}", lines[1]);
+}
