@@ -18,6 +18,7 @@ pub struct Cli {
 
 /// Subcommands.
 #[derive(Subcommand, Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum Command {
     /// Convert a scan (raw, NRRD, MetaImage, NIfTI, TIFF, DICOM series) into a .vbk container.
     Convert(convert::ConvertArgs),
