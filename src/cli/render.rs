@@ -105,6 +105,9 @@ pub struct RenderArgs {
     /// ClearView lens radius, world units [default: half the bounding-sphere radius].
     #[arg(long)]
     pub lens_radius: Option<f64>,
+    /// ClearView curvature weight (0 = distance to the focus line only) [default: 0.3].
+    #[arg(long)]
+    pub curvature_weight: Option<f64>,
     /// Clip plane PX,PY,PZ,NX,NY,NZ: removes points on the side the normal points to (repeatable).
     #[arg(long, value_parser = parse_clip, allow_hyphen_values = true)]
     pub clip: Vec<ClipPlane>,
@@ -304,6 +307,7 @@ pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
     set!(a.focus_iso, s.clearview.focus_iso);
     set!(a.focus, s.clearview.focus_point);
     set!(a.lens_radius, s.clearview.lens_radius);
+    set!(a.curvature_weight, s.clearview.curvature_weight);
     s.clip_planes.extend(a.clip.iter().cloned());
     set!(a.sampling_rate, s.sampling_rate);
     set!(a.lod, s.lod);

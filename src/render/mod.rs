@@ -443,17 +443,15 @@ impl<'a> Renderer<'a> {
             },
             Mode::Clearview => {
                 let cv = &scene.clearview;
-                let bg = tf::background_value(info);
-                let ctx_iso = cv.context_iso.unwrap_or(bg + 0.5 * (iso_default - bg));
-                let foc_iso = cv
-                    .focus_iso
-                    .unwrap_or(iso_default + 0.5 * (iso_default - bg));
+                let (dc, df) = tf::default_clearview_isos(info);
+                let ctx_iso = cv.context_iso.unwrap_or(dc);
+                let foc_iso = cv.focus_iso.unwrap_or(df);
                 Integrator::ClearView {
                     context_iso: ctx_iso,
                     focus_iso: foc_iso,
                     focus_point: cv.focus_point.unwrap_or(centre),
                     lens_radius: cv.lens_radius.unwrap_or(0.5 * radius),
-                    curvature_weight: cv.curvature_weight.unwrap_or(1.0),
+                    curvature_weight: cv.curvature_weight.unwrap_or(0.3),
                     context_color: cv.context_color.unwrap_or([0.9, 0.7, 0.6]),
                     focus_color: cv.focus_color.unwrap_or([0.95, 0.95, 0.85]),
                     shading,

@@ -172,9 +172,9 @@ pub struct ClearViewDesc {
     pub focus_iso: Option<f64>,
     /// Focus point, world (default volume centre).
     pub focus_point: Option<[f64; 3]>,
-    /// Lens radius, world units (default a quarter of the bounding-sphere radius... ×2).
+    /// Lens radius, world units (default half the bounding-sphere radius).
     pub lens_radius: Option<f64>,
-    /// Weight of curvature in the context importance (default 1).
+    /// Weight of curvature in the context importance (default 0.3).
     pub curvature_weight: Option<f64>,
     /// Context surface colour.
     pub context_color: Option<[f64; 3]>,

@@ -204,6 +204,18 @@ pub fn default_isovalue(info: &VolumeInfo) -> f64 {
     0.5 * (bg + far)
 }
 
+/// Default ClearView (context, focus) isovalues: CT-like ranges use skin (−500) and bone (300);
+/// others a quarter and 60% of the way from the background value to the far end of the range.
+pub fn default_clearview_isos(info: &VolumeInfo) -> (f64, f64) {
+    let [lo, hi] = info.value_range;
+    if lo <= -500.0 && hi >= 500.0 {
+        return (-500.0, 300.0_f64.min(hi));
+    }
+    let bg = background_value(info);
+    let far = if bg - lo <= hi - bg { hi } else { lo };
+    (bg + 0.25 * (far - bg), bg + 0.6 * (far - bg))
+}
+
 /// A 2D transfer-function widget over (value, gradient magnitude in world units).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
