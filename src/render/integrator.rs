@@ -4,7 +4,7 @@
 
 use super::camera::Camera;
 use super::geometry::{add, dot, length, normalize, ray_box, scale, sub, V3};
-use super::tf::{correct_opacity, Tf1d, Tf2d};
+use super::tf::{correct_opacity, Tf1d, Tf2d, TfLut};
 use super::volume::LevelView;
 
 /// Result for one pixel: premultiplied linear RGBA, depth (world distance from the eye, +inf
@@ -99,6 +99,8 @@ pub enum Integrator {
         tf: Tf1d,
         /// Optional shading.
         shading: Option<Shading>,
+        /// The TF tabulated for the frame's step ([`Integrator::prepare`]).
+        lut: Option<TfLut>,
     },
     /// Emission–absorption with a 2D TF.
     Tf2d {
@@ -287,7 +289,10 @@ impl Integrator {
             return false; // all NaN: transparent under every mode
         }
         match self {
-            Integrator::Dvr { tf, .. } => tf.max_opacity(min, max) > 0.0,
+            Integrator::Dvr { tf, lut, .. } => match lut {
+                Some(l) => l.max_opacity(min, max) > 0.0,
+                None => tf.max_opacity(min, max) > 0.0,
+            },
             Integrator::Tf2d { tf, .. } => tf.may_be_visible(min, max),
             Integrator::Iso { iso, .. } => max >= *iso,
             Integrator::ClearView {
@@ -297,6 +302,13 @@ impl Integrator {
             } => max >= context_iso.min(*focus_iso),
             Integrator::Mip { window } => max > window[0],
             Integrator::Slice { .. } => true,
+        }
+    }
+
+    /// Per-frame preparation once the step is final: tabulates the dvr TF for `ratio` = Δ/Δ0.
+    pub fn prepare(&mut self, ratio: f64) {
+        if let Integrator::Dvr { tf, lut, .. } = self {
+            *lut = Some(TfLut::new(tf, ratio));
         }
     }
 
@@ -313,16 +325,25 @@ impl Integrator {
         let (o, d) = ctx.camera.ray(px, py);
         let view = ctx.view;
         match self {
-            Integrator::Dvr { tf, shading } => {
+            Integrator::Dvr { tf, shading, lut } => {
                 let mut acc = Accum {
                     c: [0.0; 3],
                     t: 1.0,
                     depth: f64::INFINITY,
                 };
+                let own;
+                let lut = match lut {
+                    Some(l) => l,
+                    None => {
+                        own = TfLut::new(tf, ctx.ratio);
+                        &own
+                    }
+                };
                 march(ctx, o, d, u, |t, p, v| {
-                    let (col, a) = tf.eval(v as f64);
+                    let (col, a) = lut.lookup(v);
                     if a > 0.0 {
-                        let a = correct_opacity(a, ctx.ratio);
+                        let col = [col[0] as f64, col[1] as f64, col[2] as f64];
+                        let a = a as f64;
                         let col = match shading {
                             Some(s) => s.shade(col, view.gradient(p), d),
                             None => col,

@@ -425,6 +425,7 @@ impl<'a> Renderer<'a> {
                 Integrator::Dvr {
                     tf: t,
                     shading: shade_opt,
+                    lut: None,
                 }
             }
             Mode::Tf2d => Integrator::Tf2d {
@@ -625,6 +626,7 @@ impl<'a> Renderer<'a> {
                 level: plan.level,
                 ..Default::default()
             };
+            plan.integrator.prepare(plan.ratio);
             let need = self.needed(&plan, plan.level, &mut st)?;
             let ws = self.working_set_bytes(plan.level, &need);
             if ws <= self.cache.cap {
@@ -750,6 +752,11 @@ impl<'a> Renderer<'a> {
             geom: self.geoms[level].clone(),
             b: info.brick_size as i64,
             ghost: info.ghost as i64,
+            shift: if info.brick_size.is_power_of_two() {
+                Some(info.brick_size.trailing_zeros())
+            } else {
+                None
+            },
             grid,
             bricks,
         })

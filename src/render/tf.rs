@@ -131,6 +131,88 @@ impl Tf1d {
     }
 }
 
+/// A per-frame lookup table of a 1D TF with opacity already corrected for the frame's step:
+/// 4096 entries between the first and last control point, linearly interpolated (constant
+/// outside, like the TF). Empty-space decisions use [`TfLut::max_opacity`], which bounds the
+/// interpolated table exactly, so skipping stays bit-exact.
+#[derive(Debug, Clone)]
+pub struct TfLut {
+    lo: f64,
+    inv: f64,
+    last: usize,
+    rgba: Vec<[f32; 4]>,
+}
+
+impl TfLut {
+    /// Entries of a table.
+    pub const N: usize = 4096;
+
+    /// Tabulates `tf` with opacities corrected by `ratio` = Δ/Δ0.
+    pub fn new(tf: &Tf1d, ratio: f64) -> TfLut {
+        let p = tf.points();
+        let lo = p[0].value;
+        let hi = p[p.len() - 1].value;
+        let n = if hi > lo { Self::N } else { 1 };
+        let step = if n > 1 {
+            (hi - lo) / (n - 1) as f64
+        } else {
+            0.0
+        };
+        let rgba = (0..n)
+            .map(|i| {
+                let (c, a) = tf.eval(if i + 1 == n { hi } else { lo + i as f64 * step });
+                [
+                    c[0] as f32,
+                    c[1] as f32,
+                    c[2] as f32,
+                    correct_opacity(a, ratio) as f32,
+                ]
+            })
+            .collect();
+        TfLut {
+            lo,
+            inv: if step > 0.0 { 1.0 / step } else { 0.0 },
+            last: n - 1,
+            rgba,
+        }
+    }
+
+    /// Colour and corrected opacity at `v` (NaN → transparent).
+    #[inline]
+    pub fn lookup(&self, v: f32) -> ([f32; 3], f32) {
+        if v.is_nan() {
+            return ([0.0; 3], 0.0);
+        }
+        let x = (v as f64 - self.lo) * self.inv;
+        let e = if x <= 0.0 {
+            self.rgba[0]
+        } else if x >= self.last as f64 {
+            self.rgba[self.last]
+        } else {
+            let i = x as usize;
+            let f = (x - i as f64) as f32;
+            let (a, b) = (self.rgba[i], self.rgba[i + 1]);
+            if f == 0.0 {
+                a
+            } else {
+                std::array::from_fn(|k| a[k] + (b[k] - a[k]) * f)
+            }
+        };
+        ([e[0], e[1], e[2]], e[3])
+    }
+
+    /// Upper bound of the looked-up opacity over values in `[lo, hi]`.
+    pub fn max_opacity(&self, lo: f64, hi: f64) -> f32 {
+        let idx = |v: f64| ((v - self.lo) * self.inv).clamp(0.0, self.last as f64);
+        let a = idx(lo).floor() as usize;
+        let b = (idx(hi).ceil() as usize).min(self.last);
+        self.rgba[a..=b.max(a)]
+            .iter()
+            .map(|e| e[3])
+            .fold(0.0, f32::max)
+    }
+}
+
 /// The background level: centre of the most populated histogram bin (or the range minimum).
 pub fn background_value(info: &VolumeInfo) -> f64 {
     let [lo, hi] = info.value_range;

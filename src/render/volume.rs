@@ -21,6 +21,8 @@ pub struct LevelView {
     pub b: i64,
     /// Ghost width.
     pub ghost: i64,
+    /// log2(b) when b is a power of two (brick lookup by shift), else `None`.
+    pub shift: Option<u32>,
     /// Brick grid.
     pub grid: [u32; 3],
     /// Resident bricks, x fastest over the grid.
@@ -60,7 +62,10 @@ impl LevelView {
             let pc = p[a].clamp(0.0, (n - 1) as f64);
             let fl = (pc.floor() as i64).clamp(0, n - 1);
             f[a] = (pc - fl as f64) as f32;
-            g[a] = fl / self.b;
+            g[a] = match self.shift {
+                Some(sh) => fl >> sh,
+                None => fl / self.b,
+            };
             i0[a] = fl - g[a] * self.b + self.ghost;
         }
         let br = self.bricks[self.brick_index(g)].as_ref()?;
