@@ -200,47 +200,55 @@ fn ray_interval(ctx: &FrameCtx, o: V3, d: V3) -> (f64, f64) {
     (t0, t1)
 }
 
-/// Marches from `t0` to `t1` calling `f(t, index_position, value)` at every sample in a resident
-/// brick; `f` returns false to stop. Returns nothing; state lives in the closure.
-fn march(ctx: &FrameCtx, o: V3, d: V3, u: f64, mut f: impl FnMut(f64, V3, f32) -> bool) {
+/// Marches from `t0` to `t1` calling `f(t, index_position, value, first)` at every sample that
+/// can contribute (`first`: the ray's first sample); `f` returns false to stop. With skipping on,
+/// samples in non-resident bricks and in cells that cannot contribute this frame are jumped over
+/// (to the exit of the brick/cell, one sample of margin), which removes only samples whose
+/// contribution is exactly zero.
+fn march(ctx: &FrameCtx, o: V3, d: V3, u: f64, mut f: impl FnMut(f64, V3, f32, bool) -> bool) {
     let (t0, t1) = ray_interval(ctx, o, d);
     if t0.is_nan() || t1.is_nan() || t0 > t1 {
         return;
     }
-    let g = &ctx.view.geom;
+    let view = ctx.view;
+    let g = &view.geom;
     let oi = g.index(o);
     let di = g.index_dir(d);
     let step = ctx.step;
-    let mut k = (t0 / step - u).ceil() as i64;
-    let b = ctx.view.b as f64;
+    let k0 = (t0 / step - u).ceil() as i64;
+    let mut k = k0;
+    let b = view.b as f64;
+    let jump = |k: i64, te: f64| (k + 1).max((te / step - u).ceil() as i64 - 1);
     loop {
         let t = (k as f64 + u) * step;
         if t > t1 {
             break;
         }
         let p = add(oi, scale(di, t));
-        match ctx.view.sample(p) {
-            Some(v) => {
-                if !f(t, p, v) {
+        match view.locate(p) {
+            Some(loc) => {
+                if ctx.skip && view.cell_empty(&loc) {
+                    let (lo, hi) = view.cell_box(p);
+                    k = jump(k, ray_box(oi, di, lo, hi).1);
+                    continue;
+                }
+                if !f(t, p, view.interp(&loc), k == k0) {
                     return;
                 }
                 k += 1;
             }
             None if ctx.skip => {
-                // jump to the exit of this brick's lookup domain (one sample of margin)
-                let gb = ctx.view.brick_of(p);
+                let gb = view.brick_of(p);
                 let lo: V3 =
                     std::array::from_fn(|a| if gb[a] == 0 { -1e30 } else { gb[a] as f64 * b });
                 let hi: V3 = std::array::from_fn(|a| {
-                    if gb[a] + 1 >= ctx.view.grid[a] as i64 {
+                    if gb[a] + 1 >= view.grid[a] as i64 {
                         1e30
                     } else {
                         (gb[a] + 1) as f64 * b
                     }
                 });
-                let (_, te) = ray_box(oi, di, lo, hi);
-                let kn = (te / step - u).ceil() as i64 - 1;
-                k = (k + 1).max(kn);
+                k = jump(k, ray_box(oi, di, lo, hi).1);
             }
             None => k += 1,
         }
@@ -339,7 +347,7 @@ impl Integrator {
                         &own
                     }
                 };
-                march(ctx, o, d, u, |t, p, v| {
+                march(ctx, o, d, u, |t, p, v, _| {
                     let (col, a) = lut.lookup(v);
                     if a > 0.0 {
                         let col = [col[0] as f64, col[1] as f64, col[2] as f64];
@@ -360,7 +368,7 @@ impl Integrator {
                     t: 1.0,
                     depth: f64::INFINITY,
                 };
-                march(ctx, o, d, u, |t, p, v| {
+                march(ctx, o, d, u, |t, p, v, _| {
                     if v.is_nan() {
                         return true;
                     }
@@ -455,7 +463,7 @@ impl Integrator {
                 }
                 let mut best = f32::NEG_INFINITY;
                 let mut bt = f64::INFINITY;
-                march(ctx, o, d, u, |t, _, v| {
+                march(ctx, o, d, u, |t, _, v, _| {
                     if v > best {
                         best = v;
                         bt = t;
@@ -481,59 +489,54 @@ impl Integrator {
 }
 
 /// First crossing into `v ≥ iso` along the ray, refined by bisection (12 halvings) and a final
-/// secant step; a ray starting inside hits at its first sample.
+/// secant step on the bracket [t − Δ, t] (sampled afresh, so skipping cannot change it); a ray
+/// whose first sample is inside hits where it enters (box face or clip plane).
 fn first_hit(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)> {
     let view = ctx.view;
     let g = &view.geom;
     let oi = g.index(o);
     let di = g.index_dir(d);
-    let mut prev: Option<(f64, f64)> = None;
     let mut hit = None;
     let t_enter = ray_interval(ctx, o, d).0;
-    let mut first = true;
-    march(ctx, o, d, u, |t, p, v| {
+    let at = |t: f64| -> Option<f64> {
+        match view.sample(add(oi, scale(di, t))) {
+            Some(x) if !x.is_nan() => Some(x as f64 - iso),
+            _ => None,
+        }
+    };
+    march(ctx, o, d, u, |t, p, v, first| {
         let v = v as f64;
-        if v.is_nan() {
-            prev = None;
-            first = false;
+        if v.is_nan() || v < iso {
             return true;
         }
-        if v >= iso {
-            match prev {
-                // the ray enters inside (through the box or a clip plane): hit the entry face
-                None if first && t_enter.is_finite() => {
-                    hit = Some((t_enter, add(oi, scale(di, t_enter))))
-                }
-                None => hit = Some((t, p)),
-                Some((ta, va)) => {
-                    let (mut a, mut fa, mut b, mut fb) = (ta, va - iso, t, v - iso);
-                    for _ in 0..12 {
-                        let m = 0.5 * (a + b);
-                        let fm = match view.sample(add(oi, scale(di, m))) {
-                            Some(x) if !x.is_nan() => x as f64 - iso,
-                            _ => break,
-                        };
-                        if fm >= 0.0 {
-                            b = m;
-                            fb = fm;
-                        } else {
-                            a = m;
-                            fa = fm;
-                        }
-                    }
-                    let ts = if fb - fa > 0.0 {
-                        a + (b - a) * (-fa) / (fb - fa)
-                    } else {
-                        b
-                    };
-                    hit = Some((ts, add(oi, scale(di, ts))));
-                }
+        let ta = t - ctx.step;
+        match at(ta) {
+            _ if first && t_enter.is_finite() => {
+                hit = Some((t_enter, add(oi, scale(di, t_enter))));
             }
-            return false;
+            Some(fa0) if fa0 < 0.0 => {
+                let (mut a, mut fa, mut b, mut fb) = (ta, fa0, t, v - iso);
+                for _ in 0..12 {
+                    let m = 0.5 * (a + b);
+                    let Some(fm) = at(m) else { break };
+                    if fm >= 0.0 {
+                        b = m;
+                        fb = fm;
+                    } else {
+                        a = m;
+                        fa = fm;
+                    }
+                }
+                let ts = if fb - fa > 0.0 {
+                    a + (b - a) * (-fa) / (fb - fa)
+                } else {
+                    b
+                };
+                hit = Some((ts, add(oi, scale(di, ts))));
+            }
+            _ => hit = Some((t, p)),
         }
-        prev = Some((t, v));
-        first = false;
-        true
+        false
     });
     hit
 }

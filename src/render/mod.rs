@@ -35,7 +35,6 @@ use rayon::prelude::*;
 use scene::{Lod, Mode, Projection, Scene, SliceOrientation};
 use source::{brick_dims, BrickSource};
 use std::collections::HashMap;
-use std::sync::Arc;
 use volume::{BrickData, LevelView};
 
 /// Renderer errors.
@@ -648,7 +647,22 @@ impl<'a> Renderer<'a> {
             )));
         };
         self.frame_no += 1;
-        let view = self.load(level, &needed, &mut st)?;
+        let mut view = self.load(level, &needed, &mut st)?;
+        if plan.skip && !matches!(plan.integrator, Integrator::Slice { .. }) {
+            let integ = &plan.integrator;
+            view.empty_cells = view
+                .bricks
+                .iter()
+                .map(|b| match b {
+                    Some(b) => b
+                        .cells
+                        .iter()
+                        .map(|&[mn, mx]| !integ.brick_may_contribute(mn as f64, mx as f64))
+                        .collect(),
+                    None => Vec::new(),
+                })
+                .collect();
+        }
         let ctx = FrameCtx {
             view: &view,
             camera: &plan.camera,
@@ -723,10 +737,11 @@ impl<'a> Renderer<'a> {
                             bd
                         )));
                     }
-                    Ok(BrickData {
-                        voxels: Arc::from(v),
-                        dims: [bd[0] as usize, bd[1] as usize, bd[2] as usize],
-                    })
+                    Ok(BrickData::new(
+                        v,
+                        [bd[0] as usize, bd[1] as usize, bd[2] as usize],
+                        info.ghost as usize,
+                    ))
                 })
                 .collect()
         });
@@ -758,6 +773,7 @@ impl<'a> Renderer<'a> {
                 None
             },
             grid,
+            empty_cells: vec![Vec::new(); bricks.len()],
             bricks,
         })
     }
