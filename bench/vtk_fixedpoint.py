@@ -1,7 +1,7 @@
 """Frame time of VTK's vtkFixedPointVolumeRayCastMapper (CPU ray caster) on the same 256³ u8 raw
 volume and 1D transfer function as `volbrick render` (docs/performance.md, "Renderer").
 
-usage: python vtk_fixedpoint.py VOLUME.raw N SIZE THREADS SHADE(0|1) [FRAMES]
+usage: python vtk_fixedpoint.py VOLUME.raw N SIZE THREADS SHADE(0|1) [FRAMES] [OUT.png]
 Run offscreen: DISPLAY unset, VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow (or OSMesa).
 """
 import sys, time
@@ -69,5 +69,8 @@ for i in range(frames):
     ren.ResetCameraClippingRange()
     t0 = time.perf_counter(); win.Render(); times.append(time.perf_counter() - t0)
 times.sort()
+if len(sys.argv) > 7:
+    w2i = vtk.vtkWindowToImageFilter(); w2i.SetInput(win); w2i.Update()
+    wr = vtk.vtkPNGWriter(); wr.SetFileName(sys.argv[7]); wr.SetInputConnection(w2i.GetOutputPort()); wr.Write()
 print(f"vtk {vtk.vtkVersion.GetVTKVersion()} {win.GetClassName()} threads={threads} shade={shade} "
       f"first={first*1000:.0f}ms median={times[len(times)//2]*1000:.0f}ms min={times[0]*1000:.0f}ms")

@@ -81,6 +81,8 @@ pub struct FrameStats {
     pub cache_bytes: u64,
     /// Wall time of the frame (load + render), milliseconds.
     pub millis: u64,
+    /// Of that, planning and making bricks resident, milliseconds.
+    pub load_millis: u64,
 }
 
 type Key = (usize, [u32; 3]);
@@ -663,6 +665,7 @@ impl<'a> Renderer<'a> {
                 })
                 .collect();
         }
+        st.load_millis = start.elapsed().as_millis() as u64;
         let ctx = FrameCtx {
             view: &view,
             camera: &plan.camera,

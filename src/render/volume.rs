@@ -212,10 +212,27 @@ impl LevelView {
         self.sample(q)
     }
 
-    /// World-space gradient by central differences of one voxel in index space. Missing bricks
-    /// count as 0 contribution (their samples are `None`), NaN samples give a zero gradient.
+    /// World-space gradient by central differences of one voxel in index space (clamped at the
+    /// volume border like the ghost layer). With ghost ≥ 2 the whole stencil is read from the
+    /// brick holding `p`; otherwise neighbours are looked up, and missing ones give a zero
+    /// component. NaN samples give a zero component.
     pub fn gradient(&self, p: V3) -> V3 {
         let mut gi = [0.0f64; 3];
+        if self.ghost >= 2 {
+            if let Some(loc) = self.locate(p) {
+                for (a, g) in gi.iter_mut().enumerate() {
+                    let mut hi = loc;
+                    let mut lo = loc;
+                    hi.i0[a] += 1;
+                    lo.i0[a] -= 1;
+                    let d = (self.interp(&hi) as f64 - self.interp(&lo) as f64) * 0.5;
+                    if d.is_finite() {
+                        *g = d;
+                    }
+                }
+                return mat_vec(&self.geom.grad_to_world, gi);
+            }
+        }
         for (a, g) in gi.iter_mut().enumerate() {
             let mut hi = p;
             let mut lo = p;
