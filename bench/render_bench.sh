@@ -16,8 +16,13 @@ for sh in off on; do
       # shellcheck disable=SC2086
       "$B" render "$W/u8.vbk" -o "$W/vb_$sh$t.png" --size 512x512 --lod 0 --sampling-rate 1 \
         --shading $sh --threads $t --distance 768 --fov 30 $TF --force --stats 2>&1 \
-        | grep -o "ms=.*" | sed "s/^/volbrick shading=$sh threads=$t run=$i /"
+        | grep -o "load_ms=.*" | sed "s/^/volbrick shading=$sh threads=$t run=$i /"
     done
+    # turntable: 5 frames, later frames served from the brick cache
+    # shellcheck disable=SC2086
+    "$B" render "$W/u8.vbk" -o "$W/turn_$sh$t.png" --frames 5 --size 512x512 --lod 0 \
+      --shading $sh --threads $t --distance 768 --fov 30 $TF --force --stats --quiet 2>&1 \
+      | grep -o "frame=[0-9]*\|load_ms=.*" | paste -sd' ' | sed "s/^/volbrick turntable shading=$sh threads=$t /"
   done
 done
 if [ -n "$PY" ]; then
