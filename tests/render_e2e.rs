@@ -190,3 +190,49 @@ fn turntable_frames_use_the_cache() {
     assert_eq!(lines.len(), 3);
     assert!(lines[1].contains(" read=0 "), "{}", lines[1]);
 }
+
+#[test]
+fn scene_file_with_flag_overrides_and_auto_lod() {
+    let d = tempfile::tempdir().unwrap();
+    let vbk = make(d.path(), 16);
+    let scene = d.path().join("s.toml");
+    std::fs::write(
+        &scene,
+        "mode = \"iso\"\nisovalue = 110.0\nsize = [24, 24]\n[camera]\nazimuth = 40.0\nelevation = 10.0\n",
+    )
+    .unwrap();
+    let out = d.path().join("s.png");
+    let o = volbrick(&[
+        "render",
+        s(&vbk),
+        "-o",
+        s(&out),
+        "--scene",
+        s(&scene),
+        "--size",
+        "20x16",
+        "--stats",
+        "--print-scene",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(png(&out).dimensions(), (20, 16));
+    let printed: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(printed["mode"], "iso");
+    assert_eq!(printed["size"], serde_json::json!([20, 16]));
+    assert_eq!(printed["camera"]["azimuth"], 40.0);
+    // a 20×16 image of a 40³ volume: one pixel spans several voxels, so auto LoD is coarser
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("level=0 "), "{err}");
+    // a bad scene field fails with exit 1 and names the file
+    std::fs::write(&scene, "mode = \"iso\"\nsise = [1, 1]\n").unwrap();
+    let o = volbrick(&[
+        "render",
+        s(&vbk),
+        "-o",
+        s(&d.path().join("t.png")),
+        "--scene",
+        s(&scene),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("s.toml"));
+}

@@ -672,3 +672,27 @@ fn png_and_exr_outputs() {
     assert!(film.write(&dir.path().join("a.jpg"), false).is_err());
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
 }
+
+/// An arbitrary plane through voxel centres reproduces the axial slice exactly.
+#[test]
+fn arbitrary_slice_through_voxel_centres() {
+    let dims = [13u64, 11, 7];
+    let v = vol(dims, [1.0; 3], 16, 1, |x, y, z| {
+        (x * 1.5 + y * 100.0 + z * 10000.0) as f32
+    });
+    let mut sc = Scene {
+        mode: Some(Mode::Slice),
+        ..Default::default()
+    };
+    sc.slice.orientation = Some(SliceOrientation::Arbitrary);
+    sc.slice.point = Some([6.0, 5.0, 3.0]);
+    sc.slice.normal = Some([0.0, 0.0, 1.0]);
+    let (f, _) = render(&v, &sc, 2);
+    assert_eq!((f.width, f.height), (13, 11));
+    for j in 0..11u32 {
+        for i in 0..13u32 {
+            let want = (i as f64 * 1.5 + j as f64 * 100.0 + 30000.0) as f32;
+            assert_eq!(f.value[(j * 13 + i) as usize], want, "{i},{j}");
+        }
+    }
+}
