@@ -1,7 +1,9 @@
 //! Argument definitions and dispatch.
+pub mod compare;
 pub mod convert;
 pub mod extract;
 pub mod inspect;
+pub mod list_series;
 pub mod render;
 pub mod verify;
 
@@ -22,12 +24,17 @@ pub struct Cli {
 pub enum Command {
     /// Convert a scan (raw, NRRD, MetaImage, NIfTI, TIFF, DICOM series) into a .vbk container.
     Convert(convert::ConvertArgs),
+    /// List every DICOM series under a directory (UID, description, modality, slices, dims).
+    ListSeries(list_series::ListSeriesArgs),
     /// Show a container's header, levels and bricks (a table, or --json).
     Inspect(inspect::InspectArgs),
     /// Check a container's structure and every brick checksum (exit 0 only if all are right).
     Verify(verify::VerifyArgs),
     /// Write one level (or a region of it) as .raw, .nrrd/.nhdr or .mha/.mhd.
     Extract(extract::ExtractArgs),
+    /// Compare two images (PNG or OpenEXR) for CI: exit 0 within tolerance, 1 outside it,
+    /// 2 on error.
+    Compare(compare::CompareArgs),
     /// Render a container offline to PNG or EXR (dvr, tf2d, iso, clearview, mip, slice).
     Render(render::RenderArgs),
 }
@@ -37,8 +44,10 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Convert(a) => convert::run(&a),
         Command::Inspect(a) => inspect::run(&a),
+        Command::ListSeries(a) => list_series::run(&a),
         Command::Verify(a) => verify::run(&a),
         Command::Extract(a) => extract::run(&a),
+        Command::Compare(a) => compare::run(&a),
         Command::Render(a) => render::run(&a),
     }
 }

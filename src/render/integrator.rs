@@ -416,7 +416,7 @@ impl Integrator {
                 let shade_at = |p: V3, col: &V3| shading.shade(*col, view.gradient(p), d);
                 match (ctxh, foch) {
                     (None, None) => PixelOut::EMPTY,
-                    (Some((tc, pc)), f) if f.map_or(true, |(tf, _)| tf > tc) => {
+                    (Some((tc, pc)), f) if f.is_none_or(|(tf, _)| tf > tc) => {
                         let cc = shade_at(pc, context_color);
                         // importance of the context: distance to the focus line and curvature
                         let wc = view.geom.world(pc);
