@@ -249,7 +249,17 @@ impl<'a> Renderer<'a> {
         let target = cam.look_at.unwrap_or(centre);
         let up = cam.up.unwrap_or([0.0, 0.0, 1.0]);
         let eye = match cam.eye {
-            Some(e) => e,
+            Some(e) => {
+                // turntable: rotate the explicit eye about the superior axis through the target
+                let a = (360.0 * turn).to_radians();
+                let q = sub(e, target);
+                let r = [
+                    q[0] * a.cos() - q[1] * a.sin(),
+                    q[0] * a.sin() + q[1] * a.cos(),
+                    q[2],
+                ];
+                add(target, r)
+            }
             None => {
                 let az = (cam.azimuth.unwrap_or(0.0) + 360.0 * turn).to_radians();
                 let el = cam.elevation.unwrap_or(0.0).to_radians();
