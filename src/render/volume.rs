@@ -112,7 +112,7 @@ impl LevelView {
 
     /// Locates continuous index `p` (clamped to the voxel centres like the ghost layer); `None`
     /// when its brick is not resident.
-    #[inline]
+    #[inline(always)]
     pub fn locate(&self, p: V3) -> Option<Loc> {
         let mut i0 = [0usize; 3];
         let mut f = [0f32; 3];
@@ -135,7 +135,7 @@ impl LevelView {
     }
 
     /// True when the cell holding `loc` cannot contribute this frame.
-    #[inline]
+    #[inline(always)]
     pub fn cell_empty(&self, loc: &Loc) -> bool {
         let e = &self.empty_cells[loc.brick];
         if e.is_empty() {
@@ -168,7 +168,7 @@ impl LevelView {
     }
 
     /// Trilinear interpolation at a located position.
-    #[inline]
+    #[inline(always)]
     pub fn interp(&self, loc: &Loc) -> f32 {
         let Some(br) = self.bricks[loc.brick].as_ref() else {
             return f32::NAN;
