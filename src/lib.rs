@@ -11,6 +11,7 @@ pub mod convert;
 pub mod extract;
 pub mod input;
 pub mod pyramid;
+pub mod render;
 pub mod tempfiles;
 
 pub use volbrick_source as source;

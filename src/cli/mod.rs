@@ -4,6 +4,7 @@ pub mod convert;
 pub mod extract;
 pub mod inspect;
 pub mod list_series;
+pub mod render;
 pub mod verify;
 
 use clap::{Parser, Subcommand};
@@ -19,6 +20,7 @@ pub struct Cli {
 
 /// Subcommands.
 #[derive(Subcommand, Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum Command {
     /// Convert a scan (raw, NRRD, MetaImage, NIfTI, TIFF, DICOM series) into a .vbk container.
     Convert(convert::ConvertArgs),
@@ -33,6 +35,8 @@ pub enum Command {
     /// Compare two images (PNG or OpenEXR) for CI: exit 0 within tolerance, 1 outside it,
     /// 2 on error.
     Compare(compare::CompareArgs),
+    /// Render a container offline to PNG or EXR (dvr, tf2d, iso, clearview, mip, slice).
+    Render(render::RenderArgs),
 }
 
 /// Runs a parsed command; returns the exit code.
@@ -44,6 +48,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Command::Verify(a) => verify::run(&a),
         Command::Extract(a) => extract::run(&a),
         Command::Compare(a) => compare::run(&a),
+        Command::Render(a) => render::run(&a),
     }
 }
 
