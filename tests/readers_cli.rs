@@ -6,10 +6,8 @@ use common::*;
 use serde_json::Value;
 use std::path::Path;
 
-fn fixtures() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .leak()
+fn fixtures() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures")
 }
 
 fn close(a: &Value, b: &Value, tol: f64, what: &str) {

@@ -113,7 +113,7 @@ fn check_size(path: &Path, w: u64, h: u64, c: u64) -> Result<(), CompareError> {
             msg: format!("image size {w}×{h} is empty"),
         });
     }
-    if w > MAX_IMAGE_DIM || h > MAX_IMAGE_DIM || samples.map_or(true, |s| s > MAX_IMAGE_SAMPLES) {
+    if w > MAX_IMAGE_DIM || h > MAX_IMAGE_DIM || samples.is_none_or(|s| s > MAX_IMAGE_SAMPLES) {
         return Err(CompareError::TooLarge {
             path: path.to_path_buf(),
             width: w,

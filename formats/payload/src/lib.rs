@@ -387,7 +387,7 @@ fn raw_data_offset(payload: &Payload, f: &DataFile) -> Result<u64, SourceError> 
         }
     };
     let end = off.checked_add(need);
-    if end.map_or(true, |e| e > len) {
+    if end.is_none_or(|e| e > len) {
         return Err(SourceError::malformed(
             &f.path,
             format!(
@@ -473,10 +473,10 @@ pub fn format_pattern(pattern: &str, value: i64) -> Option<String> {
         let pad = width.saturating_sub(len);
         if zero {
             out.push_str(sign);
-            out.extend(std::iter::repeat('0').take(pad));
+            out.extend(std::iter::repeat_n('0', pad));
             out.push_str(&digits);
         } else {
-            out.extend(std::iter::repeat(' ').take(pad));
+            out.extend(std::iter::repeat_n(' ', pad));
             out.push_str(sign);
             out.push_str(&digits);
         }
