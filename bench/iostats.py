@@ -4,7 +4,9 @@ import re
 import sys
 
 M = 16 << 20
-rx = re.compile(r"(pread64|pwrite64)\((\d+), .*?, (\d+), (\d+)\)\s+=\s+(\d+)")
+# Complete calls, and calls strace split across threads ("<unfinished ...>"): the request size
+# and offset are on the first line either way; split calls count their requested size.
+rx = re.compile(r"(pread64|pwrite64)\((\d+), .*?, (\d+), (\d+)(?:\)\s+=\s+(\d+)| <unfinished)")
 tot = {"pread64": 0, "pwrite64": 0}
 ali = {"pread64": 0, "pwrite64": 0}
 n = {"pread64": 0, "pwrite64": 0}
@@ -12,7 +14,8 @@ for line in open(sys.argv[1]):
     m = rx.search(line)
     if not m:
         continue
-    call, _fd, size, off, got = m.group(1), m.group(2), int(m.group(3)), int(m.group(4)), int(m.group(5))
+    call, size, off = m.group(1), int(m.group(3)), int(m.group(4))
+    got = int(m.group(5)) if m.group(5) else size
     n[call] += 1
     tot[call] += got
     if off % M == 0 and (size == M or size < M):

@@ -17,7 +17,7 @@ pub mod stats;
 use plan::{plan_levels, Halving, LevelPlan};
 use rayon::prelude::*;
 use scalar::Scalar;
-use stats::{Histogram1D, Histogram2D, StatsAccumulator};
+use stats::{Histogram1D, Histogram2D, StatsAccumulator, ValueHistogram};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -293,18 +293,37 @@ fn build_typed<T: Scalar>(
         vmin: f64::INFINITY,
         vmax: f64::NEG_INFINITY,
     };
-    let mut stats = StatsAccumulator::new(nxu, nyu, c, h.spacing, !h.voxel_type.is_float());
+    // The 1D histogram counts level 0; the 2D histogram (gradients need three planes and float
+    // arithmetic per voxel) is computed on level 1, with level 1's spacing, when there is one.
+    let l2d = if levels.len() > 1 { 1 } else { 0 };
+    let d2 = levels[l2d].dims;
+    let mut stats = StatsAccumulator::new(
+        d2[0] as usize,
+        d2[1] as usize,
+        c,
+        levels[l2d].spacing,
+        !h.voxel_type.is_float(),
+    );
+    let mut values = ValueHistogram::new(h.voxel_type, c);
 
     let sb = h.slice_bytes();
     let hz = slab_height(sb, nz);
     // A reader thread keeps one slab in flight while this thread computes; a statistics thread
     // folds level-0 planes into the histograms in z order, overlapped with the pyramid.
     let stats_out = std::thread::scope(|scope| -> Result<_, BuildError> {
-        let (stx, srx) = std::sync::mpsc::sync_channel::<Plane<T>>(4);
+        let (stx, srx) = std::sync::mpsc::sync_channel::<(usize, Plane<T>)>(4);
         let stats_thread = scope.spawn(move || {
             let mut window: VecDeque<Vec<f32>> = VecDeque::new(); // planes z-1, z for gradients
-            for (z, plane) in srx.iter().enumerate() {
+            let mut z = 0usize;
+            for (level, plane) in srx.iter() {
                 let t = Instant::now();
+                if level == 0 {
+                    values.add(&*plane);
+                }
+                if level != l2d {
+                    phase(1, t);
+                    continue;
+                }
                 window.push_back(stats.component0(&plane));
                 drop(plane);
                 // Statistics for the previous plane, now that its upper neighbour exists.
@@ -314,6 +333,7 @@ fn build_typed<T: Scalar>(
                 } else if window.len() == 2 && z == 1 {
                     stats.add_plane(&window[0], &window[0], &window[1], 0.0, 1.0);
                 }
+                z += 1;
                 phase(1, t);
             }
             // The last level-0 plane (or the only one).
@@ -322,7 +342,9 @@ fn build_typed<T: Scalar>(
                 2 => stats.add_plane(&window[0], &window[1], &window[1], 1.0, 0.0),
                 _ => {}
             }
-            stats.finish()
+            let (_, h2, _, _) = stats.finish();
+            let (h1, nan, inf) = values.finish();
+            (h1, h2, nan, inf)
         });
         let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<u8>), SourceError>>(1);
         let reader = scope.spawn(move || {
@@ -348,10 +370,10 @@ fn build_typed<T: Scalar>(
                 plane.extend(chunk.chunks_exact(T::SIZE).map(T::from_le));
                 let plane = Arc::new(plane);
                 phase(0, t);
-                if stx.send(plane.clone()).is_err() {
+                if stx.send((0, plane.clone())).is_err() {
                     return Err(BuildError::Options("the statistics thread stopped".into()));
                 }
-                push_plane(&mut states, &mut ctx, 0, z, plane)?;
+                push_plane(&mut states, &mut ctx, 0, z, plane, &stx, l2d)?;
             }
             done = z0 + (buf.len() as u64 / sb);
             progress(done);
@@ -400,9 +422,14 @@ fn push_plane<T: Scalar>(
     level: usize,
     z: u64,
     plane: Plane<T>,
+    stats: &std::sync::mpsc::SyncSender<(usize, Plane<T>)>,
+    stats_level: usize,
 ) -> Result<(), BuildError> {
     let mut work = vec![(level, z, plane)];
     while let Some((l, z, plane)) = work.pop() {
+        if l == stats_level && l != 0 && stats.send((l, plane.clone())).is_err() {
+            return Err(BuildError::Options("the statistics thread stopped".into()));
+        }
         let b = ctx.opts.brick_size as u64;
         let g = ctx.opts.ghost as u64;
         let st = &mut states[l];

@@ -429,3 +429,186 @@ impl StatsAccumulator {
         (h1, h2, self.nan, self.inf)
     }
 }
+
+/// The 1D histogram of component 0 at level 0, fed plane by plane.
+///
+/// 8- and 16-bit integer data are counted exactly in a table with one entry per value (one
+/// increment per voxel); wider integers and floats use the adaptive power-of-two bins.
+pub struct ValueHistogram {
+    c: usize,
+    direct: Option<(u64, u64, i64)>, // (bit mask, sign flip, offset of key 0)
+    table: Vec<u64>,
+    axis: Axis,
+    counts: Vec<u64>,
+    nan: u64,
+    inf: u64,
+}
+
+impl ValueHistogram {
+    /// A histogram for voxels of type `t` with `c` components.
+    pub fn new(t: volbrick_source::VoxelType, c: usize) -> ValueHistogram {
+        use volbrick_source::VoxelType as V;
+        let direct = match t {
+            V::U8 => Some((0xff, 0, 0)),
+            V::I8 => Some((0xff, 0x80, -128)),
+            V::U16 => Some((0xffff, 0, 0)),
+            V::I16 => Some((0xffff, 0x8000, -32768)),
+            _ => None,
+        };
+        ValueHistogram {
+            c,
+            direct,
+            table: if let Some((m, _, _)) = direct {
+                vec![0; m as usize + 1]
+            } else {
+                Vec::new()
+            },
+            axis: Axis::new(HIST1D_BINS, !t.is_float(), false),
+            counts: vec![0; HIST1D_BINS],
+            nan: 0,
+            inf: 0,
+        }
+    }
+
+    /// Counts component 0 of one plane.
+    pub fn add<T: Scalar>(&mut self, plane: &[T]) {
+        if let Some((mask, flip, _)) = self.direct {
+            // Four interleaved tables would avoid store-forwarding stalls on runs of one value;
+            // one table is within a few percent here because neighbours rarely repeat in CT noise.
+            for v in plane.iter().step_by(self.c) {
+                self.table[((v.bits() & mask) ^ flip) as usize] += 1;
+            }
+            return;
+        }
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for v in plane.iter().step_by(self.c) {
+            let f = v.to_f64();
+            if f.is_nan() {
+                self.nan += 1;
+            } else if f.is_infinite() {
+                self.inf += 1;
+            } else {
+                lo = lo.min(f);
+                hi = hi.max(f);
+            }
+        }
+        if lo > hi {
+            return;
+        }
+        for off in self.axis.cover(lo, hi) {
+            merge_1d(&mut self.counts, off);
+        }
+        let inv = 1.0 / self.axis.width;
+        for v in plane.iter().step_by(self.c) {
+            let f = v.to_f64();
+            if f.is_finite() {
+                self.counts[self.axis.index(f, inv)] += 1;
+            }
+        }
+    }
+
+    /// The histogram trimmed to its used bins, and the NaN and infinite voxel counts.
+    pub fn finish(mut self) -> (Histogram1D, u64, u64) {
+        if let Some((_, _, offset)) = self.direct {
+            // Fold the exact table into aligned power-of-two bins (exact: each integer value
+            // belongs to exactly one bin).
+            let first = self.table.iter().position(|&c| c > 0);
+            let last = self.table.iter().rposition(|&c| c > 0);
+            if let (Some(a), Some(b)) = (first, last) {
+                let (vmin, vmax) = (a as i64 + offset, b as i64 + offset);
+                let mut w = 1i64;
+                while (vmax.div_euclid(w) - vmin.div_euclid(w) + 1) as usize > HIST1D_BINS {
+                    w *= 2;
+                }
+                let lo = vmin.div_euclid(w) * w;
+                let n = (vmax.div_euclid(w) - vmin.div_euclid(w) + 1) as usize;
+                let mut counts = vec![0u64; n];
+                for (k, &cnt) in self.table.iter().enumerate().take(b + 1).skip(a) {
+                    let v = k as i64 + offset;
+                    counts[((v - lo) / w) as usize] += cnt;
+                }
+                return (
+                    Histogram1D {
+                        range: [lo as f64, (lo + n as i64 * w) as f64],
+                        counts,
+                    },
+                    0,
+                    0,
+                );
+            }
+            return (
+                Histogram1D {
+                    range: [0.0, 0.0],
+                    counts: Vec::new(),
+                },
+                0,
+                0,
+            );
+        }
+        let first = self.counts.iter().position(|&c| c > 0);
+        let last = self.counts.iter().rposition(|&c| c > 0);
+        let h = match (first, last) {
+            (Some(a), Some(b)) => Histogram1D {
+                range: [
+                    self.axis.lo + a as f64 * self.axis.width,
+                    self.axis.lo + (b + 1) as f64 * self.axis.width,
+                ],
+                counts: std::mem::take(&mut self.counts)[a..=b].to_vec(),
+            },
+            _ => Histogram1D {
+                range: [0.0, 0.0],
+                counts: Vec::new(),
+            },
+        };
+        (h, self.nan, self.inf)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use volbrick_source::VoxelType;
+
+    #[test]
+    fn direct_and_adaptive_histograms_count_every_voxel_in_its_bin() {
+        let vals: Vec<i16> = (0..5000).map(|i| ((i * 37) % 3001) as i16 - 1024).collect();
+        let mut h = ValueHistogram::new(VoxelType::I16, 1);
+        h.add(&vals);
+        let (hist, _, _) = h.finish();
+        assert_eq!(hist.counts.iter().sum::<u64>(), 5000);
+        let w = (hist.range[1] - hist.range[0]) / hist.counts.len() as f64;
+        assert_eq!(w, 4.0); // 3001 values → 4-wide bins fit in 1024
+        for &v in &vals {
+            assert!((v as f64) >= hist.range[0] && (v as f64) < hist.range[1]);
+        }
+        // Bin contents equal a plain count.
+        for (b, &n) in hist.counts.iter().enumerate() {
+            let lo = hist.range[0] + b as f64 * w;
+            let want = vals
+                .iter()
+                .filter(|&&v| (v as f64) >= lo && (v as f64) < lo + w)
+                .count() as u64;
+            assert_eq!(n, want, "bin {b}");
+        }
+        let fv: Vec<f32> = vals
+            .iter()
+            .map(|&v| v as f32 * 0.5)
+            .chain([f32::NAN, f32::INFINITY])
+            .collect();
+        let mut h = ValueHistogram::new(VoxelType::F32, 1);
+        h.add(&fv[..2500]);
+        h.add(&fv[2500..]);
+        let (hist, nan, inf) = h.finish();
+        assert_eq!((nan, inf), (1, 1));
+        assert_eq!(hist.counts.iter().sum::<u64>(), 5000);
+        let w = (hist.range[1] - hist.range[0]) / hist.counts.len() as f64;
+        for (b, &n) in hist.counts.iter().enumerate() {
+            let lo = hist.range[0] + b as f64 * w;
+            let want = fv
+                .iter()
+                .filter(|&&v| v.is_finite() && (v as f64) >= lo && (v as f64) < lo + w)
+                .count() as u64;
+            assert_eq!(n, want, "float bin {b}");
+        }
+    }
+}
