@@ -318,7 +318,7 @@ fn build_typed<T: Scalar>(
             for (level, plane) in srx.iter() {
                 let t = Instant::now();
                 if level == 0 {
-                    values.add(&*plane);
+                    values.add(&plane);
                 }
                 if level != l2d {
                     phase(1, t);
