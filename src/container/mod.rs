@@ -121,7 +121,7 @@ pub struct ContainerHeader {
     pub levels: Vec<LevelInfo>,
     /// Histogram of level 0, component 0.
     pub histogram: Histogram1D,
-    /// Value × gradient magnitude histogram of level 0, component 0.
+    /// Value × gradient magnitude histogram of level 1 (level 0 if it is the only one), component 0.
     pub histogram2d: Histogram2D,
     /// The metadata block as JSON (provenance, source metadata, counters).
     pub metadata: serde_json::Value,

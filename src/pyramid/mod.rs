@@ -150,7 +150,7 @@ pub struct BuildSummary {
     pub value_range: [f64; 2],
     /// Histogram of component 0 at level 0.
     pub histogram: Histogram1D,
-    /// Value × gradient magnitude histogram of component 0 at level 0.
+    /// Value × gradient magnitude histogram of component 0 at level 1 (level 0 if it is the only one).
     pub histogram2d: Histogram2D,
     /// NaN voxels of component 0 at level 0.
     pub nan_count: u64,
