@@ -17,7 +17,8 @@ fn main() {
     let code = match cli::run(args) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("volbrick: error: {e:#}");
+            // Library errors already carry their cause in the message; print it once.
+            eprintln!("volbrick: error: {e}");
             1
         }
     };

@@ -30,8 +30,12 @@ fn parse_region(s: &str) -> Result<([u64; 3], [u64; 3]), String> {
 
 /// Runs `extract`.
 pub fn run(a: &ExtractArgs) -> anyhow::Result<i32> {
-    let h = volbrick::extract::extract(&a.file, a.level, a.region, &a.output, a.force)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", a.file.display()))?;
+    let h = volbrick::extract::extract(&a.file, a.level, a.region, &a.output, a.force).map_err(
+        |e| match e {
+            volbrick::extract::ExtractError::Container(c) => anyhow::anyhow!(c.with_file(&a.file)),
+            other => anyhow::anyhow!(other.to_string()),
+        },
+    )?;
     eprintln!(
         "wrote {} ({}×{}×{} {} voxels of level {})",
         a.output.display(),

@@ -107,8 +107,7 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
 
 /// Runs `inspect`.
 pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
-    let r =
-        ContainerReader::open(&a.file).map_err(|e| anyhow::anyhow!("{}: {e}", a.file.display()))?;
+    let r = ContainerReader::open(&a.file).map_err(|e| anyhow::anyhow!(e.with_file(&a.file)))?;
     let j = inspect_json(&r, a.bricks);
     if a.json {
         println!("{}", serde_json::to_string_pretty(&j)?);

@@ -383,7 +383,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
     let reader = match ContainerReader::open(&a.input) {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("volbrick render: {}: {e}", a.input.display());
+            eprintln!("volbrick render: {}", e.with_file(&a.input));
             return Ok(1);
         }
     };

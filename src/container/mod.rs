@@ -169,6 +169,16 @@ impl BrickEntry {
     }
 }
 
+impl ContainerError {
+    /// The message with the container's path in front, unless the error already names a file.
+    pub fn with_file(&self, path: &std::path::Path) -> String {
+        match self {
+            ContainerError::Io { .. } | ContainerError::Exists(_) => self.to_string(),
+            _ => format!("{}: {self}", path.display()),
+        }
+    }
+}
+
 /// Errors of the container reader and writer.
 #[derive(Debug, thiserror::Error)]
 pub enum ContainerError {

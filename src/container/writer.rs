@@ -135,7 +135,10 @@ impl ContainerWriter {
             .create(true)
             .truncate(true)
             .open(&tmp)
-            .map_err(io(&tmp))?;
+            .map_err(|e| ContainerError::Io {
+                path: target.to_path_buf(),
+                source: std::io::Error::new(e.kind(), format!("cannot create the output: {e}")),
+            })?;
         crate::tempfiles::register(&tmp);
         let grids: Vec<[u32; 3]> = levels
             .iter()
