@@ -269,9 +269,7 @@ impl ContainerWriter {
         }
         let compressed = match codec {
             Codec::None => None,
-            Codec::Zstd(level) => zstd::bulk::compress(&b.data, level)
-                .ok()
-                .filter(|c| c.len() < b.data.len()),
+            Codec::Zstd(level) => compress_zstd(&b.data, level).filter(|c| c.len() < b.data.len()),
         };
         match compressed {
             Some(c) => {
@@ -460,6 +458,23 @@ impl ContainerWriter {
         self.stats.fsync_seconds = t.elapsed().as_secs_f64();
         Ok(std::mem::take(&mut self.stats))
     }
+}
+
+thread_local! {
+    /// One zstd compression context per worker thread, reused across bricks.
+    static ZSTD: std::cell::RefCell<Option<(i32, zstd::bulk::Compressor<'static>)>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Compresses one brick as a single zstd frame (the output does not depend on context reuse).
+fn compress_zstd(data: &[u8], level: i32) -> Option<Vec<u8>> {
+    ZSTD.with(|cell| {
+        let mut slot = cell.borrow_mut();
+        if slot.as_ref().map(|(l, _)| *l) != Some(level) {
+            *slot = Some((level, zstd::bulk::Compressor::new(level).ok()?));
+        }
+        slot.as_mut()?.1.compress(data).ok()
+    })
 }
 
 impl BrickSink for ContainerWriter {
