@@ -24,8 +24,7 @@ use std::io::{BufRead, BufReader, Read};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use volbrick_payload::{
-    format_pattern, open_payload, pattern_values, Codec, DataFile, Payload, PayloadSource,
-    Selection, Skip,
+    open_payload, pattern_files, short, Codec, DataFile, Payload, PayloadSource, Selection, Skip,
 };
 use volbrick_source::endian::Endian;
 use volbrick_source::limits::{MAX_COMPONENTS, MAX_DIM, MAX_TEXT_HEADER_BYTES};
@@ -246,15 +245,6 @@ fn boolean(path: &Path, key: &str, v: &str) -> Result<bool, SourceError> {
             key,
             format!("`{}` is neither True nor False", short(v)),
         )),
-    }
-}
-
-fn short(s: &str) -> String {
-    let t: String = s.chars().take(80).collect();
-    if t.len() < s.len() {
-        format!("{t}…")
-    } else {
-        t
     }
 }
 
@@ -494,32 +484,11 @@ pub fn open(path: &Path, _opts: &MetaImageOptions) -> Result<MetaImageSource, So
         let d = parse_dim(toks.get(1))?;
         (f.list_files.iter().map(|n| resolve(n)).collect(), d)
     } else if toks.first().is_some_and(|t| t.contains('%')) && (4..=5).contains(&toks.len()) {
-        let nums: Option<Vec<i64>> = toks[1..4].iter().map(|t| t.parse().ok()).collect();
-        let nums = nums.ok_or_else(|| {
-            SourceError::field(
-                path,
-                "ElementDataFile",
-                format!("`{}`: expected `pattern min max step [dim]`", short(edf)),
-            )
-        })?;
         let d = parse_dim(toks.get(4))?;
-        let values = pattern_values(nums[0], nums[1], nums[2], MAX_DIM).map_err(|m| {
-            SourceError::field(path, "ElementDataFile", format!("`{}`: {m}", short(edf)))
-        })?;
-        let mut names = Vec::with_capacity(values.len());
-        for v in values {
-            let n = format_pattern(toks[0], v).ok_or_else(|| {
-                SourceError::field(
-                    path,
-                    "ElementDataFile",
-                    format!(
-                        "pattern `{}` needs exactly one %d-style conversion",
-                        short(toks[0])
-                    ),
-                )
-            })?;
-            names.push(resolve(&n));
-        }
+        let names = pattern_files(path, "ElementDataFile", edf, &toks, MAX_DIM)?
+            .iter()
+            .map(|n| resolve(n))
+            .collect();
         (names, d)
     } else {
         (vec![resolve(edf)], nd)

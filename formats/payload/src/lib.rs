@@ -502,6 +502,56 @@ pub fn pattern_values(min: i64, max: i64, step: i64, limit: u64) -> Result<Vec<i
     Ok((0..count as i64).map(|i| min + i * step).collect())
 }
 
+/// Shortens a header value for an error message (80 characters, then an ellipsis).
+pub fn short(s: &str) -> String {
+    let t: String = s.chars().take(80).collect();
+    if t.len() < s.len() {
+        format!("{t}…")
+    } else {
+        t
+    }
+}
+
+/// Expands the data-file list of a header line `PATTERN MIN MAX STEP [...]` (NRRD `data file`,
+/// MetaImage `ElementDataFile`): `toks` are its whitespace-separated tokens, `spec` the whole
+/// value (for messages), `field` the header field to name in errors, `limit` the most files.
+pub fn pattern_files(
+    path: &Path,
+    field: &str,
+    spec: &str,
+    toks: &[&str],
+    limit: u64,
+) -> Result<Vec<String>, SourceError> {
+    let nums: Option<Vec<i64>> = toks
+        .get(1..4)
+        .map(|t| t.iter().map(|t| t.parse().ok()).collect())
+        .unwrap_or(None);
+    let nums = nums.ok_or_else(|| {
+        SourceError::field(
+            path,
+            field,
+            format!("`{}`: expected `pattern min max step [dim]`", short(spec)),
+        )
+    })?;
+    let values = pattern_values(nums[0], nums[1], nums[2], limit)
+        .map_err(|m| SourceError::field(path, field, format!("`{}`: {m}", short(spec))))?;
+    values
+        .into_iter()
+        .map(|v| {
+            format_pattern(toks[0], v).ok_or_else(|| {
+                SourceError::field(
+                    path,
+                    field,
+                    format!(
+                        "pattern `{}` needs exactly one %d-style conversion",
+                        short(toks[0])
+                    ),
+                )
+            })
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
