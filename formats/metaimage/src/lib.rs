@@ -24,7 +24,8 @@ use std::io::{BufRead, BufReader, Read};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use volbrick_payload::{
-    open_payload, pattern_files, short, Codec, DataFile, Payload, PayloadSource, Selection, Skip,
+    open_payload, parse_sizes, pattern_files, short, Codec, DataFile, Payload, PayloadSource,
+    Selection, Skip,
 };
 use volbrick_source::endian::Endian;
 use volbrick_source::limits::{MAX_COMPONENTS, MAX_DIM, MAX_TEXT_HEADER_BYTES};
@@ -285,26 +286,7 @@ pub fn open(path: &Path, _opts: &MetaImageOptions) -> Result<MetaImageSource, So
     let ds = f
         .get("DimSize")
         .ok_or_else(|| SourceError::field(path, "DimSize", "required field is missing"))?;
-    let sizes: Vec<u64> = ds
-        .split_whitespace()
-        .map(|t| t.parse::<u64>().ok().filter(|&n| n > 0))
-        .collect::<Option<Vec<_>>>()
-        .filter(|v| v.len() == nd)
-        .ok_or_else(|| {
-            SourceError::field(
-                path,
-                "DimSize",
-                format!("`{}` is not {nd} positive integers", short(ds)),
-            )
-        })?;
-    if let Some(&n) = sizes.iter().find(|&&n| n > MAX_DIM) {
-        return Err(SourceError::Limit {
-            path: path.into(),
-            message: format!(
-                "header field `DimSize`: axis size {n} exceeds the limit of {MAX_DIM}"
-            ),
-        });
-    }
+    let sizes = parse_sizes(path, "DimSize", ds, nd)?;
     let et = f
         .get("ElementType")
         .ok_or_else(|| SourceError::field(path, "ElementType", "required field is missing"))?;

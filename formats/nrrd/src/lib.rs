@@ -28,7 +28,8 @@ use std::io::{BufRead, BufReader, Read};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use volbrick_payload::{
-    open_payload, pattern_files, short, Codec, DataFile, Payload, PayloadSource, Selection, Skip,
+    open_payload, parse_sizes, pattern_files, short, Codec, DataFile, Payload, PayloadSource,
+    Selection, Skip,
 };
 use volbrick_source::endian::Endian;
 use volbrick_source::limits::{MAX_COMPONENTS, MAX_DIM, MAX_TEXT_HEADER_BYTES};
@@ -452,26 +453,7 @@ impl Parsed {
                 )
             })?;
         let sizes_s = self.require(path, "sizes")?;
-        let sizes: Vec<u64> = sizes_s
-            .split_whitespace()
-            .map(|t| t.parse::<u64>().ok().filter(|&n| n > 0))
-            .collect::<Option<Vec<_>>>()
-            .filter(|v| v.len() == dim)
-            .ok_or_else(|| {
-                SourceError::field(
-                    path,
-                    "sizes",
-                    format!("`{}` is not {dim} positive integers", short(sizes_s)),
-                )
-            })?;
-        if let Some(&n) = sizes.iter().find(|&&n| n > MAX_DIM) {
-            return Err(SourceError::Limit {
-                path: path.into(),
-                message: format!(
-                    "header field `sizes`: axis size {n} exceeds the limit of {MAX_DIM}"
-                ),
-            });
-        }
+        let sizes = parse_sizes(path, "sizes", sizes_s, dim)?;
         let type_s = self.require(path, "type")?;
         if type_s.trim().eq_ignore_ascii_case("block") {
             return Err(SourceError::unsupported(path, "NRRD type `block`"));

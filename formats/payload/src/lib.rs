@@ -552,6 +552,36 @@ pub fn pattern_files(
         .collect()
 }
 
+/// Parses a header's list of `n` axis sizes (NRRD `sizes`, MetaImage `DimSize`): positive
+/// integers, each at most [`volbrick_source::limits::MAX_DIM`]; errors name `field`.
+pub fn parse_sizes(
+    path: &Path,
+    field: &str,
+    value: &str,
+    n: usize,
+) -> Result<Vec<u64>, SourceError> {
+    let sizes: Vec<u64> = value
+        .split_whitespace()
+        .map(|t| t.parse::<u64>().ok().filter(|&v| v > 0))
+        .collect::<Option<Vec<_>>>()
+        .filter(|v| v.len() == n)
+        .ok_or_else(|| {
+            SourceError::field(
+                path,
+                field,
+                format!("`{}` is not {n} positive integers", short(value)),
+            )
+        })?;
+    let max = volbrick_source::limits::MAX_DIM;
+    if let Some(&v) = sizes.iter().find(|&&v| v > max) {
+        return Err(SourceError::Limit {
+            path: path.into(),
+            message: format!("header field `{field}`: axis size {v} exceeds the limit of {max}"),
+        });
+    }
+    Ok(sizes)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
