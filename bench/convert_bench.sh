@@ -15,10 +15,15 @@ G=$PWD/target/release/examples/gen_ct
 cat "$W/ct512.raw" > /dev/null
 t() { local s e; s=$(date +%s.%N); "$@" > /dev/null; e=$(date +%s.%N); echo "$e - $s" | bc; }
 conv() { "$V" convert "$W/ct512.raw" --dims 512,512,512 --type u16 -q --force "$@"; }
-echo "round cp cat none none+fsync zstd3 tensorstore (seconds)"
+# A write floor: the same number of bytes as the --codec none output, written with 16 MiB
+# write() calls by dd (no copy_file_range shortcut, unlike cp and cat).
+[ -f "$W/none.vbk" ] || conv --codec none --no-fsync -o "$W/none.vbk"
+OUTMB=$(( $(stat -c %s "$W/none.vbk") / 16777216 + 1 ))
+echo "round cp cat dd-write-same-bytes none none+fsync zstd3 tensorstore (seconds)"
 for r in 1 2 3; do
   a=$(t cp "$W/ct512.raw" "$W/cp.raw"); rm -f "$W/cp.raw"
   b=$(t sh -c "cat '$W/ct512.raw' > '$W/cat.raw'"); rm -f "$W/cat.raw"
+  g=$(t dd if=/dev/zero of="$W/dd.out" bs=16M count=$OUTMB status=none); rm -f "$W/dd.out"
   c=$(t conv --codec none --no-fsync -o "$W/none.vbk")
   d=$(t conv --codec none -o "$W/fsync.vbk")
   e=$(t conv --codec zstd:3 --no-fsync -o "$W/z3.vbk")
@@ -26,7 +31,7 @@ for r in 1 2 3; do
   if [ -n "${TS_PYTHON:-}" ]; then
     f=$(t "$TS_PYTHON" bench/tensorstore_pyramid.py "$W/ct512.raw" 512 512 512 "$W/ts")
   fi
-  echo "$r $a $b $c $d $e $f"
+  echo "$r $a $b $g $c $d $e $f"
 done
 ls -l "$W/none.vbk" "$W/z3.vbk" "$W/ct512.raw"
 [ -d "$W/ts" ] && du -sb "$W/ts"
