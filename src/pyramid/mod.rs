@@ -342,7 +342,7 @@ fn build_typed<T: Scalar>(
                 2 => stats.add_plane(&window[0], &window[1], &window[1], 1.0, 0.0),
                 _ => {}
             }
-            let (_, h2, _, _) = stats.finish();
+            let h2 = stats.finish();
             let (h1, nan, inf) = values.finish();
             (h1, h2, nan, inf)
         });

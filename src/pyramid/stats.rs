@@ -129,20 +129,15 @@ pub const HIST2D_VALUE_BINS: usize = 256;
 /// Gradient-magnitude bins of the 2D histogram.
 pub const HIST2D_GRAD_BINS: usize = 128;
 
-/// Accumulates both histograms plane by plane.
+/// Accumulates the value × gradient-magnitude histogram plane by plane.
 pub struct StatsAccumulator {
     nx: usize,
     ny: usize,
     c: usize,
     spacing: [f64; 3],
-    integer: bool,
-    v1: Axis,
-    h1: Vec<u64>,
     v2: Axis,
     g2: Axis,
     h2: Vec<u64>,
-    nan: u64,
-    inf: u64,
     grad: Vec<f32>,
 }
 
@@ -151,28 +146,22 @@ struct ChunkOut {
     vmin: f32,
     vmax: f32,
     gmax: f32,
-    nan: u64,
-    inf: u64,
     counting: bool,
-    h1: Vec<u32>,
     h2: Vec<u32>,
 }
 
 impl ChunkOut {
     fn new(counting: bool) -> ChunkOut {
-        let (n1, n2) = if counting {
-            (HIST1D_BINS, HIST2D_VALUE_BINS * HIST2D_GRAD_BINS)
+        let n2 = if counting {
+            HIST2D_VALUE_BINS * HIST2D_GRAD_BINS
         } else {
-            (0, 0)
+            0
         };
         ChunkOut {
             vmin: f32::INFINITY,
             vmax: f32::NEG_INFINITY,
             gmax: 0.0,
-            nan: 0,
-            inf: 0,
             counting,
-            h1: vec![0; n1],
             h2: vec![0; n2],
         }
     }
@@ -186,14 +175,9 @@ impl StatsAccumulator {
             ny,
             c,
             spacing,
-            integer,
-            v1: Axis::new(HIST1D_BINS, integer, false),
-            h1: vec![0; HIST1D_BINS],
             v2: Axis::new(HIST2D_VALUE_BINS, integer, false),
             g2: Axis::new(HIST2D_GRAD_BINS, false, true),
             h2: vec![0; HIST2D_VALUE_BINS * HIST2D_GRAD_BINS],
-            nan: 0,
-            inf: 0,
             grad: Vec::new(),
         }
     }
@@ -238,10 +222,10 @@ impl StatsAccumulator {
         let rows_per_chunk = ny.div_ceil(2 * rayon::current_num_threads()).max(4);
         let mut grad = std::mem::take(&mut self.grad);
         grad.resize(nx * ny, 0.0);
-        let spec = self.v1.ready && self.v2.ready && self.g2.ready;
-        let (v1, v2, g2) = (self.v1, self.v2, self.g2);
-        let (i1, iv2, ig2) = (1.0 / v1.width, 1.0 / v2.width, 1.0 / g2.width);
-        let (lo, hi) = (v1.lo.max(v2.lo), v1.hi().min(v2.hi()));
+        let spec = self.v2.ready && self.g2.ready;
+        let (v2, g2) = (self.v2, self.g2);
+        let (iv2, ig2) = (1.0 / v2.width, 1.0 / g2.width);
+        let (lo, hi) = (v2.lo, v2.hi());
         let ghi = g2.hi();
         let nv2 = HIST2D_VALUE_BINS;
         let chunks: Vec<ChunkOut> = grad
@@ -265,11 +249,6 @@ impl StatsAccumulator {
                     for x in 0..nx {
                         let v = row[x];
                         if !v.is_finite() {
-                            if v.is_nan() {
-                                o.nan += 1;
-                            } else {
-                                o.inf += 1;
-                            }
                             grow[x] = f32::NAN;
                             continue;
                         }
@@ -291,13 +270,8 @@ impl StatsAccumulator {
                             let vd = v as f64;
                             let gd = m as f64;
                             if vd >= lo && vd < hi && gd < ghi {
-                                o.h1[v1.index(vd, i1)] += 1;
-                                if gd.is_finite() {
-                                    o.h2[g2.index(gd, ig2) * nv2 + v2.index(vd, iv2)] += 1;
-                                }
-                            } else if !gd.is_finite() && vd >= lo && vd < hi {
-                                o.h1[v1.index(vd, i1)] += 1;
-                            } else {
+                                o.h2[g2.index(gd, ig2) * nv2 + v2.index(vd, iv2)] += 1;
+                            } else if gd.is_finite() || vd < lo || vd >= hi {
                                 o.counting = false;
                             }
                         }
@@ -311,8 +285,6 @@ impl StatsAccumulator {
         let mut gmax = 0f32;
         let mut all_counted = spec;
         for c in &chunks {
-            self.nan += c.nan;
-            self.inf += c.inf;
             vmin = vmin.min(c.vmin);
             vmax = vmax.max(c.vmax);
             gmax = gmax.max(c.gmax);
@@ -324,10 +296,6 @@ impl StatsAccumulator {
         }
         if all_counted {
             for c in &chunks {
-                self.h1
-                    .iter_mut()
-                    .zip(&c.h1)
-                    .for_each(|(a, &b)| *a += b as u64);
                 self.h2
                     .iter_mut()
                     .zip(&c.h2)
@@ -342,17 +310,14 @@ impl StatsAccumulator {
             vmax as f64,
             if gmax.is_finite() { gmax as f64 } else { 0.0 },
         );
-        for off in self.v1.cover(vmin, vmax) {
-            merge_1d(&mut self.h1, off);
-        }
         let vm = self.v2.cover(vmin, vmax);
         let gm = self.g2.cover(0.0, gmax);
         if !vm.is_empty() || !gm.is_empty() {
             self.remap_2d(&vm, &gm);
         }
         // Count again with the grown bins (integer sums: deterministic for any thread count).
-        let (v1, v2, g2) = (self.v1, self.v2, self.g2);
-        let (i1, iv2, ig2) = (1.0 / v1.width, 1.0 / v2.width, 1.0 / g2.width);
+        let (v2, g2) = (self.v2, self.g2);
+        let (iv2, ig2) = (1.0 / v2.width, 1.0 / g2.width);
         let counted: Vec<ChunkOut> = grad
             .par_chunks(rows_per_chunk * nx)
             .enumerate()
@@ -365,7 +330,6 @@ impl StatsAccumulator {
                         continue;
                     }
                     let vd = v as f64;
-                    o.h1[v1.index(vd, i1)] += 1;
                     if g.is_finite() {
                         o.h2[g2.index(g as f64, ig2) * nv2 + v2.index(vd, iv2)] += 1;
                     }
@@ -374,17 +338,12 @@ impl StatsAccumulator {
             })
             .collect();
         for c in &counted {
-            self.h1
-                .iter_mut()
-                .zip(&c.h1)
-                .for_each(|(a, &b)| *a += b as u64);
             self.h2
                 .iter_mut()
                 .zip(&c.h2)
                 .for_each(|(a, &b)| *a += b as u64);
         }
         self.grad = grad;
-        let _ = self.integer;
     }
 
     fn remap_2d(&mut self, vm: &[usize], gm: &[usize]) {
@@ -402,31 +361,14 @@ impl StatsAccumulator {
         self.h2 = out;
     }
 
-    /// Finishes: the 1D histogram trimmed to its used bins, the 2D histogram, and the number of
-    /// NaN and infinite voxels seen (component 0).
-    pub fn finish(self) -> (Histogram1D, Histogram2D, u64, u64) {
-        let first = self.h1.iter().position(|&c| c > 0);
-        let last = self.h1.iter().rposition(|&c| c > 0);
-        let h1 = match (first, last) {
-            (Some(a), Some(b)) => Histogram1D {
-                range: [
-                    self.v1.lo + a as f64 * self.v1.width,
-                    self.v1.lo + (b + 1) as f64 * self.v1.width,
-                ],
-                counts: self.h1[a..=b].to_vec(),
-            },
-            _ => Histogram1D {
-                range: [0.0, 0.0],
-                counts: Vec::new(),
-            },
-        };
-        let h2 = Histogram2D {
+    /// The finished value × gradient-magnitude histogram.
+    pub fn finish(self) -> Histogram2D {
+        Histogram2D {
             value_range: [self.v2.lo, self.v2.hi()],
             grad_range: [0.0, self.g2.hi()],
             bins: [HIST2D_VALUE_BINS as u32, HIST2D_GRAD_BINS as u32],
             counts: self.h2,
-        };
-        (h1, h2, self.nan, self.inf)
+        }
     }
 }
 
