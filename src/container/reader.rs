@@ -586,7 +586,10 @@ impl VolumeSource for RegionSource {
 
     fn read_slab(&mut self, z: Range<u64>, buf: &mut [u8]) -> Result<(), SourceError> {
         check_slab_request(&self.header, &z, buf.len())?;
-        let h = self.reader.header().clone();
+        // The header holds the histograms and metadata: borrow it through a second Arc handle
+        // instead of copying it on every slab.
+        let owner = self.reader.clone();
+        let h = owner.header();
         let b = h.brick_size as u64;
         let g = h.ghost as u64;
         let vb = h.voxel_bytes() as usize;
@@ -634,7 +637,7 @@ impl VolumeSource for RegionSource {
                     let i = (gx / b) as u32;
                     let lx = gx - i as u64 * b + g;
                     let run = ((i as u64 + 1) * b - gx).min(rx - x);
-                    let bd = brick_dims(&h, self.level, [i, j, k]);
+                    let bd = brick_dims(h, self.level, [i, j, k]);
                     let data = bricks[(j * grid[0] + i) as usize]
                         .as_ref()
                         .expect("brick in window");

@@ -392,7 +392,7 @@ impl ContainerWriter {
             }
         }
         let header_off = self.pos;
-        self.append(&hb.clone())?;
+        self.append(&hb)?;
         // Brick index.
         let mut ib = Vec::with_capacity(self.entries.len() * format::INDEX_ENTRY_LEN);
         for e in self.entries.iter().flatten() {

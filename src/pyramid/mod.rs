@@ -473,7 +473,6 @@ fn push_plane<T: Scalar>(
         if l + 1 < states.len() {
             let hn = states[l].plan.halve_next;
             let (nxu, nyu) = (nx as usize, ny as usize);
-            let _ = ny;
             if hn[2] {
                 if z % 2 == 0 && z + 1 < nz {
                     states[l].pending = Some(plane);

@@ -181,19 +181,13 @@ impl Scalar for f32 {
         f32::is_infinite(self)
     }
     fn mean(v: &[Self]) -> Self {
-        let mut buf = [0f64; 8];
-        let mut k = 0;
-        for &x in v {
-            if !x.is_nan() {
-                buf[k] = x as f64;
-                k += 1;
+        match non_nan(v) {
+            (_, 0) => f32::NAN,
+            (buf, k) => {
+                let (hi, lo) = dd_mean(&buf[..k]);
+                round_dd_to_f32(hi, lo)
             }
         }
-        if k == 0 {
-            return f32::NAN;
-        }
-        let (hi, lo) = dd_mean(&buf[..k]);
-        round_dd_to_f32(hi, lo)
     }
     #[inline]
     fn total_cmp(a: &Self, b: &Self) -> Ordering {
@@ -229,21 +223,11 @@ impl Scalar for f64 {
         f64::is_infinite(self)
     }
     fn mean(v: &[Self]) -> Self {
-        let mut buf = [0f64; 8];
-        let mut k = 0;
-        for &x in v {
-            if !x.is_nan() {
-                buf[k] = x;
-                k += 1;
-            }
+        match non_nan(v) {
+            (_, 0) => f64::NAN,
+            // The high word is the double-double's nearest f64 (TwoSum normalised it).
+            (buf, k) => dd_mean(&buf[..k]).0,
         }
-        if k == 0 {
-            return f64::NAN;
-        }
-        let (hi, lo) = dd_mean(&buf[..k]);
-        // hi is already the double-double's nearest f64 (two_sum normalised it).
-        let _ = lo;
-        hi
     }
     #[inline]
     fn total_cmp(a: &Self, b: &Self) -> Ordering {
@@ -263,6 +247,17 @@ fn nan_last(a_nan: bool, b_nan: bool) -> Option<Ordering> {
         (true, false) => Some(Ordering::Greater),
         (false, true) => Some(Ordering::Less),
     }
+}
+
+/// The non-NaN values of a block (at most 8) as f64, and how many there are.
+fn non_nan<T: Scalar>(v: &[T]) -> ([f64; 8], usize) {
+    let mut buf = [0f64; 8];
+    let mut k = 0;
+    for &x in v.iter().filter(|x| !x.is_nan()) {
+        buf[k] = x.to_f64();
+        k += 1;
+    }
+    (buf, k)
 }
 
 /// Rounds the double-double hi + lo to the nearest f32 (ties to even) with a single rounding.

@@ -25,7 +25,7 @@ pub fn check_volume(path: &Path, dims: [u64; 3], voxel_bytes: u64) -> Result<(),
             message: format!("dims {dims:?}: axis size {n} exceeds the limit of {MAX_DIM}"),
         });
     }
-    let voxels = dims[0]
+    dims[0]
         .checked_mul(dims[1])
         .and_then(|v| v.checked_mul(dims[2]))
         .filter(|&v| v <= MAX_VOXELS)
@@ -35,8 +35,7 @@ pub fn check_volume(path: &Path, dims: [u64; 3], voxel_bytes: u64) -> Result<(),
                 "dims {dims:?} claim more than the limit of {MAX_VOXELS} voxels (2^36)"
             ),
         })?;
-    let _ = voxels;
-    let slice = dims[0]
+    dims[0]
         .checked_mul(dims[1])
         .and_then(|v| v.checked_mul(voxel_bytes))
         .filter(|&v| v <= MAX_SLICE_BYTES)
@@ -46,6 +45,5 @@ pub fn check_volume(path: &Path, dims: [u64; 3], voxel_bytes: u64) -> Result<(),
                 "one z-slice of dims {dims:?} needs more than the limit of {MAX_SLICE_BYTES} bytes"
             ),
         })?;
-    let _ = slice;
     Ok(())
 }
