@@ -68,6 +68,7 @@ const NON_CONTENT_FLAGS: &[(&str, bool)] = &[
     ("-q", false),
     ("--force", false),
     ("--no-fsync", false),
+    ("--buffered-io", false),
 ];
 
 /// The command line as recorded in provenance (see [`ConvertOptions::command_line`]).

@@ -6,6 +6,13 @@ mod cli;
 use clap::Parser;
 
 fn main() {
+    // A closed stdout (`volbrick inspect x.vbk --json | head`) ends the process quietly, as it
+    // does for other Unix tools, instead of a panic on the failed print.
+    // SAFETY: resetting a signal disposition to its default at start-up, before any threads.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let args = cli::Cli::parse();
     // Ctrl-C / SIGTERM: remove temporary outputs, then exit 130 (nothing is left under the
     // output name either way, since outputs only appear by rename).

@@ -82,6 +82,16 @@ pub struct ConvertArgs {
     /// Skip the fsync before the final rename (for scratch outputs).
     #[arg(long)]
     pub no_fsync: bool,
+    /// Write through the page cache instead of with O_DIRECT. By default the bulk chunks bypass
+    /// the page cache where the file system allows it (no cache pollution, no dirty-page
+    /// throttling); the bytes written are the same either way.
+    #[arg(long)]
+    pub buffered_io: bool,
+    /// With zstd, do not byte-shuffle multi-byte scalars first. Shuffling (the default) splits
+    /// each brick into byte planes, which zstd compresses faster and smaller; unshuffled files
+    /// stay readable by format 1.x readers.
+    #[arg(long)]
+    pub no_shuffle: bool,
 }
 
 /// Runs `convert`.
@@ -126,6 +136,8 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
             codec: a.codec,
             fsync: !a.no_fsync,
             force: a.force,
+            direct_io: !a.buffered_io,
+            shuffle: !a.no_shuffle,
         },
         command_line: std::env::args().collect(),
     };

@@ -85,7 +85,7 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
     json!({
         "file": r.path().to_string_lossy(),
         "file_bytes": r.file_len(),
-        "format_version": format!("1.{}", h.format_minor),
+        "format_version": format!("{}.{}", h.format_major, h.format_minor),
         "dims": h.dims,
         "voxel_type": h.voxel_type.name(),
         "components": h.components,
@@ -96,6 +96,7 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
         "brick_size": h.brick_size,
         "ghost": h.ghost,
         "codec": h.codec.name(),
+        "shuffle": h.shuffle,
         "filter": h.filter,
         "halving": h.halving,
         "checksum": "xxh3-64",
@@ -125,7 +126,10 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
         a.file.display(),
         bytes(r.file_len())
     );
-    println!("format       volbrick container 1.{}", h.format_minor);
+    println!(
+        "format       volbrick container {}.{}",
+        h.format_major, h.format_minor
+    );
     println!(
         "volume       {} × {} × {}  {}{}",
         h.dims[0],
@@ -148,10 +152,11 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
     );
     println!("value range  {} .. {}", h.value_range[0], h.value_range[1]);
     println!(
-        "bricks       {}³ core + {} ghost, codec {}, filter {}, halving {}",
+        "bricks       {}³ core + {} ghost, codec {}{}, filter {}, halving {}",
         h.brick_size,
         h.ghost,
         h.codec.name(),
+        if h.shuffle { " (byte-shuffled)" } else { "" },
         h.filter,
         h.halving
     );

@@ -5,8 +5,11 @@ use volbrick_source::VoxelType;
 
 /// File magic: 8 bytes, PNG-style so that text-mode transfers and truncation to 7 bits show.
 pub const MAGIC: [u8; 8] = *b"\x89VBK\r\n\x1a\n";
-/// Major format version: readers refuse other majors.
-pub const VERSION_MAJOR: u16 = 1;
+/// Newest major format version this code reads and writes. Major 2 added one codec
+/// ([`CODEC_ZSTD_SHUFFLE`]); everything else is laid out as in major 1.
+pub const VERSION_MAJOR: u16 = 2;
+/// Oldest major version this code reads.
+pub const VERSION_MAJOR_OLDEST: u16 = 1;
 /// Minor format version: readers accept any minor of their major (newer minors only append).
 pub const VERSION_MINOR: u16 = 0;
 /// Bytes reserved for the superblock at offset 0 (the first payload starts after it).
@@ -28,6 +31,49 @@ pub const CODEC_NONE: u8 = 0;
 pub const CODEC_ZSTD: u8 = 1;
 /// No payload: the brick is constant and its voxel is stored in the index entry.
 pub const CODEC_CONSTANT: u8 = 2;
+/// A zstd frame of the byte-shuffled voxels (format 2.0): byte `k` of every scalar, for k = 0
+/// to size − 1, plane after plane. Never written in a 1.x file.
+pub const CODEC_ZSTD_SHUFFLE: u8 = 3;
+
+/// Byte-shuffles `src` (scalars of `size` bytes) into `out`: out[k·n + i] = src[i·size + k].
+pub fn shuffle(src: &[u8], size: usize, out: &mut Vec<u8>) {
+    let n = src.len() / size.max(1);
+    out.clear();
+    out.resize(src.len(), 0);
+    if size == 2 {
+        let (lo, hi) = out.split_at_mut(n);
+        for ((l, h), p) in lo.iter_mut().zip(hi.iter_mut()).zip(src.chunks_exact(2)) {
+            *l = p[0];
+            *h = p[1];
+        }
+        return;
+    }
+    for (i, v) in src.chunks_exact(size).enumerate() {
+        for (k, &b) in v.iter().enumerate() {
+            out[k * n + i] = b;
+        }
+    }
+}
+
+/// Inverts [`shuffle`].
+pub fn unshuffle(src: &[u8], size: usize) -> Vec<u8> {
+    let n = src.len() / size.max(1);
+    let mut out = vec![0u8; src.len()];
+    if size == 2 {
+        let (lo, hi) = src.split_at(n);
+        for ((p, &l), &h) in out.chunks_exact_mut(2).zip(lo).zip(hi) {
+            p[0] = l;
+            p[1] = h;
+        }
+        return out;
+    }
+    for (i, v) in out.chunks_exact_mut(size).enumerate() {
+        for (k, b) in v.iter_mut().enumerate() {
+            *b = src[k * n + i];
+        }
+    }
+    out
+}
 
 /// xxHash3 64-bit with seed 0: the checksum algorithm of every block and payload.
 pub fn checksum(bytes: &[u8]) -> u64 {
@@ -37,6 +83,8 @@ pub fn checksum(bytes: &[u8]) -> u64 {
 /// The superblock at offset 0.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Superblock {
+    /// Major version of the file (the lowest that describes its contents).
+    pub major: u16,
     /// Minor version of the writer.
     pub minor: u16,
     /// Header block offset and length.
@@ -56,7 +104,7 @@ impl Superblock {
     pub fn encode(&self) -> Vec<u8> {
         let mut b = Vec::with_capacity(SUPERBLOCK_LEN);
         b.extend_from_slice(&MAGIC);
-        b.extend_from_slice(&VERSION_MAJOR.to_le_bytes());
+        b.extend_from_slice(&self.major.to_le_bytes());
         b.extend_from_slice(&self.minor.to_le_bytes());
         b.extend_from_slice(&(SUPERBLOCK_LEN as u32).to_le_bytes());
         for v in [
@@ -86,7 +134,7 @@ impl Superblock {
         }
         let major = u16::from_le_bytes([b[8], b[9]]);
         let minor = u16::from_le_bytes([b[10], b[11]]);
-        if major != VERSION_MAJOR {
+        if !(VERSION_MAJOR_OLDEST..=VERSION_MAJOR).contains(&major) {
             return Err(ContainerError::Version { major, minor });
         }
         let len = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
@@ -103,6 +151,7 @@ impl Superblock {
         }
         let u = |i: usize| u64::from_le_bytes(b[16 + 8 * i..24 + 8 * i].try_into().unwrap());
         Ok(Superblock {
+            major,
             minor,
             header: (u(0), u(1)),
             index: (u(2), u(3)),
@@ -194,4 +243,34 @@ impl PutLe for Vec<u8> {
 pub fn voxel_type(code: u8) -> Result<VoxelType, ContainerError> {
     VoxelType::from_code(code)
         .ok_or_else(|| ContainerError::Corrupt(format!("header: unknown voxel type code {code}")))
+}
+
+#[cfg(test)]
+mod shuffle_tests {
+    use super::*;
+
+    #[test]
+    fn shuffle_splits_byte_planes_and_unshuffle_inverts_it() {
+        let src = [1u8, 2, 3, 4, 5, 6];
+        let mut out = Vec::new();
+        shuffle(&src, 2, &mut out);
+        assert_eq!(out, [1, 3, 5, 2, 4, 6]);
+        assert_eq!(unshuffle(&out, 2), src);
+        shuffle(&src, 3, &mut out);
+        assert_eq!(out, [1, 4, 2, 5, 3, 6]);
+        assert_eq!(unshuffle(&out, 3), src);
+        shuffle(&src, 1, &mut out);
+        assert_eq!(out, src);
+        let long: Vec<u8> = (0..8 * 37).map(|i| (i * 31 % 256) as u8).collect();
+        for size in [2, 4, 8] {
+            shuffle(&long, size, &mut out);
+            let n = long.len() / size;
+            for (i, v) in long.chunks_exact(size).enumerate() {
+                for (k, &b) in v.iter().enumerate() {
+                    assert_eq!(out[k * n + i], b);
+                }
+            }
+            assert_eq!(unshuffle(&out, size), long);
+        }
+    }
 }

@@ -91,6 +91,8 @@ impl LevelInfo {
 /// The decoded header block plus the metadata the renderer needs.
 #[derive(Debug, Clone)]
 pub struct ContainerHeader {
+    /// Major format version of the file.
+    pub format_major: u16,
     /// Minor version of the writer.
     pub format_minor: u16,
     /// Level-0 voxels along x, y, z.
@@ -113,6 +115,8 @@ pub struct ContainerHeader {
     pub ghost: u32,
     /// Default codec the writer used.
     pub codec: Codec,
+    /// Whether the writer byte-shuffled multi-byte scalars before zstd (codec 3 bricks).
+    pub shuffle: bool,
     /// Downsampling filter name.
     pub filter: String,
     /// Halving policy name.
@@ -163,6 +167,7 @@ impl BrickEntry {
         match self.codec {
             format::CODEC_NONE => "none",
             format::CODEC_ZSTD => "zstd",
+            format::CODEC_ZSTD_SHUFFLE => "zstd-shuffle",
             format::CODEC_CONSTANT => "constant",
             _ => "unknown",
         }
@@ -194,7 +199,9 @@ pub enum ContainerError {
     #[error("not a volbrick container (bad magic)")]
     NotAContainer,
     /// A major version this reader does not know.
-    #[error("container format version {major}.{minor} is not supported (this reader reads 1.x)")]
+    #[error(
+        "container format version {major}.{minor} is not supported (this reader reads 1.x and 2.x)"
+    )]
     Version {
         /// Major version in the file.
         major: u16,

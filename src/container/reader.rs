@@ -134,7 +134,14 @@ impl ContainerReader {
         let meta: serde_json::Value = serde_json::from_slice(&map[mr.clone()]).map_err(|e| {
             ContainerError::Corrupt(format!("metadata block is not valid JSON: {e}"))
         })?;
-        let (header, entries) = parse(&map[hr.clone()], &map[ir.clone()], sb.minor, meta, len)?;
+        let (header, entries) = parse(
+            &map[hr.clone()],
+            &map[ir.clone()],
+            sb.major,
+            sb.minor,
+            meta,
+            len,
+        )?;
         Ok(ContainerReader {
             path: path.to_path_buf(),
             map,
@@ -224,7 +231,7 @@ impl ContainerReader {
         }
         match e.codec {
             format::CODEC_NONE => Ok(stored.to_vec()),
-            format::CODEC_ZSTD => {
+            format::CODEC_ZSTD | format::CODEC_ZSTD_SHUFFLE => {
                 let out = zstd::bulk::decompress(stored, e.raw_len as usize)
                     .map_err(|x| bad(format!("zstd: {x}")))?;
                 if out.len() as u64 != e.raw_len {
@@ -233,6 +240,9 @@ impl ContainerReader {
                         out.len(),
                         e.raw_len
                     )));
+                }
+                if e.codec == format::CODEC_ZSTD_SHUFFLE {
+                    return Ok(format::unshuffle(&out, self.header.voxel_type.size()));
                 }
                 Ok(out)
             }
@@ -306,6 +316,7 @@ pub fn brick_dims(h: &ContainerHeader, level: usize, grid: [u32; 3]) -> [u64; 3]
 fn parse(
     hb: &[u8],
     ib: &[u8],
+    major: u16,
     minor: u16,
     meta: serde_json::Value,
     file_len: u64,
@@ -398,6 +409,7 @@ fn parse(
         )));
     }
     let header = ContainerHeader {
+        format_major: major,
         format_minor: minor,
         dims,
         voxel_type,
@@ -408,11 +420,12 @@ fn parse(
         value_range: [f[15], f[16]],
         brick_size,
         ghost,
-        codec: if codec_id == format::CODEC_ZSTD {
+        codec: if codec_id == format::CODEC_ZSTD || codec_id == format::CODEC_ZSTD_SHUFFLE {
             Codec::Zstd(codec_level)
         } else {
             Codec::None
         },
+        shuffle: codec_id == format::CODEC_ZSTD_SHUFFLE,
         filter: filter.into(),
         halving: halving.into(),
         levels,
@@ -445,7 +458,12 @@ fn parse(
                     let fits = offset
                         .checked_add(stored_len)
                         .is_some_and(|e| e <= file_len);
-                    if raw_len != want_raw || !fits || codec > format::CODEC_CONSTANT {
+                    let known = if major >= 2 {
+                        format::CODEC_ZSTD_SHUFFLE
+                    } else {
+                        format::CODEC_CONSTANT
+                    };
+                    if raw_len != want_raw || !fits || codec > known {
                         return Err(ContainerError::Corrupt(format!(
                             "brick index entry of level {l} grid [{i},{j},{k}] is inconsistent"
                         )));

@@ -20,6 +20,12 @@ pub struct WriterOptions {
     pub fsync: bool,
     /// Overwrite an existing output.
     pub force: bool,
+    /// Byte-shuffle multi-byte scalars before zstd (codec 3, format 2.0): the high bytes of CT
+    /// data are smooth and the low bytes noisy, so split planes compress better and faster.
+    pub shuffle: bool,
+    /// Write the bulk chunks with `O_DIRECT` (bypassing the page cache) when the file system
+    /// accepts it; the writer falls back to buffered writes by itself where it does not.
+    pub direct_io: bool,
 }
 
 /// What the writer did, for summaries and the 16 MiB evidence.
@@ -43,27 +49,119 @@ pub struct WriteStats {
     pub constant_per_level: Vec<u64>,
     /// Seconds spent in fsync.
     pub fsync_seconds: f64,
+    /// Whether the bulk chunks went through `O_DIRECT` to the end.
+    pub direct_io: bool,
 }
 
-/// Writes chunks on a thread of its own, so that the kernel's copy overlaps the pyramid.
+/// Memory alignment, length granularity and offset alignment `O_DIRECT` needs (the largest
+/// logical block size in common use).
+const DIO_ALIGN: usize = 4096;
+
+/// A 16 MiB staging buffer whose bytes start at a 4 KiB-aligned address, as `O_DIRECT` needs.
+/// Moving it (into the writer thread and back) does not move its heap bytes.
+struct Chunk {
+    buf: Vec<u8>,
+    off: usize,
+    len: usize,
+}
+
+impl Chunk {
+    fn new() -> Chunk {
+        let buf = vec![0u8; BULK_ALIGN as usize + DIO_ALIGN];
+        let off = buf.as_ptr().align_offset(DIO_ALIGN).min(DIO_ALIGN);
+        Chunk { buf, off, len: 0 }
+    }
+
+    fn room(&self) -> usize {
+        BULK_ALIGN as usize - self.len
+    }
+
+    fn push(&mut self, bytes: &[u8]) {
+        let at = self.off + self.len;
+        self.buf[at..at + bytes.len()].copy_from_slice(bytes);
+        self.len += bytes.len();
+    }
+
+    fn push_zeros(&mut self, n: usize) {
+        let at = self.off + self.len;
+        self.buf[at..at + n].fill(0);
+        self.len += n;
+    }
+
+    fn bytes(&self) -> &[u8] {
+        &self.buf[self.off..self.off + self.len]
+    }
+
+    /// The bytes padded with zeros to a multiple of [`DIO_ALIGN`] (the file is truncated to its
+    /// true length at the end, so the padding never remains).
+    fn padded(&mut self) -> &[u8] {
+        let p = self.len.next_multiple_of(DIO_ALIGN);
+        self.buf[self.off + self.len..self.off + p].fill(0);
+        &self.buf[self.off..self.off + p]
+    }
+}
+
+/// The `O_DIRECT` open flag where the platform has one (Linux); 0 elsewhere.
+#[cfg(target_os = "linux")]
+const O_DIRECT: i32 = libc::O_DIRECT;
+#[cfg(not(target_os = "linux"))]
+const O_DIRECT: i32 = 0;
+
+/// Sets or clears `O_DIRECT` on an open file (shared by every handle of the open file).
+fn set_direct(file: &File, on: bool) -> std::io::Result<()> {
+    if O_DIRECT == 0 {
+        return Ok(());
+    }
+    use std::os::fd::AsRawFd;
+    let fd = file.as_raw_fd();
+    // SAFETY: fcntl with F_GETFL/F_SETFL on a descriptor this process owns; no pointers.
+    let flags = unsafe { libc::fcntl(fd, libc::F_GETFL) };
+    if flags < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    let want = if on {
+        flags | O_DIRECT
+    } else {
+        flags & !O_DIRECT
+    };
+    // SAFETY: as above.
+    if unsafe { libc::fcntl(fd, libc::F_SETFL, want) } < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// Writes chunks on a thread of its own, so that the device transfer overlaps the pyramid.
 struct ChunkWriter {
-    tx: std::sync::mpsc::SyncSender<(Vec<u8>, u64)>,
-    recycled: std::sync::mpsc::Receiver<Vec<u8>>,
-    handle: std::thread::JoinHandle<(File, std::io::Result<()>)>,
+    tx: std::sync::mpsc::SyncSender<(Chunk, u64)>,
+    recycled: std::sync::mpsc::Receiver<Chunk>,
+    handle: std::thread::JoinHandle<(File, bool, std::io::Result<()>)>,
 }
 
 impl ChunkWriter {
-    fn start(file: File) -> ChunkWriter {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<(Vec<u8>, u64)>(1);
-        let (back_tx, recycled) = std::sync::mpsc::sync_channel::<Vec<u8>>(2);
+    /// `direct`: the file was opened with `O_DIRECT`. On the first `EINVAL` (a file system that
+    /// takes the flag at open but not the request) the writer clears the flag and goes on
+    /// buffered; the bytes written are the same either way.
+    fn start(file: File, mut direct: bool) -> ChunkWriter {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(Chunk, u64)>(1);
+        let (back_tx, recycled) = std::sync::mpsc::sync_channel::<Chunk>(2);
         let handle = std::thread::spawn(move || {
-            for (chunk, at) in rx.iter() {
-                if let Err(e) = file.write_all_at(&chunk, at) {
-                    return (file, Err(e));
+            for (mut chunk, at) in rx.iter() {
+                let mut r = if direct {
+                    file.write_all_at(chunk.padded(), at)
+                } else {
+                    file.write_all_at(chunk.bytes(), at)
+                };
+                if direct && matches!(&r, Err(e) if e.raw_os_error() == Some(libc::EINVAL)) {
+                    direct = false;
+                    r = set_direct(&file, false).and_then(|_| file.write_all_at(chunk.bytes(), at));
+                }
+                if let Err(e) = r {
+                    return (file, direct, Err(e));
                 }
                 let _ = back_tx.try_send(chunk);
             }
-            (file, Ok(()))
+            (file, direct, Ok(()))
         });
         ChunkWriter {
             tx,
@@ -72,8 +170,8 @@ impl ChunkWriter {
         }
     }
 
-    /// Waits for every queued chunk and gives the file back.
-    fn finish(self) -> (File, std::io::Result<()>) {
+    /// Waits for every queued chunk and gives the file back, with whether `O_DIRECT` held.
+    fn finish(self) -> (File, bool, std::io::Result<()>) {
         drop(self.tx);
         match self.handle.join() {
             Ok(r) => r,
@@ -90,7 +188,7 @@ pub struct ContainerWriter {
     tmp: PathBuf,
     target: PathBuf,
     opts: WriterOptions,
-    chunk: Vec<u8>,
+    chunk: Chunk,
     chunk_start: u64,
     pos: u64,
     levels: Vec<LevelPlan>,
@@ -130,15 +228,25 @@ impl ContainerWriter {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let tmp = dir.join(format!(".{name}.{}.tmp-vbk", std::process::id()));
-        let file = std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .open(&tmp)
-            .map_err(|e| ContainerError::Io {
-                path: target.to_path_buf(),
-                source: std::io::Error::new(e.kind(), format!("cannot create the output: {e}")),
-            })?;
+        let open = |direct: bool| {
+            use std::os::unix::fs::OpenOptionsExt;
+            std::fs::OpenOptions::new()
+                .write(true)
+                .create(true)
+                .truncate(true)
+                .custom_flags(if direct { O_DIRECT } else { 0 })
+                .open(&tmp)
+        };
+        // A file system without O_DIRECT refuses it at open with EINVAL: go on buffered.
+        let want = opts.direct_io && O_DIRECT != 0;
+        let (file, direct) = match open(want) {
+            Err(e) if want && e.raw_os_error() == Some(libc::EINVAL) => (open(false), false),
+            r => (r, want),
+        };
+        let file = file.map_err(|e| ContainerError::Io {
+            path: target.to_path_buf(),
+            source: std::io::Error::new(e.kind(), format!("cannot create the output: {e}")),
+        })?;
         crate::tempfiles::register(&tmp);
         let grids: Vec<[u32; 3]> = levels
             .iter()
@@ -151,14 +259,17 @@ impl ContainerWriter {
             total += g.iter().map(|&v| v as u64).product::<u64>();
         }
         let n = levels.len();
-        let chunks = Some(ChunkWriter::start(file.try_clone().map_err(io(&tmp))?));
+        let chunks = Some(ChunkWriter::start(
+            file.try_clone().map_err(io(&tmp))?,
+            direct,
+        ));
         Ok(ContainerWriter {
             file: Some(file),
             chunks,
             tmp,
             target: target.to_path_buf(),
             opts,
-            chunk: Vec::with_capacity(BULK_ALIGN as usize),
+            chunk: Chunk::new(),
             chunk_start: 0,
             pos: 0,
             levels: levels.to_vec(),
@@ -178,7 +289,7 @@ impl ContainerWriter {
     }
 
     fn with_reserved_superblock(mut self) -> Self {
-        self.chunk.resize(format::SUPERBLOCK_RESERVED as usize, 0);
+        self.chunk.push_zeros(format::SUPERBLOCK_RESERVED as usize);
         self.pos = format::SUPERBLOCK_RESERVED;
         self
     }
@@ -190,12 +301,25 @@ impl ContainerWriter {
     /// Appends bytes at the logical end, flushing full 16 MiB chunks at aligned offsets.
     fn append(&mut self, mut bytes: &[u8]) -> Result<(), ContainerError> {
         while !bytes.is_empty() {
-            let room = BULK_ALIGN as usize - self.chunk.len();
-            let n = room.min(bytes.len());
-            self.chunk.extend_from_slice(&bytes[..n]);
+            let n = self.chunk.room().min(bytes.len());
+            self.chunk.push(&bytes[..n]);
             bytes = &bytes[n..];
             self.pos += n as u64;
-            if self.chunk.len() == BULK_ALIGN as usize {
+            if self.chunk.room() == 0 {
+                self.flush_chunk()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Appends `n` zero bytes (alignment padding).
+    fn append_zeros(&mut self, mut n: usize) -> Result<(), ContainerError> {
+        while n > 0 {
+            let k = self.chunk.room().min(n);
+            self.chunk.push_zeros(k);
+            n -= k;
+            self.pos += k as u64;
+            if self.chunk.room() == 0 {
                 self.flush_chunk()?;
             }
         }
@@ -203,23 +327,20 @@ impl ContainerWriter {
     }
 
     fn flush_chunk(&mut self) -> Result<(), ContainerError> {
-        if self.chunk.is_empty() {
+        if self.chunk.len == 0 {
             return Ok(());
         }
         let w = self
             .chunks
             .as_ref()
             .expect("chunk writer runs until finish");
-        let mut next = w
-            .recycled
-            .try_recv()
-            .unwrap_or_else(|_| Vec::with_capacity(BULK_ALIGN as usize));
-        next.clear();
+        let mut next = w.recycled.try_recv().unwrap_or_else(|_| Chunk::new());
+        next.len = 0;
         let full = std::mem::replace(&mut self.chunk, next);
-        let len = full.len() as u64;
+        let len = full.len as u64;
         if w.tx.send((full, self.chunk_start)).is_err() {
             // The thread stopped on an error: collect it.
-            let (_, r) = self.chunks.take().expect("chunk writer").finish();
+            let (_, _, r) = self.chunks.take().expect("chunk writer").finish();
             r.map_err(io(&self.tmp))?;
             return Err(ContainerError::Io {
                 path: self.tmp.clone(),
@@ -234,13 +355,16 @@ impl ContainerWriter {
 
     fn pad_to(&mut self, align: u64) -> Result<(), ContainerError> {
         let pad = self.pos.next_multiple_of(align) - self.pos;
-        if pad > 0 {
-            self.append(&vec![0u8; pad as usize])?;
-        }
+        self.append_zeros(pad as usize)?;
         Ok(())
     }
 
-    fn encode(codec: Codec, voxel_bytes: usize, b: Brick) -> (Brick, BrickEntry, Option<Vec<u8>>) {
+    fn encode(
+        codec: Codec,
+        voxel_bytes: usize,
+        shuffle_size: usize,
+        b: Brick,
+    ) -> (Brick, BrickEntry, Option<Vec<u8>>) {
         let raw_len = b.data.len() as u64;
         let mut e = BrickEntry {
             offset: 0,
@@ -269,11 +393,17 @@ impl ContainerWriter {
         }
         let compressed = match codec {
             Codec::None => None,
-            Codec::Zstd(level) => compress_zstd(&b.data, level).filter(|c| c.len() < b.data.len()),
+            Codec::Zstd(level) => {
+                compress_zstd(&b.data, level, shuffle_size).filter(|c| c.len() < b.data.len())
+            }
         };
         match compressed {
             Some(c) => {
-                e.codec = format::CODEC_ZSTD;
+                e.codec = if shuffle_size > 1 {
+                    format::CODEC_ZSTD_SHUFFLE
+                } else {
+                    format::CODEC_ZSTD
+                };
                 e.stored_len = c.len() as u64;
                 e.checksum = format::checksum(&c);
                 (
@@ -290,6 +420,15 @@ impl ContainerWriter {
                 e.checksum = format::checksum(&b.data);
                 (b, e, None)
             }
+        }
+    }
+
+    /// Scalar size to byte-shuffle by before zstd; 1 (no shuffle) when off or for 8-bit data.
+    fn shuffle_size(&self) -> usize {
+        if self.opts.shuffle {
+            self.header.voxel_type.size()
+        } else {
+            1
         }
     }
 
@@ -331,6 +470,7 @@ impl ContainerWriter {
         hb.put(h.components as u8);
         let (codec, level) = match self.opts.codec {
             Codec::None => (format::CODEC_NONE, 0i8),
+            Codec::Zstd(l) if self.shuffle_size() > 1 => (format::CODEC_ZSTD_SHUFFLE, l as i8),
             Codec::Zstd(l) => (format::CODEC_ZSTD, l as i8),
         };
         hb.put(codec);
@@ -419,9 +559,26 @@ impl ContainerWriter {
         self.append(&mb)?;
         let file_len = self.pos;
         self.flush_chunk()?;
-        let (_, r) = self.chunks.take().expect("chunk writer").finish();
+        let (_, direct, r) = self.chunks.take().expect("chunk writer").finish();
         r.map_err(io(&self.tmp))?;
+        self.stats.direct_io = direct;
+        if direct {
+            // The superblock is one small buffered write into block 0.
+            set_direct(self.file(), false).map_err(io(&self.tmp))?;
+        }
+        // The lowest major version that describes the file, so that 1.x readers read what
+        // they can.
+        let uses_shuffle = self
+            .entries
+            .iter()
+            .flatten()
+            .any(|e| e.codec == format::CODEC_ZSTD_SHUFFLE);
         let sb = Superblock {
+            major: if uses_shuffle {
+                format::VERSION_MAJOR
+            } else {
+                format::VERSION_MAJOR_OLDEST
+            },
             minor: format::VERSION_MINOR,
             header: (header_off, hb.len() as u64),
             index: (index_off, ib.len() as u64),
@@ -460,20 +617,30 @@ impl ContainerWriter {
     }
 }
 
+/// A worker thread's zstd context (with the level it was made for) and shuffle buffer.
+type ZstdSlot = (Option<(i32, zstd::bulk::Compressor<'static>)>, Vec<u8>);
+
 thread_local! {
-    /// One zstd compression context per worker thread, reused across bricks.
-    static ZSTD: std::cell::RefCell<Option<(i32, zstd::bulk::Compressor<'static>)>> =
-        const { std::cell::RefCell::new(None) };
+    /// One zstd compression context and one shuffle buffer per worker thread, reused across
+    /// bricks.
+    static ZSTD: std::cell::RefCell<ZstdSlot> = const { std::cell::RefCell::new((None, Vec::new())) };
 }
 
-/// Compresses one brick as a single zstd frame (the output does not depend on context reuse).
-fn compress_zstd(data: &[u8], level: i32) -> Option<Vec<u8>> {
+/// Compresses one brick as a single zstd frame, byte-shuffled first when `shuffle_size > 1`
+/// (the output does not depend on context reuse).
+fn compress_zstd(data: &[u8], level: i32, shuffle_size: usize) -> Option<Vec<u8>> {
     ZSTD.with(|cell| {
-        let mut slot = cell.borrow_mut();
+        let (slot, buf) = &mut *cell.borrow_mut();
         if slot.as_ref().map(|(l, _)| *l) != Some(level) {
             *slot = Some((level, zstd::bulk::Compressor::new(level).ok()?));
         }
-        slot.as_mut()?.1.compress(data).ok()
+        let input = if shuffle_size > 1 {
+            format::shuffle(data, shuffle_size, buf);
+            &buf[..]
+        } else {
+            data
+        };
+        slot.as_mut()?.1.compress(input).ok()
     })
 }
 
@@ -484,9 +651,10 @@ impl BrickSink for ContainerWriter {
     ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         let encoded: Vec<(Brick, BrickEntry, Option<Vec<u8>>)> = {
             let (codec, vb) = (self.opts.codec, self.header.voxel_bytes() as usize);
+            let ss = self.shuffle_size();
             bricks
                 .into_par_iter()
-                .map(|b| Self::encode(codec, vb, b))
+                .map(|b| Self::encode(codec, vb, ss, b))
                 .collect()
         };
         for (b, mut e, comp) in encoded {
