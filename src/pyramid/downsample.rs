@@ -68,19 +68,15 @@ pub fn downsample_plane<T: Scalar>(
                 let (a, b) = (planes[0], planes[1]);
                 let (r0, r1) = (y0 * nx, (y0 + 1) * nx);
                 let full = nx / 2;
-                for (x, o) in row[..full].iter_mut().enumerate() {
-                    let i = 2 * x;
-                    *o = T::mean(&[
-                        a[r0 + i],
-                        a[r0 + i + 1],
-                        a[r1 + i],
-                        a[r1 + i + 1],
-                        b[r0 + i],
-                        b[r0 + i + 1],
-                        b[r1 + i],
-                        b[r1 + i + 1],
-                    ]);
-                }
+                T::mean_2x2x2_row(
+                    [
+                        &a[r0..r0 + nx],
+                        &a[r1..r1 + nx],
+                        &b[r0..r0 + nx],
+                        &b[r1..r1 + nx],
+                    ],
+                    &mut row[..full],
+                );
                 start = full;
             }
             for x in start..ox {

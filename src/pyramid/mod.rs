@@ -16,7 +16,7 @@ pub mod stats;
 
 use plan::{plan_levels, Halving, LevelPlan};
 use rayon::prelude::*;
-use scalar::Scalar;
+use scalar::{Range, Scalar};
 use stats::{Histogram1D, Histogram2D, StatsAccumulator, ValueHistogram};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -347,11 +347,16 @@ fn build_typed<T: Scalar>(
             (h1, h2, nan, inf)
         });
         let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<u8>), SourceError>>(1);
+        // Slab buffers go back to the reader once their planes are cut out, so a conversion
+        // touches three slab buffers' worth of fresh memory whatever the volume's depth.
+        let (back_tx, back_rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(2);
         let reader = scope.spawn(move || {
             let mut z = 0;
             while z < nz {
                 let z1 = (z + hz).min(nz);
-                let mut buf = vec![0u8; ((z1 - z) * sb) as usize];
+                let len = ((z1 - z) * sb) as usize;
+                let mut buf = back_rx.try_recv().unwrap_or_default();
+                buf.resize(len, 0);
                 let r = src.read_slab(z..z1, &mut buf).map(|_| (z, buf));
                 let failed = r.is_err();
                 if tx.send(r).is_err() || failed {
@@ -376,6 +381,7 @@ fn build_typed<T: Scalar>(
                 push_plane(&mut states, &mut ctx, 0, z, plane, &stx, l2d)?;
             }
             done = z0 + (buf.len() as u64 / sb);
+            let _ = back_tx.try_send(buf);
             progress(done);
         }
         let _ = reader.join();
@@ -543,8 +549,12 @@ fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &Ctx<'_>, level: u32, k: u64) -> 
                 core[2] + 2 * g as u64,
             ];
             let n = (dims[0] * dims[1] * dims[2]) as usize * c;
-            // Gather the voxels (ghosts clamped to the edge); the interior of each row is one copy.
-            let mut vals: Vec<T> = Vec::with_capacity(n);
+            // Gather the voxels as little-endian bytes (ghosts clamped to the edge); the
+            // interior of each row is one copy, and its range is folded in as it is copied. The
+            // clamped ghosts repeat voxels of those interiors, so the range covers every stored
+            // voxel.
+            let mut data: Vec<u8> = Vec::with_capacity(n * T::SIZE);
+            let mut range = Range::new(st.ring[0][0]);
             let xstart = i as i64 * b as i64 - g;
             let xend = xstart + dims[0] as i64;
             let left = (-xstart).max(0) as usize;
@@ -557,23 +567,29 @@ fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &Ctx<'_>, level: u32, k: u64) -> 
                     let y = (j as i64 * b as i64 - g + ly).clamp(0, ny as i64 - 1) as usize;
                     let row = &plane[y * nx as usize * c..(y + 1) * nx as usize * c];
                     for _ in 0..left {
-                        vals.extend_from_slice(&row[..c]);
+                        put_le_slice(&row[..c], &mut data);
                     }
-                    vals.extend_from_slice(&row[ia * c..ib * c]);
+                    let seg = &row[ia * c..ib * c];
+                    T::fold_range(seg, c, &mut range);
+                    put_le_slice(seg, &mut data);
                     for _ in 0..right {
-                        vals.extend_from_slice(&row[(nx as usize - 1) * c..]);
+                        put_le_slice(&row[(nx as usize - 1) * c..], &mut data);
                     }
                 }
             }
-            debug_assert_eq!(vals.len(), n);
-            let (min, max, mut flags) = brick_stats(&vals, c);
-            let first = vals[0].bits();
-            if vals.iter().all(|v| v.bits() == first) {
+            debug_assert_eq!(data.len(), n * T::SIZE);
+            let (min, max) = range.to_f64(c);
+            let mut flags = range.flags;
+            let same_range = (0..c).all(|ch| T::total_cmp(&range.lo[ch], &range.hi[ch]).is_eq());
+            let constant = if T::RANGE_DECIDES_CONSTANT {
+                same_range && (0..c).all(|ch| range.seen[ch])
+            } else {
+                let vb = c * T::SIZE;
+                let first = &data[..vb];
+                data.chunks_exact(vb).all(|v| v == first)
+            };
+            if constant {
                 flags |= FLAG_CONSTANT;
-            }
-            let mut data = vec![0u8; n * T::SIZE];
-            for (v, out) in vals.iter().zip(data.chunks_exact_mut(T::SIZE)) {
-                v.put_le(out);
             }
             Brick {
                 level,
@@ -588,36 +604,16 @@ fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &Ctx<'_>, level: u32, k: u64) -> 
         .collect()
 }
 
-/// Per-component min and max (NaN excluded; NaN where a component has no other value) and the
-/// NaN/Inf flags of a brick's voxels.
-fn brick_stats<T: Scalar>(vals: &[T], c: usize) -> ([f64; 4], [f64; 4], u8) {
-    let mut min = [f64::NAN; 4];
-    let mut max = [f64::NAN; 4];
-    let mut flags = 0u8;
-    for ch in 0..c {
-        let mut lo: Option<T> = None;
-        let mut hi: Option<T> = None;
-        for &v in vals.iter().skip(ch).step_by(c) {
-            if v.is_nan() {
-                flags |= FLAG_HAS_NAN;
-                continue;
-            }
-            if v.is_inf() {
-                flags |= FLAG_HAS_INF;
-            }
-            match lo {
-                Some(l) if T::total_cmp(&v, &l).is_ge() => {}
-                _ => lo = Some(v),
-            }
-            match hi {
-                Some(h) if T::total_cmp(&v, &h).is_le() => {}
-                _ => hi = Some(v),
-            }
-        }
-        if let (Some(l), Some(h)) = (lo, hi) {
-            min[ch] = l.to_f64();
-            max[ch] = h.to_f64();
+/// Appends `vals` as little-endian bytes (one copy on little-endian hosts).
+#[inline]
+fn put_le_slice<T: Scalar>(vals: &[T], out: &mut Vec<u8>) {
+    if cfg!(target_endian = "little") {
+        out.extend_from_slice(bytemuck::cast_slice(vals));
+    } else {
+        for &v in vals {
+            let at = out.len();
+            out.resize(at + T::SIZE, 0);
+            v.put_le(&mut out[at..]);
         }
     }
-    (min, max, flags)
 }

@@ -1,8 +1,65 @@
 //! Typed voxel arithmetic for the pyramid: exact means with one rounding, NaN-aware min/max.
 use std::cmp::Ordering;
 
+/// Running per-component minimum and maximum of a brick's voxels (NaN excluded), with the
+/// NaN/Inf flags (`FLAG_HAS_NAN`, `FLAG_HAS_INF` of the pyramid module).
+#[derive(Debug, Clone, Copy)]
+pub struct Range<T> {
+    /// Smallest value per component (valid where `seen`).
+    pub lo: [T; 4],
+    /// Largest value per component (valid where `seen`).
+    pub hi: [T; 4],
+    /// Whether a non-NaN value of the component was folded in.
+    pub seen: [bool; 4],
+    /// NaN/Inf flags.
+    pub flags: u8,
+}
+
+impl<T: Scalar> Range<T> {
+    /// An empty range (`zero` only fills the unused slots).
+    pub fn new(zero: T) -> Range<T> {
+        Range {
+            lo: [zero; 4],
+            hi: [zero; 4],
+            seen: [false; 4],
+            flags: 0,
+        }
+    }
+
+    /// Folds one non-NaN value of component `ch`: the first of equal values is kept, under
+    /// [`Scalar::total_cmp`].
+    #[inline]
+    pub fn add(&mut self, ch: usize, v: T) {
+        if !self.seen[ch] {
+            self.lo[ch] = v;
+            self.hi[ch] = v;
+            self.seen[ch] = true;
+            return;
+        }
+        if T::total_cmp(&v, &self.lo[ch]).is_lt() {
+            self.lo[ch] = v;
+        }
+        if T::total_cmp(&v, &self.hi[ch]).is_gt() {
+            self.hi[ch] = v;
+        }
+    }
+
+    /// Per-component min and max as f64 (NaN where a component has no value).
+    pub fn to_f64(&self, c: usize) -> ([f64; 4], [f64; 4]) {
+        let mut min = [f64::NAN; 4];
+        let mut max = [f64::NAN; 4];
+        for ch in 0..c {
+            if self.seen[ch] {
+                min[ch] = self.lo[ch].to_f64();
+                max[ch] = self.hi[ch].to_f64();
+            }
+        }
+        (min, max)
+    }
+}
+
 /// A scalar voxel type the pyramid can work on natively (no conversion, no quantization).
-pub trait Scalar: Copy + Send + Sync + PartialEq + 'static {
+pub trait Scalar: Copy + Send + Sync + PartialEq + bytemuck::Pod + 'static {
     /// Bytes per scalar.
     const SIZE: usize;
     /// Decodes from little-endian bytes.
@@ -22,6 +79,44 @@ pub trait Scalar: Copy + Send + Sync + PartialEq + 'static {
     fn total_cmp(a: &Self, b: &Self) -> Ordering;
     /// Bit pattern, for bitwise equality (constant-brick detection, `mode` filter).
     fn bits(self) -> u64;
+    /// True when equal minimum and maximum in every component imply that all voxels have the
+    /// same bit pattern (integers; not floats, where −0.0 equals +0.0 and NaN is skipped).
+    const RANGE_DECIDES_CONSTANT: bool;
+    /// Means of complete 2×2×2 blocks of one component: `out[x]` is the mean of
+    /// `r[2x], r[2x+1]` over the four rows `r` (rows y and y+1 of planes z and z+1). The default
+    /// calls [`Scalar::mean`]; narrow integers override it with a vectorisable loop that gives
+    /// the same results.
+    #[inline]
+    fn mean_2x2x2_row(rows: [&[Self]; 4], out: &mut [Self]) {
+        for (x, o) in out.iter_mut().enumerate() {
+            let i = 2 * x;
+            let [a, b, c, d] = rows;
+            *o = Self::mean(&[
+                a[i],
+                a[i + 1],
+                b[i],
+                b[i + 1],
+                c[i],
+                c[i + 1],
+                d[i],
+                d[i + 1],
+            ]);
+        }
+    }
+    /// Folds `seg` (whole voxels of `c` interleaved components) into `acc`.
+    #[inline]
+    fn fold_range(seg: &[Self], c: usize, acc: &mut Range<Self>) {
+        for (k, &v) in seg.iter().enumerate() {
+            if v.is_nan() {
+                acc.flags |= 2;
+                continue;
+            }
+            if v.is_inf() {
+                acc.flags |= 4;
+            }
+            acc.add(k % c, v);
+        }
+    }
 }
 
 #[inline]
@@ -60,8 +155,40 @@ fn round_div_i128(sum: i128, n: i128) -> i128 {
     }
 }
 
+/// The 2×2×2 mean row for integer types, with 8-value sums in `$acc` (exact): the sum, then
+/// division by 8 rounded half to even (floor shift, remainder mask), as `round_div_i64` does.
+macro_rules! narrow_mean_row {
+    ($t:ty, $acc:ty) => {
+        #[inline]
+        fn mean_2x2x2_row(rows: [&[Self]; 4], out: &mut [Self]) {
+            let n = out.len();
+            let [a, b, c, d] = rows.map(|r| &r[..2 * n]);
+            for ((((o, a), b), c), d) in out
+                .iter_mut()
+                .zip(a.chunks_exact(2))
+                .zip(b.chunks_exact(2))
+                .zip(c.chunks_exact(2))
+                .zip(d.chunks_exact(2))
+            {
+                let s = a[0] as $acc
+                    + a[1] as $acc
+                    + b[0] as $acc
+                    + b[1] as $acc
+                    + c[0] as $acc
+                    + c[1] as $acc
+                    + d[0] as $acc
+                    + d[1] as $acc;
+                let q = s >> 3;
+                let r = s & 7;
+                let up = (r > 4) as $acc | ((r == 4) as $acc & (q & 1));
+                *o = (q + up) as $t;
+            }
+        }
+    };
+}
+
 macro_rules! int_scalar {
-    ($t:ty) => {
+    ($t:ty, $acc:ty) => {
         impl Scalar for $t {
             const SIZE: usize = std::mem::size_of::<$t>();
             #[inline]
@@ -103,17 +230,46 @@ macro_rules! int_scalar {
             fn bits(self) -> u64 {
                 self as u64
             }
+            const RANGE_DECIDES_CONSTANT: bool = true;
+            narrow_mean_row!($t, $acc);
+            #[inline]
+            fn fold_range(seg: &[Self], c: usize, acc: &mut Range<Self>) {
+                if seg.is_empty() {
+                    return;
+                }
+                for ch in 0..c {
+                    // Integers have no NaN and a total order, so a plain min/max fold (which
+                    // the compiler vectorises for one component) is the exact range.
+                    let (lo, hi) = if c == 1 {
+                        seg.iter()
+                            .fold((<$t>::MAX, <$t>::MIN), |(l, h), &v| (l.min(v), h.max(v)))
+                    } else {
+                        seg.iter()
+                            .skip(ch)
+                            .step_by(c)
+                            .fold((<$t>::MAX, <$t>::MIN), |(l, h), &v| (l.min(v), h.max(v)))
+                    };
+                    if acc.seen[ch] {
+                        acc.lo[ch] = acc.lo[ch].min(lo);
+                        acc.hi[ch] = acc.hi[ch].max(hi);
+                    } else {
+                        acc.lo[ch] = lo;
+                        acc.hi[ch] = hi;
+                        acc.seen[ch] = true;
+                    }
+                }
+            }
         }
     };
 }
-int_scalar!(u8);
-int_scalar!(i8);
-int_scalar!(u16);
-int_scalar!(i16);
-int_scalar!(u32);
-int_scalar!(i32);
-int_scalar!(u64);
-int_scalar!(i64);
+int_scalar!(u8, i32);
+int_scalar!(i8, i32);
+int_scalar!(u16, i32);
+int_scalar!(i16, i32);
+int_scalar!(u32, i64);
+int_scalar!(i32, i64);
+int_scalar!(u64, i128);
+int_scalar!(i64, i128);
 
 /// Error-free sum of two f64 (Knuth's TwoSum): returns (s, e) with s + e == a + b exactly.
 #[inline]
@@ -198,6 +354,7 @@ impl Scalar for f32 {
     fn bits(self) -> u64 {
         self.to_bits() as u64
     }
+    const RANGE_DECIDES_CONSTANT: bool = false;
 }
 
 impl Scalar for f64 {
@@ -238,6 +395,7 @@ impl Scalar for f64 {
     fn bits(self) -> u64 {
         self.to_bits()
     }
+    const RANGE_DECIDES_CONSTANT: bool = false;
 }
 
 fn nan_last(a_nan: bool, b_nan: bool) -> Option<Ordering> {
@@ -303,6 +461,49 @@ fn next_down(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The vectorised 2×2×2 row equals the exact mean of each block (ties to even), checked
+    /// with i128 arithmetic written out here, at the type limits and on mixed values.
+    fn check_row<T: Scalar + Into<i128> + TryFrom<i128>>(vals: &[T]) {
+        let nx = 2 * 5;
+        let rows: Vec<Vec<T>> = (0..4)
+            .map(|r| {
+                (0..nx)
+                    .map(|x| vals[(r * 7 + x * 3) % vals.len()])
+                    .collect()
+            })
+            .collect();
+        let mut out = vec![vals[0]; 5];
+        T::mean_2x2x2_row([&rows[0], &rows[1], &rows[2], &rows[3]], &mut out);
+        for (x, &o) in out.iter().enumerate() {
+            let s: i128 = rows
+                .iter()
+                .map(|r| r[2 * x].into() + r[2 * x + 1].into())
+                .sum();
+            let (q, r) = (s.div_euclid(8), s.rem_euclid(8));
+            let want = if r > 4 || (r == 4 && q % 2 != 0) {
+                q + 1
+            } else {
+                q
+            };
+            assert_eq!(o.into(), want, "block {x}");
+        }
+    }
+
+    #[test]
+    fn integer_block_rows_match_exact_means() {
+        check_row(&[u8::MIN, u8::MAX, 1, 2, 3, 254, 127, 128, 5]);
+        check_row(&[i8::MIN, i8::MAX, -1, 0, 1, -128, 3, -3, 7]);
+        check_row(&[u16::MIN, u16::MAX, 1, 2, 65534, 32768, 4, 9, 11]);
+        check_row(&[i16::MIN, i16::MAX, -1, 0, 1, -32767, 3, -3, 7]);
+        check_row(&[u32::MIN, u32::MAX, 1, 2, 3, u32::MAX - 1, 5, 6, 7]);
+        check_row(&[i32::MIN, i32::MAX, -1, 0, 1, i32::MIN + 1, 3, -3, 7]);
+        check_row(&[u64::MIN, u64::MAX, 1, 2, 3, u64::MAX - 1, 5, 6, 7]);
+        check_row(&[i64::MIN, i64::MAX, -1, 0, 1, i64::MIN + 1, 3, -3, 7]);
+        // All-equal halves: sums with remainder exactly 4 must round to even.
+        check_row(&[0u16, 1, 0, 1, 0, 1, 0, 1, 0]);
+        check_row(&[-1i16, 0, -1, 0, -1, 0, -1, 0, 0]);
+    }
 
     #[test]
     fn integer_means_round_half_to_even() {
