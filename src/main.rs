@@ -13,6 +13,7 @@ fn main() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    keep_freed_memory();
     let args = cli::Cli::parse();
     // Ctrl-C / SIGTERM: remove temporary outputs, then exit 130 (nothing is left under the
     // output name either way, since outputs only appear by rename).
@@ -30,4 +31,18 @@ fn main() {
         }
     };
     std::process::exit(code);
+}
+
+/// Keeps freed blocks in the process for reuse instead of returning them to the kernel: the
+/// pyramid frees and reallocates brick- and plane-sized buffers (0.5–16 MiB) all the time, and
+/// by default glibc maps and unmaps each one, so every reuse page-faults fresh zeroed memory
+/// (≈ 110 000 faults for a 512³ u16 conversion). Peak memory is unchanged: it is the high-water
+/// mark either way.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator tunables; called once at start-up before any threads.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
 }
