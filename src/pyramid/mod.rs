@@ -346,18 +346,29 @@ fn build_typed<T: Scalar>(
             let (h1, nan, inf) = values.finish();
             (h1, h2, nan, inf)
         });
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<u8>), SourceError>>(1);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<T>), SourceError>>(1);
         // Slab buffers go back to the reader once their planes are cut out, so a conversion
         // touches three slab buffers' worth of fresh memory whatever the volume's depth.
-        let (back_tx, back_rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(2);
+        let (back_tx, back_rx) = std::sync::mpsc::sync_channel::<Vec<T>>(2);
         let reader = scope.spawn(move || {
             let mut z = 0;
             while z < nz {
                 let z1 = (z + hz).min(nz);
-                let len = ((z1 - z) * sb) as usize;
-                let mut buf = back_rx.try_recv().unwrap_or_default();
-                buf.resize(len, 0);
-                let r = src.read_slab(z..z1, &mut buf).map(|_| (z, buf));
+                // Read straight into typed voxels: the source delivers little-endian bytes,
+                // which on a little-endian host already are the values.
+                let len = (z1 - z) as usize * plane_len;
+                let mut buf: Vec<T> = back_rx.try_recv().unwrap_or_default();
+                buf.resize(len, T::zeroed());
+                let r = src
+                    .read_slab(z..z1, bytemuck::cast_slice_mut(&mut buf))
+                    .map(|_| {
+                        if cfg!(target_endian = "big") {
+                            for v in buf.iter_mut() {
+                                *v = T::from_le(bytemuck::bytes_of(v));
+                            }
+                        }
+                        (z, buf)
+                    });
                 let failed = r.is_err();
                 if tx.send(r).is_err() || failed {
                     return;
@@ -368,11 +379,10 @@ fn build_typed<T: Scalar>(
         let mut done = 0u64;
         for msg in rx.iter() {
             let (z0, buf) = msg?;
-            for (i, chunk) in buf.chunks_exact(sb as usize).enumerate() {
+            for (i, chunk) in buf.chunks_exact(plane_len).enumerate() {
                 let z = z0 + i as u64;
                 let t = Instant::now();
-                let mut plane = Vec::with_capacity(plane_len);
-                plane.extend(chunk.chunks_exact(T::SIZE).map(T::from_le));
+                let plane = chunk.to_vec();
                 let plane = Arc::new(plane);
                 phase(0, t);
                 if stx.send((0, plane.clone())).is_err() {
@@ -380,7 +390,7 @@ fn build_typed<T: Scalar>(
                 }
                 push_plane(&mut states, &mut ctx, 0, z, plane, &stx, l2d)?;
             }
-            done = z0 + (buf.len() as u64 / sb);
+            done = z0 + (buf.len() / plane_len) as u64;
             let _ = back_tx.try_send(buf);
             progress(done);
         }

@@ -380,6 +380,10 @@ pub struct ValueHistogram {
     c: usize,
     direct: Option<(u64, u64, i64)>, // (bit mask, sign flip, offset of key 0)
     table: Vec<u64>,
+    /// Counts since the last fold into `table`, in u32 so that the 16-bit table (256 KiB)
+    /// stays in the second-level cache.
+    recent: Vec<u32>,
+    recent_n: u64,
     axis: Axis,
     counts: Vec<u64>,
     nan: u64,
@@ -405,6 +409,12 @@ impl ValueHistogram {
             } else {
                 Vec::new()
             },
+            recent: if let Some((m, _, _)) = direct {
+                vec![0; m as usize + 1]
+            } else {
+                Vec::new()
+            },
+            recent_n: 0,
             axis: Axis::new(HIST1D_BINS, !t.is_float(), false),
             counts: vec![0; HIST1D_BINS],
             nan: 0,
@@ -415,10 +425,15 @@ impl ValueHistogram {
     /// Counts component 0 of one plane.
     pub fn add<T: Scalar>(&mut self, plane: &[T]) {
         if let Some((mask, flip, _)) = self.direct {
+            let n = plane.len().div_ceil(self.c) as u64;
+            if self.recent_n + n > u32::MAX as u64 {
+                self.fold_recent();
+            }
+            self.recent_n += n;
             // Four interleaved tables would avoid store-forwarding stalls on runs of one value;
             // one table is within a few percent here because neighbours rarely repeat in CT noise.
             for v in plane.iter().step_by(self.c) {
-                self.table[((v.bits() & mask) ^ flip) as usize] += 1;
+                self.recent[((v.bits() & mask) ^ flip) as usize] += 1;
             }
             return;
         }
@@ -449,9 +464,19 @@ impl ValueHistogram {
         }
     }
 
+    /// Adds the u32 counts into the u64 table.
+    fn fold_recent(&mut self) {
+        for (t, r) in self.table.iter_mut().zip(self.recent.iter_mut()) {
+            *t += *r as u64;
+            *r = 0;
+        }
+        self.recent_n = 0;
+    }
+
     /// The histogram trimmed to its used bins, and the NaN and infinite voxel counts.
     pub fn finish(mut self) -> (Histogram1D, u64, u64) {
         if let Some((_, _, offset)) = self.direct {
+            self.fold_recent();
             // Fold the exact table into aligned power-of-two bins (exact: each integer value
             // belongs to exactly one bin).
             let first = self.table.iter().position(|&c| c > 0);
