@@ -246,6 +246,11 @@ impl StatsAccumulator {
                     let rp = &cur[yp * nx..(yp + 1) * nx];
                     let rb = &below[y * nx..(y + 1) * nx];
                     let ra = &above[y * nx..(y + 1) * nx];
+                    gradient_row(
+                        [row, rm, rp, rb, ra],
+                        [inv_dx_mid, inv_dx_edge, inv_dy, inv_dz],
+                        grow,
+                    );
                     for x in 0..nx {
                         let v = row[x];
                         if !v.is_finite() {
@@ -254,15 +259,7 @@ impl StatsAccumulator {
                         }
                         o.vmin = o.vmin.min(v);
                         o.vmax = o.vmax.max(v);
-                        let dx = if x > 0 && x + 1 < nx {
-                            (row[x + 1] - row[x - 1]) * inv_dx_mid
-                        } else {
-                            (row[(x + 1).min(nx - 1)] - row[x.saturating_sub(1)]) * inv_dx_edge
-                        };
-                        let dy = (rp[x] - rm[x]) * inv_dy;
-                        let dz = (ra[x] - rb[x]) * inv_dz;
-                        let m = (dx * dx + dy * dy + dz * dz).sqrt();
-                        grow[x] = m;
+                        let m = grow[x];
                         if m > o.gmax {
                             o.gmax = m;
                         }
@@ -368,6 +365,40 @@ impl StatsAccumulator {
             grad_range: [0.0, self.g2.hi()],
             bins: [HIST2D_VALUE_BINS as u32, HIST2D_GRAD_BINS as u32],
             counts: self.h2,
+        }
+    }
+}
+
+/// Gradient magnitudes of one row by central differences (one-sided at the x edges), in world
+/// units. `rows`: the row, its y neighbours below and above, its z neighbours below and above;
+/// `inv`: 1/(2·dx), 1/dx (0 for a one-voxel row), and the y and z factors. The interior is a
+/// branch-free loop the compiler vectorises; each value is computed exactly as
+/// `sqrt(dx² + dy² + dz²)` in that order.
+#[inline]
+fn gradient_row(rows: [&[f32]; 5], inv: [f32; 4], out: &mut [f32]) {
+    let nx = out.len();
+    let [row, rm, rp, rb, ra] = rows.map(|r| &r[..nx]);
+    let [inv_dx_mid, inv_dx_edge, inv_dy, inv_dz] = inv;
+    let mag = |dx: f32, x: usize| {
+        let dy = (rp[x] - rm[x]) * inv_dy;
+        let dz = (ra[x] - rb[x]) * inv_dz;
+        (dx * dx + dy * dy + dz * dz).sqrt()
+    };
+    if nx == 1 {
+        out[0] = mag((row[0] - row[0]) * inv_dx_edge, 0);
+        return;
+    }
+    out[0] = mag((row[1] - row[0]) * inv_dx_edge, 0);
+    out[nx - 1] = mag((row[nx - 1] - row[nx - 2]) * inv_dx_edge, nx - 1);
+    if nx > 2 {
+        let inner = &mut out[1..nx - 1];
+        let (left, right) = (&row[..nx - 2], &row[2..]);
+        let (ym, yp, zb, za) = (&rm[1..nx - 1], &rp[1..nx - 1], &rb[1..nx - 1], &ra[1..nx - 1]);
+        for i in 0..inner.len() {
+            let dx = (right[i] - left[i]) * inv_dx_mid;
+            let dy = (yp[i] - ym[i]) * inv_dy;
+            let dz = (za[i] - zb[i]) * inv_dz;
+            inner[i] = (dx * dx + dy * dy + dz * dz).sqrt();
         }
     }
 }
