@@ -20,5 +20,6 @@ run() {
 }
 echo "input: $(stat -c %s "$W/ct256.raw") bytes"
 for c in none zstd:1 zstd:3 zstd:9 zstd:19; do run --codec "$c"; done
+for c in zstd:1 zstd:3 zstd:9; do run --codec "$c" --no-shuffle; done
 for b in 16 32 64 128 256; do run --brick-size "$b"; done
 for f in mean nearest min max mode; do run --filter "$f"; done
