@@ -36,13 +36,15 @@ fn main() {
 /// Keeps freed blocks in the process for reuse instead of returning them to the kernel: the
 /// pyramid frees and reallocates brick- and plane-sized buffers (0.5–16 MiB) all the time, and
 /// by default glibc maps and unmaps each one, so every reuse page-faults fresh zeroed memory
-/// (≈ 110 000 faults for a 512³ u16 conversion). Peak memory is unchanged: it is the high-water
-/// mark either way.
+/// (≈ 110 000 faults for a 512³ u16 conversion). One arena for all threads: buffers are
+/// allocated on worker threads and freed on others, and per-thread arenas would each keep
+/// their own freed blocks, which made peak memory vary by ±5 % from run to run.
 fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only sets allocator tunables; called once at start-up before any threads.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
         libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_ARENA_MAX, 1);
     }
 }

@@ -393,7 +393,12 @@ fn gradient_row(rows: [&[f32]; 5], inv: [f32; 4], out: &mut [f32]) {
     if nx > 2 {
         let inner = &mut out[1..nx - 1];
         let (left, right) = (&row[..nx - 2], &row[2..]);
-        let (ym, yp, zb, za) = (&rm[1..nx - 1], &rp[1..nx - 1], &rb[1..nx - 1], &ra[1..nx - 1]);
+        let (ym, yp, zb, za) = (
+            &rm[1..nx - 1],
+            &rp[1..nx - 1],
+            &rb[1..nx - 1],
+            &ra[1..nx - 1],
+        );
         for i in 0..inner.len() {
             let dx = (right[i] - left[i]) * inv_dx_mid;
             let dy = (yp[i] - ym[i]) * inv_dy;
