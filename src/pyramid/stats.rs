@@ -385,7 +385,8 @@ fn gradient_row(rows: [&[f32]; 5], inv: [f32; 4], out: &mut [f32]) {
         (dx * dx + dy * dy + dz * dz).sqrt()
     };
     if nx == 1 {
-        out[0] = mag((row[0] - row[0]) * inv_dx_edge, 0);
+        // No x neighbour: dx is 0 (a non-finite voxel is marked NaN by the caller anyway).
+        out[0] = mag(0.0, 0);
         return;
     }
     out[0] = mag((row[1] - row[0]) * inv_dx_edge, 0);
