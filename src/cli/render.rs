@@ -395,9 +395,9 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
         film.write(out, a.depth)?;
         if a.stats {
             eprintln!(
-                "stats frame={i} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} cache_bytes={} load_ms={} ms={}",
+                "stats frame={i} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={}",
                 st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
-                st.read, st.decoded, st.bytes_read, st.evicted, st.cache_bytes, st.load_millis, st.millis
+                st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis
             );
         }
         if !a.quiet && frames > 1 {

@@ -102,6 +102,79 @@ impl Camera {
         }
     }
 
+    /// Pixel-space bounding box `[x0, y0, x1, y1]` (continuous pixel coordinates, x right, y
+    /// down, as [`Camera::ray`] takes them) of the part in front of the eye of the box with
+    /// `corners` (in [`LevelGeom::box_corners`](super::geometry::LevelGeom::box_corners) order:
+    /// bit a of the index picks the high end on axis a). Every ray that meets the box starts at
+    /// a pixel inside it. Where the box reaches through the eye plane of a perspective camera,
+    /// its projection is unbounded on the sides where it crosses: those bounds are infinite.
+    /// `None` when the box lies wholly behind the eye.
+    pub fn screen_box(&self, corners: &[V3; 8]) -> Option<[f64; 4]> {
+        let aspect = self.width as f64 / self.height as f64;
+        let (w, h) = (self.width as f64, self.height as f64);
+        let inf = f64::INFINITY;
+        let mut b = [inf, inf, -inf, -inf];
+        let cam: Vec<V3> = corners
+            .iter()
+            .map(|&p| {
+                let q = sub(p, self.eye);
+                [dot(q, self.right), dot(q, self.up), dot(q, self.forward)]
+            })
+            .collect();
+        let to_px = |sx: f64, sy: f64| ((sx / aspect + 1.0) * 0.5 * w, (1.0 - sy) * 0.5 * h);
+        let grow = |px: f64, py: f64, b: &mut [f64; 4]| {
+            *b = [b[0].min(px), b[1].min(py), b[2].max(px), b[3].max(py)];
+        };
+        if self.projection == Projection::Orthographic {
+            for &[x, y, _] in &cam {
+                let (px, py) = to_px(x / self.half_height, y / self.half_height);
+                grow(px, py, &mut b);
+            }
+            return Some(b);
+        }
+        let mut any_front = false;
+        for &[x, y, z] in &cam {
+            if z > 0.0 {
+                any_front = true;
+                let (px, py) = to_px(x / (z * self.tan_half), y / (z * self.tan_half));
+                grow(px, py, &mut b);
+            }
+        }
+        if !any_front {
+            return None;
+        }
+        // Edges that cross the eye plane: points just in front of it project towards infinity
+        // in the direction of their (x, y); screen y grows downwards.
+        for c in 0..8usize {
+            for a in 0..3 {
+                let d = c | (1 << a);
+                if d == c {
+                    continue;
+                }
+                let (p, q) = (cam[c], cam[d]);
+                if (p[2] > 0.0) == (q[2] > 0.0) {
+                    continue;
+                }
+                let t = p[2] / (p[2] - q[2]);
+                let x = p[0] + t * (q[0] - p[0]);
+                let y = p[1] + t * (q[1] - p[1]);
+                if x >= 0.0 {
+                    b[2] = inf;
+                }
+                if x <= 0.0 {
+                    b[0] = -inf;
+                }
+                if y >= 0.0 {
+                    b[1] = -inf;
+                }
+                if y <= 0.0 {
+                    b[3] = inf;
+                }
+            }
+        }
+        Some(b)
+    }
+
     /// True when every point in `pts` lies outside one and the same frustum side plane.
     pub fn all_outside(&self, pts: &[V3]) -> bool {
         let aspect = self.width as f64 / self.height as f64;

@@ -21,6 +21,18 @@ pub struct Film {
 }
 
 impl Film {
+    /// A transparent film of `w × h` pixels (depth +∞, value NaN).
+    pub fn empty(w: u32, h: u32) -> Film {
+        let n = w as usize * h as usize;
+        Film {
+            width: w,
+            height: h,
+            rgba: vec![[0.0; 4]; n],
+            depth: vec![f32::INFINITY; n],
+            value: vec![f32::NAN; n],
+        }
+    }
+
     /// Pixel `(x, y)` RGBA.
     pub fn at(&self, x: u32, y: u32) -> [f32; 4] {
         self.rgba[(y * self.width + x) as usize]

@@ -77,6 +77,9 @@ pub struct FrameStats {
     pub bytes_read: u64,
     /// Bricks evicted from the cache for this frame.
     pub evicted: u64,
+    /// Passes over groups of screen tiles: 1 when the frame's bricks fit the cache; more when
+    /// the frame is paged (each pass holds only the bricks its rays can meet).
+    pub passes: u64,
     /// Bytes held by the cache after loading.
     pub cache_bytes: u64,
     /// Wall time of the frame (load + render), milliseconds.
@@ -87,14 +90,26 @@ pub struct FrameStats {
 
 type Key = (usize, [u32; 3]);
 
-/// Decoded-brick cache with a byte cap. Between frames the least recently used bricks go first
-/// (by the frame that last used them, ties by key: deterministic); a frame's own working set is
-/// never evicted while it renders, so a frame whose working set exceeds the cap is refused
-/// (`auto` LoD then moves to a coarser level).
+/// Decoded-brick cache with a byte cap and the Tuvok paging policy: bricks not used by the
+/// current frame go first, least recently used first (by frame, then by pass); then bricks
+/// this frame already used but the current pass does not need, most recently used first. The
+/// bricks of the pass being rendered are never evicted. Ties go by key, so the policy (and
+/// every counter) is deterministic.
 pub struct BrickCache {
     cap: u64,
     used: u64,
-    map: HashMap<Key, (BrickData, u64)>,
+    /// Brick, frame of last use, pass sequence number of last use.
+    map: HashMap<Key, (BrickData, u64, u64)>,
+}
+
+/// Eviction rank of a cached brick last used in frame `last_frame`, pass `last_seq`, when
+/// frame `frame` needs room: smaller ranks go first.
+fn evict_rank(frame: u64, last_frame: u64, last_seq: u64) -> (u8, u64) {
+    if last_frame < frame {
+        (0, last_seq) // between frames: least recently used first
+    } else {
+        (1, u64::MAX - last_seq) // within the frame: most recently used first
+    }
 }
 
 impl BrickCache {
@@ -150,6 +165,8 @@ pub struct Renderer<'a> {
     pool: rayon::ThreadPool,
     cache: BrickCache,
     frame_no: u64,
+    /// Pass counter across all frames (orders uses for the paging policy).
+    use_seq: u64,
     geoms: Vec<LevelGeom>,
 }
 
@@ -214,6 +231,7 @@ impl<'a> Renderer<'a> {
             pool,
             cache: BrickCache::new(cache_bytes),
             frame_no: 0,
+            use_seq: 0,
             geoms,
         })
     }
@@ -630,36 +648,70 @@ impl<'a> Renderer<'a> {
             0.0
         };
         let mut plan = self.plan(scene, turn)?;
-        let auto = !matches!(scene.lod, Some(Lod::Level(_))) && scene.mode != Some(Mode::Slice);
-        let nlev = self.geoms.len();
-        let (level, needed, mut st) = loop {
-            let mut st = FrameStats {
-                level: plan.level,
-                ..Default::default()
-            };
-            plan.integrator.prepare(plan.ratio);
-            let need = self.needed(&plan, plan.level, &mut st)?;
-            let ws = self.working_set_bytes(plan.level, &need);
-            if ws <= self.cache.cap {
-                break (plan.level, need, st);
-            }
-            if auto && plan.level + 1 < nlev {
-                let ratio_per_step = plan.ratio / plan.step;
-                plan.level += 1;
-                plan.step =
-                    self.geoms[plan.level].min_spacing() / scene.sampling_rate.unwrap_or(1.0);
-                plan.ratio = ratio_per_step * plan.step;
-                continue;
-            }
-            return Err(RenderError::Invalid(format!(
-                "working set of level {} is {} MiB, over the cache cap of {} MiB (raise --cache-mb or pick a coarser --lod)",
-                plan.level,
-                ws >> 20,
-                self.cache.cap >> 20
-            )));
+        let mut st = FrameStats {
+            level: plan.level,
+            ..Default::default()
         };
+        plan.integrator.prepare(plan.ratio);
+        let level = plan.level;
+        let needed = self.needed(&plan, level, &mut st)?;
+        // Over the cap the frame is paged (`tile_groups`) at the level the footprint chose: the
+        // cap costs time, never accuracy.
+        let paged = self.working_set_bytes(level, &needed) > self.cache.cap;
         self.frame_no += 1;
-        let mut view = self.load(level, &needed, &mut st)?;
+        let [w, h] = plan.size;
+        let groups = if paged {
+            self.tile_groups(&plan, level, &needed)?
+        } else {
+            vec![((0..w.div_ceil(TILE) * h.div_ceil(TILE)).collect(), needed)]
+        };
+        st.passes = groups.len() as u64;
+        let mut film = Film::empty(w, h);
+        let mut load_time = start.elapsed();
+        for (tiles, bricks) in &groups {
+            let t = std::time::Instant::now();
+            let view = self.pass_view(&plan, level, bricks, &mut st)?;
+            load_time += t.elapsed();
+            let ctx = FrameCtx {
+                view: &view,
+                camera: &plan.camera,
+                clips: &plan.clips,
+                step: plan.step,
+                ratio: plan.ratio,
+                epsilon: plan.epsilon,
+                skip: plan.skip,
+            };
+            render_tiles(
+                &self.pool,
+                &plan.integrator,
+                &ctx,
+                plan.jitter,
+                tiles,
+                &mut film,
+            );
+        }
+        st.touched = groups
+            .iter()
+            .flat_map(|g| g.1.iter())
+            .collect::<std::collections::HashSet<_>>()
+            .len() as u64;
+        st.load_millis = load_time.as_millis() as u64;
+        film.composite_background(plan.background);
+        st.cache_bytes = self.cache.used;
+        st.millis = start.elapsed().as_millis() as u64;
+        Ok((film, st))
+    }
+
+    /// Loads one pass's bricks and builds its level view (with the empty-cell tables when
+    /// skipping).
+    fn pass_view(
+        &mut self,
+        plan: &FramePlan,
+        level: usize,
+        needed: &[[u32; 3]],
+        st: &mut FrameStats,
+    ) -> Result<LevelView, RenderError> {
+        let mut view = self.load(level, needed, st)?;
         if plan.skip && !matches!(plan.integrator, Integrator::Slice { .. }) {
             let integ = &plan.integrator;
             view.empty_cells = view
@@ -675,22 +727,92 @@ impl<'a> Renderer<'a> {
                 })
                 .collect();
         }
-        st.load_millis = start.elapsed().as_millis() as u64;
-        let ctx = FrameCtx {
-            view: &view,
-            camera: &plan.camera,
-            clips: &plan.clips,
-            step: plan.step,
-            ratio: plan.ratio,
-            epsilon: plan.epsilon,
-            skip: plan.skip,
-        };
+        Ok(view)
+    }
+
+    /// Splits a frame whose bricks exceed the cache into passes: square groups of screen tiles,
+    /// halved until every group's bricks fit, visited in serpentine order (neighbouring groups
+    /// share bricks). A group holds every brick whose screen box (its ghost-padded box
+    /// projected; the whole screen when it reaches behind the eye) overlaps the group, so each
+    /// ray meets only resident bricks and the image is the same bits as an unpaged frame.
+    fn tile_groups(
+        &self,
+        plan: &FramePlan,
+        level: usize,
+        needed: &[[u32; 3]],
+    ) -> Result<Vec<TileGroup>, RenderError> {
         let [w, h] = plan.size;
-        let mut film = render_tiles(&self.pool, &plan.integrator, &ctx, w, h, plan.jitter);
-        film.composite_background(plan.background);
-        st.cache_bytes = self.cache.used;
-        st.millis = start.elapsed().as_millis() as u64;
-        Ok((film, st))
+        let (tx, ty) = (w.div_ceil(TILE), h.div_ceil(TILE));
+        let g = &self.geoms[level];
+        let b = self.source.info().brick_size as u64;
+        let rects: Vec<[u32; 4]> = needed
+            .iter()
+            .map(|gi| {
+                let lo: V3 = std::array::from_fn(|a| (gi[a] as u64 * b) as f64 - 1.5);
+                let hi: V3 =
+                    std::array::from_fn(|a| (((gi[a] as u64 + 1) * b).min(g.dims[a])) as f64 + 0.5);
+                match plan.camera.screen_box(&g.box_corners(lo, hi)) {
+                    // Wholly behind the eye: no ray meets it (the frustum test keeps few such).
+                    None => [1, 1, 0, 0],
+                    Some([x0, y0, x1, y1]) => {
+                        // One pixel of margin against rounding; off-screen parts clamp.
+                        let t = |v: f64, n: u32| {
+                            (v / TILE as f64).floor().clamp(0.0, (n - 1) as f64) as u32
+                        };
+                        [
+                            t(x0 - 1.0, tx),
+                            t(y0 - 1.0, ty),
+                            t(x1 + 1.0, tx),
+                            t(y1 + 1.0, ty),
+                        ]
+                    }
+                }
+            })
+            .collect();
+        let mut side = tx.max(ty);
+        loop {
+            side = side.div_ceil(2).max(1);
+            let (sx, sy) = (tx.div_ceil(side), ty.div_ceil(side));
+            let mut sets: Vec<Vec<[u32; 3]>> = vec![Vec::new(); (sx * sy) as usize];
+            for (r, &gi) in rects.iter().zip(needed) {
+                if r[0] > r[2] {
+                    continue;
+                }
+                for gy in r[1] / side..=r[3] / side {
+                    for gx in r[0] / side..=r[2] / side {
+                        sets[(gy * sx + gx) as usize].push(gi);
+                    }
+                }
+            }
+            let worst = sets
+                .iter()
+                .map(|s| self.working_set_bytes(level, s))
+                .max()
+                .unwrap_or(0);
+            if worst <= self.cache.cap {
+                let mut groups = Vec::new();
+                for gy in 0..sy {
+                    for k in 0..sx {
+                        let gx = if gy % 2 == 0 { k } else { sx - 1 - k };
+                        let mut tiles = Vec::new();
+                        for y in gy * side..((gy + 1) * side).min(ty) {
+                            for x in gx * side..((gx + 1) * side).min(tx) {
+                                tiles.push(y * tx + x);
+                            }
+                        }
+                        groups.push((tiles, std::mem::take(&mut sets[(gy * sx + gx) as usize])));
+                    }
+                }
+                return Ok(groups);
+            }
+            if side == 1 {
+                return Err(RenderError::Invalid(format!(
+                    "one {TILE}×{TILE}-pixel tile needs {} MiB of bricks of level {level}, over the cache cap of {} MiB (raise --cache-mb or pick a coarser --lod)",
+                    worst.div_ceil(1 << 20),
+                    self.cache.cap >> 20
+                )));
+            }
+        }
     }
 
     /// Makes `needed` resident (evicting least recently used bricks of earlier frames) and builds
@@ -705,12 +827,15 @@ impl<'a> Renderer<'a> {
         let d = info.levels[level].dims;
         let grid = info.levels[level].brick_grid;
         let frame = self.frame_no;
+        self.use_seq += 1;
+        let seq = self.use_seq;
         let want: std::collections::HashSet<Key> = needed.iter().map(|&g| (level, g)).collect();
         let mut misses = Vec::new();
         for &g in needed {
             match self.cache.map.get_mut(&(level, g)) {
                 Some(e) => {
                     e.1 = frame;
+                    e.2 = seq;
                     st.cache_hits += 1;
                 }
                 None => misses.push(g),
@@ -718,19 +843,19 @@ impl<'a> Renderer<'a> {
         }
         let miss_bytes: u64 = self.working_set_bytes(level, &misses);
         if self.cache.used.saturating_add(miss_bytes) > self.cache.cap {
-            let mut cand: Vec<(u64, Key)> = self
+            let mut cand: Vec<((u8, u64), Key)> = self
                 .cache
                 .map
                 .iter()
                 .filter(|(k, _)| !want.contains(k))
-                .map(|(k, v)| (v.1, *k))
+                .map(|(k, v)| (evict_rank(frame, v.1, v.2), *k))
                 .collect();
             cand.sort();
             for (_, k) in cand {
                 if self.cache.used.saturating_add(miss_bytes) <= self.cache.cap {
                     break;
                 }
-                if let Some((bd, _)) = self.cache.map.remove(&k) {
+                if let Some((bd, _, _)) = self.cache.map.remove(&k) {
                     self.cache.used -= (bd.voxels.len() * 4) as u64;
                     st.evicted += 1;
                 }
@@ -767,9 +892,8 @@ impl<'a> Renderer<'a> {
                 .map(|m| m.stored_bytes)
                 .unwrap_or(0);
             self.cache.used += (bd.voxels.len() * 4) as u64;
-            self.cache.map.insert((level, g), (bd, frame));
+            self.cache.map.insert((level, g), (bd, frame, seq));
         }
-        st.touched = needed.len() as u64;
         let mut bricks = vec![None; grid[0] as usize * grid[1] as usize * grid[2] as usize];
         for &g in needed {
             let i = g[0] as usize
@@ -792,26 +916,32 @@ impl<'a> Renderer<'a> {
     }
 }
 
-/// Renders all pixels in 16×16 tiles in parallel; each pixel depends only on its coordinates.
+/// Edge of the square pixel tiles a frame is rendered (and paged) in.
+const TILE: u32 = 16;
+
+/// One pass of a frame: tile indices (row-major over the tile grid) and the bricks they need.
+type TileGroup = (Vec<u32>, Vec<[u32; 3]>);
+
+/// Renders the listed 16×16 tiles in parallel into `film`; each pixel depends only on its
+/// coordinates.
 fn render_tiles(
     pool: &rayon::ThreadPool,
     integ: &Integrator,
     ctx: &FrameCtx,
-    w: u32,
-    h: u32,
     jitter: bool,
-) -> Film {
-    const T: u32 = 16;
-    let tx = w.div_ceil(T);
-    let ty = h.div_ceil(T);
-    let tiles: Vec<Vec<PixelOut>> = pool.install(|| {
-        (0..tx * ty)
-            .into_par_iter()
-            .map(|t| {
-                let (x0, y0) = ((t % tx) * T, (t / tx) * T);
-                let mut out = Vec::with_capacity((T * T) as usize);
-                for y in y0..(y0 + T).min(h) {
-                    for x in x0..(x0 + T).min(w) {
+    tiles: &[u32],
+    film: &mut Film,
+) {
+    let (w, h) = (film.width, film.height);
+    let tx = w.div_ceil(TILE);
+    let px: Vec<Vec<PixelOut>> = pool.install(|| {
+        tiles
+            .par_iter()
+            .map(|&t| {
+                let (x0, y0) = ((t % tx) * TILE, (t / tx) * TILE);
+                let mut out = Vec::with_capacity((TILE * TILE) as usize);
+                for y in y0..(y0 + TILE).min(h) {
+                    for x in x0..(x0 + TILE).min(w) {
                         let u = if jitter { pixel_jitter(x, y) } else { 0.5 };
                         out.push(integ.li(ctx, x as f64 + 0.5, y as f64 + 0.5, u));
                     }
@@ -820,20 +950,11 @@ fn render_tiles(
             })
             .collect()
     });
-    let n = (w * h) as usize;
-    let mut film = Film {
-        width: w,
-        height: h,
-        rgba: vec![[0.0; 4]; n],
-        depth: vec![f32::INFINITY; n],
-        value: vec![f32::NAN; n],
-    };
-    for (t, px) in tiles.into_iter().enumerate() {
-        let t = t as u32;
-        let (x0, y0) = ((t % tx) * T, (t / tx) * T);
+    for (&t, px) in tiles.iter().zip(px) {
+        let (x0, y0) = ((t % tx) * TILE, (t / tx) * TILE);
         let mut it = px.into_iter();
-        for y in y0..(y0 + T).min(h) {
-            for x in x0..(x0 + T).min(w) {
+        for y in y0..(y0 + TILE).min(h) {
+            for x in x0..(x0 + TILE).min(w) {
                 if let Some(p) = it.next() {
                     let i = (y * w + x) as usize;
                     film.rgba[i] = p.rgba;
@@ -843,7 +964,6 @@ fn render_tiles(
             }
         }
     }
-    film
 }
 
 #[cfg(test)]

@@ -696,3 +696,105 @@ fn arbitrary_slice_through_voxel_centres() {
         }
     }
 }
+
+/// A frame whose bricks exceed the cache cap is rendered in passes over tile groups (paged):
+/// every mode gives the same bits as with a roomy cache, for perspective views from outside and
+/// from inside the volume and for an orthographic view, and the cache never exceeds its cap.
+#[test]
+fn paged_frames_are_bit_identical_and_stay_under_the_cap() {
+    let v = vol([80, 72, 64], [1.0; 3], 16, 1, blob);
+    let mut cams = Vec::new();
+    cams.push(dvr_scene().camera);
+    cams.push(CameraDesc {
+        distance: Some(12.0), // eye inside the volume: bricks behind it page everywhere
+        azimuth: Some(30.0),
+        elevation: Some(20.0),
+        ..Default::default()
+    });
+    cams.push(CameraDesc {
+        projection: Some(Projection::Orthographic),
+        ortho_height: Some(90.0),
+        azimuth: Some(-50.0),
+        ..Default::default()
+    });
+    for (ci, cam) in cams.into_iter().enumerate() {
+        for mode in [Mode::Dvr, Mode::Iso, Mode::Mip, Mode::Tf2d, Mode::Clearview] {
+            let mut sc = dvr_scene();
+            sc.camera = cam.clone();
+            sc.size = Some([96, 80]);
+            sc.mode = Some(mode);
+            sc.isovalue = Some(40.0);
+            sc.clearview.context_iso = Some(20.0);
+            sc.clearview.focus_iso = Some(70.0);
+            let (full, st_full) = render(&v, &sc, 2);
+            assert_eq!(st_full.passes, 1);
+            let ws = st_full.cache_bytes;
+            // The smallest cap of ws·k/8 under which one tile's bricks still fit.
+            let (cap, mut r, (paged, st)) = (2..8)
+                .find_map(|k| {
+                    let cap = ws * k / 8;
+                    let mut r = Renderer::new(&v, 2, cap).unwrap();
+                    let out = r.render(&sc, 0, 1).ok()?;
+                    Some((cap, r, out))
+                })
+                .unwrap_or_else(|| panic!("cam {ci} {mode:?}: no cap below ws pages"));
+            assert!(st.passes > 1, "cam {ci} {mode:?}: {st:?}");
+            assert!(r.cache_bytes() <= cap, "cam {ci} {mode:?}");
+            assert!(
+                same(&full, &paged),
+                "cam {ci} {mode:?}: paged frame differs"
+            );
+            assert_eq!(st.touched, st_full.touched, "cam {ci} {mode:?}");
+            assert!(st.read >= st_full.read);
+        }
+    }
+}
+
+/// The Tuvok policy: between frames the least recently used bricks go first; within a frame the
+/// most recently used. Under a cap smaller than a turntable frame's bricks, MRU keeps part of
+/// the early passes' bricks for the next frame (LRU would evict exactly those); the counters are
+/// the same for any thread count.
+#[test]
+fn tuvok_paging_policy_keeps_early_bricks_across_frames() {
+    // ranks: older frames first (oldest pass first), then this frame's newest pass first
+    let mut ranks = [
+        (evict_rank(5, 5, 40), "this frame, pass 40"),
+        (evict_rank(5, 3, 10), "frame 3, pass 10"),
+        (evict_rank(5, 5, 41), "this frame, pass 41"),
+        (evict_rank(5, 4, 30), "frame 4, pass 30"),
+    ];
+    ranks.sort();
+    let order: Vec<&str> = ranks.iter().map(|r| r.1).collect();
+    assert_eq!(
+        order,
+        [
+            "frame 3, pass 10",
+            "frame 4, pass 30",
+            "this frame, pass 41",
+            "this frame, pass 40"
+        ]
+    );
+    let v = vol([80, 72, 64], [1.0; 3], 16, 1, blob);
+    let mut sc = dvr_scene();
+    sc.size = Some([96, 96]);
+    let ws = render(&v, &sc, 1).1.cache_bytes;
+    let cap = ws * 3 / 4;
+    let run = |threads: usize| {
+        let mut r = Renderer::new(&v, threads, cap).unwrap();
+        let mut stats = Vec::new();
+        for i in 0..3 {
+            let (_, st) = r.render(&sc, i % 2, 16).unwrap();
+            assert!(r.cache_bytes() <= cap);
+            stats.push((st.passes, st.read, st.cache_hits, st.evicted, st.bytes_read));
+        }
+        stats
+    };
+    let a = run(1);
+    assert_eq!(a, run(2), "paging counters depend on the thread count");
+    // frame 2 repeats frame 0's view: the bricks MRU kept from frame 1's early passes are hits
+    assert!(a[2].2 > 0, "{a:?}");
+    assert!(
+        a[0].3 > 0 && a[1].3 > 0,
+        "no evictions under a half-size cap: {a:?}"
+    );
+}
