@@ -730,7 +730,7 @@ fn paged_frames_are_bit_identical_and_stay_under_the_cap() {
             assert_eq!(st_full.passes, 1);
             let ws = st_full.cache_bytes;
             // The smallest cap of ws·k/8 under which one tile's bricks still fit.
-            let (cap, mut r, (paged, st)) = (2..8)
+            let (cap, r, (paged, st)) = (2..8)
                 .find_map(|k| {
                     let cap = ws * k / 8;
                     let mut r = Renderer::new(&v, 2, cap).unwrap();
