@@ -5,7 +5,7 @@
 use super::camera::Camera;
 use super::geometry::{add, dot, length, normalize, ray_box, scale, sub, V3};
 use super::tf::{correct_opacity, Tf1d, Tf2d, TfLut};
-use super::volume::LevelView;
+use super::volume::{trilinear, LevelView, Loc};
 
 /// Result for one pixel: premultiplied linear RGBA, depth (world distance from the eye, +inf
 /// when nothing was hit) and the scalar the mode measured (mip maximum, slice value; NaN else).
@@ -200,12 +200,37 @@ fn ray_interval(ctx: &FrameCtx, o: V3, d: V3) -> (f64, f64) {
     (t0, t1)
 }
 
-/// Marches from `t0` to `t1` calling `f(t, index_position, value, first)` at every sample that
-/// can contribute (`first`: the ray's first sample); `f` returns false to stop. With skipping on,
-/// samples in non-resident bricks and in cells that cannot contribute this frame are jumped over
-/// (to the exit of the brick/cell, one sample of margin), which removes only samples whose
-/// contribution is exactly zero.
-fn march(ctx: &FrameCtx, o: V3, d: V3, u: f64, mut f: impl FnMut(f64, V3, f32, bool) -> bool) {
+/// `ceil(x)` as an integer without a libm call (x clamped to ±1e18 first, far beyond any ray).
+#[inline(always)]
+fn ceil_i64(x: f64) -> i64 {
+    let x = x.clamp(-1e18, 1e18);
+    let i = x as i64;
+    if (i as f64) < x {
+        i + 1
+    } else {
+        i
+    }
+}
+
+/// Marches from `t0` to `t1` calling `f(t, index_position, value, first, loc)` at every sample
+/// that can contribute (`first`: the ray's first sample; `loc`: where it was read, for
+/// gradients); `f` returns false to stop.
+///
+/// Samples sit at `t_k = (k + u)·Δ`, each computed afresh as `o + d·t_k` (no accumulated
+/// increments, so a sample's value does not depend on how the ray got there, nor on the brick
+/// size). The brick and cell of the previous sample are kept, so a sample is only looked up when
+/// it enters a new cell. A cell the occupancy grid marks as skippable (non-resident, or unable
+/// to contribute) is left in one jump to the exit of the largest box of skippable cells around
+/// it (Chebyshev distance grid), landing one sample early: that removes only samples whose
+/// contribution is exactly zero, so the image does not change with skipping.
+#[inline(always)]
+fn march(
+    ctx: &FrameCtx,
+    o: V3,
+    d: V3,
+    u: f64,
+    mut f: impl FnMut(f64, V3, f32, bool, &Loc) -> bool,
+) {
     let (t0, t1) = ray_interval(ctx, o, d);
     if t0.is_nan() || t1.is_nan() || t0 > t1 {
         return;
@@ -214,44 +239,60 @@ fn march(ctx: &FrameCtx, o: V3, d: V3, u: f64, mut f: impl FnMut(f64, V3, f32, b
     let g = &view.geom;
     let oi = g.index(o);
     let di = g.index_dir(d);
+    let inv: V3 = std::array::from_fn(|a| 1.0 / di[a]);
     let step = ctx.step;
-    let k0 = (t0 / step - u).ceil() as i64;
+    let inv_step = 1.0 / step;
+    let k0 = ceil_i64(t0 / step - u);
     let mut k = k0;
-    let b = view.b as f64;
-    let jump = |k: i64, te: f64| (k + 1).max((te / step - u).ceil() as i64 - 1);
+    // the cell the cached brick data belongs to (none yet)
+    let mut cur = [i64::MIN; 3];
+    let mut brick = 0usize;
+    let mut off = [0i64; 3];
+    let mut vox: &[f32] = &[];
+    let (mut sy, mut sz) = (0usize, 0usize);
     loop {
         let t = (k as f64 + u) * step;
         if t > t1 {
             break;
         }
         let p = add(oi, scale(di, t));
-        match view.locate(p) {
-            Some(loc) => {
-                if ctx.skip && view.cell_empty(&loc) {
-                    let (lo, hi) = view.cell_box(p);
-                    k = jump(k, ray_box(oi, di, lo, hi).1);
-                    continue;
+        let (fl, fr) = view.split(p);
+        let c = view.cell_of(fl);
+        // element-wise (an array compare goes through memory and stalls store forwarding)
+        if c[0] != cur[0] || c[1] != cur[1] || c[2] != cur[2] {
+            let dist = view.occ_at(c);
+            if dist > 0 {
+                let te = view.empty_box_exit(c, dist, oi, di, inv);
+                if te - step >= t1 {
+                    break; // the rest of the ray (with one sample of margin) is skippable
                 }
-                if !f(t, p, view.interp(&loc), k == k0) {
-                    return;
-                }
+                k = (k + 1).max(ceil_i64(te * inv_step - u) - 1);
+                continue;
+            }
+            let (bi, o3) = view.cell_brick(c);
+            let Some(br) = view.bricks[bi].as_ref() else {
+                // unreachable: occupancy 0 implies resident
                 k += 1;
-            }
-            None if ctx.skip => {
-                let gb = view.brick_of(p);
-                let lo: V3 =
-                    std::array::from_fn(|a| if gb[a] == 0 { -1e30 } else { gb[a] as f64 * b });
-                let hi: V3 = std::array::from_fn(|a| {
-                    if gb[a] + 1 >= view.grid[a] as i64 {
-                        1e30
-                    } else {
-                        (gb[a] + 1) as f64 * b
-                    }
-                });
-                k = jump(k, ray_box(oi, di, lo, hi).1);
-            }
-            None => k += 1,
+                continue;
+            };
+            cur = c;
+            brick = bi;
+            off = o3;
+            vox = &br.voxels;
+            sy = br.dims[0];
+            sz = br.dims[0] * br.dims[1];
         }
+        let i0 = [
+            (fl[0] - off[0]) as usize,
+            (fl[1] - off[1]) as usize,
+            (fl[2] - off[2]) as usize,
+        ];
+        let v = trilinear(vox, i0[0] + sy * i0[1] + sz * i0[2], sy, sz, fr);
+        let loc = Loc { brick, i0, f: fr };
+        if !f(t, p, v, k == k0, &loc) {
+            return;
+        }
+        k += 1;
     }
 }
 
@@ -347,13 +388,13 @@ impl Integrator {
                         &own
                     }
                 };
-                march(ctx, o, d, u, |t, p, v, _| {
+                march(ctx, o, d, u, |t, p, v, _, loc| {
                     let (col, a) = lut.lookup(v);
                     if a > 0.0 {
                         let col = [col[0] as f64, col[1] as f64, col[2] as f64];
                         let a = a as f64;
                         let col = match shading {
-                            Some(s) => s.shade(col, view.gradient(p), d),
+                            Some(s) => s.shade(col, view.gradient_at(p, loc), d),
                             None => col,
                         };
                         acc.add(col, a, t);
@@ -368,11 +409,11 @@ impl Integrator {
                     t: 1.0,
                     depth: f64::INFINITY,
                 };
-                march(ctx, o, d, u, |t, p, v, _| {
+                march(ctx, o, d, u, |t, p, v, _, loc| {
                     if v.is_nan() {
                         return true;
                     }
-                    let g = view.gradient(p);
+                    let g = view.gradient_at(p, loc);
                     let (col, a) = tf.eval(v as f64, length(g));
                     if a > 0.0 {
                         let a = correct_opacity(a, ctx.ratio);
@@ -463,7 +504,7 @@ impl Integrator {
                 }
                 let mut best = f32::NEG_INFINITY;
                 let mut bt = f64::INFINITY;
-                march(ctx, o, d, u, |t, _, v, _| {
+                march(ctx, o, d, u, |t, _, v, _, _| {
                     if v > best {
                         best = v;
                         bt = t;
@@ -504,7 +545,7 @@ fn first_hit(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)
             _ => None,
         }
     };
-    march(ctx, o, d, u, |t, p, v, first| {
+    march(ctx, o, d, u, |t, p, v, first, _| {
         let v = v as f64;
         if v.is_nan() || v < iso {
             return true;

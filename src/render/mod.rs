@@ -35,7 +35,7 @@ use rayon::prelude::*;
 use scene::{Lod, Mode, Projection, Scene, SliceOrientation};
 use source::{brick_dims, BrickSource};
 use std::collections::HashMap;
-use volume::{BrickData, LevelView};
+use volume::{cell_edge, BrickData, LevelView};
 
 /// Renderer errors.
 #[derive(Debug, thiserror::Error)]
@@ -662,18 +662,7 @@ impl<'a> Renderer<'a> {
         let mut view = self.load(level, &needed, &mut st)?;
         if plan.skip && !matches!(plan.integrator, Integrator::Slice { .. }) {
             let integ = &plan.integrator;
-            view.empty_cells = view
-                .bricks
-                .iter()
-                .map(|b| match b {
-                    Some(b) => b
-                        .cells
-                        .iter()
-                        .map(|&[mn, mx]| !integ.brick_may_contribute(mn as f64, mx as f64))
-                        .collect(),
-                    None => Vec::new(),
-                })
-                .collect();
+            view.build_occupancy(Some(&|mn, mx| integ.brick_may_contribute(mn, mx)));
         }
         st.load_millis = start.elapsed().as_millis() as u64;
         let ctx = FrameCtx {
@@ -754,6 +743,7 @@ impl<'a> Renderer<'a> {
                         v,
                         [bd[0] as usize, bd[1] as usize, bd[2] as usize],
                         info.ghost as usize,
+                        cell_edge(info.brick_size as i64) as usize,
                     ))
                 })
                 .collect()
@@ -776,19 +766,13 @@ impl<'a> Renderer<'a> {
                 + grid[0] as usize * (g[1] as usize + grid[1] as usize * g[2] as usize);
             bricks[i] = self.cache.map.get(&(level, g)).map(|e| e.0.clone());
         }
-        Ok(LevelView {
-            geom: self.geoms[level].clone(),
-            b: info.brick_size as i64,
-            ghost: info.ghost as i64,
-            shift: if info.brick_size.is_power_of_two() {
-                Some(info.brick_size.trailing_zeros())
-            } else {
-                None
-            },
+        Ok(LevelView::new(
+            self.geoms[level].clone(),
+            info.brick_size as i64,
+            info.ghost as i64,
             grid,
-            empty_cells: vec![Vec::new(); bricks.len()],
             bricks,
-        })
+        ))
     }
 }
 

@@ -4,15 +4,26 @@
 use super::geometry::{mat_vec, LevelGeom, V3};
 use std::sync::Arc;
 
-/// Edge of the cells (in core voxels) whose value ranges drive skipping inside a brick.
+/// Edge of the cells (in core voxels) whose value ranges drive skipping inside a brick, for
+/// brick sizes that are a multiple of it; other brick sizes use one cell per brick.
 pub const CELL: i64 = 8;
 
+/// Cell edge used for a brick core edge `b`: [`CELL`] when it divides `b`, else `b`. Cells then
+/// tile the level on a global grid and never straddle a brick boundary.
+pub fn cell_edge(b: i64) -> i64 {
+    if b % CELL == 0 {
+        CELL
+    } else {
+        b.max(1)
+    }
+}
+
 /// One resident brick: component-0 voxels incl. ghost, its dims, and the value range of every
-/// 8³ cell of its core over the cell's trilinear support (the cell plus one voxel up).
+/// cell of its core over the cell's trilinear support (the cell plus one voxel up).
 #[derive(Debug, Clone)]
 pub struct BrickData {
     /// Voxels, x fastest.
-    pub voxels: Arc<[f32]>,
+    pub voxels: Arc<Vec<f32>>,
     /// Dims incl. ghost.
     pub dims: [usize; 3],
     /// Per cell `[min, max]` (NaN ignored; all-NaN → `[+inf, −inf]`), x fastest.
@@ -22,37 +33,71 @@ pub struct BrickData {
 }
 
 impl BrickData {
-    /// Wraps decoded voxels and computes the cell ranges.
-    pub fn new(voxels: Vec<f32>, dims: [usize; 3], ghost: usize) -> BrickData {
-        let c = CELL as usize;
+    /// Wraps decoded voxels and computes the ranges of cells of edge `cell` (see [`cell_edge`]).
+    /// Separable: per row the x-runs of each cell (plus one voxel) are reduced, then those over
+    /// y, then over z, so every voxel is read once.
+    pub fn new(voxels: Vec<f32>, dims: [usize; 3], ghost: usize, cell: usize) -> BrickData {
+        let c = cell.max(1);
         let core: [usize; 3] = std::array::from_fn(|a| dims[a].saturating_sub(2 * ghost).max(1));
         let cgrid: [usize; 3] = std::array::from_fn(|a| core[a].div_ceil(c));
-        let mut cells = vec![[f32::INFINITY, f32::NEG_INFINITY]; cgrid[0] * cgrid[1] * cgrid[2]];
-        for cz in 0..cgrid[2] {
-            for cy in 0..cgrid[1] {
-                for cx in 0..cgrid[0] {
-                    let cc = [cx, cy, cz];
-                    let lo: [usize; 3] = std::array::from_fn(|a| ghost + cc[a] * c);
-                    let hi: [usize; 3] = std::array::from_fn(|a| (lo[a] + c + 1).min(dims[a]));
+        // support of cell i along an axis: [ghost + i·c, min(ghost + i·c + c + 1, dims))
+        let span = |a: usize, i: usize| -> (usize, usize) {
+            let lo = ghost + i * c;
+            (lo.min(dims[a]), (lo + c + 1).min(dims[a]))
+        };
+        let (ylo, yhi) = (span(1, 0).0, span(1, cgrid[1] - 1).1);
+        let (zlo, zhi) = (span(2, 0).0, span(2, cgrid[2] - 1).1);
+        let empty = [f32::INFINITY, f32::NEG_INFINITY];
+        let merge = |a: [f32; 2], b: [f32; 2]| [a[0].min(b[0]), a[1].max(b[1])];
+        // x-reduced rows: [z][y][cx] for the rows any cell's support covers
+        let ny = yhi - ylo;
+        let nz = zhi - zlo;
+        let mut rows = vec![empty; nz * ny * cgrid[0]];
+        for z in zlo..zhi {
+            for y in ylo..yhi {
+                let row = &voxels[(y + dims[1] * z) * dims[0]..][..dims[0]];
+                let out = &mut rows[((z - zlo) * ny + (y - ylo)) * cgrid[0]..][..cgrid[0]];
+                for (cx, o) in out.iter_mut().enumerate() {
+                    let (x0, x1) = span(0, cx);
                     let mut mn = f32::INFINITY;
                     let mut mx = f32::NEG_INFINITY;
-                    for z in lo[2]..hi[2] {
-                        for y in lo[1]..hi[1] {
-                            let row = (y + dims[1] * z) * dims[0];
-                            for &v in &voxels[row + lo[0]..row + hi[0]] {
-                                if !v.is_nan() {
-                                    mn = mn.min(v);
-                                    mx = mx.max(v);
-                                }
-                            }
-                        }
+                    // f32::min/max ignore a NaN operand
+                    for &v in &row[x0..x1] {
+                        mn = mn.min(v);
+                        mx = mx.max(v);
                     }
-                    cells[cx + cgrid[0] * (cy + cgrid[1] * cz)] = [mn, mx];
+                    *o = [mn, mx];
+                }
+            }
+        }
+        // reduce over y: [z][cy][cx]
+        let mut planes = vec![empty; nz * cgrid[1] * cgrid[0]];
+        for z in 0..nz {
+            for cy in 0..cgrid[1] {
+                let (y0, y1) = span(1, cy);
+                let out = &mut planes[(z * cgrid[1] + cy) * cgrid[0]..][..cgrid[0]];
+                for y in y0..y1 {
+                    let r = &rows[(z * ny + (y - ylo)) * cgrid[0]..][..cgrid[0]];
+                    for (o, &v) in out.iter_mut().zip(r) {
+                        *o = merge(*o, v);
+                    }
+                }
+            }
+        }
+        let mut cells = vec![empty; cgrid[0] * cgrid[1] * cgrid[2]];
+        let plane = cgrid[0] * cgrid[1];
+        for cz in 0..cgrid[2] {
+            let (z0, z1) = span(2, cz);
+            let out = &mut cells[cz * plane..][..plane];
+            for z in z0..z1 {
+                let r = &planes[(z - zlo) * plane..][..plane];
+                for (o, &v) in out.iter_mut().zip(r) {
+                    *o = merge(*o, v);
                 }
             }
         }
         BrickData {
-            voxels: Arc::from(voxels),
+            voxels: Arc::new(voxels),
             dims,
             cells: Arc::from(cells),
             cgrid,
@@ -71,7 +116,8 @@ pub struct Loc {
     pub f: [f32; 3],
 }
 
-/// Read-only view of a level for one frame: the bricks that the frame needs (others `None`).
+/// Read-only view of a level for one frame: the bricks that the frame needs (others `None`),
+/// and a flat per-cell occupancy grid for empty-space skipping.
 pub struct LevelView {
     /// Geometry of the level.
     pub geom: LevelGeom,
@@ -85,12 +131,66 @@ pub struct LevelView {
     pub grid: [u32; 3],
     /// Resident bricks, x fastest over the grid.
     pub bricks: Vec<Option<BrickData>>,
-    /// Per brick, per cell: true when no sample in the cell can contribute this frame (empty
-    /// vectors: no cell skipping).
-    pub empty_cells: Vec<Vec<bool>>,
+    /// Cell edge ([`cell_edge`] of `b`).
+    pub cell: i64,
+    /// log2(cell) when it is a power of two.
+    pub cell_shift: Option<u32>,
+    /// Cells per axis over the whole level.
+    pub cdims: [usize; 3],
+    /// Per cell (x fastest): 0 when its samples must be taken; otherwise d ≥ 1 such that every
+    /// cell within Chebyshev distance d − 1 (in cells) holds no sample that can contribute
+    /// (non-resident, or skipped as empty). Built by [`LevelView::build_occupancy`].
+    pub occ: Vec<u8>,
+    /// Per axis: brick coordinate of each cell coordinate.
+    cell_brick: [Vec<u32>; 3],
+    /// Per axis: `n − 1` (largest voxel centre index).
+    nm1: [f64; 3],
 }
 
 impl LevelView {
+    /// A view of `bricks` (x fastest over `grid`). Every cell of a resident brick starts as
+    /// "sample it" and every other cell as skipped; [`LevelView::build_occupancy`] refines that.
+    pub fn new(
+        geom: LevelGeom,
+        b: i64,
+        ghost: i64,
+        grid: [u32; 3],
+        bricks: Vec<Option<BrickData>>,
+    ) -> LevelView {
+        let cell = cell_edge(b);
+        let dims = geom.dims;
+        let cdims: [usize; 3] = std::array::from_fn(|a| dims[a].div_ceil(cell as u64) as usize);
+        let cell_brick: [Vec<u32>; 3] = std::array::from_fn(|a| {
+            (0..cdims[a])
+                .map(|c| ((c as i64 * cell) / b) as u32)
+                .collect()
+        });
+        let mut v = LevelView {
+            nm1: std::array::from_fn(|a| (dims[a] - 1) as f64),
+            geom,
+            b,
+            ghost,
+            shift: if b > 0 && (b as u64).is_power_of_two() {
+                Some(b.trailing_zeros())
+            } else {
+                None
+            },
+            grid,
+            bricks,
+            cell,
+            cell_shift: if (cell as u64).is_power_of_two() {
+                Some(cell.trailing_zeros())
+            } else {
+                None
+            },
+            cdims,
+            occ: Vec::new(),
+            cell_brick,
+        };
+        v.build_occupancy(None);
+        v
+    }
+
     /// Index of brick `g` in `bricks`.
     pub fn brick_index(&self, g: [i64; 3]) -> usize {
         (g[0] + self.grid[0] as i64 * (g[1] + self.grid[1] as i64 * g[2])) as usize
@@ -108,6 +208,109 @@ impl LevelView {
     /// Whether the brick holding `p` is resident.
     pub fn resident(&self, p: V3) -> bool {
         self.bricks[self.brick_index(self.brick_of(p))].is_some()
+    }
+
+    /// Recomputes [`LevelView::occ`]: a cell is sampled when its brick is resident and
+    /// `contributes(min, max)` of its range holds (`None`: every cell of a resident brick), then
+    /// the Chebyshev distance of every other cell to the nearest sampled one (capped at 255).
+    pub fn build_occupancy(&mut self, contributes: Option<&dyn Fn(f64, f64) -> bool>) {
+        let [cx, cy, cz] = self.cdims;
+        let per = (self.b / self.cell) as usize; // cells per brick edge (b is a multiple)
+        let mut occ = vec![255u8; cx * cy * cz];
+        for (bi, br) in self.bricks.iter().enumerate() {
+            let Some(br) = br else { continue };
+            let g = [
+                bi % self.grid[0] as usize,
+                (bi / self.grid[0] as usize) % self.grid[1] as usize,
+                bi / (self.grid[0] as usize * self.grid[1] as usize),
+            ];
+            for lz in 0..br.cgrid[2] {
+                for ly in 0..br.cgrid[1] {
+                    for lx in 0..br.cgrid[0] {
+                        let keep = match contributes {
+                            None => true,
+                            Some(f) => {
+                                let [mn, mx] = br.cells[lx + br.cgrid[0] * (ly + br.cgrid[1] * lz)];
+                                f(mn as f64, mx as f64)
+                            }
+                        };
+                        if keep {
+                            let (x, y, z) = (g[0] * per + lx, g[1] * per + ly, g[2] * per + lz);
+                            occ[x + cx * (y + cy * z)] = 0;
+                        }
+                    }
+                }
+            }
+        }
+        chessboard_distance(&mut occ, self.cdims);
+        self.occ = occ;
+    }
+
+    /// Cell coordinates of voxel `fl` (already clamped to the level).
+    #[inline(always)]
+    pub fn cell_of(&self, fl: [i64; 3]) -> [i64; 3] {
+        match self.cell_shift {
+            Some(s) => [fl[0] >> s, fl[1] >> s, fl[2] >> s],
+            None => [fl[0] / self.cell, fl[1] / self.cell, fl[2] / self.cell],
+        }
+    }
+
+    /// Occupancy entry of cell `c`.
+    #[inline(always)]
+    pub fn occ_at(&self, c: [i64; 3]) -> u8 {
+        let [cx, cy, _] = self.cdims;
+        self.occ[c[0] as usize + cx * (c[1] as usize + cy * c[2] as usize)]
+    }
+
+    /// Brick index (into `bricks`) holding cell `c`, and that brick's local-index offset: the
+    /// local (ghost-inclusive) index of voxel `i` is `i − off`.
+    #[inline]
+    pub fn cell_brick(&self, c: [i64; 3]) -> (usize, [i64; 3]) {
+        let g: [i64; 3] = std::array::from_fn(|a| self.cell_brick[a][c[a] as usize] as i64);
+        (
+            self.brick_index(g),
+            std::array::from_fn(|a| g[a] * self.b - self.ghost),
+        )
+    }
+
+    /// Ray parameter where the ray `oi + t·di` (index space; `inv` = 1/di per axis) leaves the
+    /// box of cells within Chebyshev distance `d − 1` of cell `c` (all of them skippable when
+    /// `occ_at(c) = d`). Box sides on the level border extend to infinity (positions beyond
+    /// clamp into the border cells). +inf when the ray never leaves it.
+    #[inline]
+    pub fn empty_box_exit(&self, c: [i64; 3], d: u8, oi: V3, di: V3, inv: V3) -> f64 {
+        let r = d as i64 - 1;
+        let mut te = f64::INFINITY;
+        for a in 0..3 {
+            if di[a] > 0.0 {
+                let hc = c[a] + r;
+                if hc < self.cdims[a] as i64 - 1 {
+                    te = te.min((((hc + 1) * self.cell) as f64 - oi[a]) * inv[a]);
+                }
+            } else if di[a] < 0.0 {
+                let lc = c[a] - r;
+                if lc > 0 {
+                    te = te.min(((lc * self.cell) as f64 - oi[a]) * inv[a]);
+                }
+            }
+        }
+        te
+    }
+
+    /// Clamps continuous index `p` to the voxel centres and splits it into voxel `fl` (floor)
+    /// and trilinear fractions.
+    #[inline(always)]
+    pub fn split(&self, p: V3) -> ([i64; 3], [f32; 3]) {
+        let mut fl = [0i64; 3];
+        let mut f = [0f32; 3];
+        for a in 0..3 {
+            let pc = p[a].clamp(0.0, self.nm1[a]);
+            // pc ≥ 0, so truncation is floor; pc ≤ n − 1 keeps it in range
+            let q = pc as i64;
+            fl[a] = q;
+            f[a] = (pc - q as f64) as f32;
+        }
+        (fl, f)
     }
 
     /// Locates continuous index `p` (clamped to the voxel centres like the ghost layer); `None`
@@ -134,39 +337,6 @@ impl LevelView {
         Some(Loc { brick, i0, f })
     }
 
-    /// True when the cell holding `loc` cannot contribute this frame.
-    #[inline(always)]
-    pub fn cell_empty(&self, loc: &Loc) -> bool {
-        let e = &self.empty_cells[loc.brick];
-        if e.is_empty() {
-            return false;
-        }
-        let Some(br) = self.bricks[loc.brick].as_ref() else {
-            return false;
-        };
-        let g = self.ghost as usize;
-        let c = CELL as usize;
-        let cc: [usize; 3] = std::array::from_fn(|a| (loc.i0[a] - g) / c);
-        e[cc[0] + br.cgrid[0] * (cc[1] + br.cgrid[1] * cc[2])]
-    }
-
-    /// Index-space box of continuous positions that map into the cell of `p` (infinite on the
-    /// volume's outer sides, where clamping extends it).
-    pub fn cell_box(&self, p: V3) -> (V3, V3) {
-        let mut lo = [0.0; 3];
-        let mut hi = [0.0; 3];
-        for a in 0..3 {
-            let n = self.geom.dims[a] as i64;
-            let fl = (p[a].clamp(0.0, (n - 1) as f64) as i64).min(n - 1);
-            let bs = (fl / self.b) * self.b;
-            let cs = bs + ((fl - bs) / CELL) * CELL;
-            let ce = (cs + CELL).min(bs + self.b);
-            lo[a] = if cs == 0 { -1e30 } else { cs as f64 };
-            hi[a] = if ce >= n { 1e30 } else { ce as f64 };
-        }
-        (lo, hi)
-    }
-
     /// Trilinear interpolation at a located position.
     #[inline(always)]
     pub fn interp(&self, loc: &Loc) -> f32 {
@@ -174,27 +344,8 @@ impl LevelView {
             return f32::NAN;
         };
         let [dx, dy, _] = br.dims;
-        let v = &br.voxels;
-        let f = loc.f;
         let base = loc.i0[0] + dx * (loc.i0[1] + dy * loc.i0[2]);
-        let sx = 1usize;
-        let sy = dx;
-        let sz = dx * dy;
-        #[inline]
-        fn lerp(a: f32, b: f32, t: f32) -> f32 {
-            if t == 0.0 {
-                a
-            } else {
-                a * (1.0 - t) + b * t
-            }
-        }
-        let c00 = lerp(v[base], v[base + sx], f[0]);
-        let c10 = lerp(v[base + sy], v[base + sy + sx], f[0]);
-        let c01 = lerp(v[base + sz], v[base + sz + sx], f[0]);
-        let c11 = lerp(v[base + sz + sy], v[base + sz + sy + sx], f[0]);
-        let c0 = lerp(c00, c10, f[1]);
-        let c1 = lerp(c01, c11, f[1]);
-        lerp(c0, c1, f[2])
+        trilinear(&br.voxels, base, dx, dx * dy, loc.f)
     }
 
     /// Trilinear sample at continuous index `p` (voxel centres at integers; clamped to the volume
@@ -217,22 +368,40 @@ impl LevelView {
     /// brick holding `p`; otherwise neighbours are looked up, and missing ones give a zero
     /// component. NaN samples give a zero component.
     pub fn gradient(&self, p: V3) -> V3 {
-        let mut gi = [0.0f64; 3];
         if self.ghost >= 2 {
             if let Some(loc) = self.locate(p) {
-                for (a, g) in gi.iter_mut().enumerate() {
-                    let mut hi = loc;
-                    let mut lo = loc;
-                    hi.i0[a] += 1;
-                    lo.i0[a] -= 1;
-                    let d = (self.interp(&hi) as f64 - self.interp(&lo) as f64) * 0.5;
-                    if d.is_finite() {
-                        *g = d;
-                    }
-                }
-                return mat_vec(&self.geom.grad_to_world, gi);
+                return self.gradient_at(p, &loc);
             }
         }
+        self.gradient_lookup(p)
+    }
+
+    /// [`LevelView::gradient`] at `p` already located as `loc` (no second lookup when ghost ≥ 2).
+    #[inline]
+    pub fn gradient_at(&self, p: V3, loc: &Loc) -> V3 {
+        let br = match self.bricks[loc.brick].as_ref() {
+            Some(br) if self.ghost >= 2 => br,
+            _ => return self.gradient_lookup(p),
+        };
+        let [dx, dy, _] = br.dims;
+        let st = [1, dx, dx * dy];
+        let base = loc.i0[0] + dx * (loc.i0[1] + dy * loc.i0[2]);
+        let v = &br.voxels;
+        let mut gi = [0.0f64; 3];
+        for (a, g) in gi.iter_mut().enumerate() {
+            let hi = trilinear(v, base + st[a], st[1], st[2], loc.f);
+            let lo = trilinear(v, base - st[a], st[1], st[2], loc.f);
+            let d = (hi as f64 - lo as f64) * 0.5;
+            if d.is_finite() {
+                *g = d;
+            }
+        }
+        mat_vec(&self.geom.grad_to_world, gi)
+    }
+
+    /// Gradient with every stencil point looked up on its own (ghost < 2 or `p` not resident).
+    fn gradient_lookup(&self, p: V3) -> V3 {
+        let mut gi = [0.0f64; 3];
         for (a, g) in gi.iter_mut().enumerate() {
             let mut hi = p;
             let mut lo = p;
@@ -247,5 +416,97 @@ impl LevelView {
             }
         }
         mat_vec(&self.geom.grad_to_world, gi)
+    }
+}
+
+/// Trilinear interpolation of the 2×2×2 stencil whose lower corner is `v[base]` (`sy`, `sz`:
+/// row and plane strides; fractions `f`). A corner with weight exactly 0 is not read into the
+/// result, so a NaN there cannot leak in (the NaN rule).
+#[inline(always)]
+pub fn trilinear(v: &[f32], base: usize, sy: usize, sz: usize, f: [f32; 3]) -> f32 {
+    #[inline(always)]
+    fn lerp(a: f32, b: f32, t: f32) -> f32 {
+        if t == 0.0 {
+            a
+        } else {
+            a * (1.0 - t) + b * t
+        }
+    }
+    let s = &v[base..base + sz + sy + 2];
+    let c00 = lerp(s[0], s[1], f[0]);
+    let c10 = lerp(s[sy], s[sy + 1], f[0]);
+    let c01 = lerp(s[sz], s[sz + 1], f[0]);
+    let c11 = lerp(s[sz + sy], s[sz + sy + 1], f[0]);
+    let c0 = lerp(c00, c10, f[1]);
+    let c1 = lerp(c01, c11, f[1]);
+    lerp(c0, c1, f[2])
+}
+
+/// In place: cells holding 0 keep it, every other cell gets its Chebyshev (chessboard) distance
+/// in cells to the nearest 0 cell, capped at 255 (two raster passes with the 13 causal
+/// neighbours each, exact for this metric).
+fn chessboard_distance(d: &mut [u8], dims: [usize; 3]) {
+    let [nx, ny, nz] = dims;
+    let at = |x: usize, y: usize, z: usize| x + nx * (y + ny * z);
+    // forward: neighbours that precede (x, y, z) in raster order
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                let i = at(x, y, z);
+                if d[i] == 0 {
+                    continue;
+                }
+                let mut m = d[i];
+                for dz in -1i64..=0 {
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            if dz == 0 && (dy > 0 || (dy == 0 && dx >= 0)) {
+                                continue;
+                            }
+                            let (qx, qy, qz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
+                            if qx < 0 || qy < 0 || qz < 0 || qx >= nx as i64 || qy >= ny as i64 {
+                                continue;
+                            }
+                            let v = d[at(qx as usize, qy as usize, qz as usize)];
+                            m = m.min(v.saturating_add(1));
+                        }
+                    }
+                }
+                d[i] = m;
+            }
+        }
+    }
+    // backward: neighbours that follow
+    for z in (0..nz).rev() {
+        for y in (0..ny).rev() {
+            for x in (0..nx).rev() {
+                let i = at(x, y, z);
+                if d[i] == 0 {
+                    continue;
+                }
+                let mut m = d[i];
+                for dz in 0i64..=1 {
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            if dz == 0 && (dy < 0 || (dy == 0 && dx <= 0)) {
+                                continue;
+                            }
+                            let (qx, qy, qz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
+                            if qx < 0
+                                || qy < 0
+                                || qx >= nx as i64
+                                || qy >= ny as i64
+                                || qz >= nz as i64
+                            {
+                                continue;
+                            }
+                            let v = d[at(qx as usize, qy as usize, qz as usize)];
+                            m = m.min(v.saturating_add(1));
+                        }
+                    }
+                }
+                d[i] = m;
+            }
+        }
     }
 }
