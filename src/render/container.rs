@@ -1,8 +1,11 @@
 //! [`BrickSource`] over a `.vbk` container ([`crate::container::ContainerReader`]).
 
-use super::source::{BrickMeta, BrickSource, Histogram1D, Histogram2D, LevelInfo, VolumeInfo};
+use super::source::{
+    BrickMeta, BrickSource, Histogram1D, Histogram2D, LevelInfo, VolumeInfo, Voxels,
+};
 use super::RenderError;
 use crate::container::{ContainerReader, FLAG_HAS_NAN};
+use std::sync::Arc;
 use volbrick_source::VoxelType;
 
 /// A container opened for rendering: component 0 of every brick, converted to f32.
@@ -117,5 +120,47 @@ impl BrickSource for ContainerSource {
             _ => out.extend(bytes.chunks_exact(stride).map(|c| t.read_f64_le(c) as f32)),
         }
         Ok(out)
+    }
+    fn read_voxels(&self, level: usize, grid: [u32; 3]) -> Result<Voxels, RenderError> {
+        let h = self.reader.header();
+        if h.components != 1 {
+            return Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)));
+        }
+        let native = match h.voxel_type {
+            VoxelType::U8 | VoxelType::U16 | VoxelType::I16 => true,
+            _ => false,
+        };
+        if !native {
+            return Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)));
+        }
+        let bytes = self.reader.read_brick(level, grid).map_err(|e| {
+            RenderError::Read(format!(
+                "{}: level {level} brick {grid:?}: {e}",
+                self.reader.path().display()
+            ))
+        })?;
+        Ok(match h.voxel_type {
+            VoxelType::U8 => Voxels::U8(Arc::new(bytes)),
+            VoxelType::U16 => Voxels::U16(Arc::new(
+                bytes
+                    .chunks_exact(2)
+                    .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                    .collect(),
+            )),
+            _ => Voxels::I16(Arc::new(
+                bytes
+                    .chunks_exact(2)
+                    .map(|c| i16::from_le_bytes([c[0], c[1]]))
+                    .collect(),
+            )),
+        })
+    }
+    fn resident_voxel_bytes(&self) -> u64 {
+        let h = self.reader.header();
+        match (h.voxel_type, h.components) {
+            (VoxelType::U8, 1) => 1,
+            (VoxelType::U16 | VoxelType::I16, 1) => 2,
+            _ => 4,
+        }
     }
 }

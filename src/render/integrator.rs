@@ -5,7 +5,7 @@
 use super::camera::Camera;
 use super::geometry::{add, dot, length, normalize, ray_box, scale, sub, V3};
 use super::tf::{correct_opacity, Tf1d, Tf2d, TfLut};
-use super::volume::{trilinear, LevelView, Loc};
+use super::volume::{trilinear, LevelView, Loc, Voxel, Voxels};
 
 /// Result for one pixel: premultiplied linear RGBA, depth (world distance from the eye, +inf
 /// when nothing was hit) and the scalar the mode measured (mip maximum, slice value; NaN else).
@@ -223,8 +223,10 @@ fn ceil_i64(x: f64) -> i64 {
 /// to contribute) is left in one jump to the exit of the largest box of skippable cells around
 /// it (Chebyshev distance grid), landing one sample early: that removes only samples whose
 /// contribution is exactly zero, so the image does not change with skipping.
+/// `T` is the voxel type every brick of the level holds (a brick of another type is never
+/// read; see [`Integrator::li`]).
 #[inline(always)]
-fn march(
+fn march<T: Voxel>(
     ctx: &FrameCtx,
     o: V3,
     d: V3,
@@ -248,7 +250,7 @@ fn march(
     let mut cur = [i64::MIN; 3];
     let mut brick = 0usize;
     let mut off = [0i64; 3];
-    let mut vox: &[f32] = &[];
+    let mut vox: &[T] = &[];
     let (mut sy, mut sz) = (0usize, 0usize);
     loop {
         let t = (k as f64 + u) * step;
@@ -270,15 +272,18 @@ fn march(
                 continue;
             }
             let (bi, o3) = view.cell_brick(c);
-            let Some(br) = view.bricks[bi].as_ref() else {
-                // unreachable: occupancy 0 implies resident
+            let Some((br, v)) = view.bricks[bi]
+                .as_ref()
+                .and_then(|b| T::slice(&b.voxels).map(|v| (b, v)))
+            else {
+                // unreachable: occupancy 0 implies resident, and a level holds one type
                 k += 1;
                 continue;
             };
             cur = c;
             brick = bi;
             off = o3;
-            vox = &br.voxels;
+            vox = v;
             sy = br.dims[0];
             sz = br.dims[0] * br.dims[1];
         }
@@ -363,6 +368,17 @@ impl Integrator {
 
     /// Radiance for pixel centre (px, py) with jitter `u` ∈ [0, 1).
     pub fn li(&self, ctx: &FrameCtx, px: f64, py: f64, u: f64) -> PixelOut {
+        // every brick of a level holds the same voxel type: one monomorphised path per type
+        match ctx.view.voxel_kind() {
+            Some(Voxels::U8(_)) => self.li_t::<u8>(ctx, px, py, u),
+            Some(Voxels::U16(_)) => self.li_t::<u16>(ctx, px, py, u),
+            Some(Voxels::I16(_)) => self.li_t::<i16>(ctx, px, py, u),
+            _ => self.li_t::<f32>(ctx, px, py, u),
+        }
+    }
+
+    /// [`Integrator::li`] for voxel type `T`.
+    fn li_t<T: Voxel>(&self, ctx: &FrameCtx, px: f64, py: f64, u: f64) -> PixelOut {
         if let Integrator::Slice {
             plane,
             window,
@@ -388,7 +404,7 @@ impl Integrator {
                         &own
                     }
                 };
-                march(ctx, o, d, u, |t, p, v, _, loc| {
+                march::<T>(ctx, o, d, u, |t, p, v, _, loc| {
                     let (col, a) = lut.lookup(v);
                     if a > 0.0 {
                         let col = [col[0] as f64, col[1] as f64, col[2] as f64];
@@ -409,7 +425,7 @@ impl Integrator {
                     t: 1.0,
                     depth: f64::INFINITY,
                 };
-                march(ctx, o, d, u, |t, p, v, _, loc| {
+                march::<T>(ctx, o, d, u, |t, p, v, _, loc| {
                     if v.is_nan() {
                         return true;
                     }
@@ -431,7 +447,7 @@ impl Integrator {
                 iso,
                 color,
                 shading,
-            } => match first_hit(ctx, o, d, u, *iso) {
+            } => match first_hit::<T>(ctx, o, d, u, *iso) {
                 Some((t, p)) => {
                     let c = shading.shade(*color, view.gradient(p), d);
                     PixelOut {
@@ -452,8 +468,8 @@ impl Integrator {
                 focus_color,
                 shading,
             } => {
-                let ctxh = first_hit(ctx, o, d, u, *context_iso);
-                let foch = first_hit(ctx, o, d, u, *focus_iso);
+                let ctxh = first_hit::<T>(ctx, o, d, u, *context_iso);
+                let foch = first_hit::<T>(ctx, o, d, u, *focus_iso);
                 let shade_at = |p: V3, col: &V3| shading.shade(*col, view.gradient(p), d);
                 match (ctxh, foch) {
                     (None, None) => PixelOut::EMPTY,
@@ -504,7 +520,7 @@ impl Integrator {
                 }
                 let mut best = f32::NEG_INFINITY;
                 let mut bt = f64::INFINITY;
-                march(ctx, o, d, u, |t, _, v, _, _| {
+                march::<T>(ctx, o, d, u, |t, _, v, _, _| {
                     if v > best {
                         best = v;
                         bt = t;
@@ -532,7 +548,7 @@ impl Integrator {
 /// First crossing into `v ≥ iso` along the ray, refined by bisection (12 halvings) and a final
 /// secant step on the bracket [t − Δ, t] (sampled afresh, so skipping cannot change it); a ray
 /// whose first sample is inside hits where it enters (box face or clip plane).
-fn first_hit(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)> {
+fn first_hit<T: Voxel>(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)> {
     let view = ctx.view;
     let g = &view.geom;
     let oi = g.index(o);
@@ -545,7 +561,7 @@ fn first_hit(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)
             _ => None,
         }
     };
-    march(ctx, o, d, u, |t, p, v, first, _| {
+    march::<T>(ctx, o, d, u, |t, p, v, first, _| {
         let v = v as f64;
         if v.is_nan() || v < iso {
             return true;

@@ -112,10 +112,10 @@ impl BrickCache {
     }
 }
 
-fn brick_bytes(d: [u64; 3]) -> u64 {
+fn brick_bytes(d: [u64; 3], per_voxel: u64) -> u64 {
     d[0].saturating_mul(d[1])
         .saturating_mul(d[2])
-        .saturating_mul(4)
+        .saturating_mul(per_voxel)
 }
 
 /// Everything resolved for one frame.
@@ -612,7 +612,12 @@ impl<'a> Renderer<'a> {
         let d = info.levels[level].dims;
         bricks
             .iter()
-            .map(|&gr| brick_bytes(brick_dims(d, info.brick_size, info.ghost, gr)))
+            .map(|&gr| {
+                brick_bytes(
+                    brick_dims(d, info.brick_size, info.ghost, gr),
+                    self.source.resident_voxel_bytes(),
+                )
+            })
             .fold(0u64, |a, x| a.saturating_add(x))
     }
 
@@ -720,7 +725,7 @@ impl<'a> Renderer<'a> {
                     break;
                 }
                 if let Some((bd, _)) = self.cache.map.remove(&k) {
-                    self.cache.used -= (bd.voxels.len() * 4) as u64;
+                    self.cache.used -= bd.bytes();
                     st.evicted += 1;
                 }
             }
@@ -731,7 +736,7 @@ impl<'a> Renderer<'a> {
                 .par_iter()
                 .map(|&g| {
                     let bd = brick_dims(d, info.brick_size, info.ghost, g);
-                    let v = src.read_brick(level, g)?;
+                    let v = src.read_voxels(level, g)?;
                     if v.len() as u64 != bd[0] * bd[1] * bd[2] {
                         return Err(RenderError::Read(format!(
                             "level {level} brick {g:?}: {} voxels, expected {:?}",
@@ -756,7 +761,7 @@ impl<'a> Renderer<'a> {
                 .brick_meta(level, g)
                 .map(|m| m.stored_bytes)
                 .unwrap_or(0);
-            self.cache.used += (bd.voxels.len() * 4) as u64;
+            self.cache.used += bd.bytes();
             self.cache.map.insert((level, g), (bd, frame));
         }
         st.touched = needed.len() as u64;

@@ -2,6 +2,48 @@
 //! and by [`MemoryVolume`] (an in-memory bricked pyramid used by tests and synthetic scenes).
 
 use super::RenderError;
+use std::sync::Arc;
+
+/// Component-0 voxels of one brick (ghost layer included, x fastest) in the type the sampler
+/// reads directly: u8/u16/i16 volumes stay in their own type (each value converts to f32
+/// exactly, so samples equal those of an f32 copy at a half or a quarter of the memory); every
+/// other type is converted to f32.
+#[derive(Debug, Clone)]
+pub enum Voxels {
+    /// Unsigned 8-bit.
+    U8(Arc<Vec<u8>>),
+    /// Unsigned 16-bit.
+    U16(Arc<Vec<u16>>),
+    /// Signed 16-bit.
+    I16(Arc<Vec<i16>>),
+    /// 32-bit float (also the conversion target of every other type).
+    F32(Arc<Vec<f32>>),
+}
+
+impl Voxels {
+    /// Number of voxels.
+    pub fn len(&self) -> usize {
+        match self {
+            Voxels::U8(v) => v.len(),
+            Voxels::U16(v) => v.len(),
+            Voxels::I16(v) => v.len(),
+            Voxels::F32(v) => v.len(),
+        }
+    }
+    /// True when there are no voxels.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Bytes held.
+    pub fn bytes(&self) -> u64 {
+        let per = match self {
+            Voxels::U8(_) => 1,
+            Voxels::U16(_) | Voxels::I16(_) => 2,
+            Voxels::F32(_) => 4,
+        };
+        self.len() as u64 * per
+    }
+}
 
 /// Geometry and bricking of one pyramid level.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,6 +123,15 @@ pub trait BrickSource: Sync {
     /// Component 0 of the brick as f32, x fastest, including the ghost layer, with the dims
     /// [`brick_dims`] gives.
     fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<f32>, RenderError>;
+    /// The same voxels as [`BrickSource::read_brick`] in the type the renderer keeps resident
+    /// (default: the f32 conversion).
+    fn read_voxels(&self, level: usize, grid: [u32; 3]) -> Result<Voxels, RenderError> {
+        Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)))
+    }
+    /// Bytes per voxel that [`BrickSource::read_voxels`] keeps resident (cache accounting).
+    fn resident_voxel_bytes(&self) -> u64 {
+        4
+    }
 }
 
 /// Voxel dims (incl. ghost) of brick `grid` on a level of `dims`.

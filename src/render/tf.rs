@@ -178,7 +178,7 @@ impl TfLut {
     }
 
     /// Colour and corrected opacity at `v` (NaN → transparent).
-    #[inline]
+    #[inline(always)]
     pub fn lookup(&self, v: f32) -> ([f32; 3], f32) {
         if v.is_nan() {
             return ([0.0; 3], 0.0);

@@ -2,7 +2,76 @@
 //! every central difference local to one brick; no seams at brick boundaries).
 
 use super::geometry::{mat_vec, LevelGeom, V3};
+pub use super::source::Voxels;
 use std::sync::Arc;
+
+/// A voxel type the sampler reads directly (each value converts to f32 exactly).
+pub trait Voxel: Copy + Send + Sync + 'static {
+    /// True when every value is finite (integer types): the NaN rule's zero-weight test in
+    /// [`trilinear`] is then not needed (for finite corners `a·1 + b·0 = a` exactly).
+    const FINITE: bool;
+    /// The value as f32.
+    fn to_f32(self) -> f32;
+    /// The slice, when `v` holds this type.
+    fn slice(v: &Voxels) -> Option<&[Self]>;
+    /// `[min, max]` of a run (NaN ignored).
+    fn range(run: &[Self]) -> [f32; 2];
+}
+
+macro_rules! int_voxel {
+    ($t:ty, $var:ident) => {
+        impl Voxel for $t {
+            const FINITE: bool = true;
+            #[inline(always)]
+            fn to_f32(self) -> f32 {
+                self as f32
+            }
+            #[inline(always)]
+            fn slice(v: &Voxels) -> Option<&[Self]> {
+                match v {
+                    Voxels::$var(x) => Some(x),
+                    _ => None,
+                }
+            }
+            #[inline]
+            fn range(run: &[Self]) -> [f32; 2] {
+                match (run.iter().min(), run.iter().max()) {
+                    (Some(&a), Some(&b)) => [a as f32, b as f32],
+                    _ => [f32::INFINITY, f32::NEG_INFINITY],
+                }
+            }
+        }
+    };
+}
+int_voxel!(u8, U8);
+int_voxel!(u16, U16);
+int_voxel!(i16, I16);
+
+impl Voxel for f32 {
+    const FINITE: bool = false;
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self
+    }
+    #[inline(always)]
+    fn slice(v: &Voxels) -> Option<&[Self]> {
+        match v {
+            Voxels::F32(x) => Some(x),
+            _ => None,
+        }
+    }
+    #[inline]
+    fn range(run: &[Self]) -> [f32; 2] {
+        let mut mn = f32::INFINITY;
+        let mut mx = f32::NEG_INFINITY;
+        // f32::min/max ignore a NaN operand
+        for &v in run {
+            mn = mn.min(v);
+            mx = mx.max(v);
+        }
+        [mn, mx]
+    }
+}
 
 /// Edge of the cells (in core voxels) whose value ranges drive skipping inside a brick, for
 /// brick sizes that are a multiple of it; other brick sizes use one cell per brick.
@@ -23,7 +92,7 @@ pub fn cell_edge(b: i64) -> i64 {
 #[derive(Debug, Clone)]
 pub struct BrickData {
     /// Voxels, x fastest.
-    pub voxels: Arc<Vec<f32>>,
+    pub voxels: Voxels,
     /// Dims incl. ghost.
     pub dims: [usize; 3],
     /// Per cell `[min, max]` (NaN ignored; all-NaN → `[+inf, −inf]`), x fastest.
@@ -36,7 +105,35 @@ impl BrickData {
     /// Wraps decoded voxels and computes the ranges of cells of edge `cell` (see [`cell_edge`]).
     /// Separable: per row the x-runs of each cell (plus one voxel) are reduced, then those over
     /// y, then over z, so every voxel is read once.
-    pub fn new(voxels: Vec<f32>, dims: [usize; 3], ghost: usize, cell: usize) -> BrickData {
+    pub fn new(voxels: Voxels, dims: [usize; 3], ghost: usize, cell: usize) -> BrickData {
+        let (cells, cgrid) = match &voxels {
+            Voxels::U8(v) => cell_ranges(v, dims, ghost, cell),
+            Voxels::U16(v) => cell_ranges(v, dims, ghost, cell),
+            Voxels::I16(v) => cell_ranges(v, dims, ghost, cell),
+            Voxels::F32(v) => cell_ranges(v, dims, ghost, cell),
+        };
+        BrickData {
+            voxels,
+            dims,
+            cells: Arc::from(cells),
+            cgrid,
+        }
+    }
+
+    /// Bytes of voxels held.
+    pub fn bytes(&self) -> u64 {
+        self.voxels.bytes()
+    }
+}
+
+/// Ranges of the cells of edge `cell` of a brick (see [`BrickData::new`]) and the cell grid.
+fn cell_ranges<T: Voxel>(
+    voxels: &[T],
+    dims: [usize; 3],
+    ghost: usize,
+    cell: usize,
+) -> (Vec<[f32; 2]>, [usize; 3]) {
+    {
         let c = cell.max(1);
         let core: [usize; 3] = std::array::from_fn(|a| dims[a].saturating_sub(2 * ghost).max(1));
         let cgrid: [usize; 3] = std::array::from_fn(|a| core[a].div_ceil(c));
@@ -59,14 +156,7 @@ impl BrickData {
                 let out = &mut rows[((z - zlo) * ny + (y - ylo)) * cgrid[0]..][..cgrid[0]];
                 for (cx, o) in out.iter_mut().enumerate() {
                     let (x0, x1) = span(0, cx);
-                    let mut mn = f32::INFINITY;
-                    let mut mx = f32::NEG_INFINITY;
-                    // f32::min/max ignore a NaN operand
-                    for &v in &row[x0..x1] {
-                        mn = mn.min(v);
-                        mx = mx.max(v);
-                    }
-                    *o = [mn, mx];
+                    *o = T::range(&row[x0..x1]);
                 }
             }
         }
@@ -96,12 +186,7 @@ impl BrickData {
                 }
             }
         }
-        BrickData {
-            voxels: Arc::new(voxels),
-            dims,
-            cells: Arc::from(cells),
-            cgrid,
-        }
+        (cells, cgrid)
     }
 }
 
@@ -145,6 +230,8 @@ pub struct LevelView {
     cell_brick: [Vec<u32>; 3],
     /// Per axis: `n − 1` (largest voxel centre index).
     nm1: [f64; 3],
+    /// Index of the first resident brick.
+    first_resident: Option<usize>,
 }
 
 impl LevelView {
@@ -166,6 +253,7 @@ impl LevelView {
                 .collect()
         });
         let mut v = LevelView {
+            first_resident: bricks.iter().position(|b| b.is_some()),
             nm1: std::array::from_fn(|a| (dims[a] - 1) as f64),
             geom,
             b,
@@ -203,6 +291,14 @@ impl LevelView {
             let i = (p[a].clamp(0.0, (n - 1) as f64) as i64).clamp(0, n - 1);
             i / self.b
         })
+    }
+
+    /// The voxels of some resident brick (all bricks of a level hold the same type), `None` when
+    /// no brick is resident.
+    pub fn voxel_kind(&self) -> Option<&Voxels> {
+        self.first_resident
+            .and_then(|i| self.bricks[i].as_ref())
+            .map(|b| &b.voxels)
     }
 
     /// Whether the brick holding `p` is resident.
@@ -345,7 +441,12 @@ impl LevelView {
         };
         let [dx, dy, _] = br.dims;
         let base = loc.i0[0] + dx * (loc.i0[1] + dy * loc.i0[2]);
-        trilinear(&br.voxels, base, dx, dx * dy, loc.f)
+        match &br.voxels {
+            Voxels::U8(v) => trilinear(v, base, dx, dx * dy, loc.f),
+            Voxels::U16(v) => trilinear(v, base, dx, dx * dy, loc.f),
+            Voxels::I16(v) => trilinear(v, base, dx, dx * dy, loc.f),
+            Voxels::F32(v) => trilinear(v, base, dx, dx * dy, loc.f),
+        }
     }
 
     /// Trilinear sample at continuous index `p` (voxel centres at integers; clamped to the volume
@@ -384,18 +485,13 @@ impl LevelView {
             _ => return self.gradient_lookup(p),
         };
         let [dx, dy, _] = br.dims;
-        let st = [1, dx, dx * dy];
         let base = loc.i0[0] + dx * (loc.i0[1] + dy * loc.i0[2]);
-        let v = &br.voxels;
-        let mut gi = [0.0f64; 3];
-        for (a, g) in gi.iter_mut().enumerate() {
-            let hi = trilinear(v, base + st[a], st[1], st[2], loc.f);
-            let lo = trilinear(v, base - st[a], st[1], st[2], loc.f);
-            let d = (hi as f64 - lo as f64) * 0.5;
-            if d.is_finite() {
-                *g = d;
-            }
-        }
+        let gi = match &br.voxels {
+            Voxels::U8(v) => central_diff(v, base, dx, dx * dy, loc.f),
+            Voxels::U16(v) => central_diff(v, base, dx, dx * dy, loc.f),
+            Voxels::I16(v) => central_diff(v, base, dx, dx * dy, loc.f),
+            Voxels::F32(v) => central_diff(v, base, dx, dx * dy, loc.f),
+        };
         mat_vec(&self.geom.grad_to_world, gi)
     }
 
@@ -419,24 +515,82 @@ impl LevelView {
     }
 }
 
+/// Index-space central differences (±1 voxel) of the trilinear field at the stencil `base`, one
+/// voxel of ghost needed on each side; a non-finite difference gives a zero component.
+#[inline]
+fn central_diff<T: Voxel>(v: &[T], base: usize, sy: usize, sz: usize, f: [f32; 3]) -> V3 {
+    let st = [1, sy, sz];
+    let mut gi = [0.0f64; 3];
+    for (a, g) in gi.iter_mut().enumerate() {
+        let hi = trilinear(v, base + st[a], sy, sz, f);
+        let lo = trilinear(v, base - st[a], sy, sz, f);
+        let d = (hi as f64 - lo as f64) * 0.5;
+        if d.is_finite() {
+            *g = d;
+        }
+    }
+    gi
+}
+
 /// Trilinear interpolation of the 2×2×2 stencil whose lower corner is `v[base]` (`sy`, `sz`:
 /// row and plane strides; fractions `f`). A corner with weight exactly 0 is not read into the
-/// result, so a NaN there cannot leak in (the NaN rule).
+/// result, so a NaN there cannot leak in (the NaN rule; integer types skip the test, which
+/// gives the same value for finite corners).
 #[inline(always)]
-pub fn trilinear(v: &[f32], base: usize, sy: usize, sz: usize, f: [f32; 3]) -> f32 {
+pub fn trilinear<T: Voxel>(v: &[T], base: usize, sy: usize, sz: usize, f: [f32; 3]) -> f32 {
+    let s = &v[base..base + sz + sy + 2];
+    #[cfg(target_arch = "x86_64")]
+    if T::FINITE {
+        // SSE2 (part of x86_64): the four x-lerps in one vector, then y, then z; every lane does
+        // the scalar operations below in the same order, so the value is the same to the bit
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is always available on x86_64; only register arithmetic, no memory access.
+        unsafe {
+            let lo = _mm_set_ps(
+                s[sz + sy].to_f32(),
+                s[sz].to_f32(),
+                s[sy].to_f32(),
+                s[0].to_f32(),
+            );
+            let hi = _mm_set_ps(
+                s[sz + sy + 1].to_f32(),
+                s[sz + 1].to_f32(),
+                s[sy + 1].to_f32(),
+                s[1].to_f32(),
+            );
+            let one = _mm_set1_ps(1.0);
+            let fx = _mm_set1_ps(f[0]);
+            // lanes [c00, c10, c01, c11]
+            let c = _mm_add_ps(_mm_mul_ps(lo, _mm_sub_ps(one, fx)), _mm_mul_ps(hi, fx));
+            // low lanes [c00, c01], high lanes [c10, c11]
+            let c = _mm_shuffle_ps::<0b11_01_10_00>(c, c);
+            let fy = _mm_set1_ps(f[1]);
+            let cy = _mm_add_ps(
+                _mm_mul_ps(c, _mm_sub_ps(one, fy)),
+                _mm_mul_ps(_mm_movehl_ps(c, c), fy),
+            );
+            let c0 = _mm_cvtss_f32(cy);
+            let c1 = _mm_cvtss_f32(_mm_shuffle_ps::<0b01_01_01_01>(cy, cy));
+            return c0 * (1.0 - f[2]) + c1 * f[2];
+        }
+    }
     #[inline(always)]
-    fn lerp(a: f32, b: f32, t: f32) -> f32 {
-        if t == 0.0 {
+    fn lerp<const CHECK: bool>(a: f32, b: f32, t: f32) -> f32 {
+        if CHECK && t == 0.0 {
             a
         } else {
             a * (1.0 - t) + b * t
         }
     }
-    let s = &v[base..base + sz + sy + 2];
-    let c00 = lerp(s[0], s[1], f[0]);
-    let c10 = lerp(s[sy], s[sy + 1], f[0]);
-    let c01 = lerp(s[sz], s[sz + 1], f[0]);
-    let c11 = lerp(s[sz + sy], s[sz + sy + 1], f[0]);
+    let lerp = if T::FINITE {
+        lerp::<false>
+    } else {
+        lerp::<true>
+    };
+    let c00 = lerp(s[0].to_f32(), s[1].to_f32(), f[0]);
+    let c10 = lerp(s[sy].to_f32(), s[sy + 1].to_f32(), f[0]);
+    let c01 = lerp(s[sz].to_f32(), s[sz + 1].to_f32(), f[0]);
+    let c11 = lerp(s[sz + sy].to_f32(), s[sz + sy + 1].to_f32(), f[0]);
     let c0 = lerp(c00, c10, f[1]);
     let c1 = lerp(c01, c11, f[1]);
     lerp(c0, c1, f[2])
