@@ -126,10 +126,10 @@ impl BrickSource for ContainerSource {
         if h.components != 1 {
             return Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)));
         }
-        let native = match h.voxel_type {
-            VoxelType::U8 | VoxelType::U16 | VoxelType::I16 => true,
-            _ => false,
-        };
+        let native = matches!(
+            h.voxel_type,
+            VoxelType::U8 | VoxelType::U16 | VoxelType::I16
+        );
         if !native {
             return Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)));
         }
