@@ -225,7 +225,7 @@ impl ContainerReader {
         match e.codec {
             format::CODEC_NONE => Ok(stored.to_vec()),
             format::CODEC_ZSTD => {
-                let out = zstd::bulk::decompress(stored, e.raw_len as usize)
+                let out = zstd_decompress(stored, e.raw_len as usize)
                     .map_err(|x| bad(format!("zstd: {x}")))?;
                 if out.len() as u64 != e.raw_len {
                     return Err(bad(format!(
@@ -289,6 +289,27 @@ impl ContainerReader {
         out.value_range = Some(h.value_range);
         out
     }
+}
+
+thread_local! {
+    /// One zstd decompression context per thread, reused across bricks (creating one per brick
+    /// cost a few percent of a render's brick loading).
+    static ZSTD_DCTX: std::cell::RefCell<Option<zstd::bulk::Decompressor<'static>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Decompresses one zstd frame of at most `cap` bytes with this thread's context.
+fn zstd_decompress(stored: &[u8], cap: usize) -> std::io::Result<Vec<u8>> {
+    ZSTD_DCTX.with(|c| {
+        let mut c = c.borrow_mut();
+        if c.is_none() {
+            *c = Some(zstd::bulk::Decompressor::new()?);
+        }
+        match c.as_mut() {
+            Some(d) => d.decompress(stored, cap),
+            None => zstd::bulk::decompress(stored, cap),
+        }
+    })
 }
 
 /// Stored voxel dims of a brick.

@@ -56,23 +56,69 @@ impl Shading {
     /// Shades `base` with the (unnormalised) world gradient `g`, two-sided, for a ray travelling
     /// along `view`. A zero (or non-finite) gradient returns `base` unshaded — never NaN.
     pub fn shade(&self, base: V3, g: V3, view: V3) -> V3 {
+        self.for_ray(view).shade(base, g)
+    }
+
+    /// The per-ray constants of [`Shading::shade`] for a ray travelling along `view` (light and
+    /// half vectors depend only on the ray direction).
+    pub fn for_ray(&self, view: V3) -> RayShading<'_> {
+        let v = scale(view, -1.0);
+        let lights = self
+            .lights
+            .iter()
+            .map(|l| {
+                let ld = l.to_light.unwrap_or(v);
+                (ld, normalize(add(ld, v)), l.color)
+            })
+            .collect();
+        let n = self.shininess;
+        RayShading {
+            s: self,
+            v,
+            lights,
+            int_shininess: (n.fract() == 0.0 && (0.0..=4096.0).contains(&n)).then_some(n as i32),
+        }
+    }
+}
+
+/// [`Shading`] prepared for one ray direction.
+pub struct RayShading<'a> {
+    s: &'a Shading,
+    /// Towards the eye.
+    v: V3,
+    /// Per light: towards the light, half vector (None when degenerate), colour.
+    lights: Vec<(V3, Option<V3>, V3)>,
+    /// The exponent when it is a small whole number (repeated multiplication instead of powf).
+    int_shininess: Option<i32>,
+}
+
+impl RayShading<'_> {
+    /// Two-sided Blinn-Phong of `base` with world gradient `g` (zero/non-finite → `base`).
+    #[inline]
+    pub fn shade(&self, base: V3, g: V3) -> V3 {
         let Some(mut n) = normalize(g) else {
             return base;
         };
-        let v = scale(view, -1.0);
+        let v = self.v;
         if dot(n, v) < 0.0 {
             n = scale(n, -1.0);
         }
-        let mut c = scale(base, self.ka);
-        for l in &self.lights {
-            let ld = l.to_light.unwrap_or(v);
+        let sh = self.s;
+        let mut c = scale(base, sh.ka);
+        for &(ld, h, color) in &self.lights {
             let diff = dot(n, ld).max(0.0);
-            let spec = match normalize(add(ld, v)) {
-                Some(h) if diff > 0.0 => dot(n, h).max(0.0).powf(self.shininess),
+            let spec = match h {
+                Some(h) if diff > 0.0 => {
+                    let x = dot(n, h).max(0.0);
+                    match self.int_shininess {
+                        Some(e) => x.powi(e),
+                        None => x.powf(sh.shininess),
+                    }
+                }
                 _ => 0.0,
             };
             for k in 0..3 {
-                c[k] += l.color[k] * (self.kd * diff * base[k] + self.ks * spec);
+                c[k] += color[k] * (sh.kd * diff * base[k] + sh.ks * spec);
             }
         }
         c
@@ -396,6 +442,7 @@ impl Integrator {
                     t: 1.0,
                     depth: f64::INFINITY,
                 };
+                let rs = shading.as_ref().map(|s| s.for_ray(d));
                 let own;
                 let lut = match lut {
                     Some(l) => l,
@@ -409,8 +456,8 @@ impl Integrator {
                     if a > 0.0 {
                         let col = [col[0] as f64, col[1] as f64, col[2] as f64];
                         let a = a as f64;
-                        let col = match shading {
-                            Some(s) => s.shade(col, view.gradient_at(p, loc), d),
+                        let col = match &rs {
+                            Some(s) => s.shade(col, view.gradient_at(p, loc)),
                             None => col,
                         };
                         acc.add(col, a, t);
@@ -420,6 +467,7 @@ impl Integrator {
                 acc.out()
             }
             Integrator::Tf2d { tf, shading } => {
+                let rs = shading.as_ref().map(|s| s.for_ray(d));
                 let mut acc = Accum {
                     c: [0.0; 3],
                     t: 1.0,
@@ -433,8 +481,8 @@ impl Integrator {
                     let (col, a) = tf.eval(v as f64, length(g));
                     if a > 0.0 {
                         let a = correct_opacity(a, ctx.ratio);
-                        let col = match shading {
-                            Some(s) => s.shade(col, g, d),
+                        let col = match &rs {
+                            Some(s) => s.shade(col, g),
                             None => col,
                         };
                         acc.add(col, a, t);

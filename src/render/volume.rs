@@ -14,8 +14,14 @@ pub trait Voxel: Copy + Send + Sync + 'static {
     fn to_f32(self) -> f32;
     /// The slice, when `v` holds this type.
     fn slice(v: &Voxels) -> Option<&[Self]>;
-    /// `[min, max]` of a run (NaN ignored).
-    fn range(run: &[Self]) -> [f32; 2];
+    /// Start value of a running minimum (+inf for floats).
+    const HIGHEST: Self;
+    /// Start value of a running maximum (−inf for floats).
+    const LOWEST: Self;
+    /// Minimum ignoring NaN.
+    fn vmin(a: Self, b: Self) -> Self;
+    /// Maximum ignoring NaN.
+    fn vmax(a: Self, b: Self) -> Self;
 }
 
 macro_rules! int_voxel {
@@ -33,12 +39,15 @@ macro_rules! int_voxel {
                     _ => None,
                 }
             }
-            #[inline]
-            fn range(run: &[Self]) -> [f32; 2] {
-                match (run.iter().min(), run.iter().max()) {
-                    (Some(&a), Some(&b)) => [a as f32, b as f32],
-                    _ => [f32::INFINITY, f32::NEG_INFINITY],
-                }
+            const HIGHEST: Self = <$t>::MAX;
+            const LOWEST: Self = <$t>::MIN;
+            #[inline(always)]
+            fn vmin(a: Self, b: Self) -> Self {
+                a.min(b)
+            }
+            #[inline(always)]
+            fn vmax(a: Self, b: Self) -> Self {
+                a.max(b)
             }
         }
     };
@@ -60,16 +69,16 @@ impl Voxel for f32 {
             _ => None,
         }
     }
-    #[inline]
-    fn range(run: &[Self]) -> [f32; 2] {
-        let mut mn = f32::INFINITY;
-        let mut mx = f32::NEG_INFINITY;
-        // f32::min/max ignore a NaN operand
-        for &v in run {
-            mn = mn.min(v);
-            mx = mx.max(v);
-        }
-        [mn, mx]
+    const HIGHEST: Self = f32::INFINITY;
+    const LOWEST: Self = f32::NEG_INFINITY;
+    // f32::min/max ignore a NaN operand
+    #[inline(always)]
+    fn vmin(a: Self, b: Self) -> Self {
+        a.min(b)
+    }
+    #[inline(always)]
+    fn vmax(a: Self, b: Self) -> Self {
+        a.max(b)
     }
 }
 
@@ -127,67 +136,50 @@ impl BrickData {
 }
 
 /// Ranges of the cells of edge `cell` of a brick (see [`BrickData::new`]) and the cell grid.
+/// Per row of cells, the rows of their (y, z) support are reduced element-wise into one
+/// min and one max row (vectorised), then each cell's x-run of those.
 fn cell_ranges<T: Voxel>(
     voxels: &[T],
     dims: [usize; 3],
     ghost: usize,
     cell: usize,
 ) -> (Vec<[f32; 2]>, [usize; 3]) {
-    {
-        let c = cell.max(1);
-        let core: [usize; 3] = std::array::from_fn(|a| dims[a].saturating_sub(2 * ghost).max(1));
-        let cgrid: [usize; 3] = std::array::from_fn(|a| core[a].div_ceil(c));
-        // support of cell i along an axis: [ghost + i·c, min(ghost + i·c + c + 1, dims))
-        let span = |a: usize, i: usize| -> (usize, usize) {
-            let lo = ghost + i * c;
-            (lo.min(dims[a]), (lo + c + 1).min(dims[a]))
-        };
-        let (ylo, yhi) = (span(1, 0).0, span(1, cgrid[1] - 1).1);
-        let (zlo, zhi) = (span(2, 0).0, span(2, cgrid[2] - 1).1);
-        let empty = [f32::INFINITY, f32::NEG_INFINITY];
-        let merge = |a: [f32; 2], b: [f32; 2]| [a[0].min(b[0]), a[1].max(b[1])];
-        // x-reduced rows: [z][y][cx] for the rows any cell's support covers
-        let ny = yhi - ylo;
-        let nz = zhi - zlo;
-        let mut rows = vec![empty; nz * ny * cgrid[0]];
-        for z in zlo..zhi {
-            for y in ylo..yhi {
-                let row = &voxels[(y + dims[1] * z) * dims[0]..][..dims[0]];
-                let out = &mut rows[((z - zlo) * ny + (y - ylo)) * cgrid[0]..][..cgrid[0]];
-                for (cx, o) in out.iter_mut().enumerate() {
-                    let (x0, x1) = span(0, cx);
-                    *o = T::range(&row[x0..x1]);
-                }
-            }
-        }
-        // reduce over y: [z][cy][cx]
-        let mut planes = vec![empty; nz * cgrid[1] * cgrid[0]];
-        for z in 0..nz {
-            for cy in 0..cgrid[1] {
-                let (y0, y1) = span(1, cy);
-                let out = &mut planes[(z * cgrid[1] + cy) * cgrid[0]..][..cgrid[0]];
+    let c = cell.max(1);
+    let core: [usize; 3] = std::array::from_fn(|a| dims[a].saturating_sub(2 * ghost).max(1));
+    let cgrid: [usize; 3] = std::array::from_fn(|a| core[a].div_ceil(c));
+    // support of cell i along an axis: [ghost + i·c, min(ghost + i·c + c + 1, dims))
+    let span = |a: usize, i: usize| -> (usize, usize) {
+        let lo = ghost + i * c;
+        (lo.min(dims[a]), (lo + c + 1).min(dims[a]))
+    };
+    let nx = dims[0];
+    let mut mn = vec![T::HIGHEST; nx];
+    let mut mx = vec![T::LOWEST; nx];
+    let mut cells = Vec::with_capacity(cgrid[0] * cgrid[1] * cgrid[2]);
+    for cz in 0..cgrid[2] {
+        let (z0, z1) = span(2, cz);
+        for cy in 0..cgrid[1] {
+            let (y0, y1) = span(1, cy);
+            mn.fill(T::HIGHEST);
+            mx.fill(T::LOWEST);
+            for z in z0..z1 {
                 for y in y0..y1 {
-                    let r = &rows[(z * ny + (y - ylo)) * cgrid[0]..][..cgrid[0]];
-                    for (o, &v) in out.iter_mut().zip(r) {
-                        *o = merge(*o, v);
+                    let row = &voxels[(y + dims[1] * z) * nx..][..nx];
+                    for ((a, b), &v) in mn.iter_mut().zip(mx.iter_mut()).zip(row) {
+                        *a = T::vmin(*a, v);
+                        *b = T::vmax(*b, v);
                     }
                 }
             }
-        }
-        let mut cells = vec![empty; cgrid[0] * cgrid[1] * cgrid[2]];
-        let plane = cgrid[0] * cgrid[1];
-        for cz in 0..cgrid[2] {
-            let (z0, z1) = span(2, cz);
-            let out = &mut cells[cz * plane..][..plane];
-            for z in z0..z1 {
-                let r = &planes[(z - zlo) * plane..][..plane];
-                for (o, &v) in out.iter_mut().zip(r) {
-                    *o = merge(*o, v);
-                }
+            for cx in 0..cgrid[0] {
+                let (x0, x1) = span(0, cx);
+                let lo = mn[x0..x1].iter().fold(T::HIGHEST, |a, &b| T::vmin(a, b));
+                let hi = mx[x0..x1].iter().fold(T::LOWEST, |a, &b| T::vmax(a, b));
+                cells.push([lo.to_f32(), hi.to_f32()]);
             }
         }
-        (cells, cgrid)
     }
+    (cells, cgrid)
 }
 
 /// Where a sample falls: brick index, local voxel of the lower stencil corner, fractions.
