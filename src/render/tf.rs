@@ -140,6 +140,8 @@ pub struct TfLut {
     lo: f64,
     inv: f64,
     last: usize,
+    /// `last` as f64 (the lookup compares against it per sample).
+    last_f: f64,
     rgba: Vec<[f32; 4]>,
 }
 
@@ -173,6 +175,7 @@ impl TfLut {
             lo,
             inv: if step > 0.0 { 1.0 / step } else { 0.0 },
             last: n - 1,
+            last_f: (n - 1) as f64,
             rgba,
         }
     }
@@ -186,11 +189,13 @@ impl TfLut {
         let x = (v as f64 - self.lo) * self.inv;
         let e = if x <= 0.0 {
             self.rgba[0]
-        } else if x >= self.last as f64 {
+        } else if x >= self.last_f {
             self.rgba[self.last]
         } else {
-            let i = x as usize;
+            // 0 < x < last: signed conversions are single instructions (unsigned ones are not)
+            let i = x as i64;
             let f = (x - i as f64) as f32;
+            let i = i as usize;
             let (a, b) = (self.rgba[i], self.rgba[i + 1]);
             if f == 0.0 {
                 a
