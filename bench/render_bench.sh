@@ -25,6 +25,18 @@ for sh in off on; do
       | grep -o "frame=[0-9]*\|load_ms=.*" | paste -sd' ' | sed "s/^/volbrick turntable shading=$sh threads=$t /"
   done
 done
+# accuracy: the one-sample-per-voxel image against a 16× supersampled reference (linear EXR,
+# same camera, jitter and TF; shading off and on)
+for sh in off on; do
+  # shellcheck disable=SC2086
+  "$B" render "$W/u8.vbk" -o "$W/ref_$sh.exr" --size 512x512 --lod 0 --sampling-rate 16 \
+    --shading $sh --threads 2 --distance 768 --fov 30 $TF --force --quiet
+  # shellcheck disable=SC2086
+  "$B" render "$W/u8.vbk" -o "$W/r1_$sh.exr" --size 512x512 --lod 0 --sampling-rate 1 \
+    --shading $sh --threads 2 --distance 768 --fov 30 $TF --force --quiet
+  "$B" compare "$W/ref_$sh.exr" "$W/r1_$sh.exr" --json --max-rmse 1 \
+    | python3 -c "import json,sys; m=json.load(sys.stdin)['metrics']; print('volbrick rate 1 vs 16x reference shading=$sh rmse=%s max-abs=%s' % (m['rmse']['value'], m['max-abs']['value']))"
+done
 if [ -n "$PY" ]; then
   for sh in 0 1; do
     for t in 1 2; do
