@@ -696,3 +696,91 @@ fn arbitrary_slice_through_voxel_centres() {
         }
     }
 }
+
+/// A source that serves a MemoryVolume's (integral, 0..255) voxels as u8 bricks, the way the
+/// container serves u8 volumes.
+struct AsU8<'a>(&'a MemoryVolume);
+
+impl BrickSource for AsU8<'_> {
+    fn info(&self) -> &super::source::VolumeInfo {
+        self.0.info()
+    }
+    fn brick_meta(&self, level: usize, grid: [u32; 3]) -> Option<super::source::BrickMeta> {
+        self.0.brick_meta(level, grid)
+    }
+    fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<f32>, RenderError> {
+        self.0.read_brick(level, grid)
+    }
+    fn read_voxels(
+        &self,
+        level: usize,
+        grid: [u32; 3],
+    ) -> Result<super::source::Voxels, RenderError> {
+        let v = self.0.read_brick(level, grid)?;
+        Ok(super::source::Voxels::U8(std::sync::Arc::new(
+            v.iter().map(|&x| x as u8).collect(),
+        )))
+    }
+    fn resident_voxel_bytes(&self) -> u64 {
+        1
+    }
+}
+
+/// u8 bricks sampled in their own type give the same image, to the bit, as their f32 copy, in
+/// every mode (integral values convert exactly; the integer trilinear path drops only the NaN
+/// test); the cache holds a quarter of the bytes.
+#[test]
+fn u8_bricks_render_like_their_f32_copy() {
+    let v = vol([40, 36, 33], [1.0, 1.2, 0.9], 16, 2, |x, y, z| {
+        blob(x, y, z).round()
+    });
+    let u = AsU8(&v);
+    for mode in [
+        Mode::Dvr,
+        Mode::Tf2d,
+        Mode::Iso,
+        Mode::Clearview,
+        Mode::Mip,
+        Mode::Slice,
+    ] {
+        let mut sc = dvr_scene();
+        sc.mode = Some(mode);
+        sc.isovalue = Some(40.0);
+        let (a, sa) = render(&v, &sc, 2);
+        let (b, sb) = render(&u, &sc, 2);
+        assert!(same(&a, &b), "{mode:?}");
+        assert_eq!(sa.touched, sb.touched);
+        if mode == Mode::Dvr {
+            assert_eq!(sa.cache_bytes, 4 * sb.cache_bytes);
+        }
+    }
+}
+
+/// Brick sizes that are not a multiple of the 8³ cell (one skipping cell per brick) render
+/// the same image as brick 64, with skipping on and off.
+#[test]
+fn odd_brick_sizes_match_and_skip_exactly() {
+    let d = [50u64, 44, 38];
+    let r = vol(d, [1.0; 3], 64, 1, blob);
+    for b in [12u32, 20] {
+        let v = vol(d, [1.0; 3], b, 1, blob);
+        for mode in [Mode::Dvr, Mode::Iso, Mode::Mip] {
+            let mut sc = dvr_scene();
+            sc.mode = Some(mode);
+            sc.isovalue = Some(40.0);
+            let (fr, _) = render(&r, &sc, 2);
+            let (fa, _) = render(&v, &sc, 2);
+            sc.empty_space_skipping = Some(false);
+            let (fb, _) = render(&v, &sc, 1);
+            assert!(
+                same(&fa, &fb),
+                "brick {b} {mode:?}: skipping changed the image"
+            );
+            let m = max_diff(&fr, &fa);
+            assert!(
+                m <= 1e-6,
+                "brick {b} {mode:?}: max diff {m} against brick 64"
+            );
+        }
+    }
+}

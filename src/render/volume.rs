@@ -656,3 +656,134 @@ fn chessboard_distance(d: &mut [u8], dims: [usize; 3]) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The two-pass transform equals the brute-force Chebyshev distance to the nearest 0 cell
+    /// (capped at 255) on a random grid.
+    #[test]
+    fn chessboard_distance_matches_brute_force() {
+        let dims = [7usize, 5, 6];
+        let n = dims[0] * dims[1] * dims[2];
+        let mut s = 99u64;
+        let mut d: Vec<u8> = (0..n)
+            .map(|_| {
+                s = crate::render::splitmix(s);
+                if s % 11 == 0 {
+                    0
+                } else {
+                    255
+                }
+            })
+            .collect();
+        let zeros: Vec<[i64; 3]> = (0..n)
+            .filter(|&i| d[i] == 0)
+            .map(|i| {
+                [
+                    (i % dims[0]) as i64,
+                    ((i / dims[0]) % dims[1]) as i64,
+                    (i / (dims[0] * dims[1])) as i64,
+                ]
+            })
+            .collect();
+        assert!(!zeros.is_empty());
+        chessboard_distance(&mut d, dims);
+        for i in 0..n {
+            let p = [
+                (i % dims[0]) as i64,
+                ((i / dims[0]) % dims[1]) as i64,
+                (i / (dims[0] * dims[1])) as i64,
+            ];
+            let want = zeros
+                .iter()
+                .map(|z| (0..3).map(|a| (z[a] - p[a]).abs()).max().unwrap_or(0))
+                .min()
+                .unwrap_or(255)
+                .min(255);
+            assert_eq!(d[i] as i64, want, "cell {p:?}");
+        }
+        // no zero at all: everything stays at the cap
+        let mut e = vec![255u8; 8];
+        chessboard_distance(&mut e, [2, 2, 2]);
+        assert!(e.iter().all(|&x| x == 255));
+    }
+
+    /// Cell ranges (separable, vectorised) equal a direct scan of each cell's support, for u8
+    /// and for f32 with NaN, with a partial last cell.
+    #[test]
+    fn cell_ranges_match_direct_scan() {
+        let ghost = 2usize;
+        let core = [20usize, 16, 9]; // 20 = 8 + 8 + 4: partial last cell along x
+        let dims: [usize; 3] = std::array::from_fn(|a| core[a] + 2 * ghost);
+        let n = dims[0] * dims[1] * dims[2];
+        let mut s = 7u64;
+        let raw: Vec<u8> = (0..n)
+            .map(|_| {
+                s = crate::render::splitmix(s);
+                (s % 251) as u8
+            })
+            .collect();
+        let fl: Vec<f32> = raw
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                if i % 37 == 0 {
+                    f32::NAN
+                } else {
+                    v as f32 - 100.0
+                }
+            })
+            .collect();
+        let c = 8usize;
+        let (cu, gu) = cell_ranges(&raw, dims, ghost, c);
+        let (cf, gf) = cell_ranges(&fl, dims, ghost, c);
+        assert_eq!(gu, [3, 2, 2]);
+        assert_eq!(gu, gf);
+        for cz in 0..gu[2] {
+            for cy in 0..gu[1] {
+                for cx in 0..gu[0] {
+                    let cc = [cx, cy, cz];
+                    let lo: [usize; 3] = std::array::from_fn(|a| ghost + cc[a] * c);
+                    let hi: [usize; 3] = std::array::from_fn(|a| (lo[a] + c + 1).min(dims[a]));
+                    let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
+                    let (mut fa, mut fb) = (f32::INFINITY, f32::NEG_INFINITY);
+                    for z in lo[2]..hi[2] {
+                        for y in lo[1]..hi[1] {
+                            for x in lo[0]..hi[0] {
+                                let i = x + dims[0] * (y + dims[1] * z);
+                                a = a.min(raw[i] as f32);
+                                b = b.max(raw[i] as f32);
+                                if !fl[i].is_nan() {
+                                    fa = fa.min(fl[i]);
+                                    fb = fb.max(fl[i]);
+                                }
+                            }
+                        }
+                    }
+                    let k = cx + gu[0] * (cy + gu[1] * cz);
+                    assert_eq!(cu[k], [a, b], "u8 cell {cc:?}");
+                    assert_eq!(cf[k], [fa, fb], "f32 cell {cc:?}");
+                }
+            }
+        }
+    }
+
+    /// Trilinear: the SSE2 path for integer voxels equals the scalar formula to the bit.
+    #[test]
+    fn trilinear_integer_path_equals_scalar_formula() {
+        let v: Vec<u8> = (0..27u32).map(|i| (i * 37 % 256) as u8).collect();
+        let f32v: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+        for f in [
+            [0.0, 0.0, 0.0],
+            [0.25, 0.5, 0.75],
+            [0.999, 0.001, 0.5],
+            [0.1, 0.0, 0.9],
+        ] {
+            let a = trilinear(&v, 0, 3, 9, f);
+            let b = trilinear(&f32v, 0, 3, 9, f);
+            assert_eq!(a.to_bits(), b.to_bits(), "{f:?}");
+        }
+    }
+}
