@@ -5,7 +5,7 @@
 use super::camera::Camera;
 use super::geometry::{add, dot, length, normalize, ray_box, scale, sub, V3};
 use super::tf::{correct_opacity, Tf1d, Tf2d, TfLut};
-use super::volume::LevelView;
+use super::volume::{trilinear, LevelView, Loc, Voxel, Voxels};
 
 /// Result for one pixel: premultiplied linear RGBA, depth (world distance from the eye, +inf
 /// when nothing was hit) and the scalar the mode measured (mip maximum, slice value; NaN else).
@@ -56,23 +56,69 @@ impl Shading {
     /// Shades `base` with the (unnormalised) world gradient `g`, two-sided, for a ray travelling
     /// along `view`. A zero (or non-finite) gradient returns `base` unshaded — never NaN.
     pub fn shade(&self, base: V3, g: V3, view: V3) -> V3 {
+        self.for_ray(view).shade(base, g)
+    }
+
+    /// The per-ray constants of [`Shading::shade`] for a ray travelling along `view` (light and
+    /// half vectors depend only on the ray direction).
+    pub fn for_ray(&self, view: V3) -> RayShading<'_> {
+        let v = scale(view, -1.0);
+        let lights = self
+            .lights
+            .iter()
+            .map(|l| {
+                let ld = l.to_light.unwrap_or(v);
+                (ld, normalize(add(ld, v)), l.color)
+            })
+            .collect();
+        let n = self.shininess;
+        RayShading {
+            s: self,
+            v,
+            lights,
+            int_shininess: (n.fract() == 0.0 && (0.0..=4096.0).contains(&n)).then_some(n as i32),
+        }
+    }
+}
+
+/// [`Shading`] prepared for one ray direction.
+pub struct RayShading<'a> {
+    s: &'a Shading,
+    /// Towards the eye.
+    v: V3,
+    /// Per light: towards the light, half vector (None when degenerate), colour.
+    lights: Vec<(V3, Option<V3>, V3)>,
+    /// The exponent when it is a small whole number (repeated multiplication instead of powf).
+    int_shininess: Option<i32>,
+}
+
+impl RayShading<'_> {
+    /// Two-sided Blinn-Phong of `base` with world gradient `g` (zero/non-finite → `base`).
+    #[inline]
+    pub fn shade(&self, base: V3, g: V3) -> V3 {
         let Some(mut n) = normalize(g) else {
             return base;
         };
-        let v = scale(view, -1.0);
+        let v = self.v;
         if dot(n, v) < 0.0 {
             n = scale(n, -1.0);
         }
-        let mut c = scale(base, self.ka);
-        for l in &self.lights {
-            let ld = l.to_light.unwrap_or(v);
+        let sh = self.s;
+        let mut c = scale(base, sh.ka);
+        for &(ld, h, color) in &self.lights {
             let diff = dot(n, ld).max(0.0);
-            let spec = match normalize(add(ld, v)) {
-                Some(h) if diff > 0.0 => dot(n, h).max(0.0).powf(self.shininess),
+            let spec = match h {
+                Some(h) if diff > 0.0 => {
+                    let x = dot(n, h).max(0.0);
+                    match self.int_shininess {
+                        Some(e) => x.powi(e),
+                        None => x.powf(sh.shininess),
+                    }
+                }
                 _ => 0.0,
             };
             for k in 0..3 {
-                c[k] += l.color[k] * (self.kd * diff * base[k] + self.ks * spec);
+                c[k] += color[k] * (sh.kd * diff * base[k] + sh.ks * spec);
             }
         }
         c
@@ -200,12 +246,39 @@ fn ray_interval(ctx: &FrameCtx, o: V3, d: V3) -> (f64, f64) {
     (t0, t1)
 }
 
-/// Marches from `t0` to `t1` calling `f(t, index_position, value, first)` at every sample that
-/// can contribute (`first`: the ray's first sample); `f` returns false to stop. With skipping on,
-/// samples in non-resident bricks and in cells that cannot contribute this frame are jumped over
-/// (to the exit of the brick/cell, one sample of margin), which removes only samples whose
-/// contribution is exactly zero.
-fn march(ctx: &FrameCtx, o: V3, d: V3, u: f64, mut f: impl FnMut(f64, V3, f32, bool) -> bool) {
+/// `ceil(x)` as an integer without a libm call (x clamped to ±1e18 first, far beyond any ray).
+#[inline(always)]
+fn ceil_i64(x: f64) -> i64 {
+    let x = x.clamp(-1e18, 1e18);
+    let i = x as i64;
+    if (i as f64) < x {
+        i + 1
+    } else {
+        i
+    }
+}
+
+/// Marches from `t0` to `t1` calling `f(t, index_position, value, first, loc)` at every sample
+/// that can contribute (`first`: the ray's first sample; `loc`: where it was read, for
+/// gradients); `f` returns false to stop.
+///
+/// Samples sit at `t_k = (k + u)·Δ`, each computed afresh as `o + d·t_k` (no accumulated
+/// increments, so a sample's value does not depend on how the ray got there, nor on the brick
+/// size). The brick and cell of the previous sample are kept, so a sample is only looked up when
+/// it enters a new cell. A cell the occupancy grid marks as skippable (non-resident, or unable
+/// to contribute) is left in one jump to the exit of the largest box of skippable cells around
+/// it (Chebyshev distance grid), landing one sample early: that removes only samples whose
+/// contribution is exactly zero, so the image does not change with skipping.
+/// `T` is the voxel type every brick of the level holds (a brick of another type is never
+/// read; see [`Integrator::li`]).
+#[inline(always)]
+fn march<T: Voxel>(
+    ctx: &FrameCtx,
+    o: V3,
+    d: V3,
+    u: f64,
+    mut f: impl FnMut(f64, V3, f32, bool, &Loc) -> bool,
+) {
     let (t0, t1) = ray_interval(ctx, o, d);
     if t0.is_nan() || t1.is_nan() || t0 > t1 {
         return;
@@ -214,44 +287,63 @@ fn march(ctx: &FrameCtx, o: V3, d: V3, u: f64, mut f: impl FnMut(f64, V3, f32, b
     let g = &view.geom;
     let oi = g.index(o);
     let di = g.index_dir(d);
+    let inv: V3 = std::array::from_fn(|a| 1.0 / di[a]);
     let step = ctx.step;
-    let k0 = (t0 / step - u).ceil() as i64;
+    let inv_step = 1.0 / step;
+    let k0 = ceil_i64(t0 / step - u);
     let mut k = k0;
-    let b = view.b as f64;
-    let jump = |k: i64, te: f64| (k + 1).max((te / step - u).ceil() as i64 - 1);
+    // the cell the cached brick data belongs to (none yet)
+    let mut cur = [i64::MIN; 3];
+    let mut brick = 0usize;
+    let mut off = [0i64; 3];
+    let mut vox: &[T] = &[];
+    let (mut sy, mut sz) = (0usize, 0usize);
     loop {
         let t = (k as f64 + u) * step;
         if t > t1 {
             break;
         }
         let p = add(oi, scale(di, t));
-        match view.locate(p) {
-            Some(loc) => {
-                if ctx.skip && view.cell_empty(&loc) {
-                    let (lo, hi) = view.cell_box(p);
-                    k = jump(k, ray_box(oi, di, lo, hi).1);
-                    continue;
+        let (fl, fr) = view.split(p);
+        let c = view.cell_of(fl);
+        // element-wise (an array compare goes through memory and stalls store forwarding)
+        if c[0] != cur[0] || c[1] != cur[1] || c[2] != cur[2] {
+            let dist = view.occ_at(c);
+            if dist > 0 {
+                let te = view.empty_box_exit(c, dist, oi, di, inv);
+                if te - step >= t1 {
+                    break; // the rest of the ray (with one sample of margin) is skippable
                 }
-                if !f(t, p, view.interp(&loc), k == k0) {
-                    return;
-                }
+                k = (k + 1).max(ceil_i64(te * inv_step - u) - 1);
+                continue;
+            }
+            let (bi, o3) = view.cell_brick(c);
+            let Some((br, v)) = view.bricks[bi]
+                .as_ref()
+                .and_then(|b| T::slice(&b.voxels).map(|v| (b, v)))
+            else {
+                // unreachable: occupancy 0 implies resident, and a level holds one type
                 k += 1;
-            }
-            None if ctx.skip => {
-                let gb = view.brick_of(p);
-                let lo: V3 =
-                    std::array::from_fn(|a| if gb[a] == 0 { -1e30 } else { gb[a] as f64 * b });
-                let hi: V3 = std::array::from_fn(|a| {
-                    if gb[a] + 1 >= view.grid[a] as i64 {
-                        1e30
-                    } else {
-                        (gb[a] + 1) as f64 * b
-                    }
-                });
-                k = jump(k, ray_box(oi, di, lo, hi).1);
-            }
-            None => k += 1,
+                continue;
+            };
+            cur = c;
+            brick = bi;
+            off = o3;
+            vox = v;
+            sy = br.dims[0];
+            sz = br.dims[0] * br.dims[1];
         }
+        let i0 = [
+            (fl[0] - off[0]) as usize,
+            (fl[1] - off[1]) as usize,
+            (fl[2] - off[2]) as usize,
+        ];
+        let v = trilinear(vox, i0[0] + sy * i0[1] + sz * i0[2], sy, sz, fr);
+        let loc = Loc { brick, i0, f: fr };
+        if !f(t, p, v, k == k0, &loc) {
+            return;
+        }
+        k += 1;
     }
 }
 
@@ -322,6 +414,17 @@ impl Integrator {
 
     /// Radiance for pixel centre (px, py) with jitter `u` ∈ [0, 1).
     pub fn li(&self, ctx: &FrameCtx, px: f64, py: f64, u: f64) -> PixelOut {
+        // every brick of a level holds the same voxel type: one monomorphised path per type
+        match ctx.view.voxel_kind() {
+            Some(Voxels::U8(_)) => self.li_t::<u8>(ctx, px, py, u),
+            Some(Voxels::U16(_)) => self.li_t::<u16>(ctx, px, py, u),
+            Some(Voxels::I16(_)) => self.li_t::<i16>(ctx, px, py, u),
+            _ => self.li_t::<f32>(ctx, px, py, u),
+        }
+    }
+
+    /// [`Integrator::li`] for voxel type `T`.
+    fn li_t<T: Voxel>(&self, ctx: &FrameCtx, px: f64, py: f64, u: f64) -> PixelOut {
         if let Integrator::Slice {
             plane,
             window,
@@ -339,6 +442,7 @@ impl Integrator {
                     t: 1.0,
                     depth: f64::INFINITY,
                 };
+                let rs = shading.as_ref().map(|s| s.for_ray(d));
                 let own;
                 let lut = match lut {
                     Some(l) => l,
@@ -347,13 +451,13 @@ impl Integrator {
                         &own
                     }
                 };
-                march(ctx, o, d, u, |t, p, v, _| {
+                march::<T>(ctx, o, d, u, |t, p, v, _, loc| {
                     let (col, a) = lut.lookup(v);
                     if a > 0.0 {
                         let col = [col[0] as f64, col[1] as f64, col[2] as f64];
                         let a = a as f64;
-                        let col = match shading {
-                            Some(s) => s.shade(col, view.gradient(p), d),
+                        let col = match &rs {
+                            Some(s) => s.shade(col, view.gradient_at(p, loc)),
                             None => col,
                         };
                         acc.add(col, a, t);
@@ -363,21 +467,22 @@ impl Integrator {
                 acc.out()
             }
             Integrator::Tf2d { tf, shading } => {
+                let rs = shading.as_ref().map(|s| s.for_ray(d));
                 let mut acc = Accum {
                     c: [0.0; 3],
                     t: 1.0,
                     depth: f64::INFINITY,
                 };
-                march(ctx, o, d, u, |t, p, v, _| {
+                march::<T>(ctx, o, d, u, |t, p, v, _, loc| {
                     if v.is_nan() {
                         return true;
                     }
-                    let g = view.gradient(p);
+                    let g = view.gradient_at(p, loc);
                     let (col, a) = tf.eval(v as f64, length(g));
                     if a > 0.0 {
                         let a = correct_opacity(a, ctx.ratio);
-                        let col = match shading {
-                            Some(s) => s.shade(col, g, d),
+                        let col = match &rs {
+                            Some(s) => s.shade(col, g),
                             None => col,
                         };
                         acc.add(col, a, t);
@@ -390,7 +495,7 @@ impl Integrator {
                 iso,
                 color,
                 shading,
-            } => match first_hit(ctx, o, d, u, *iso) {
+            } => match first_hit::<T>(ctx, o, d, u, *iso) {
                 Some((t, p)) => {
                     let c = shading.shade(*color, view.gradient(p), d);
                     PixelOut {
@@ -411,8 +516,8 @@ impl Integrator {
                 focus_color,
                 shading,
             } => {
-                let ctxh = first_hit(ctx, o, d, u, *context_iso);
-                let foch = first_hit(ctx, o, d, u, *focus_iso);
+                let ctxh = first_hit::<T>(ctx, o, d, u, *context_iso);
+                let foch = first_hit::<T>(ctx, o, d, u, *focus_iso);
                 let shade_at = |p: V3, col: &V3| shading.shade(*col, view.gradient(p), d);
                 match (ctxh, foch) {
                     (None, None) => PixelOut::EMPTY,
@@ -463,7 +568,7 @@ impl Integrator {
                 }
                 let mut best = f32::NEG_INFINITY;
                 let mut bt = f64::INFINITY;
-                march(ctx, o, d, u, |t, _, v, _| {
+                march::<T>(ctx, o, d, u, |t, _, v, _, _| {
                     if v > best {
                         best = v;
                         bt = t;
@@ -491,7 +596,7 @@ impl Integrator {
 /// First crossing into `v ≥ iso` along the ray, refined by bisection (12 halvings) and a final
 /// secant step on the bracket [t − Δ, t] (sampled afresh, so skipping cannot change it); a ray
 /// whose first sample is inside hits where it enters (box face or clip plane).
-fn first_hit(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)> {
+fn first_hit<T: Voxel>(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)> {
     let view = ctx.view;
     let g = &view.geom;
     let oi = g.index(o);
@@ -504,7 +609,7 @@ fn first_hit(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)
             _ => None,
         }
     };
-    march(ctx, o, d, u, |t, p, v, first| {
+    march::<T>(ctx, o, d, u, |t, p, v, first, _| {
         let v = v as f64;
         if v.is_nan() || v < iso {
             return true;

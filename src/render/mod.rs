@@ -35,7 +35,7 @@ use rayon::prelude::*;
 use scene::{Lod, Mode, Projection, Scene, SliceOrientation};
 use source::{brick_dims, BrickSource};
 use std::collections::HashMap;
-use volume::{BrickData, LevelView};
+use volume::{cell_edge, BrickData, LevelView};
 
 /// Renderer errors.
 #[derive(Debug, thiserror::Error)]
@@ -127,10 +127,10 @@ impl BrickCache {
     }
 }
 
-fn brick_bytes(d: [u64; 3]) -> u64 {
+fn brick_bytes(d: [u64; 3], per_voxel: u64) -> u64 {
     d[0].saturating_mul(d[1])
         .saturating_mul(d[2])
-        .saturating_mul(4)
+        .saturating_mul(per_voxel)
 }
 
 /// Everything resolved for one frame.
@@ -630,7 +630,12 @@ impl<'a> Renderer<'a> {
         let d = info.levels[level].dims;
         bricks
             .iter()
-            .map(|&gr| brick_bytes(brick_dims(d, info.brick_size, info.ghost, gr)))
+            .map(|&gr| {
+                brick_bytes(
+                    brick_dims(d, info.brick_size, info.ghost, gr),
+                    self.source.resident_voxel_bytes(),
+                )
+            })
             .fold(0u64, |a, x| a.saturating_add(x))
     }
 
@@ -714,18 +719,7 @@ impl<'a> Renderer<'a> {
         let mut view = self.load(level, needed, st)?;
         if plan.skip && !matches!(plan.integrator, Integrator::Slice { .. }) {
             let integ = &plan.integrator;
-            view.empty_cells = view
-                .bricks
-                .iter()
-                .map(|b| match b {
-                    Some(b) => b
-                        .cells
-                        .iter()
-                        .map(|&[mn, mx]| !integ.brick_may_contribute(mn as f64, mx as f64))
-                        .collect(),
-                    None => Vec::new(),
-                })
-                .collect();
+            view.build_occupancy(Some(&|mn, mx| integ.brick_may_contribute(mn, mx)));
         }
         Ok(view)
     }
@@ -856,7 +850,7 @@ impl<'a> Renderer<'a> {
                     break;
                 }
                 if let Some((bd, _, _)) = self.cache.map.remove(&k) {
-                    self.cache.used -= (bd.voxels.len() * 4) as u64;
+                    self.cache.used -= bd.bytes();
                     st.evicted += 1;
                 }
             }
@@ -867,7 +861,7 @@ impl<'a> Renderer<'a> {
                 .par_iter()
                 .map(|&g| {
                     let bd = brick_dims(d, info.brick_size, info.ghost, g);
-                    let v = src.read_brick(level, g)?;
+                    let v = src.read_voxels(level, g)?;
                     if v.len() as u64 != bd[0] * bd[1] * bd[2] {
                         return Err(RenderError::Read(format!(
                             "level {level} brick {g:?}: {} voxels, expected {:?}",
@@ -879,6 +873,7 @@ impl<'a> Renderer<'a> {
                         v,
                         [bd[0] as usize, bd[1] as usize, bd[2] as usize],
                         info.ghost as usize,
+                        cell_edge(info.brick_size as i64) as usize,
                     ))
                 })
                 .collect()
@@ -891,7 +886,7 @@ impl<'a> Renderer<'a> {
                 .brick_meta(level, g)
                 .map(|m| m.stored_bytes)
                 .unwrap_or(0);
-            self.cache.used += (bd.voxels.len() * 4) as u64;
+            self.cache.used += bd.bytes();
             self.cache.map.insert((level, g), (bd, frame, seq));
         }
         let mut bricks = vec![None; grid[0] as usize * grid[1] as usize * grid[2] as usize];
@@ -900,19 +895,13 @@ impl<'a> Renderer<'a> {
                 + grid[0] as usize * (g[1] as usize + grid[1] as usize * g[2] as usize);
             bricks[i] = self.cache.map.get(&(level, g)).map(|e| e.0.clone());
         }
-        Ok(LevelView {
-            geom: self.geoms[level].clone(),
-            b: info.brick_size as i64,
-            ghost: info.ghost as i64,
-            shift: if info.brick_size.is_power_of_two() {
-                Some(info.brick_size.trailing_zeros())
-            } else {
-                None
-            },
+        Ok(LevelView::new(
+            self.geoms[level].clone(),
+            info.brick_size as i64,
+            info.ghost as i64,
             grid,
-            empty_cells: vec![Vec::new(); bricks.len()],
             bricks,
-        })
+        ))
     }
 }
 

@@ -2,17 +2,106 @@
 //! every central difference local to one brick; no seams at brick boundaries).
 
 use super::geometry::{mat_vec, LevelGeom, V3};
+pub use super::source::Voxels;
 use std::sync::Arc;
 
-/// Edge of the cells (in core voxels) whose value ranges drive skipping inside a brick.
+/// A voxel type the sampler reads directly (each value converts to f32 exactly).
+pub trait Voxel: Copy + Send + Sync + 'static {
+    /// True when every value is finite (integer types): the NaN rule's zero-weight test in
+    /// [`trilinear`] is then not needed (for finite corners `a·1 + b·0 = a` exactly).
+    const FINITE: bool;
+    /// The value as f32.
+    fn to_f32(self) -> f32;
+    /// The slice, when `v` holds this type.
+    fn slice(v: &Voxels) -> Option<&[Self]>;
+    /// Start value of a running minimum (+inf for floats).
+    const HIGHEST: Self;
+    /// Start value of a running maximum (−inf for floats).
+    const LOWEST: Self;
+    /// Minimum ignoring NaN.
+    fn vmin(a: Self, b: Self) -> Self;
+    /// Maximum ignoring NaN.
+    fn vmax(a: Self, b: Self) -> Self;
+}
+
+macro_rules! int_voxel {
+    ($t:ty, $var:ident) => {
+        impl Voxel for $t {
+            const FINITE: bool = true;
+            #[inline(always)]
+            fn to_f32(self) -> f32 {
+                self as f32
+            }
+            #[inline(always)]
+            fn slice(v: &Voxels) -> Option<&[Self]> {
+                match v {
+                    Voxels::$var(x) => Some(x),
+                    _ => None,
+                }
+            }
+            const HIGHEST: Self = <$t>::MAX;
+            const LOWEST: Self = <$t>::MIN;
+            #[inline(always)]
+            fn vmin(a: Self, b: Self) -> Self {
+                a.min(b)
+            }
+            #[inline(always)]
+            fn vmax(a: Self, b: Self) -> Self {
+                a.max(b)
+            }
+        }
+    };
+}
+int_voxel!(u8, U8);
+int_voxel!(u16, U16);
+int_voxel!(i16, I16);
+
+impl Voxel for f32 {
+    const FINITE: bool = false;
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self
+    }
+    #[inline(always)]
+    fn slice(v: &Voxels) -> Option<&[Self]> {
+        match v {
+            Voxels::F32(x) => Some(x),
+            _ => None,
+        }
+    }
+    const HIGHEST: Self = f32::INFINITY;
+    const LOWEST: Self = f32::NEG_INFINITY;
+    // f32::min/max ignore a NaN operand
+    #[inline(always)]
+    fn vmin(a: Self, b: Self) -> Self {
+        a.min(b)
+    }
+    #[inline(always)]
+    fn vmax(a: Self, b: Self) -> Self {
+        a.max(b)
+    }
+}
+
+/// Edge of the cells (in core voxels) whose value ranges drive skipping inside a brick, for
+/// brick sizes that are a multiple of it; other brick sizes use one cell per brick.
 pub const CELL: i64 = 8;
 
+/// Cell edge used for a brick core edge `b`: [`CELL`] when it divides `b`, else `b`. Cells then
+/// tile the level on a global grid and never straddle a brick boundary.
+pub fn cell_edge(b: i64) -> i64 {
+    if b % CELL == 0 {
+        CELL
+    } else {
+        b.max(1)
+    }
+}
+
 /// One resident brick: component-0 voxels incl. ghost, its dims, and the value range of every
-/// 8³ cell of its core over the cell's trilinear support (the cell plus one voxel up).
+/// cell of its core over the cell's trilinear support (the cell plus one voxel up).
 #[derive(Debug, Clone)]
 pub struct BrickData {
     /// Voxels, x fastest.
-    pub voxels: Arc<[f32]>,
+    pub voxels: Voxels,
     /// Dims incl. ghost.
     pub dims: [usize; 3],
     /// Per cell `[min, max]` (NaN ignored; all-NaN → `[+inf, −inf]`), x fastest.
@@ -22,42 +111,75 @@ pub struct BrickData {
 }
 
 impl BrickData {
-    /// Wraps decoded voxels and computes the cell ranges.
-    pub fn new(voxels: Vec<f32>, dims: [usize; 3], ghost: usize) -> BrickData {
-        let c = CELL as usize;
-        let core: [usize; 3] = std::array::from_fn(|a| dims[a].saturating_sub(2 * ghost).max(1));
-        let cgrid: [usize; 3] = std::array::from_fn(|a| core[a].div_ceil(c));
-        let mut cells = vec![[f32::INFINITY, f32::NEG_INFINITY]; cgrid[0] * cgrid[1] * cgrid[2]];
-        for cz in 0..cgrid[2] {
-            for cy in 0..cgrid[1] {
-                for cx in 0..cgrid[0] {
-                    let cc = [cx, cy, cz];
-                    let lo: [usize; 3] = std::array::from_fn(|a| ghost + cc[a] * c);
-                    let hi: [usize; 3] = std::array::from_fn(|a| (lo[a] + c + 1).min(dims[a]));
-                    let mut mn = f32::INFINITY;
-                    let mut mx = f32::NEG_INFINITY;
-                    for z in lo[2]..hi[2] {
-                        for y in lo[1]..hi[1] {
-                            let row = (y + dims[1] * z) * dims[0];
-                            for &v in &voxels[row + lo[0]..row + hi[0]] {
-                                if !v.is_nan() {
-                                    mn = mn.min(v);
-                                    mx = mx.max(v);
-                                }
-                            }
-                        }
-                    }
-                    cells[cx + cgrid[0] * (cy + cgrid[1] * cz)] = [mn, mx];
-                }
-            }
-        }
+    /// Wraps decoded voxels and computes the ranges of cells of edge `cell` (see [`cell_edge`]).
+    /// Separable: per row the x-runs of each cell (plus one voxel) are reduced, then those over
+    /// y, then over z, so every voxel is read once.
+    pub fn new(voxels: Voxels, dims: [usize; 3], ghost: usize, cell: usize) -> BrickData {
+        let (cells, cgrid) = match &voxels {
+            Voxels::U8(v) => cell_ranges(v, dims, ghost, cell),
+            Voxels::U16(v) => cell_ranges(v, dims, ghost, cell),
+            Voxels::I16(v) => cell_ranges(v, dims, ghost, cell),
+            Voxels::F32(v) => cell_ranges(v, dims, ghost, cell),
+        };
         BrickData {
-            voxels: Arc::from(voxels),
+            voxels,
             dims,
             cells: Arc::from(cells),
             cgrid,
         }
     }
+
+    /// Bytes of voxels held.
+    pub fn bytes(&self) -> u64 {
+        self.voxels.bytes()
+    }
+}
+
+/// Ranges of the cells of edge `cell` of a brick (see [`BrickData::new`]) and the cell grid.
+/// Per row of cells, the rows of their (y, z) support are reduced element-wise into one
+/// min and one max row (vectorised), then each cell's x-run of those.
+fn cell_ranges<T: Voxel>(
+    voxels: &[T],
+    dims: [usize; 3],
+    ghost: usize,
+    cell: usize,
+) -> (Vec<[f32; 2]>, [usize; 3]) {
+    let c = cell.max(1);
+    let core: [usize; 3] = std::array::from_fn(|a| dims[a].saturating_sub(2 * ghost).max(1));
+    let cgrid: [usize; 3] = std::array::from_fn(|a| core[a].div_ceil(c));
+    // support of cell i along an axis: [ghost + i·c, min(ghost + i·c + c + 1, dims))
+    let span = |a: usize, i: usize| -> (usize, usize) {
+        let lo = ghost + i * c;
+        (lo.min(dims[a]), (lo + c + 1).min(dims[a]))
+    };
+    let nx = dims[0];
+    let mut mn = vec![T::HIGHEST; nx];
+    let mut mx = vec![T::LOWEST; nx];
+    let mut cells = Vec::with_capacity(cgrid[0] * cgrid[1] * cgrid[2]);
+    for cz in 0..cgrid[2] {
+        let (z0, z1) = span(2, cz);
+        for cy in 0..cgrid[1] {
+            let (y0, y1) = span(1, cy);
+            mn.fill(T::HIGHEST);
+            mx.fill(T::LOWEST);
+            for z in z0..z1 {
+                for y in y0..y1 {
+                    let row = &voxels[(y + dims[1] * z) * nx..][..nx];
+                    for ((a, b), &v) in mn.iter_mut().zip(mx.iter_mut()).zip(row) {
+                        *a = T::vmin(*a, v);
+                        *b = T::vmax(*b, v);
+                    }
+                }
+            }
+            for cx in 0..cgrid[0] {
+                let (x0, x1) = span(0, cx);
+                let lo = mn[x0..x1].iter().fold(T::HIGHEST, |a, &b| T::vmin(a, b));
+                let hi = mx[x0..x1].iter().fold(T::LOWEST, |a, &b| T::vmax(a, b));
+                cells.push([lo.to_f32(), hi.to_f32()]);
+            }
+        }
+    }
+    (cells, cgrid)
 }
 
 /// Where a sample falls: brick index, local voxel of the lower stencil corner, fractions.
@@ -71,7 +193,8 @@ pub struct Loc {
     pub f: [f32; 3],
 }
 
-/// Read-only view of a level for one frame: the bricks that the frame needs (others `None`).
+/// Read-only view of a level for one frame: the bricks that the frame needs (others `None`),
+/// and a flat per-cell occupancy grid for empty-space skipping.
 pub struct LevelView {
     /// Geometry of the level.
     pub geom: LevelGeom,
@@ -85,12 +208,69 @@ pub struct LevelView {
     pub grid: [u32; 3],
     /// Resident bricks, x fastest over the grid.
     pub bricks: Vec<Option<BrickData>>,
-    /// Per brick, per cell: true when no sample in the cell can contribute this frame (empty
-    /// vectors: no cell skipping).
-    pub empty_cells: Vec<Vec<bool>>,
+    /// Cell edge ([`cell_edge`] of `b`).
+    pub cell: i64,
+    /// log2(cell) when it is a power of two.
+    pub cell_shift: Option<u32>,
+    /// Cells per axis over the whole level.
+    pub cdims: [usize; 3],
+    /// Per cell (x fastest): 0 when its samples must be taken; otherwise d ≥ 1 such that every
+    /// cell within Chebyshev distance d − 1 (in cells) holds no sample that can contribute
+    /// (non-resident, or skipped as empty). Built by [`LevelView::build_occupancy`].
+    pub occ: Vec<u8>,
+    /// Per axis: brick coordinate of each cell coordinate.
+    cell_brick: [Vec<u32>; 3],
+    /// Per axis: `n − 1` (largest voxel centre index).
+    nm1: [f64; 3],
+    /// Index of the first resident brick.
+    first_resident: Option<usize>,
 }
 
 impl LevelView {
+    /// A view of `bricks` (x fastest over `grid`). Every cell of a resident brick starts as
+    /// "sample it" and every other cell as skipped; [`LevelView::build_occupancy`] refines that.
+    pub fn new(
+        geom: LevelGeom,
+        b: i64,
+        ghost: i64,
+        grid: [u32; 3],
+        bricks: Vec<Option<BrickData>>,
+    ) -> LevelView {
+        let cell = cell_edge(b);
+        let dims = geom.dims;
+        let cdims: [usize; 3] = std::array::from_fn(|a| dims[a].div_ceil(cell as u64) as usize);
+        let cell_brick: [Vec<u32>; 3] = std::array::from_fn(|a| {
+            (0..cdims[a])
+                .map(|c| ((c as i64 * cell) / b) as u32)
+                .collect()
+        });
+        let mut v = LevelView {
+            first_resident: bricks.iter().position(|b| b.is_some()),
+            nm1: std::array::from_fn(|a| (dims[a] - 1) as f64),
+            geom,
+            b,
+            ghost,
+            shift: if b > 0 && (b as u64).is_power_of_two() {
+                Some(b.trailing_zeros())
+            } else {
+                None
+            },
+            grid,
+            bricks,
+            cell,
+            cell_shift: if (cell as u64).is_power_of_two() {
+                Some(cell.trailing_zeros())
+            } else {
+                None
+            },
+            cdims,
+            occ: Vec::new(),
+            cell_brick,
+        };
+        v.build_occupancy(None);
+        v
+    }
+
     /// Index of brick `g` in `bricks`.
     pub fn brick_index(&self, g: [i64; 3]) -> usize {
         (g[0] + self.grid[0] as i64 * (g[1] + self.grid[1] as i64 * g[2])) as usize
@@ -105,9 +285,120 @@ impl LevelView {
         })
     }
 
+    /// The voxels of some resident brick (all bricks of a level hold the same type), `None` when
+    /// no brick is resident.
+    pub fn voxel_kind(&self) -> Option<&Voxels> {
+        self.first_resident
+            .and_then(|i| self.bricks[i].as_ref())
+            .map(|b| &b.voxels)
+    }
+
     /// Whether the brick holding `p` is resident.
     pub fn resident(&self, p: V3) -> bool {
         self.bricks[self.brick_index(self.brick_of(p))].is_some()
+    }
+
+    /// Recomputes [`LevelView::occ`]: a cell is sampled when its brick is resident and
+    /// `contributes(min, max)` of its range holds (`None`: every cell of a resident brick), then
+    /// the Chebyshev distance of every other cell to the nearest sampled one (capped at 255).
+    pub fn build_occupancy(&mut self, contributes: Option<&dyn Fn(f64, f64) -> bool>) {
+        let [cx, cy, cz] = self.cdims;
+        let per = (self.b / self.cell) as usize; // cells per brick edge (b is a multiple)
+        let mut occ = vec![255u8; cx * cy * cz];
+        for (bi, br) in self.bricks.iter().enumerate() {
+            let Some(br) = br else { continue };
+            let g = [
+                bi % self.grid[0] as usize,
+                (bi / self.grid[0] as usize) % self.grid[1] as usize,
+                bi / (self.grid[0] as usize * self.grid[1] as usize),
+            ];
+            for lz in 0..br.cgrid[2] {
+                for ly in 0..br.cgrid[1] {
+                    for lx in 0..br.cgrid[0] {
+                        let keep = match contributes {
+                            None => true,
+                            Some(f) => {
+                                let [mn, mx] = br.cells[lx + br.cgrid[0] * (ly + br.cgrid[1] * lz)];
+                                f(mn as f64, mx as f64)
+                            }
+                        };
+                        if keep {
+                            let (x, y, z) = (g[0] * per + lx, g[1] * per + ly, g[2] * per + lz);
+                            occ[x + cx * (y + cy * z)] = 0;
+                        }
+                    }
+                }
+            }
+        }
+        chessboard_distance(&mut occ, self.cdims);
+        self.occ = occ;
+    }
+
+    /// Cell coordinates of voxel `fl` (already clamped to the level).
+    #[inline(always)]
+    pub fn cell_of(&self, fl: [i64; 3]) -> [i64; 3] {
+        match self.cell_shift {
+            Some(s) => [fl[0] >> s, fl[1] >> s, fl[2] >> s],
+            None => [fl[0] / self.cell, fl[1] / self.cell, fl[2] / self.cell],
+        }
+    }
+
+    /// Occupancy entry of cell `c`.
+    #[inline(always)]
+    pub fn occ_at(&self, c: [i64; 3]) -> u8 {
+        let [cx, cy, _] = self.cdims;
+        self.occ[c[0] as usize + cx * (c[1] as usize + cy * c[2] as usize)]
+    }
+
+    /// Brick index (into `bricks`) holding cell `c`, and that brick's local-index offset: the
+    /// local (ghost-inclusive) index of voxel `i` is `i − off`.
+    #[inline]
+    pub fn cell_brick(&self, c: [i64; 3]) -> (usize, [i64; 3]) {
+        let g: [i64; 3] = std::array::from_fn(|a| self.cell_brick[a][c[a] as usize] as i64);
+        (
+            self.brick_index(g),
+            std::array::from_fn(|a| g[a] * self.b - self.ghost),
+        )
+    }
+
+    /// Ray parameter where the ray `oi + t·di` (index space; `inv` = 1/di per axis) leaves the
+    /// box of cells within Chebyshev distance `d − 1` of cell `c` (all of them skippable when
+    /// `occ_at(c) = d`). Box sides on the level border extend to infinity (positions beyond
+    /// clamp into the border cells). +inf when the ray never leaves it.
+    #[inline]
+    pub fn empty_box_exit(&self, c: [i64; 3], d: u8, oi: V3, di: V3, inv: V3) -> f64 {
+        let r = d as i64 - 1;
+        let mut te = f64::INFINITY;
+        for a in 0..3 {
+            if di[a] > 0.0 {
+                let hc = c[a] + r;
+                if hc < self.cdims[a] as i64 - 1 {
+                    te = te.min((((hc + 1) * self.cell) as f64 - oi[a]) * inv[a]);
+                }
+            } else if di[a] < 0.0 {
+                let lc = c[a] - r;
+                if lc > 0 {
+                    te = te.min(((lc * self.cell) as f64 - oi[a]) * inv[a]);
+                }
+            }
+        }
+        te
+    }
+
+    /// Clamps continuous index `p` to the voxel centres and splits it into voxel `fl` (floor)
+    /// and trilinear fractions.
+    #[inline(always)]
+    pub fn split(&self, p: V3) -> ([i64; 3], [f32; 3]) {
+        let mut fl = [0i64; 3];
+        let mut f = [0f32; 3];
+        for a in 0..3 {
+            let pc = p[a].clamp(0.0, self.nm1[a]);
+            // pc ≥ 0, so truncation is floor; pc ≤ n − 1 keeps it in range
+            let q = pc as i64;
+            fl[a] = q;
+            f[a] = (pc - q as f64) as f32;
+        }
+        (fl, f)
     }
 
     /// Locates continuous index `p` (clamped to the voxel centres like the ghost layer); `None`
@@ -134,39 +425,6 @@ impl LevelView {
         Some(Loc { brick, i0, f })
     }
 
-    /// True when the cell holding `loc` cannot contribute this frame.
-    #[inline(always)]
-    pub fn cell_empty(&self, loc: &Loc) -> bool {
-        let e = &self.empty_cells[loc.brick];
-        if e.is_empty() {
-            return false;
-        }
-        let Some(br) = self.bricks[loc.brick].as_ref() else {
-            return false;
-        };
-        let g = self.ghost as usize;
-        let c = CELL as usize;
-        let cc: [usize; 3] = std::array::from_fn(|a| (loc.i0[a] - g) / c);
-        e[cc[0] + br.cgrid[0] * (cc[1] + br.cgrid[1] * cc[2])]
-    }
-
-    /// Index-space box of continuous positions that map into the cell of `p` (infinite on the
-    /// volume's outer sides, where clamping extends it).
-    pub fn cell_box(&self, p: V3) -> (V3, V3) {
-        let mut lo = [0.0; 3];
-        let mut hi = [0.0; 3];
-        for a in 0..3 {
-            let n = self.geom.dims[a] as i64;
-            let fl = (p[a].clamp(0.0, (n - 1) as f64) as i64).min(n - 1);
-            let bs = (fl / self.b) * self.b;
-            let cs = bs + ((fl - bs) / CELL) * CELL;
-            let ce = (cs + CELL).min(bs + self.b);
-            lo[a] = if cs == 0 { -1e30 } else { cs as f64 };
-            hi[a] = if ce >= n { 1e30 } else { ce as f64 };
-        }
-        (lo, hi)
-    }
-
     /// Trilinear interpolation at a located position.
     #[inline(always)]
     pub fn interp(&self, loc: &Loc) -> f32 {
@@ -174,27 +432,13 @@ impl LevelView {
             return f32::NAN;
         };
         let [dx, dy, _] = br.dims;
-        let v = &br.voxels;
-        let f = loc.f;
         let base = loc.i0[0] + dx * (loc.i0[1] + dy * loc.i0[2]);
-        let sx = 1usize;
-        let sy = dx;
-        let sz = dx * dy;
-        #[inline]
-        fn lerp(a: f32, b: f32, t: f32) -> f32 {
-            if t == 0.0 {
-                a
-            } else {
-                a * (1.0 - t) + b * t
-            }
+        match &br.voxels {
+            Voxels::U8(v) => trilinear(v, base, dx, dx * dy, loc.f),
+            Voxels::U16(v) => trilinear(v, base, dx, dx * dy, loc.f),
+            Voxels::I16(v) => trilinear(v, base, dx, dx * dy, loc.f),
+            Voxels::F32(v) => trilinear(v, base, dx, dx * dy, loc.f),
         }
-        let c00 = lerp(v[base], v[base + sx], f[0]);
-        let c10 = lerp(v[base + sy], v[base + sy + sx], f[0]);
-        let c01 = lerp(v[base + sz], v[base + sz + sx], f[0]);
-        let c11 = lerp(v[base + sz + sy], v[base + sz + sy + sx], f[0]);
-        let c0 = lerp(c00, c10, f[1]);
-        let c1 = lerp(c01, c11, f[1]);
-        lerp(c0, c1, f[2])
     }
 
     /// Trilinear sample at continuous index `p` (voxel centres at integers; clamped to the volume
@@ -217,22 +461,35 @@ impl LevelView {
     /// brick holding `p`; otherwise neighbours are looked up, and missing ones give a zero
     /// component. NaN samples give a zero component.
     pub fn gradient(&self, p: V3) -> V3 {
-        let mut gi = [0.0f64; 3];
         if self.ghost >= 2 {
             if let Some(loc) = self.locate(p) {
-                for (a, g) in gi.iter_mut().enumerate() {
-                    let mut hi = loc;
-                    let mut lo = loc;
-                    hi.i0[a] += 1;
-                    lo.i0[a] -= 1;
-                    let d = (self.interp(&hi) as f64 - self.interp(&lo) as f64) * 0.5;
-                    if d.is_finite() {
-                        *g = d;
-                    }
-                }
-                return mat_vec(&self.geom.grad_to_world, gi);
+                return self.gradient_at(p, &loc);
             }
         }
+        self.gradient_lookup(p)
+    }
+
+    /// [`LevelView::gradient`] at `p` already located as `loc` (no second lookup when ghost ≥ 2).
+    #[inline]
+    pub fn gradient_at(&self, p: V3, loc: &Loc) -> V3 {
+        let br = match self.bricks[loc.brick].as_ref() {
+            Some(br) if self.ghost >= 2 => br,
+            _ => return self.gradient_lookup(p),
+        };
+        let [dx, dy, _] = br.dims;
+        let base = loc.i0[0] + dx * (loc.i0[1] + dy * loc.i0[2]);
+        let gi = match &br.voxels {
+            Voxels::U8(v) => central_diff(v, base, dx, dx * dy, loc.f),
+            Voxels::U16(v) => central_diff(v, base, dx, dx * dy, loc.f),
+            Voxels::I16(v) => central_diff(v, base, dx, dx * dy, loc.f),
+            Voxels::F32(v) => central_diff(v, base, dx, dx * dy, loc.f),
+        };
+        mat_vec(&self.geom.grad_to_world, gi)
+    }
+
+    /// Gradient with every stencil point looked up on its own (ghost < 2 or `p` not resident).
+    fn gradient_lookup(&self, p: V3) -> V3 {
+        let mut gi = [0.0f64; 3];
         for (a, g) in gi.iter_mut().enumerate() {
             let mut hi = p;
             let mut lo = p;
@@ -247,5 +504,286 @@ impl LevelView {
             }
         }
         mat_vec(&self.geom.grad_to_world, gi)
+    }
+}
+
+/// Index-space central differences (±1 voxel) of the trilinear field at the stencil `base`, one
+/// voxel of ghost needed on each side; a non-finite difference gives a zero component.
+#[inline]
+fn central_diff<T: Voxel>(v: &[T], base: usize, sy: usize, sz: usize, f: [f32; 3]) -> V3 {
+    let st = [1, sy, sz];
+    let mut gi = [0.0f64; 3];
+    for (a, g) in gi.iter_mut().enumerate() {
+        let hi = trilinear(v, base + st[a], sy, sz, f);
+        let lo = trilinear(v, base - st[a], sy, sz, f);
+        let d = (hi as f64 - lo as f64) * 0.5;
+        if d.is_finite() {
+            *g = d;
+        }
+    }
+    gi
+}
+
+/// Trilinear interpolation of the 2×2×2 stencil whose lower corner is `v[base]` (`sy`, `sz`:
+/// row and plane strides; fractions `f`). A corner with weight exactly 0 is not read into the
+/// result, so a NaN there cannot leak in (the NaN rule; integer types skip the test, which
+/// gives the same value for finite corners).
+#[inline(always)]
+pub fn trilinear<T: Voxel>(v: &[T], base: usize, sy: usize, sz: usize, f: [f32; 3]) -> f32 {
+    let s = &v[base..base + sz + sy + 2];
+    #[cfg(target_arch = "x86_64")]
+    if T::FINITE {
+        // SSE2 (part of x86_64): the four x-lerps in one vector, then y, then z; every lane does
+        // the scalar operations below in the same order, so the value is the same to the bit
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is always available on x86_64; only register arithmetic, no memory access.
+        unsafe {
+            let lo = _mm_set_ps(
+                s[sz + sy].to_f32(),
+                s[sz].to_f32(),
+                s[sy].to_f32(),
+                s[0].to_f32(),
+            );
+            let hi = _mm_set_ps(
+                s[sz + sy + 1].to_f32(),
+                s[sz + 1].to_f32(),
+                s[sy + 1].to_f32(),
+                s[1].to_f32(),
+            );
+            let one = _mm_set1_ps(1.0);
+            let fx = _mm_set1_ps(f[0]);
+            // lanes [c00, c10, c01, c11]
+            let c = _mm_add_ps(_mm_mul_ps(lo, _mm_sub_ps(one, fx)), _mm_mul_ps(hi, fx));
+            // low lanes [c00, c01], high lanes [c10, c11]
+            let c = _mm_shuffle_ps::<0b11_01_10_00>(c, c);
+            let fy = _mm_set1_ps(f[1]);
+            let cy = _mm_add_ps(
+                _mm_mul_ps(c, _mm_sub_ps(one, fy)),
+                _mm_mul_ps(_mm_movehl_ps(c, c), fy),
+            );
+            let c0 = _mm_cvtss_f32(cy);
+            let c1 = _mm_cvtss_f32(_mm_shuffle_ps::<0b01_01_01_01>(cy, cy));
+            return c0 * (1.0 - f[2]) + c1 * f[2];
+        }
+    }
+    #[inline(always)]
+    fn lerp<const CHECK: bool>(a: f32, b: f32, t: f32) -> f32 {
+        if CHECK && t == 0.0 {
+            a
+        } else {
+            a * (1.0 - t) + b * t
+        }
+    }
+    let lerp = if T::FINITE {
+        lerp::<false>
+    } else {
+        lerp::<true>
+    };
+    let c00 = lerp(s[0].to_f32(), s[1].to_f32(), f[0]);
+    let c10 = lerp(s[sy].to_f32(), s[sy + 1].to_f32(), f[0]);
+    let c01 = lerp(s[sz].to_f32(), s[sz + 1].to_f32(), f[0]);
+    let c11 = lerp(s[sz + sy].to_f32(), s[sz + sy + 1].to_f32(), f[0]);
+    let c0 = lerp(c00, c10, f[1]);
+    let c1 = lerp(c01, c11, f[1]);
+    lerp(c0, c1, f[2])
+}
+
+/// In place: cells holding 0 keep it, every other cell gets its Chebyshev (chessboard) distance
+/// in cells to the nearest 0 cell, capped at 255 (two raster passes with the 13 causal
+/// neighbours each, exact for this metric).
+fn chessboard_distance(d: &mut [u8], dims: [usize; 3]) {
+    let [nx, ny, nz] = dims;
+    let at = |x: usize, y: usize, z: usize| x + nx * (y + ny * z);
+    // forward: neighbours that precede (x, y, z) in raster order
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                let i = at(x, y, z);
+                if d[i] == 0 {
+                    continue;
+                }
+                let mut m = d[i];
+                for dz in -1i64..=0 {
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            if dz == 0 && (dy > 0 || (dy == 0 && dx >= 0)) {
+                                continue;
+                            }
+                            let (qx, qy, qz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
+                            if qx < 0 || qy < 0 || qz < 0 || qx >= nx as i64 || qy >= ny as i64 {
+                                continue;
+                            }
+                            let v = d[at(qx as usize, qy as usize, qz as usize)];
+                            m = m.min(v.saturating_add(1));
+                        }
+                    }
+                }
+                d[i] = m;
+            }
+        }
+    }
+    // backward: neighbours that follow
+    for z in (0..nz).rev() {
+        for y in (0..ny).rev() {
+            for x in (0..nx).rev() {
+                let i = at(x, y, z);
+                if d[i] == 0 {
+                    continue;
+                }
+                let mut m = d[i];
+                for dz in 0i64..=1 {
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            if dz == 0 && (dy < 0 || (dy == 0 && dx <= 0)) {
+                                continue;
+                            }
+                            let (qx, qy, qz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
+                            if qx < 0
+                                || qy < 0
+                                || qx >= nx as i64
+                                || qy >= ny as i64
+                                || qz >= nz as i64
+                            {
+                                continue;
+                            }
+                            let v = d[at(qx as usize, qy as usize, qz as usize)];
+                            m = m.min(v.saturating_add(1));
+                        }
+                    }
+                }
+                d[i] = m;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The two-pass transform equals the brute-force Chebyshev distance to the nearest 0 cell
+    /// (capped at 255) on a random grid.
+    #[test]
+    fn chessboard_distance_matches_brute_force() {
+        let dims = [7usize, 5, 6];
+        let n = dims[0] * dims[1] * dims[2];
+        let mut s = 99u64;
+        let mut d: Vec<u8> = (0..n)
+            .map(|_| {
+                s = crate::render::splitmix(s);
+                if s % 11 == 0 {
+                    0
+                } else {
+                    255
+                }
+            })
+            .collect();
+        let zeros: Vec<[i64; 3]> = (0..n)
+            .filter(|&i| d[i] == 0)
+            .map(|i| {
+                [
+                    (i % dims[0]) as i64,
+                    ((i / dims[0]) % dims[1]) as i64,
+                    (i / (dims[0] * dims[1])) as i64,
+                ]
+            })
+            .collect();
+        assert!(!zeros.is_empty());
+        chessboard_distance(&mut d, dims);
+        for i in 0..n {
+            let p = [
+                (i % dims[0]) as i64,
+                ((i / dims[0]) % dims[1]) as i64,
+                (i / (dims[0] * dims[1])) as i64,
+            ];
+            let want = zeros
+                .iter()
+                .map(|z| (0..3).map(|a| (z[a] - p[a]).abs()).max().unwrap_or(0))
+                .min()
+                .unwrap_or(255)
+                .min(255);
+            assert_eq!(d[i] as i64, want, "cell {p:?}");
+        }
+        // no zero at all: everything stays at the cap
+        let mut e = vec![255u8; 8];
+        chessboard_distance(&mut e, [2, 2, 2]);
+        assert!(e.iter().all(|&x| x == 255));
+    }
+
+    /// Cell ranges (separable, vectorised) equal a direct scan of each cell's support, for u8
+    /// and for f32 with NaN, with a partial last cell.
+    #[test]
+    fn cell_ranges_match_direct_scan() {
+        let ghost = 2usize;
+        let core = [20usize, 16, 9]; // 20 = 8 + 8 + 4: partial last cell along x
+        let dims: [usize; 3] = std::array::from_fn(|a| core[a] + 2 * ghost);
+        let n = dims[0] * dims[1] * dims[2];
+        let mut s = 7u64;
+        let raw: Vec<u8> = (0..n)
+            .map(|_| {
+                s = crate::render::splitmix(s);
+                (s % 251) as u8
+            })
+            .collect();
+        let fl: Vec<f32> = raw
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                if i % 37 == 0 {
+                    f32::NAN
+                } else {
+                    v as f32 - 100.0
+                }
+            })
+            .collect();
+        let c = 8usize;
+        let (cu, gu) = cell_ranges(&raw, dims, ghost, c);
+        let (cf, gf) = cell_ranges(&fl, dims, ghost, c);
+        assert_eq!(gu, [3, 2, 2]);
+        assert_eq!(gu, gf);
+        for cz in 0..gu[2] {
+            for cy in 0..gu[1] {
+                for cx in 0..gu[0] {
+                    let cc = [cx, cy, cz];
+                    let lo: [usize; 3] = std::array::from_fn(|a| ghost + cc[a] * c);
+                    let hi: [usize; 3] = std::array::from_fn(|a| (lo[a] + c + 1).min(dims[a]));
+                    let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
+                    let (mut fa, mut fb) = (f32::INFINITY, f32::NEG_INFINITY);
+                    for z in lo[2]..hi[2] {
+                        for y in lo[1]..hi[1] {
+                            for x in lo[0]..hi[0] {
+                                let i = x + dims[0] * (y + dims[1] * z);
+                                a = a.min(raw[i] as f32);
+                                b = b.max(raw[i] as f32);
+                                if !fl[i].is_nan() {
+                                    fa = fa.min(fl[i]);
+                                    fb = fb.max(fl[i]);
+                                }
+                            }
+                        }
+                    }
+                    let k = cx + gu[0] * (cy + gu[1] * cz);
+                    assert_eq!(cu[k], [a, b], "u8 cell {cc:?}");
+                    assert_eq!(cf[k], [fa, fb], "f32 cell {cc:?}");
+                }
+            }
+        }
+    }
+
+    /// Trilinear: the SSE2 path for integer voxels equals the scalar formula to the bit.
+    #[test]
+    fn trilinear_integer_path_equals_scalar_formula() {
+        let v: Vec<u8> = (0..27u32).map(|i| (i * 37 % 256) as u8).collect();
+        let f32v: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+        for f in [
+            [0.0, 0.0, 0.0],
+            [0.25, 0.5, 0.75],
+            [0.999, 0.001, 0.5],
+            [0.1, 0.0, 0.9],
+        ] {
+            let a = trilinear(&v, 0, 3, 9, f);
+            let b = trilinear(&f32v, 0, 3, 9, f);
+            assert_eq!(a.to_bits(), b.to_bits(), "{f:?}");
+        }
     }
 }
