@@ -239,7 +239,42 @@ pub fn build(
     }
 }
 
-type Plane<T> = Arc<Vec<T>>;
+/// One z-plane of a level: a window into a shared buffer (level-0 planes share the slab they
+/// were read in, so no voxel is copied between the read and the brick cutter).
+struct Plane<T> {
+    buf: Arc<Vec<T>>,
+    start: usize,
+    len: usize,
+}
+
+impl<T> Clone for Plane<T> {
+    fn clone(&self) -> Self {
+        Plane {
+            buf: self.buf.clone(),
+            start: self.start,
+            len: self.len,
+        }
+    }
+}
+
+impl<T> Plane<T> {
+    /// A plane that owns all of `v`.
+    fn whole(v: Vec<T>) -> Plane<T> {
+        let len = v.len();
+        Plane {
+            buf: Arc::new(v),
+            start: 0,
+            len,
+        }
+    }
+}
+
+impl<T> std::ops::Deref for Plane<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        &self.buf[self.start..self.start + self.len]
+    }
+}
 
 struct LevelState<T> {
     plan: LevelPlan,
@@ -347,8 +382,9 @@ fn build_typed<T: Scalar>(
             (h1, h2, nan, inf)
         });
         let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<T>), SourceError>>(1);
-        // Slab buffers go back to the reader once their planes are cut out, so a conversion
-        // touches three slab buffers' worth of fresh memory whatever the volume's depth.
+        // A slab buffer goes back to the reader when no plane of it is held any more (most are
+        // still in a ring when the next slab arrives; those are freed and their memory reused
+        // by the allocator).
         let (back_tx, back_rx) = std::sync::mpsc::sync_channel::<Vec<T>>(2);
         let reader = scope.spawn(move || {
             let mut z = 0;
@@ -379,19 +415,26 @@ fn build_typed<T: Scalar>(
         let mut done = 0u64;
         for msg in rx.iter() {
             let (z0, buf) = msg?;
-            for (i, chunk) in buf.chunks_exact(plane_len).enumerate() {
+            let nplanes = buf.len() / plane_len;
+            let buf = Arc::new(buf);
+            for i in 0..nplanes {
                 let z = z0 + i as u64;
                 let t = Instant::now();
-                let plane = chunk.to_vec();
-                let plane = Arc::new(plane);
+                let plane = Plane {
+                    buf: buf.clone(),
+                    start: i * plane_len,
+                    len: plane_len,
+                };
                 phase(0, t);
                 if stx.send((0, plane.clone())).is_err() {
                     return Err(BuildError::Options("the statistics thread stopped".into()));
                 }
                 push_plane(&mut states, &mut ctx, 0, z, plane, &stx, l2d)?;
             }
-            done = z0 + (buf.len() / plane_len) as u64;
-            let _ = back_tx.try_send(buf);
+            done = z0 + nplanes as u64;
+            if let Ok(buf) = Arc::try_unwrap(buf) {
+                let _ = back_tx.try_send(buf);
+            }
             progress(done);
         }
         let _ = reader.join();
@@ -515,7 +558,7 @@ fn push_plane<T: Scalar>(
                             hn[1],
                         )
                     };
-                    work.push((l + 1, z / 2, Arc::new(out)));
+                    work.push((l + 1, z / 2, Plane::whole(out)));
                 }
             } else {
                 let out = downsample::downsample_plane(
@@ -527,7 +570,7 @@ fn push_plane<T: Scalar>(
                     hn[0],
                     hn[1],
                 );
-                work.push((l + 1, z, Arc::new(out)));
+                work.push((l + 1, z, Plane::whole(out)));
             }
         }
         phase(3, t);
