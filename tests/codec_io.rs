@@ -136,40 +136,36 @@ fn eight_bit_and_eight_byte_types_pick_the_right_codec() {
 
 #[test]
 fn a_1_x_file_claiming_the_shuffle_codec_is_refused() {
-    use volbrick::container::format;
     let dir = tempfile::tempdir().unwrap();
     let inp = input_i16(dir.path());
     let a = dir.path().join("shuf.vbk");
     convert(&inp, "70,40,37", "i16", &a, &[]);
+    let bytes = std::fs::read(&a).unwrap();
     // Relabel the 2.0 file as 1.0 (superblock checksum recomputed): codec 3 is unknown in 1.x.
-    let mut bytes = std::fs::read(&a).unwrap();
-    bytes[8..10].copy_from_slice(&1u16.to_le_bytes());
-    let n = format::SUPERBLOCK_LEN;
-    let sum = format::checksum(&bytes[..n - 8]);
-    bytes[n - 8..n].copy_from_slice(&sum.to_le_bytes());
-    let bad = dir.path().join("relabelled.vbk");
-    std::fs::write(&bad, &bytes).unwrap();
-    let out = volbrick(&["verify", s(&bad)]);
-    assert_eq!(out.status.code(), Some(1));
-    let err = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let err = verify_relabelled(&bytes, 1, &dir.path().join("as1.vbk"));
     assert!(err.contains("inconsistent"), "{err}");
     // A major version from the future is refused by name.
-    bytes[8..10].copy_from_slice(&3u16.to_le_bytes());
-    let sum = format::checksum(&bytes[..n - 8]);
-    bytes[n - 8..n].copy_from_slice(&sum.to_le_bytes());
-    std::fs::write(&bad, &bytes).unwrap();
-    let out = volbrick(&["verify", s(&bad)]);
-    assert_eq!(out.status.code(), Some(1));
-    let err = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let err = verify_relabelled(&bytes, 3, &dir.path().join("as3.vbk"));
     assert!(err.contains("3.0 is not supported"), "{err}");
+}
+
+/// Writes `bytes` with the superblock's major version set to `major` (and its checksum
+/// recomputed) to `out`, runs `verify` on it, checks it fails, and returns what it printed.
+fn verify_relabelled(bytes: &[u8], major: u16, out: &Path) -> String {
+    use volbrick::container::format;
+    let mut b = bytes.to_vec();
+    b[8..10].copy_from_slice(&major.to_le_bytes());
+    let n = format::SUPERBLOCK_LEN;
+    let sum = format::checksum(&b[..n - 8]);
+    b[n - 8..n].copy_from_slice(&sum.to_le_bytes());
+    std::fs::write(out, &b).unwrap();
+    let o = volbrick(&["verify", s(out)]);
+    assert_eq!(o.status.code(), Some(1));
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 #[test]
