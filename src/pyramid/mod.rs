@@ -287,6 +287,9 @@ struct LevelState<T> {
 struct Ctx<'a> {
     opts: BuildOptions,
     c: usize,
+    /// Exact level-0 value counts of 8/16-bit data, made by the brick cutter: key (mask, flip)
+    /// and the table (see `ValueHistogram::direct_key`).
+    counts: Option<((u64, u64), Vec<u64>)>,
     sink: &'a mut dyn BrickSink,
     bricks: u64,
     vmin: f64,
@@ -320,9 +323,14 @@ fn build_typed<T: Scalar>(
             pending: None,
         })
         .collect();
+    let values = ValueHistogram::new(h.voxel_type, c);
     let mut ctx = Ctx {
         opts: *opts,
         c,
+        counts: values
+            .direct_key()
+            .filter(|_| (nx as u128) * (ny as u128) * (opts.brick_size as u128) < u32::MAX as u128)
+            .map(|(m, f)| ((m, f), vec![0u64; m as usize + 1])),
         sink,
         bricks: 0,
         vmin: f64::INFINITY,
@@ -339,7 +347,8 @@ fn build_typed<T: Scalar>(
         levels[l2d].spacing,
         !h.voxel_type.is_float(),
     );
-    let mut values = ValueHistogram::new(h.voxel_type, c);
+    let mut values = values;
+    let cutter_counts = ctx.counts.is_some();
 
     let sb = h.slice_bytes();
     let hz = slab_height(sb, nz);
@@ -352,7 +361,7 @@ fn build_typed<T: Scalar>(
             let mut z = 0usize;
             for (level, plane) in srx.iter() {
                 let t = Instant::now();
-                if level == 0 {
+                if level == 0 && !cutter_counts {
                     values.add(&plane);
                 }
                 if level != l2d {
@@ -377,9 +386,7 @@ fn build_typed<T: Scalar>(
                 2 => stats.add_plane(&window[0], &window[1], &window[1], 1.0, 0.0),
                 _ => {}
             }
-            let h2 = stats.finish();
-            let (h1, nan, inf) = values.finish();
-            (h1, h2, nan, inf)
+            (values, stats.finish())
         });
         let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<T>), SourceError>>(1);
         // A slab buffer goes back to the reader when no plane of it is held any more (most are
@@ -449,7 +456,11 @@ fn build_typed<T: Scalar>(
         }
         Ok(out)
     })?;
-    let (histogram, histogram2d, nan_count, inf_count) = stats_out;
+    let (mut values, histogram2d) = stats_out;
+    if let Some((_, counts)) = &ctx.counts {
+        values.add_table(counts);
+    }
+    let (histogram, nan_count, inf_count) = values.finish();
     if std::env::var_os("VOLBRICK_TIMINGS").is_some() {
         let n: Vec<String> = ["planes", "stats", "cut", "downsample", "sink"]
             .iter()
@@ -505,7 +516,7 @@ fn push_plane<T: Scalar>(
                 break;
             }
             let t = Instant::now();
-            let bricks = cut_row(st, ctx, l as u32, k);
+            let bricks = cut_row(st, &mut *ctx, l as u32, k);
             phase(2, t);
             if l == 0 {
                 for br in &bricks {
@@ -579,82 +590,152 @@ fn push_plane<T: Scalar>(
 }
 
 /// Cuts brick row `k` (grid z = k) of a level out of its plane ring, in parallel.
-fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &Ctx<'_>, level: u32, k: u64) -> Vec<Brick> {
+/// Cuts brick row `k` (grid z = k) of a level out of its plane ring, in parallel; at level 0
+/// it also counts each brick's core voxels into `ctx.counts` (integer sums: the same for any
+/// split of the work).
+fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &mut Ctx<'_>, level: u32, k: u64) -> Vec<Brick> {
+    let key = if level == 0 {
+        ctx.counts.as_ref().map(|(key, t)| (*key, t.len()))
+    } else {
+        None
+    };
+    let (bricks, table) = cut_row_counting(st, ctx, level, k, key);
+    if let (Some((_, total)), Some(t)) = (ctx.counts.as_mut(), table) {
+        for (a, &n) in total.iter_mut().zip(&t) {
+            *a += n as u64;
+        }
+    }
+    bricks
+}
+
+fn cut_row_counting<T: Scalar>(
+    st: &LevelState<T>,
+    ctx: &Ctx<'_>,
+    level: u32,
+    k: u64,
+    key: Option<((u64, u64), usize)>,
+) -> (Vec<Brick>, Option<Vec<u32>>) {
     let b = ctx.opts.brick_size as u64;
     let g = ctx.opts.ghost as i64;
     let c = ctx.c;
     let [nx, ny, nz] = st.plan.dims;
     let grid = brick_grid(st.plan.dims, ctx.opts.brick_size);
     let count = grid[0] as usize * grid[1] as usize;
-    (0..count)
-        .into_par_iter()
-        .map(|idx| {
-            let i = (idx % grid[0] as usize) as u64;
-            let j = (idx / grid[0] as usize) as u64;
-            let core = [
-                (nx - i * b).min(b),
-                (ny - j * b).min(b),
-                (nz - k * b).min(b),
-            ];
-            let dims = [
-                core[0] + 2 * g as u64,
-                core[1] + 2 * g as u64,
-                core[2] + 2 * g as u64,
-            ];
-            let n = (dims[0] * dims[1] * dims[2]) as usize * c;
-            // Gather the voxels as little-endian bytes (ghosts clamped to the edge); the
-            // interior of each row is one copy, and its range is folded in as it is copied. The
-            // clamped ghosts repeat voxels of those interiors, so the range covers every stored
-            // voxel.
-            let mut data: Vec<u8> = Vec::with_capacity(n * T::SIZE);
-            let mut range = Range::new(st.ring[0][0]);
-            let xstart = i as i64 * b as i64 - g;
-            let xend = xstart + dims[0] as i64;
-            let left = (-xstart).max(0) as usize;
-            let right = (xend - nx as i64).max(0) as usize;
-            let (ia, ib) = (xstart.max(0) as usize, xend.min(nx as i64) as usize);
-            for lz in 0..dims[2] as i64 {
-                let z = (k as i64 * b as i64 - g + lz).clamp(0, nz as i64 - 1) as u64;
-                let plane = &st.ring[(z - st.ring_z0) as usize];
-                for ly in 0..dims[1] as i64 {
-                    let y = (j as i64 * b as i64 - g + ly).clamp(0, ny as i64 - 1) as usize;
-                    let row = &plane[y * nx as usize * c..(y + 1) * nx as usize * c];
-                    for _ in 0..left {
-                        put_le_slice(&row[..c], &mut data);
-                    }
-                    let seg = &row[ia * c..ib * c];
-                    T::fold_range(seg, c, &mut range);
-                    put_le_slice(seg, &mut data);
-                    for _ in 0..right {
-                        put_le_slice(&row[(nx as usize - 1) * c..], &mut data);
+    // u32 counts per row cannot overflow: `counts` exists only when a row's core voxels
+    // (nx · ny · B) are fewer than 2^32.
+    let cut = |idx: usize, table: &mut Option<Vec<u32>>| {
+        let i = (idx % grid[0] as usize) as u64;
+        let j = (idx / grid[0] as usize) as u64;
+        let core = [
+            (nx - i * b).min(b),
+            (ny - j * b).min(b),
+            (nz - k * b).min(b),
+        ];
+        let dims = [
+            core[0] + 2 * g as u64,
+            core[1] + 2 * g as u64,
+            core[2] + 2 * g as u64,
+        ];
+        let n = (dims[0] * dims[1] * dims[2]) as usize * c;
+        // Gather the voxels as little-endian bytes (ghosts clamped to the edge); the
+        // interior of each row is one copy, and its range is folded in as it is copied. The
+        // clamped ghosts repeat voxels of those interiors, so the range covers every stored
+        // voxel.
+        let mut data: Vec<u8> = Vec::with_capacity(n * T::SIZE);
+        let mut range = Range::new(st.ring[0][0]);
+        let xstart = i as i64 * b as i64 - g;
+        let xend = xstart + dims[0] as i64;
+        let left = (-xstart).max(0) as usize;
+        let right = (xend - nx as i64).max(0) as usize;
+        let (ia, ib) = (xstart.max(0) as usize, xend.min(nx as i64) as usize);
+        for lz in 0..dims[2] as i64 {
+            let z = (k as i64 * b as i64 - g + lz).clamp(0, nz as i64 - 1) as u64;
+            let plane = &st.ring[(z - st.ring_z0) as usize];
+            for ly in 0..dims[1] as i64 {
+                let y = (j as i64 * b as i64 - g + ly).clamp(0, ny as i64 - 1) as usize;
+                let row = &plane[y * nx as usize * c..(y + 1) * nx as usize * c];
+                for _ in 0..left {
+                    put_le_slice(&row[..c], &mut data);
+                }
+                let seg = &row[ia * c..ib * c];
+                T::fold_range(seg, c, &mut range);
+                put_le_slice(seg, &mut data);
+                let core_row =
+                    lz >= g && lz < g + core[2] as i64 && ly >= g && ly < g + core[1] as i64;
+                if let (true, Some(t), Some(((mask, flip), _))) = (core_row, table.as_mut(), key) {
+                    let x0 = (i * b) as usize;
+                    for v in row[x0 * c..(x0 + core[0] as usize) * c].iter().step_by(c) {
+                        t[((v.bits() & mask) ^ flip) as usize] += 1;
                     }
                 }
+                for _ in 0..right {
+                    put_le_slice(&row[(nx as usize - 1) * c..], &mut data);
+                }
             }
-            debug_assert_eq!(data.len(), n * T::SIZE);
-            let (min, max) = range.to_f64(c);
-            let mut flags = range.flags;
-            let same_range = (0..c).all(|ch| T::total_cmp(&range.lo[ch], &range.hi[ch]).is_eq());
-            let constant = if T::RANGE_DECIDES_CONSTANT {
-                same_range && (0..c).all(|ch| range.seen[ch])
-            } else {
-                let vb = c * T::SIZE;
-                let first = &data[..vb];
-                data.chunks_exact(vb).all(|v| v == first)
-            };
-            if constant {
-                flags |= FLAG_CONSTANT;
-            }
-            Brick {
-                level,
-                grid: [i as u32, j as u32, k as u32],
-                dims: [dims[0] as u32, dims[1] as u32, dims[2] as u32],
-                data,
-                min,
-                max,
-                flags,
-            }
-        })
-        .collect()
+        }
+        debug_assert_eq!(data.len(), n * T::SIZE);
+        let (min, max) = range.to_f64(c);
+        let mut flags = range.flags;
+        let same_range = (0..c).all(|ch| T::total_cmp(&range.lo[ch], &range.hi[ch]).is_eq());
+        let constant = if T::RANGE_DECIDES_CONSTANT {
+            same_range && (0..c).all(|ch| range.seen[ch])
+        } else {
+            let vb = c * T::SIZE;
+            let first = &data[..vb];
+            data.chunks_exact(vb).all(|v| v == first)
+        };
+        if constant {
+            flags |= FLAG_CONSTANT;
+        }
+        Brick {
+            level,
+            grid: [i as u32, j as u32, k as u32],
+            dims: [dims[0] as u32, dims[1] as u32, dims[2] as u32],
+            data,
+            min,
+            max,
+            flags,
+        }
+    };
+    let Some((_, n)) = key else {
+        return (
+            (0..count)
+                .into_par_iter()
+                .map(|idx| cut(idx, &mut None))
+                .collect(),
+            None,
+        );
+    };
+    type Part = (Vec<(usize, Brick)>, Option<Vec<u32>>);
+    let merge = |a: Option<Vec<u32>>, b: Option<Vec<u32>>| match (a, b) {
+        (Some(mut a), Some(b)) => {
+            a.iter_mut().zip(&b).for_each(|(x, &y)| *x += y);
+            Some(a)
+        }
+        (a, b) => a.or(b),
+    };
+    let (mut parts, table): Part = (0..count)
+        .into_par_iter()
+        .fold(
+            || (Vec::new(), None),
+            |(mut v, mut t): Part, idx| {
+                if t.is_none() {
+                    t = Some(vec![0u32; n]);
+                }
+                let br = cut(idx, &mut t);
+                v.push((idx, br));
+                (v, t)
+            },
+        )
+        .reduce(
+            || (Vec::new(), None),
+            |(mut a, ta), (b, tb)| {
+                a.extend(b);
+                (a, merge(ta, tb))
+            },
+        );
+    parts.sort_unstable_by_key(|p| p.0);
+    (parts.into_iter().map(|p| p.1).collect(), table)
 }
 
 /// Appends `vals` as little-endian bytes (one copy on little-endian hosts).

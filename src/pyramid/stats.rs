@@ -459,6 +459,20 @@ impl ValueHistogram {
         }
     }
 
+    /// For 8- and 16-bit integers, the exact table's key of a voxel: `(bits & mask) ^ flip`
+    /// indexes a table of `mask + 1` counts. The brick cutter counts level 0 with it (each core
+    /// voxel once, in parallel) and hands the counts over with [`ValueHistogram::add_table`].
+    pub fn direct_key(&self) -> Option<(u64, u64)> {
+        self.direct.map(|(m, f, _)| (m, f))
+    }
+
+    /// Adds counts made with [`ValueHistogram::direct_key`] (`counts.len()` = mask + 1).
+    pub fn add_table(&mut self, counts: &[u64]) {
+        for (t, &n) in self.table.iter_mut().zip(counts) {
+            *t += n;
+        }
+    }
+
     /// Counts component 0 of one plane.
     pub fn add<T: Scalar>(&mut self, plane: &[T]) {
         if let Some((mask, flip, _)) = self.direct {
