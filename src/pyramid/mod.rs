@@ -242,9 +242,25 @@ pub fn build(
 /// One z-plane of a level: a window into a shared buffer (level-0 planes share the slab they
 /// were read in, so no voxel is copied between the read and the brick cutter).
 struct Plane<T> {
-    buf: Arc<Vec<T>>,
+    buf: Arc<Slab<T>>,
     start: usize,
     len: usize,
+}
+
+/// The voxels behind one or more planes. A slab read from the source goes back to the reader
+/// (through `back`) when its last plane is dropped, so slab memory is reused without being
+/// zeroed again.
+struct Slab<T> {
+    v: Vec<T>,
+    back: Option<std::sync::mpsc::SyncSender<Vec<T>>>,
+}
+
+impl<T> Drop for Slab<T> {
+    fn drop(&mut self) {
+        if let Some(back) = &self.back {
+            let _ = back.try_send(std::mem::take(&mut self.v));
+        }
+    }
 }
 
 impl<T> Clone for Plane<T> {
@@ -262,7 +278,7 @@ impl<T> Plane<T> {
     fn whole(v: Vec<T>) -> Plane<T> {
         let len = v.len();
         Plane {
-            buf: Arc::new(v),
+            buf: Arc::new(Slab { v, back: None }),
             start: 0,
             len,
         }
@@ -272,7 +288,7 @@ impl<T> Plane<T> {
 impl<T> std::ops::Deref for Plane<T> {
     type Target = [T];
     fn deref(&self) -> &[T] {
-        &self.buf[self.start..self.start + self.len]
+        &self.buf.v[self.start..self.start + self.len]
     }
 }
 
@@ -389,10 +405,8 @@ fn build_typed<T: Scalar>(
             (values, stats.finish())
         });
         let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<T>), SourceError>>(1);
-        // A slab buffer goes back to the reader when no plane of it is held any more (most are
-        // still in a ring when the next slab arrives; those are freed and their memory reused
-        // by the allocator).
-        let (back_tx, back_rx) = std::sync::mpsc::sync_channel::<Vec<T>>(2);
+        // A slab buffer goes back to the reader when no plane of it is held any more (`Slab`).
+        let (back_tx, back_rx) = std::sync::mpsc::sync_channel::<Vec<T>>(4);
         let reader = scope.spawn(move || {
             let mut z = 0;
             while z < nz {
@@ -423,7 +437,10 @@ fn build_typed<T: Scalar>(
         for msg in rx.iter() {
             let (z0, buf) = msg?;
             let nplanes = buf.len() / plane_len;
-            let buf = Arc::new(buf);
+            let buf = Arc::new(Slab {
+                v: buf,
+                back: Some(back_tx.clone()),
+            });
             for i in 0..nplanes {
                 let z = z0 + i as u64;
                 let t = Instant::now();
@@ -439,9 +456,7 @@ fn build_typed<T: Scalar>(
                 push_plane(&mut states, &mut ctx, 0, z, plane, &stx, l2d)?;
             }
             done = z0 + nplanes as u64;
-            if let Ok(buf) = Arc::try_unwrap(buf) {
-                let _ = back_tx.try_send(buf);
-            }
+            drop(buf);
             progress(done);
         }
         let _ = reader.join();
