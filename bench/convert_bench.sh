@@ -21,7 +21,7 @@ conv() { "$V" convert "$W/ct512.raw" --dims 512,512,512 --type u16 -q --force "$
 OUTMB=$(( $(stat -c %s "$W/none.vbk") / 16777216 + 1 ))
 # Memory-only pair: cp and convert both writing to tmpfs (no device, no dirty-page throttling).
 SHM=${SHM:-/dev/shm}
-echo "round cp cat dd-same-bytes dd-direct-same-bytes none none+fsync zstd3 tensorstore cp-tmpfs none-tmpfs (seconds)"
+echo "round cp cat dd-same-bytes dd-direct-same-bytes none none+fsync zstd3 tensorstore cp-tmpfs none-tmpfs dd-copy dd-copy-direct (seconds)"
 for r in 1 2 3; do
   a=$(t cp "$W/ct512.raw" "$W/cp.raw"); rm -f "$W/cp.raw"
   b=$(t sh -c "cat '$W/ct512.raw' > '$W/cat.raw'"); rm -f "$W/cat.raw"
@@ -32,6 +32,9 @@ for r in 1 2 3; do
     i=$(t cp "$W/ct512.raw" "$SHM/vbk-cp.raw"); rm -f "$SHM/vbk-cp.raw"
     j=$(t conv --codec none --no-fsync -o "$SHM/vbk-none.vbk"); rm -f "$SHM/vbk-none.vbk"
   fi
+  # A copy through user space (read + write of 16 MiB blocks), buffered and O_DIRECT output.
+  k=$(t dd if="$W/ct512.raw" of="$W/ddc.raw" bs=16M status=none); rm -f "$W/ddc.raw"
+  l=$(t dd if="$W/ct512.raw" of="$W/ddc.raw" bs=16M oflag=direct status=none); rm -f "$W/ddc.raw"
   c=$(t conv --codec none --no-fsync -o "$W/none.vbk")
   d=$(t conv --codec none -o "$W/fsync.vbk")
   e=$(t conv --codec zstd:3 --no-fsync -o "$W/z3.vbk")
@@ -39,7 +42,7 @@ for r in 1 2 3; do
   if [ -n "${TS_PYTHON:-}" ]; then
     f=$(t "$TS_PYTHON" bench/tensorstore_pyramid.py "$W/ct512.raw" 512 512 512 "$W/ts")
   fi
-  echo "$r $a $b $g $h $c $d $e $f $i $j"
+  echo "$r $a $b $g $h $c $d $e $f $i $j $k $l"
 done
 ls -l "$W/none.vbk" "$W/z3.vbk" "$W/ct512.raw"
 [ -d "$W/ts" ] && du -sb "$W/ts"
