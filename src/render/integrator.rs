@@ -272,7 +272,7 @@ fn ceil_i64(x: f64) -> i64 {
 /// `T` is the voxel type every brick of the level holds (a brick of another type is never
 /// read; see [`Integrator::li`]).
 #[inline(always)]
-fn march<T: Voxel>(
+fn march<T: Voxel, const B: usize>(
     ctx: &FrameCtx,
     o: V3,
     d: V3,
@@ -298,52 +298,83 @@ fn march<T: Voxel>(
     let mut off = [0i64; 3];
     let mut vox: &[T] = &[];
     let (mut sy, mut sz) = (0usize, 0usize);
-    loop {
-        let t = (k as f64 + u) * step;
-        if t > t1 {
-            break;
-        }
-        let p = add(oi, scale(di, t));
-        let (fl, fr) = view.split(p);
-        let c = view.cell_of(fl);
-        // element-wise (an array compare goes through memory and stalls store forwarding)
-        if c[0] != cur[0] || c[1] != cur[1] || c[2] != cur[2] {
-            let dist = view.occ_at(c);
-            if dist > 0 {
-                let te = view.empty_box_exit(c, dist, oi, di, inv);
-                if te - step >= t1 {
-                    break; // the rest of the ray (with one sample of margin) is skippable
-                }
-                k = (k + 1).max(ceil_i64(te * inv_step - u) - 1);
-                continue;
+    // Samples are computed in batches of up to `B` (≥ 1) consecutive ones in the current cell
+    // before `f` sees them in order: their positions and trilinear reads are independent, so
+    // the CPU overlaps them instead of waiting on one sample's dependency chain at a time (a
+    // gain when `f` is cheap; callers with a heavy `f` pass 1). A batch computed past the point
+    // where `f` stops is discarded unseen.
+    let mut bt = [0f64; B];
+    let mut bp = [[0f64; 3]; B];
+    let mut bv = [0f32; B];
+    let mut bl = [Loc {
+        brick: 0,
+        i0: [0; 3],
+        f: [0.0; 3],
+    }; B];
+    let mut end = false;
+    while !end {
+        let kb = k;
+        let mut n = 0;
+        while n < B {
+            let t = (k as f64 + u) * step;
+            if t > t1 {
+                end = true;
+                break;
             }
-            let (bi, o3) = view.cell_brick(c);
-            let Some((br, v)) = view.bricks[bi]
-                .as_ref()
-                .and_then(|b| T::slice(&b.voxels).map(|v| (b, v)))
-            else {
-                // unreachable: occupancy 0 implies resident, and a level holds one type
-                k += 1;
-                continue;
-            };
-            cur = c;
-            brick = bi;
-            off = o3;
-            vox = v;
-            sy = br.dims[0];
-            sz = br.dims[0] * br.dims[1];
+            let p = add(oi, scale(di, t));
+            let (fl, fr) = view.split(p);
+            let c = view.cell_of(fl);
+            // element-wise (an array compare goes through memory and stalls store forwarding)
+            if c[0] != cur[0] || c[1] != cur[1] || c[2] != cur[2] {
+                if n > 0 {
+                    break; // hand the batch over first; this sample starts the next one
+                }
+                let dist = view.occ_at(c);
+                if dist > 0 {
+                    let te = view.empty_box_exit(c, dist, oi, di, inv);
+                    if te - step >= t1 {
+                        end = true; // the rest of the ray (with a sample of margin) is skippable
+                        break;
+                    }
+                    k = (k + 1).max(ceil_i64(te * inv_step - u) - 1);
+                    continue;
+                }
+                let (bi, o3) = view.cell_brick(c);
+                let Some((br, v)) = view.bricks[bi]
+                    .as_ref()
+                    .and_then(|b| T::slice(&b.voxels).map(|v| (b, v)))
+                else {
+                    // unreachable: occupancy 0 implies resident, and a level holds one type
+                    k += 1;
+                    continue;
+                };
+                cur = c;
+                brick = bi;
+                off = o3;
+                vox = v;
+                sy = br.dims[0];
+                sz = br.dims[0] * br.dims[1];
+            }
+            let i0 = [
+                (fl[0] - off[0]) as usize,
+                (fl[1] - off[1]) as usize,
+                (fl[2] - off[2]) as usize,
+            ];
+            bv[n] = trilinear(vox, i0[0] + sy * i0[1] + sz * i0[2], sy, sz, fr);
+            bt[n] = t;
+            bp[n] = p;
+            bl[n] = Loc { brick, i0, f: fr };
+            n += 1;
+            k += 1;
         }
-        let i0 = [
-            (fl[0] - off[0]) as usize,
-            (fl[1] - off[1]) as usize,
-            (fl[2] - off[2]) as usize,
-        ];
-        let v = trilinear(vox, i0[0] + sy * i0[1] + sz * i0[2], sy, sz, fr);
-        let loc = Loc { brick, i0, f: fr };
-        if !f(t, p, v, k == k0, &loc) {
-            return;
+        // the batch holds samples k − n … k − 1 (consecutive: a jump only happens at n = 0)
+        let k_first = k - n as i64;
+        debug_assert!(n == 0 || k_first >= kb);
+        for j in 0..n {
+            if !f(bt[j], bp[j], bv[j], k_first + j as i64 == k0, &bl[j]) {
+                return;
+            }
         }
-        k += 1;
     }
 }
 
@@ -451,19 +482,24 @@ impl Integrator {
                         &own
                     }
                 };
-                march::<T>(ctx, o, d, u, |t, p, v, _, loc| {
-                    let (col, a) = lut.lookup(v);
-                    if a > 0.0 {
-                        let col = [col[0] as f64, col[1] as f64, col[2] as f64];
-                        let a = a as f64;
-                        let col = match &rs {
-                            Some(s) => s.shade(col, view.gradient_at(p, loc)),
-                            None => col,
-                        };
-                        acc.add(col, a, t);
-                    }
-                    acc.t >= ctx.epsilon
-                });
+                match &rs {
+                    Some(s) => march::<T, 1>(ctx, o, d, u, |t, p, v, _, loc| {
+                        let (col, a) = lut.lookup(v);
+                        if a > 0.0 {
+                            let col = [col[0] as f64, col[1] as f64, col[2] as f64];
+                            acc.add(s.shade(col, view.gradient_at(p, loc)), a as f64, t);
+                        }
+                        acc.t >= ctx.epsilon
+                    }),
+                    None => march::<T, 8>(ctx, o, d, u, |t, _, v, _, _| {
+                        let (col, a) = lut.lookup(v);
+                        if a > 0.0 {
+                            let col = [col[0] as f64, col[1] as f64, col[2] as f64];
+                            acc.add(col, a as f64, t);
+                        }
+                        acc.t >= ctx.epsilon
+                    }),
+                }
                 acc.out()
             }
             Integrator::Tf2d { tf, shading } => {
@@ -473,7 +509,7 @@ impl Integrator {
                     t: 1.0,
                     depth: f64::INFINITY,
                 };
-                march::<T>(ctx, o, d, u, |t, p, v, _, loc| {
+                march::<T, 1>(ctx, o, d, u, |t, p, v, _, loc| {
                     if v.is_nan() {
                         return true;
                     }
@@ -568,7 +604,7 @@ impl Integrator {
                 }
                 let mut best = f32::NEG_INFINITY;
                 let mut bt = f64::INFINITY;
-                march::<T>(ctx, o, d, u, |t, _, v, _, _| {
+                march::<T, 8>(ctx, o, d, u, |t, _, v, _, _| {
                     if v > best {
                         best = v;
                         bt = t;
@@ -609,7 +645,7 @@ fn first_hit<T: Voxel>(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option
             _ => None,
         }
     };
-    march::<T>(ctx, o, d, u, |t, p, v, first, _| {
+    march::<T, 8>(ctx, o, d, u, |t, p, v, first, _| {
         let v = v as f64;
         if v.is_nan() || v < iso {
             return true;
