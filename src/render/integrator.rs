@@ -81,6 +81,24 @@ impl Shading {
     }
 }
 
+/// `x^e` for `e ≥ 0` by square-and-multiply, inline (the same multiplications in the same order
+/// as `f64::powi`'s runtime routine, without the call).
+#[inline(always)]
+fn powi_inline(mut x: f64, mut e: i32) -> f64 {
+    let mut r = 1.0;
+    loop {
+        if e & 1 != 0 {
+            r *= x;
+        }
+        e /= 2;
+        if e == 0 {
+            break;
+        }
+        x *= x;
+    }
+    r
+}
+
 /// [`Shading`] prepared for one ray direction.
 pub struct RayShading<'a> {
     s: &'a Shading,
@@ -111,7 +129,7 @@ impl RayShading<'_> {
                 Some(h) if diff > 0.0 => {
                     let x = dot(n, h).max(0.0);
                     match self.int_shininess {
-                        Some(e) => x.powi(e),
+                        Some(e) => powi_inline(x, e),
                         None => x.powf(sh.shininess),
                     }
                 }
@@ -736,5 +754,29 @@ fn slice_pixel(
             }
         }
         _ => PixelOut::EMPTY,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The inline integer power equals `f64::powi` to the bit.
+    #[test]
+    fn powi_inline_equals_powi() {
+        for &x in &[
+            0.0,
+            1e-300,
+            0.1,
+            0.5,
+            0.7071067811865476,
+            0.999999,
+            1.0,
+            1.3,
+        ] {
+            for e in [0, 1, 2, 3, 5, 8, 17, 32, 100, 4096] {
+                assert_eq!(powi_inline(x, e).to_bits(), x.powi(e).to_bits(), "{x}^{e}");
+            }
+        }
     }
 }
