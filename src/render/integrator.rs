@@ -764,7 +764,7 @@ mod tests {
     /// The inline integer power equals `f64::powi` to the bit.
     #[test]
     fn powi_inline_equals_powi() {
-        for &x in &[0.0, 1e-300, 0.1, 0.5, 0.7071, 0.999999, 1.0, 1.3] {
+        for &x in &[0.0, 1e-300, 0.1, 0.5, 0.73, 0.999999, 1.0, 1.3] {
             for e in [0, 1, 2, 3, 5, 8, 17, 32, 100, 4096] {
                 assert_eq!(powi_inline(x, e).to_bits(), x.powi(e).to_bits(), "{x}^{e}");
             }
