@@ -439,7 +439,7 @@ impl Integrator {
         }
         match self {
             Integrator::Dvr { tf, lut, .. } => match lut {
-                Some(l) => l.max_opacity(min, max) > 0.0,
+                Some(l) => l.any_opacity(min, max),
                 None => tf.max_opacity(min, max) > 0.0,
             },
             Integrator::Tf2d { tf, .. } => tf.may_be_visible(min, max),

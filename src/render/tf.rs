@@ -143,6 +143,8 @@ pub struct TfLut {
     /// `last` as f64 (the lookup compares against it per sample).
     last_f: f64,
     rgba: Vec<[f32; 4]>,
+    /// `visible[i]`: entries before `i` with opacity > 0 (prefix count, for O(1) range tests).
+    visible: Vec<u32>,
 }
 
 impl TfLut {
@@ -160,7 +162,7 @@ impl TfLut {
         } else {
             0.0
         };
-        let rgba = (0..n)
+        let rgba: Vec<[f32; 4]> = (0..n)
             .map(|i| {
                 let (c, a) = tf.eval(if i + 1 == n { hi } else { lo + i as f64 * step });
                 [
@@ -176,6 +178,12 @@ impl TfLut {
             inv: if step > 0.0 { 1.0 / step } else { 0.0 },
             last: n - 1,
             last_f: (n - 1) as f64,
+            visible: std::iter::once(0)
+                .chain(rgba.iter().scan(0u32, |c, e: &[f32; 4]| {
+                    *c += (e[3] > 0.0) as u32;
+                    Some(*c)
+                }))
+                .collect(),
             rgba,
         }
     }
@@ -206,15 +214,24 @@ impl TfLut {
         ([e[0], e[1], e[2]], e[3])
     }
 
-    /// Upper bound of the looked-up opacity over values in `[lo, hi]`.
-    pub fn max_opacity(&self, lo: f64, hi: f64) -> f32 {
+    /// The table entries a lookup of a value in `[lo, hi]` can interpolate between.
+    fn span(&self, lo: f64, hi: f64) -> (usize, usize) {
         let idx = |v: f64| ((v - self.lo) * self.inv).clamp(0.0, self.last as f64);
         let a = idx(lo).floor() as usize;
         let b = (idx(hi).ceil() as usize).min(self.last);
-        self.rgba[a..=b.max(a)]
-            .iter()
-            .map(|e| e[3])
-            .fold(0.0, f32::max)
+        (a, b.max(a))
+    }
+
+    /// Upper bound of the looked-up opacity over values in `[lo, hi]`.
+    pub fn max_opacity(&self, lo: f64, hi: f64) -> f32 {
+        let (a, b) = self.span(lo, hi);
+        self.rgba[a..=b].iter().map(|e| e[3]).fold(0.0, f32::max)
+    }
+
+    /// `max_opacity(lo, hi) > 0` in constant time (a prefix count of visible entries).
+    pub fn any_opacity(&self, lo: f64, hi: f64) -> bool {
+        let (a, b) = self.span(lo, hi);
+        self.visible[b + 1] > self.visible[a]
     }
 }
 
@@ -548,5 +565,17 @@ mod tests {
         assert_eq!(t.max_opacity(0.0, 10.0), 0.0);
         assert_eq!(t.max_opacity(12.0, 28.0), 0.5);
         assert_eq!(t.max_opacity(31.0, 40.0), 0.0);
+        // the table's constant-time test agrees with its max over every range
+        let l = TfLut::new(&t, 0.7);
+        let vals = [
+            -5.0, 0.0, 9.99, 10.0, 10.001, 12.0, 19.99, 20.0, 25.0, 29.999, 30.0, 35.0,
+        ];
+        for &a in &vals {
+            for &b in &vals {
+                if a <= b {
+                    assert_eq!(l.any_opacity(a, b), l.max_opacity(a, b) > 0.0, "[{a}, {b}]");
+                }
+            }
+        }
     }
 }
