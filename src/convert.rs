@@ -75,6 +75,12 @@ const NON_CONTENT_FLAGS: &[(&str, bool)] = &[
 pub fn canonical_command(args: &[String]) -> Vec<String> {
     let mut out = Vec::new();
     let mut skip = false;
+    // The program is recorded by name, not by the path it was started from, so that the same
+    // conversion gives the same bytes whichever copy of the binary ran it.
+    let mut args = args.iter();
+    if args.next().is_some() {
+        out.push("volbrick".to_string());
+    }
     for a in args {
         if skip {
             skip = false;

@@ -280,3 +280,35 @@ fn random_byte_flips_never_panic() {
         }
     }
 }
+
+/// The same conversion run by a copy of the binary under another name gives the same bytes
+/// (provenance records the program as `volbrick`, not the path it was started from).
+#[test]
+fn output_does_not_depend_on_the_binary_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = make(dir.path(), "zstd:3", "2", "a.vbk");
+    let copy = dir.path().join("renamed-volbrick");
+    std::fs::copy(env!("CARGO_BIN_EXE_volbrick"), &copy).unwrap();
+    let b = dir.path().join("b.vbk");
+    let st = std::process::Command::new(&copy)
+        .args([
+            "convert",
+            s(&dir.path().join("in.raw")),
+            "--dims",
+            "70,40,37",
+            "--type",
+            "i16",
+            "--brick-size",
+            "16",
+            "--codec",
+            "zstd:3",
+            "--no-fsync",
+            "-q",
+            "-o",
+            s(&b),
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}

@@ -42,7 +42,12 @@ pub fn shuffle(src: &[u8], size: usize, out: &mut Vec<u8>) {
     out.resize(src.len(), 0);
     if size == 2 {
         let (lo, hi) = out.split_at_mut(n);
-        for ((l, h), p) in lo.iter_mut().zip(hi.iter_mut()).zip(src.chunks_exact(2)) {
+        let done = shuffle2_simd(src, lo, hi);
+        for ((l, h), p) in lo[done..]
+            .iter_mut()
+            .zip(hi[done..].iter_mut())
+            .zip(src[2 * done..].chunks_exact(2))
+        {
             *l = p[0];
             *h = p[1];
         }
@@ -55,13 +60,76 @@ pub fn shuffle(src: &[u8], size: usize, out: &mut Vec<u8>) {
     }
 }
 
+/// Splits whole groups of 16 two-byte scalars of `src` into `lo` and `hi` with SSE2 (part of
+/// every x86-64 CPU); returns how many scalars it did (the caller does the rest).
+#[cfg(target_arch = "x86_64")]
+fn shuffle2_simd(src: &[u8], lo: &mut [u8], hi: &mut [u8]) -> usize {
+    use std::arch::x86_64::*;
+    let groups = (src.len() / 32).min(lo.len() / 16).min(hi.len() / 16);
+    // SAFETY: SSE2 is always present on x86-64; every load reads src[32g .. 32g+32] and every
+    // store writes lo/hi[16g .. 16g+16] with g < groups, inside the slices (unaligned
+    // loads/stores).
+    unsafe {
+        let mask = _mm_set1_epi16(0x00ff);
+        for g in 0..groups {
+            let a = _mm_loadu_si128(src.as_ptr().add(32 * g) as *const __m128i);
+            let b = _mm_loadu_si128(src.as_ptr().add(32 * g + 16) as *const __m128i);
+            let l = _mm_packus_epi16(_mm_and_si128(a, mask), _mm_and_si128(b, mask));
+            let h = _mm_packus_epi16(_mm_srli_epi16(a, 8), _mm_srli_epi16(b, 8));
+            _mm_storeu_si128(lo.as_mut_ptr().add(16 * g) as *mut __m128i, l);
+            _mm_storeu_si128(hi.as_mut_ptr().add(16 * g) as *mut __m128i, h);
+        }
+    }
+    groups * 16
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn shuffle2_simd(_: &[u8], _: &mut [u8], _: &mut [u8]) -> usize {
+    0
+}
+
+/// Interleaves whole groups of 16 bytes of `lo` and `hi` into `out` with SSE2; returns how
+/// many scalars it did.
+#[cfg(target_arch = "x86_64")]
+fn unshuffle2_simd(lo: &[u8], hi: &[u8], out: &mut [u8]) -> usize {
+    use std::arch::x86_64::*;
+    let groups = (out.len() / 32).min(lo.len() / 16).min(hi.len() / 16);
+    // SAFETY: SSE2 is always present on x86-64; loads read lo/hi[16g .. 16g+16] and stores
+    // write out[32g .. 32g+32] with g < groups, inside the slices.
+    unsafe {
+        for g in 0..groups {
+            let l = _mm_loadu_si128(lo.as_ptr().add(16 * g) as *const __m128i);
+            let h = _mm_loadu_si128(hi.as_ptr().add(16 * g) as *const __m128i);
+            _mm_storeu_si128(
+                out.as_mut_ptr().add(32 * g) as *mut __m128i,
+                _mm_unpacklo_epi8(l, h),
+            );
+            _mm_storeu_si128(
+                out.as_mut_ptr().add(32 * g + 16) as *mut __m128i,
+                _mm_unpackhi_epi8(l, h),
+            );
+        }
+    }
+    groups * 16
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn unshuffle2_simd(_: &[u8], _: &[u8], _: &mut [u8]) -> usize {
+    0
+}
+
 /// Inverts [`shuffle`].
 pub fn unshuffle(src: &[u8], size: usize) -> Vec<u8> {
     let n = src.len() / size.max(1);
     let mut out = vec![0u8; src.len()];
     if size == 2 {
         let (lo, hi) = src.split_at(n);
-        for ((p, &l), &h) in out.chunks_exact_mut(2).zip(lo).zip(hi) {
+        let done = unshuffle2_simd(lo, hi, &mut out);
+        for ((p, &l), &h) in out[2 * done..]
+            .chunks_exact_mut(2)
+            .zip(&lo[done..])
+            .zip(&hi[done..])
+        {
             p[0] = l;
             p[1] = h;
         }
@@ -261,6 +329,19 @@ mod shuffle_tests {
         assert_eq!(unshuffle(&out, 3), src);
         shuffle(&src, 1, &mut out);
         assert_eq!(out, src);
+        // Two-byte scalars around the 16-scalar SIMD groups, against the definition.
+        for n in [0usize, 1, 15, 16, 17, 31, 32, 33, 100] {
+            let src: Vec<u8> = (0..2 * n).map(|i| (i * 73 % 251) as u8).collect();
+            shuffle(&src, 2, &mut out);
+            for i in 0..n {
+                assert_eq!(
+                    (out[i], out[n + i]),
+                    (src[2 * i], src[2 * i + 1]),
+                    "n {n} i {i}"
+                );
+            }
+            assert_eq!(unshuffle(&out, 2), src, "n {n}");
+        }
         let long: Vec<u8> = (0..8 * 37).map(|i| (i * 31 % 256) as u8).collect();
         for size in [2, 4, 8] {
             shuffle(&long, size, &mut out);
