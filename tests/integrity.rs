@@ -17,9 +17,20 @@ fn make(dir: &std::path::Path, codec: &str, threads: &str, name: &str) -> std::p
         std::fs::write(&inp, b).unwrap();
     }
     let out = dir.join(name);
-    ok(&[
+    ok(&convert_args(&inp, codec, threads, &out));
+    out
+}
+
+/// The `convert` arguments `make` uses.
+fn convert_args<'a>(
+    inp: &'a std::path::Path,
+    codec: &'a str,
+    threads: &'a str,
+    out: &'a std::path::Path,
+) -> Vec<&'a str> {
+    vec![
         "convert",
-        s(&inp),
+        s(inp),
         "--dims",
         "70,40,37",
         "--type",
@@ -33,9 +44,8 @@ fn make(dir: &std::path::Path, codec: &str, threads: &str, name: &str) -> std::p
         "--no-fsync",
         "-q",
         "-o",
-        s(&out),
-    ]);
-    out
+        s(out),
+    ]
 }
 
 #[test]
@@ -290,23 +300,9 @@ fn output_does_not_depend_on_the_binary_path() {
     let copy = dir.path().join("renamed-volbrick");
     std::fs::copy(env!("CARGO_BIN_EXE_volbrick"), &copy).unwrap();
     let b = dir.path().join("b.vbk");
+    let inp = dir.path().join("in.raw");
     let st = std::process::Command::new(&copy)
-        .args([
-            "convert",
-            s(&dir.path().join("in.raw")),
-            "--dims",
-            "70,40,37",
-            "--type",
-            "i16",
-            "--brick-size",
-            "16",
-            "--codec",
-            "zstd:3",
-            "--no-fsync",
-            "-q",
-            "-o",
-            s(&b),
-        ])
+        .args(convert_args(&inp, "zstd:3", "1", &b))
         .status()
         .unwrap();
     assert!(st.success());
