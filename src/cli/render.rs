@@ -132,7 +132,8 @@ pub struct RenderArgs {
     /// Turntable frames (azimuth advances 360°/N) [default: 1].
     #[arg(long)]
     pub frames: Option<u32>,
-    /// Brick cache cap in MiB [default: 1024].
+    /// Brick cache cap in MiB [default: 1024]. A frame whose bricks do not fit is rendered in
+    /// passes over groups of tiles: the same image, more brick reads.
     #[arg(long)]
     pub cache_mb: Option<u64>,
     /// Add a Z (depth) channel to EXR output.
