@@ -193,15 +193,7 @@ impl Atomic {
                 target.display()
             )));
         }
-        let dir = target
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        let name = target
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+        let tmp = crate::tempfiles::beside(target, "tmp");
         let f = File::create(&tmp).map_err(|e| ExtractError::Io {
             path: tmp.clone(),
             source: e,

@@ -8,6 +8,21 @@ use std::sync::Mutex;
 
 static PATHS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
+/// The temporary file an output is written to before it is renamed over `target`: a hidden
+/// name in the same directory (so the rename is atomic), unique to this process,
+/// `.NAME.PID.SUFFIX`.
+pub fn beside(target: &Path, suffix: &str) -> PathBuf {
+    let dir = target
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = target
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    dir.join(format!(".{name}.{}.{suffix}", std::process::id()))
+}
+
 /// Records a temporary file.
 pub fn register(p: &Path) {
     if let Ok(mut v) = PATHS.lock() {

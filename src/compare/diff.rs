@@ -82,19 +82,13 @@ pub fn write_png_atomic(
             })
         }
     };
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let name = path.file_name().ok_or_else(|| CompareError::Invalid {
-        path: path.to_path_buf(),
-        msg: "not a file name".into(),
-    })?;
-    let tmp = dir.join(format!(
-        ".{}.{}.tmp",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
+    if path.file_name().is_none() {
+        return Err(CompareError::Invalid {
+            path: path.to_path_buf(),
+            msg: "not a file name".into(),
+        });
+    }
+    let tmp = crate::tempfiles::beside(path, "tmp");
     let result = (|| {
         let file = std::fs::OpenOptions::new()
             .write(true)

@@ -219,15 +219,7 @@ impl ContainerWriter {
         if target.exists() && !opts.force {
             return Err(ContainerError::Exists(target.to_path_buf()));
         }
-        let dir = target
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        let name = target
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = dir.join(format!(".{name}.{}.tmp-vbk", std::process::id()));
+        let tmp = crate::tempfiles::beside(target, "tmp-vbk");
         let open = |direct: bool| {
             use std::os::unix::fs::OpenOptionsExt;
             std::fs::OpenOptions::new()

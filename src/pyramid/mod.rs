@@ -557,60 +557,43 @@ fn push_plane<T: Scalar>(
         let t = Instant::now();
         if l + 1 < states.len() {
             let hn = states[l].plan.halve_next;
-            let (nxu, nyu) = (nx as usize, ny as usize);
-            if hn[2] {
-                if z % 2 == 0 && z + 1 < nz {
-                    states[l].pending = Some(plane);
-                } else {
-                    let out = if z % 2 == 1 {
-                        let first = states[l].pending.take().expect("pending plane of a z pair");
-                        downsample::downsample_plane(
-                            ctx.opts.filter,
-                            &[&first, &plane],
-                            nxu,
-                            nyu,
-                            ctx.c,
-                            hn[0],
-                            hn[1],
-                        )
-                    } else {
-                        downsample::downsample_plane(
-                            ctx.opts.filter,
-                            &[&plane],
-                            nxu,
-                            nyu,
-                            ctx.c,
-                            hn[0],
-                            hn[1],
-                        )
-                    };
-                    work.push((l + 1, z / 2, Plane::whole(out)));
-                }
+            // The planes that make the next level's plane: this one alone, or (z halved) the
+            // pending even plane and this odd one; an even plane with a partner to come waits.
+            let (first, zn) = if !hn[2] {
+                (None, z)
+            } else if z % 2 == 0 && z + 1 < nz {
+                states[l].pending = Some(plane);
+                phase(3, t);
+                continue;
+            } else if z % 2 == 1 {
+                let first = states[l].pending.take().expect("pending plane of a z pair");
+                (Some(first), z / 2)
             } else {
-                let out = downsample::downsample_plane(
-                    ctx.opts.filter,
-                    &[&plane],
-                    nxu,
-                    nyu,
-                    ctx.c,
-                    hn[0],
-                    hn[1],
-                );
-                work.push((l + 1, z, Plane::whole(out)));
-            }
+                (None, z / 2)
+            };
+            let inputs: Vec<&[T]> = first.as_deref().into_iter().chain([&plane[..]]).collect();
+            let out = downsample::downsample_plane(
+                ctx.opts.filter,
+                &inputs,
+                nx as usize,
+                ny as usize,
+                ctx.c,
+                hn[0],
+                hn[1],
+            );
+            work.push((l + 1, zn, Plane::whole(out)));
         }
         phase(3, t);
     }
     Ok(())
 }
 
-/// Cuts brick row `k` (grid z = k) of a level out of its plane ring, in parallel.
 /// Cuts brick row `k` (grid z = k) of a level out of its plane ring, in parallel; at level 0
 /// it also counts each brick's core voxels into `ctx.counts` (integer sums: the same for any
 /// split of the work).
 fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &mut Ctx<'_>, level: u32, k: u64) -> Vec<Brick> {
     let key = if level == 0 {
-        ctx.counts.as_ref().map(|(key, t)| (*key, t.len()))
+        ctx.counts.as_ref().map(|(key, _)| *key)
     } else {
         None
     };
@@ -628,7 +611,7 @@ fn cut_row_counting<T: Scalar>(
     ctx: &Ctx<'_>,
     level: u32,
     k: u64,
-    key: Option<((u64, u64), usize)>,
+    key: Option<(u64, u64)>,
 ) -> (Vec<Brick>, Option<Vec<u32>>) {
     let b = ctx.opts.brick_size as u64;
     let g = ctx.opts.ghost as i64;
@@ -677,7 +660,7 @@ fn cut_row_counting<T: Scalar>(
                 put_le_slice(seg, &mut data);
                 let core_row =
                     lz >= g && lz < g + core[2] as i64 && ly >= g && ly < g + core[1] as i64;
-                if let (true, Some(t), Some(((mask, flip), _))) = (core_row, table.as_mut(), key) {
+                if let (true, Some(t), Some((mask, flip))) = (core_row, table.as_mut(), key) {
                     let x0 = (i * b) as usize;
                     for v in row[x0 * c..(x0 + core[0] as usize) * c].iter().step_by(c) {
                         t[((v.bits() & mask) ^ flip) as usize] += 1;
@@ -712,7 +695,7 @@ fn cut_row_counting<T: Scalar>(
             flags,
         }
     };
-    let Some((_, n)) = key else {
+    let Some((mask, _)) = key else {
         return (
             (0..count)
                 .into_par_iter()
@@ -735,7 +718,7 @@ fn cut_row_counting<T: Scalar>(
             || (Vec::new(), None),
             |(mut v, mut t): Part, idx| {
                 if t.is_none() {
-                    t = Some(vec![0u32; n]);
+                    t = Some(vec![0u32; mask as usize + 1]);
                 }
                 let br = cut(idx, &mut t);
                 v.push((idx, br));

@@ -62,7 +62,7 @@ impl Film {
             .and_then(|e| e.to_str())
             .map(|e| e.to_ascii_lowercase())
             .unwrap_or_default();
-        let tmp = tmp_name(path);
+        let tmp = crate::tempfiles::beside(path, "tmp");
         let res = match ext.as_str() {
             "png" => self.write_png(&tmp),
             "exr" => self.write_exr(&tmp, depth),
@@ -143,15 +143,6 @@ impl Film {
             .to_file(tmp)
             .map_err(|e| RenderError::Output(format!("{}: {e}", tmp.display())))
     }
-}
-
-fn tmp_name(path: &Path) -> std::path::PathBuf {
-    let mut name = path
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
-    name.push(format!(".tmp-{}", std::process::id()));
-    path.with_file_name(name)
 }
 
 /// Linear → sRGB transfer curve.

@@ -564,12 +564,7 @@ impl<'a> Renderer<'a> {
         for k in 0..grid[2] as i64 {
             for j in 0..grid[1] as i64 {
                 for i in 0..grid[0] as i64 {
-                    let gi = [i, j, k];
-                    let lo: V3 = std::array::from_fn(|a| (gi[a] as u64 * b) as f64 - 1.5);
-                    let hi: V3 = std::array::from_fn(|a| {
-                        (((gi[a] as u64 + 1) * b).min(g.dims[a])) as f64 + 0.5
-                    });
-                    let corners = g.box_corners(lo, hi);
+                    let corners = lookup_box_corners(g, b, [i as u32, j as u32, k as u32]);
                     let culled = match &plan.integrator {
                         Integrator::Slice { plane, .. } => {
                             let nrm = cross(plane.du, plane.dv);
@@ -741,11 +736,8 @@ impl<'a> Renderer<'a> {
         let b = self.source.info().brick_size as u64;
         let rects: Vec<[u32; 4]> = needed
             .iter()
-            .map(|gi| {
-                let lo: V3 = std::array::from_fn(|a| (gi[a] as u64 * b) as f64 - 1.5);
-                let hi: V3 =
-                    std::array::from_fn(|a| (((gi[a] as u64 + 1) * b).min(g.dims[a])) as f64 + 0.5);
-                match plan.camera.screen_box(&g.box_corners(lo, hi)) {
+            .map(|&gi| {
+                match plan.camera.screen_box(&lookup_box_corners(g, b, gi)) {
                     // Wholly behind the eye: no ray meets it (the frustum test keeps few such).
                     None => [1, 1, 0, 0],
                     Some([x0, y0, x1, y1]) => {
@@ -903,6 +895,14 @@ impl<'a> Renderer<'a> {
             bricks,
         ))
     }
+}
+
+/// World corners of brick `gi`'s lookup box (its core ± 1.5 voxels, as far as any sample that
+/// uses the brick can lie), in [`LevelGeom::box_corners`] order.
+fn lookup_box_corners(g: &LevelGeom, b: u64, gi: [u32; 3]) -> [V3; 8] {
+    let lo: V3 = std::array::from_fn(|a| (gi[a] as u64 * b) as f64 - 1.5);
+    let hi: V3 = std::array::from_fn(|a| (((gi[a] as u64 + 1) * b).min(g.dims[a])) as f64 + 0.5);
+    g.box_corners(lo, hi)
 }
 
 /// Edge of the square pixel tiles a frame is rendered (and paged) in.
