@@ -129,6 +129,10 @@ pub struct RenderArgs {
     /// Disable the per-pixel jitter of ray starts.
     #[arg(long)]
     pub no_jitter: bool,
+    /// Sample one at a time even where the CPU has AVX2 (the image is the same to the bit;
+    /// for checking that, and for timing the scalar path).
+    #[arg(long)]
+    pub no_simd: bool,
     /// Turntable frames (azimuth advances 360°/N) [default: 1].
     #[arg(long)]
     pub frames: Option<u32>,
@@ -320,6 +324,9 @@ pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
     if a.no_jitter {
         s.jitter = Some(false);
     }
+    if a.no_simd {
+        s.simd = Some(false);
+    }
     set!(a.frames, s.frames);
     set!(a.cache_mb, s.cache_mb);
     s
@@ -396,9 +403,9 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
         film.write(out, a.depth)?;
         if a.stats {
             eprintln!(
-                "stats frame={i} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={}",
+                "stats frame={i} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={}",
                 st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
-                st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis
+                st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8
             );
         }
         if !a.quiet && frames > 1 {

@@ -233,10 +233,13 @@ pub struct FrameCtx<'a> {
     pub epsilon: f64,
     /// Skip non-resident bricks by jumping (true) or by sampling them as empty (false).
     pub skip: bool,
+    /// Sample eight at a time ([`super::batch`]; the same values to the bit): set only when
+    /// the CPU has AVX2, the level suits it and [`Integrator::batch_eligible`] holds.
+    pub batch: bool,
 }
 
 /// Ray parameter interval inside the level box and all clip half-spaces.
-fn ray_interval(ctx: &FrameCtx, o: V3, d: V3) -> (f64, f64) {
+pub(crate) fn ray_interval(ctx: &FrameCtx, o: V3, d: V3) -> (f64, f64) {
     let g = &ctx.view.geom;
     let oi = g.index(o);
     let di = g.index_dir(d);
@@ -266,7 +269,7 @@ fn ray_interval(ctx: &FrameCtx, o: V3, d: V3) -> (f64, f64) {
 
 /// `ceil(x)` as an integer without a libm call (x clamped to ±1e18 first, far beyond any ray).
 #[inline(always)]
-fn ceil_i64(x: f64) -> i64 {
+pub(crate) fn ceil_i64(x: f64) -> i64 {
     let x = x.clamp(-1e18, 1e18);
     let i = x as i64;
     if (i as f64) < x {
@@ -396,15 +399,21 @@ fn march<T: Voxel, const B: usize>(
     }
 }
 
-/// Front-to-back accumulation state.
-struct Accum {
-    c: [f64; 3],
-    t: f64,
-    depth: f64,
+/// Front-to-back accumulation state of one ray.
+#[derive(Debug, Clone, Copy)]
+pub struct Accum {
+    /// Premultiplied colour so far.
+    pub c: [f64; 3],
+    /// Transmittance left.
+    pub t: f64,
+    /// Where the transmittance first fell below ½ (+inf until then).
+    pub depth: f64,
 }
 
 impl Accum {
-    fn add(&mut self, col: V3, alpha: f64, t: f64) {
+    /// Composites a sample of colour `col` and opacity `alpha` at ray parameter `t` behind what
+    /// is there.
+    pub fn add(&mut self, col: V3, alpha: f64, t: f64) {
         if alpha <= 0.0 {
             return;
         }
@@ -454,6 +463,24 @@ impl Integrator {
         }
     }
 
+    /// Whether the 8-wide path can run this integrator on `view`: `dvr` with its table, over
+    /// u8, u16 or i16 voxels, and a ghost layer of 2 when shaded (the gradient stencil).
+    pub fn batch_eligible(&self, view: &LevelView) -> bool {
+        match self {
+            Integrator::Dvr {
+                shading,
+                lut: Some(_),
+                ..
+            } => {
+                matches!(
+                    view.voxel_kind(),
+                    Some(Voxels::U8(_) | Voxels::U16(_) | Voxels::I16(_))
+                ) && (shading.is_none() || view.ghost >= 2)
+            }
+            _ => false,
+        }
+    }
+
     /// Per-frame preparation once the step is final: tabulates the dvr TF for `ratio` = Δ/Δ0.
     pub fn prepare(&mut self, ratio: f64) {
         if let Integrator::Dvr { tf, lut, .. } = self {
@@ -485,6 +512,23 @@ impl Integrator {
         let (o, d) = ctx.camera.ray(px, py);
         let view = ctx.view;
         match self {
+            #[cfg(target_arch = "x86_64")]
+            Integrator::Dvr {
+                shading,
+                lut: Some(lut),
+                ..
+            } if ctx.batch && T::GATHER => {
+                let mut acc = Accum {
+                    c: [0.0; 3],
+                    t: 1.0,
+                    depth: f64::INFINITY,
+                };
+                let rs = shading.as_ref().map(|s| s.for_ray(d));
+                // SAFETY: `ctx.batch` is set only when AVX2 is available and `view_ok` holds;
+                // T::GATHER holds only for u8, u16 and i16
+                unsafe { T::dvr_batch(ctx, o, d, u, lut, rs.as_ref(), &mut acc) };
+                acc.out()
+            }
             Integrator::Dvr { tf, shading, lut } => {
                 let mut acc = Accum {
                     c: [0.0; 3],

@@ -17,6 +17,8 @@
 
 #![allow(clippy::needless_range_loop)]
 
+#[cfg(target_arch = "x86_64")]
+pub mod batch;
 pub mod camera;
 pub mod container;
 pub mod film;
@@ -86,6 +88,9 @@ pub struct FrameStats {
     pub millis: u64,
     /// Of that, planning and making bricks resident, milliseconds.
     pub load_millis: u64,
+    /// Whether the 8-wide path sampled the frame (`dvr` over 8/16-bit integer voxels on a CPU
+    /// with AVX2; the image is the same to the bit either way).
+    pub simd: bool,
 }
 
 type Key = (usize, [u32; 3]);
@@ -153,6 +158,8 @@ pub struct FramePlan {
     pub skip: bool,
     /// Jitter.
     pub jitter: bool,
+    /// Use the 8-wide sampling path where available.
+    pub simd: bool,
     /// Background.
     pub background: [f64; 4],
     /// Image size.
@@ -530,6 +537,7 @@ impl<'a> Renderer<'a> {
             epsilon,
             skip: scene.empty_space_skipping.unwrap_or(true),
             jitter: scene.jitter.unwrap_or(true),
+            simd: scene.simd.unwrap_or(true),
             background,
             size: [w, h],
         })
@@ -680,7 +688,9 @@ impl<'a> Renderer<'a> {
                 ratio: plan.ratio,
                 epsilon: plan.epsilon,
                 skip: plan.skip,
+                batch: plan.simd && batch_ok(&view) && plan.integrator.batch_eligible(&view),
             };
+            st.simd |= ctx.batch;
             render_tiles(
                 &self.pool,
                 &plan.integrator,
@@ -903,6 +913,31 @@ fn lookup_box_corners(g: &LevelGeom, b: u64, gi: [u32; 3]) -> [V3; 8] {
     let lo: V3 = std::array::from_fn(|a| (gi[a] as u64 * b) as f64 - 1.5);
     let hi: V3 = std::array::from_fn(|a| (((gi[a] as u64 + 1) * b).min(g.dims[a])) as f64 + 0.5);
     g.box_corners(lo, hi)
+}
+
+/// Whether this CPU runs the 8-wide path ([`batch`]).
+pub(crate) fn batch_ok_on_this_cpu() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        batch::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether the 8-wide path ([`batch`]) runs on this CPU for `view`.
+fn batch_ok(view: &LevelView) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        batch_ok_on_this_cpu() && batch::view_ok(view)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = view;
+        false
+    }
 }
 
 /// Edge of the square pixel tiles a frame is rendered (and paged) in.

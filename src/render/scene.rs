@@ -281,6 +281,9 @@ pub struct Scene {
     pub empty_space_skipping: Option<bool>,
     /// Per-pixel deterministic jitter of the ray start (default true).
     pub jitter: Option<bool>,
+    /// Sample eight at a time with AVX2 where the CPU has it (default true). The image is the
+    /// same to the bit either way; false is for checking that.
+    pub simd: Option<bool>,
     /// Turntable frames (default 1).
     pub frames: Option<u32>,
 }

@@ -886,3 +886,137 @@ fn tuvok_paging_policy_keeps_early_bricks_across_frames() {
         "no evictions under a half-size cap: {a:?}"
     );
 }
+
+/// A source that serves `a·v + b` of a MemoryVolume's voxels, rounded, as u8, u16 or i16
+/// bricks (the way the container serves integer volumes).
+struct AsInt<'a> {
+    v: &'a MemoryVolume,
+    kind: VoxelKind,
+    a: f32,
+    b: f32,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum VoxelKind {
+    U8,
+    U16,
+    I16,
+}
+
+impl BrickSource for AsInt<'_> {
+    fn info(&self) -> &super::source::VolumeInfo {
+        self.v.info()
+    }
+    fn brick_meta(&self, level: usize, grid: [u32; 3]) -> Option<super::source::BrickMeta> {
+        let mut m = self.v.brick_meta(level, grid)?;
+        let f = |x: f64| (self.a as f64 * x + self.b as f64).round();
+        m.min = f(m.min);
+        m.max = f(m.max);
+        Some(m)
+    }
+    fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<f32>, RenderError> {
+        let v = self.v.read_brick(level, grid)?;
+        Ok(v.iter().map(|&x| (self.a * x + self.b).round()).collect())
+    }
+    fn read_voxels(
+        &self,
+        level: usize,
+        grid: [u32; 3],
+    ) -> Result<super::source::Voxels, RenderError> {
+        use super::source::Voxels;
+        use std::sync::Arc;
+        let v = self.read_brick(level, grid)?;
+        Ok(match self.kind {
+            VoxelKind::U8 => Voxels::U8(Arc::new(v.iter().map(|&x| x as u8).collect())),
+            VoxelKind::U16 => Voxels::U16(Arc::new(v.iter().map(|&x| x as u16).collect())),
+            VoxelKind::I16 => Voxels::I16(Arc::new(v.iter().map(|&x| x as i16).collect())),
+        })
+    }
+    fn resident_voxel_bytes(&self) -> u64 {
+        match self.kind {
+            VoxelKind::U8 => 1,
+            _ => 2,
+        }
+    }
+}
+
+/// The 8-wide `dvr` path gives the scalar path's image to the bit: u8, u16 and i16 voxels,
+/// shaded and unshaded, skipping on and off, bricks of 16 and 32, rates below and above one
+/// sample per voxel, and cameras outside, inside and orthographic, one with a clip plane.
+/// On a CPU without AVX2 both renders take the scalar path (and `simd` stays false).
+#[test]
+fn batch_dvr_equals_scalar_dvr_to_the_bit() {
+    let d = [70u64, 66, 58];
+    let cams = [
+        dvr_scene().camera,
+        CameraDesc {
+            distance: Some(12.0),
+            azimuth: Some(30.0),
+            elevation: Some(20.0),
+            ..Default::default()
+        },
+        CameraDesc {
+            projection: Some(Projection::Orthographic),
+            ortho_height: Some(90.0),
+            azimuth: Some(-50.0),
+            ..Default::default()
+        },
+    ];
+    let cases = [
+        (VoxelKind::U8, 2.0f32, 0.0f32),
+        (VoxelKind::U16, 300.0, 7.0),
+        (VoxelKind::I16, 250.0, -12000.0),
+    ];
+    let mut batched = 0;
+    for b in [16u32, 32] {
+        let v = vol(d, [1.0, 0.9, 1.1], b, 1, blob);
+        for &(kind, a, off) in &cases {
+            let src = AsInt {
+                v: &v,
+                kind,
+                a,
+                b: off,
+            };
+            for (ci, cam) in cams.iter().enumerate() {
+                for shading in [false, true] {
+                    for skip in [true, false] {
+                        let mut sc = dvr_scene();
+                        sc.camera = cam.clone();
+                        for p in sc.tf.points.as_mut().unwrap() {
+                            p.value = a as f64 * p.value + off as f64;
+                        }
+                        sc.shading.enabled = Some(shading);
+                        sc.empty_space_skipping = Some(skip);
+                        sc.sampling_rate = Some(if ci == 1 { 2.3 } else { 0.7 });
+                        if ci == 2 {
+                            sc.clip_planes.push(ClipPlane {
+                                point: [35.0, 30.0, 29.0],
+                                normal: [0.3, -1.0, 0.2],
+                            });
+                        }
+                        let (fast, st) = render(&src, &sc, 2);
+                        sc.simd = Some(false);
+                        let (slow, st_slow) = render(&src, &sc, 2);
+                        let what =
+                            format!("brick {b} {kind:?} cam {ci} shading {shading} skip {skip}");
+                        assert!(
+                            same(&fast, &slow),
+                            "{what}: max diff {}",
+                            max_diff(&fast, &slow)
+                        );
+                        assert!(!st_slow.simd, "{what}");
+                        assert!(fast.rgba.iter().any(|p| p[3] > 0.05), "{what}: empty image");
+                        batched += st.simd as u32;
+                    }
+                }
+            }
+        }
+    }
+    if super::batch_ok_on_this_cpu() {
+        assert_eq!(
+            batched,
+            2 * 3 * 3 * 2 * 2,
+            "every case took the 8-wide path"
+        );
+    }
+}

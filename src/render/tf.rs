@@ -214,6 +214,12 @@ impl TfLut {
         ([e[0], e[1], e[2]], e[3])
     }
 
+    /// The table's parts for the 8-wide lookup: first value, entries per unit value, index of the
+    /// last entry, and the RGBA entries.
+    pub(crate) fn parts(&self) -> (f64, f64, usize, &[[f32; 4]]) {
+        (self.lo, self.inv, self.last, &self.rgba)
+    }
+
     /// The table entries a lookup of a value in `[lo, hi]` can interpolate between.
     fn span(&self, lo: f64, hi: f64) -> (usize, usize) {
         let idx = |v: f64| ((v - self.lo) * self.inv).clamp(0.0, self.last as f64);

@@ -22,6 +22,23 @@ pub trait Voxel: Copy + Send + Sync + 'static {
     fn vmin(a: Self, b: Self) -> Self;
     /// Maximum ignoring NaN.
     fn vmax(a: Self, b: Self) -> Self;
+    /// Whether [`Voxel::dvr_batch`] is implemented (u8, u16, i16).
+    const GATHER: bool = false;
+    /// `dvr` along one ray eight samples at a time ([`super::batch::dvr`]).
+    ///
+    /// # Safety
+    /// Only when `GATHER`, with AVX2 available and [`super::batch::view_ok`] true.
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn dvr_batch(
+        _ctx: &super::integrator::FrameCtx,
+        _o: V3,
+        _d: V3,
+        _u: f64,
+        _lut: &super::tf::TfLut,
+        _shade: Option<&super::integrator::RayShading>,
+        _acc: &mut super::integrator::Accum,
+    ) {
+    }
 }
 
 macro_rules! int_voxel {
@@ -48,6 +65,19 @@ macro_rules! int_voxel {
             #[inline(always)]
             fn vmax(a: Self, b: Self) -> Self {
                 a.max(b)
+            }
+            const GATHER: bool = true;
+            #[cfg(target_arch = "x86_64")]
+            unsafe fn dvr_batch(
+                ctx: &super::integrator::FrameCtx,
+                o: V3,
+                d: V3,
+                u: f64,
+                lut: &super::tf::TfLut,
+                shade: Option<&super::integrator::RayShading>,
+                acc: &mut super::integrator::Accum,
+            ) {
+                super::batch::dvr::<$t>(ctx, o, d, u, lut, shade, acc)
             }
         }
     };
@@ -216,12 +246,17 @@ pub struct LevelView {
     pub cdims: [usize; 3],
     /// Per cell (x fastest): 0 when its samples must be taken; otherwise d ≥ 1 such that every
     /// cell within Chebyshev distance d − 1 (in cells) holds no sample that can contribute
-    /// (non-resident, or skipped as empty). Built by [`LevelView::build_occupancy`].
+    /// (non-resident, or skipped as empty). Built by [`LevelView::build_occupancy`]. Three
+    /// padding bytes follow the last cell, so any cell's entry can be read as a dword.
     pub occ: Vec<u8>,
+    /// Index-space box holding every sample position whose cell is sampled (occupancy 0), with
+    /// a margin, and open towards a level border that such a cell touches (positions beyond
+    /// the border clamp into it); `None` when no cell is sampled.
+    pub occ_box: Option<(V3, V3)>,
     /// Per axis: brick coordinate of each cell coordinate.
     cell_brick: [Vec<u32>; 3],
     /// Per axis: `n − 1` (largest voxel centre index).
-    nm1: [f64; 3],
+    pub(crate) nm1: [f64; 3],
     /// Index of the first resident brick.
     first_resident: Option<usize>,
 }
@@ -265,6 +300,7 @@ impl LevelView {
             },
             cdims,
             occ: Vec::new(),
+            occ_box: None,
             cell_brick,
         };
         v.build_occupancy(None);
@@ -330,7 +366,39 @@ impl LevelView {
                 }
             }
         }
+        let mut lo = [usize::MAX; 3];
+        let mut hi = [0usize; 3];
+        for z in 0..cz {
+            for y in 0..cy {
+                let row = &occ[cx * (y + cy * z)..][..cx];
+                if let (Some(a), Some(b)) = (
+                    row.iter().position(|&d| d == 0),
+                    row.iter().rposition(|&d| d == 0),
+                ) {
+                    lo = [lo[0].min(a), lo[1].min(y), lo[2].min(z)];
+                    hi = [hi[0].max(b), hi[1].max(y), hi[2].max(z)];
+                }
+            }
+        }
+        self.occ_box = (lo[0] != usize::MAX).then(|| {
+            // a sample's cell is c when c·cell ≤ its clamped position < (c + 1)·cell
+            const MARGIN: f64 = 1e-3;
+            let cell = self.cell as f64;
+            let b0: V3 = std::array::from_fn(|a| match lo[a] {
+                0 => f64::NEG_INFINITY,
+                c => c as f64 * cell - MARGIN,
+            });
+            let b1: V3 = std::array::from_fn(|a| {
+                if hi[a] + 1 >= self.cdims[a] {
+                    f64::INFINITY
+                } else {
+                    (hi[a] + 1) as f64 * cell + MARGIN
+                }
+            });
+            (b0, b1)
+        });
         chessboard_distance(&mut occ, self.cdims);
+        occ.extend_from_slice(&[0; 3]);
         self.occ = occ;
     }
 
