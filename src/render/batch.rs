@@ -306,46 +306,22 @@ unsafe fn table_pos(v: __m128, lo: __m256d, inv: __m256d, lastf: __m256d) -> (__
     (i, _mm256_cvtpd_ps(_mm256_sub_pd(x, _mm256_cvtepi32_pd(i))))
 }
 
-/// The TF entries of eight values ([`TfLut::lookup`] per lane): r, g, b, a; the opacity of lanes
-/// not in `keep` (bits) is 0.
+/// Table entry and fraction of eight values ([`TfLut::lookup`] per lane, for integer voxels).
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn lookup8(lut: &TfLut, v: &[f32; 8], keep: u32) -> [[f32; 8]; 4] {
-    let (lo, inv, last, table) = lut.parts();
+unsafe fn table_pos8(lut: &TfLut, v: &[f32; 8]) -> ([i32; 8], [f32; 8]) {
+    let (lo, inv, last, _) = lut.parts();
     let lo = _mm256_set1_pd(lo);
     let inv = _mm256_set1_pd(inv);
     let lastf = _mm256_set1_pd(last as f64);
     let vv = _mm256_loadu_ps(v.as_ptr());
     let (i_lo, f_lo) = table_pos(_mm256_castps256_ps128(vv), lo, inv, lastf);
     let (i_hi, f_hi) = table_pos(_mm256_extractf128_ps::<1>(vv), lo, inv, lastf);
-    let i = _mm256_set_m128i(i_hi, i_lo);
-    let f = _mm256_set_m128(f_hi, f_lo);
-    let i1 = _mm256_min_epi32(
-        _mm256_add_epi32(i, _mm256_set1_epi32(1)),
-        _mm256_set1_epi32(last as i32),
-    );
-    let i4 = _mm256_slli_epi32::<2>(i);
-    let i14 = _mm256_slli_epi32::<2>(i1);
-    let base = table.as_ptr() as *const f32;
-    let mut out = [[0f32; 8]; 4];
-    for (ch, o) in out.iter_mut().enumerate().rev() {
-        let chv = _mm256_set1_epi32(ch as i32);
-        let a = _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(i4, chv));
-        let b = _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(i14, chv));
-        let mut e = _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), f));
-        if ch == 3 {
-            // lanes in skipped cells are not samples
-            let bits = _mm256_set_epi32(128, 64, 32, 16, 8, 4, 2, 1);
-            let on =
-                _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(keep as i32), bits), bits);
-            e = _mm256_and_ps(e, _mm256_castsi256_ps(on));
-        }
-        _mm256_storeu_ps(o.as_mut_ptr(), e);
-        if ch == 3 && _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(e, _mm256_setzero_ps())) == 0 {
-            break; // no opacity in the batch: colours are not needed
-        }
-    }
-    out
+    let mut i = [0i32; 8];
+    let mut f = [0f32; 8];
+    _mm256_storeu_si256(i.as_mut_ptr() as *mut __m256i, _mm256_set_m128i(i_hi, i_lo));
+    _mm256_storeu_ps(f.as_mut_ptr(), _mm256_set_m128(f_hi, f_lo));
+    (i, f)
 }
 
 /// Index-space central differences at each lane's stencil (as [`super::volume::LevelView::gradient_at`]
@@ -526,31 +502,69 @@ pub unsafe fn dvr<T: Gather>(
             head = true;
             continue;
         }
-        let e = lookup8(lut, &b.v, keep);
-        if !e[3][..n].iter().any(|&a| a > 0.0) {
-            k += n as i64;
-            head = n < 8;
-            continue;
-        }
-        let grad = if shade.is_some() {
-            Some(central_diff8(cb, &b))
-        } else {
-            None
+        let (ti, tf) = table_pos8(lut, &b.v);
+        let (_, _, last, table) = lut.parts();
+        let entry = |j: usize| -> __m128 {
+            // the scalar lookup's a + (b − a)·f for all four channels at once
+            let i = ti[j] as usize;
+            let lo = _mm_loadu_ps(table[i].as_ptr());
+            let hi = _mm_loadu_ps(table[(i + 1).min(last)].as_ptr());
+            _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), _mm_set1_ps(tf[j])))
         };
-        for j in 0..n {
-            let a = e[3][j];
-            if a > 0.0 {
-                let col = [e[0][j] as f64, e[1][j] as f64, e[2][j] as f64];
-                let col = match (shade, &grad) {
-                    (Some(s), Some(gi)) => {
-                        let gw = mat_vec(&g.grad_to_world, [gi[0][j], gi[1][j], gi[2][j]]);
-                        s.shade(col, gw)
+        match shade {
+            None => {
+                let mut c = _mm256_set_pd(0.0, acc.c[2], acc.c[1], acc.c[0]);
+                let mut stop = false;
+                for j in 0..n {
+                    if keep >> j & 1 == 0 {
+                        continue;
                     }
-                    _ => col,
-                };
-                acc.add(col, a as f64, b.t[j]);
-                if acc.t < ctx.epsilon {
+                    let e = entry(j);
+                    let a = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(e, e));
+                    if a > 0.0 {
+                        // Accum::add, the three colour channels in one vector (lane 3 unused)
+                        let a = a as f64;
+                        let w = acc.t * a;
+                        c = _mm256_add_pd(c, _mm256_mul_pd(_mm256_set1_pd(w), _mm256_cvtps_pd(e)));
+                        acc.t *= 1.0 - a;
+                        if acc.depth.is_infinite() && acc.t < 0.5 {
+                            acc.depth = b.t[j];
+                        }
+                        if acc.t < ctx.epsilon {
+                            stop = true;
+                            break;
+                        }
+                    }
+                }
+                let mut cc = [0f64; 4];
+                _mm256_storeu_pd(cc.as_mut_ptr(), c);
+                acc.c = [cc[0], cc[1], cc[2]];
+                if stop {
                     done!();
+                }
+            }
+            Some(s) => {
+                let mut e = [[0f32; 4]; 8];
+                let mut any = false;
+                for j in 0..n {
+                    if keep >> j & 1 != 0 {
+                        _mm_storeu_ps(e[j].as_mut_ptr(), entry(j));
+                        any |= e[j][3] > 0.0;
+                    }
+                }
+                if any {
+                    let gi = central_diff8(cb, &b);
+                    for j in 0..n {
+                        let a = e[j][3];
+                        if a > 0.0 {
+                            let col = [e[j][0] as f64, e[j][1] as f64, e[j][2] as f64];
+                            let gw = mat_vec(&g.grad_to_world, [gi[0][j], gi[1][j], gi[2][j]]);
+                            acc.add(s.shade(col, gw), a as f64, b.t[j]);
+                            if acc.t < ctx.epsilon {
+                                done!();
+                            }
+                        }
+                    }
                 }
             }
         }
