@@ -365,6 +365,121 @@ unsafe fn central_diff8<T: Gather>(c: &Cur<T>, b: &Batch) -> [[f64; 8]; 3] {
     out
 }
 
+/// [`RayShading::shade`] of eight samples (TF colours `e`, index-space gradients `gi`, turned
+/// into world gradients by `m` as [`mat_vec`] does) for a whole-number exponent `ex`: the same
+/// f64 operations in the same order per lane, in two vectors of four.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn shade8(
+    s: &RayShading,
+    ex: i32,
+    m: &[f64; 9],
+    e: &[[f32; 4]; 8],
+    gi: &[[f64; 8]; 3],
+) -> [[f64; 8]; 3] {
+    let mut out = [[0f64; 8]; 3];
+    let sh = s.params();
+    for h in 0..2 {
+        let lane = |x: &[f64; 8]| _mm256_loadu_pd(x.as_ptr().add(4 * h));
+        let g0 = lane(&gi[0]);
+        let g1 = lane(&gi[1]);
+        let g2 = lane(&gi[2]);
+        let row = |r: usize| {
+            let (a, b, c) = (
+                _mm256_set1_pd(m[3 * r]),
+                _mm256_set1_pd(m[3 * r + 1]),
+                _mm256_set1_pd(m[3 * r + 2]),
+            );
+            _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(a, g0), _mm256_mul_pd(b, g1)),
+                _mm256_mul_pd(c, g2),
+            )
+        };
+        let gw = [row(0), row(1), row(2)];
+        let base: [__m256d; 3] = std::array::from_fn(|k| {
+            _mm256_set_pd(
+                e[4 * h + 3][k] as f64,
+                e[4 * h + 2][k] as f64,
+                e[4 * h + 1][k] as f64,
+                e[4 * h][k] as f64,
+            )
+        });
+        let dot = |a: &[__m256d; 3], b: [f64; 3]| {
+            _mm256_add_pd(
+                _mm256_add_pd(
+                    _mm256_mul_pd(a[0], _mm256_set1_pd(b[0])),
+                    _mm256_mul_pd(a[1], _mm256_set1_pd(b[1])),
+                ),
+                _mm256_mul_pd(a[2], _mm256_set1_pd(b[2])),
+            )
+        };
+        // normalize: |g| finite and > 1e-300, else the colour stays unshaded
+        let l = _mm256_sqrt_pd(_mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(gw[0], gw[0]), _mm256_mul_pd(gw[1], gw[1])),
+            _mm256_mul_pd(gw[2], gw[2]),
+        ));
+        let ok = _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_LT_OQ>(l, _mm256_set1_pd(f64::INFINITY)),
+            _mm256_cmp_pd::<_CMP_GT_OQ>(l, _mm256_set1_pd(1e-300)),
+        );
+        let inv = _mm256_div_pd(_mm256_set1_pd(1.0), l);
+        let mut n = [
+            _mm256_mul_pd(gw[0], inv),
+            _mm256_mul_pd(gw[1], inv),
+            _mm256_mul_pd(gw[2], inv),
+        ];
+        // two-sided: face the eye
+        let flip = _mm256_cmp_pd::<_CMP_LT_OQ>(dot(&n, s.v), _mm256_setzero_pd());
+        for x in n.iter_mut() {
+            *x = _mm256_blendv_pd(*x, _mm256_mul_pd(*x, _mm256_set1_pd(-1.0)), flip);
+        }
+        let mut c: [__m256d; 3] =
+            std::array::from_fn(|k| _mm256_mul_pd(base[k], _mm256_set1_pd(sh.ka)));
+        for &(ld, hv, color) in &s.lights {
+            let diff = _mm256_max_pd(dot(&n, ld), _mm256_setzero_pd());
+            let spec = match hv {
+                Some(hv) => {
+                    let lit = _mm256_cmp_pd::<_CMP_GT_OQ>(diff, _mm256_setzero_pd());
+                    let mut x = _mm256_max_pd(dot(&n, hv), _mm256_setzero_pd());
+                    // powi_inline: square and multiply, the same steps for every lane
+                    let mut r = _mm256_set1_pd(1.0);
+                    let mut p = ex;
+                    loop {
+                        if p & 1 != 0 {
+                            r = _mm256_mul_pd(r, x);
+                        }
+                        p /= 2;
+                        if p == 0 {
+                            break;
+                        }
+                        x = _mm256_mul_pd(x, x);
+                    }
+                    _mm256_and_pd(r, lit)
+                }
+                None => _mm256_setzero_pd(),
+            };
+            let kdd = _mm256_mul_pd(_mm256_set1_pd(sh.kd), diff);
+            let kss = _mm256_mul_pd(_mm256_set1_pd(sh.ks), spec);
+            for k in 0..3 {
+                c[k] = _mm256_add_pd(
+                    c[k],
+                    _mm256_mul_pd(
+                        _mm256_set1_pd(color[k]),
+                        _mm256_add_pd(_mm256_mul_pd(kdd, base[k]), kss),
+                    ),
+                );
+            }
+        }
+        for k in 0..3 {
+            _mm256_storeu_pd(
+                out[k].as_mut_ptr().add(4 * h),
+                _mm256_blendv_pd(base[k], c[k], ok),
+            );
+        }
+    }
+    out
+}
+
 /// Emission–absorption along one ray with the tabulated 1D TF, optionally shaded: the scalar
 /// `dvr` integrator eight samples at a time.
 ///
@@ -554,12 +669,23 @@ pub unsafe fn dvr<T: Gather>(
                 }
                 if any {
                     let gi = central_diff8(cb, &b);
+                    let shaded = match s.int_shininess {
+                        Some(ex) => Some(shade8(s, ex, &g.grad_to_world, &e, &gi)),
+                        None => None,
+                    };
                     for j in 0..n {
                         let a = e[j][3];
                         if a > 0.0 {
-                            let col = [e[j][0] as f64, e[j][1] as f64, e[j][2] as f64];
-                            let gw = mat_vec(&g.grad_to_world, [gi[0][j], gi[1][j], gi[2][j]]);
-                            acc.add(s.shade(col, gw), a as f64, b.t[j]);
+                            let col = match &shaded {
+                                Some(c) => [c[0][j], c[1][j], c[2][j]],
+                                None => {
+                                    let col = [e[j][0] as f64, e[j][1] as f64, e[j][2] as f64];
+                                    let gw =
+                                        mat_vec(&g.grad_to_world, [gi[0][j], gi[1][j], gi[2][j]]);
+                                    s.shade(col, gw)
+                                }
+                            };
+                            acc.add(col, a as f64, b.t[j]);
                             if acc.t < ctx.epsilon {
                                 done!();
                             }

@@ -103,14 +103,19 @@ fn powi_inline(mut x: f64, mut e: i32) -> f64 {
 pub struct RayShading<'a> {
     s: &'a Shading,
     /// Towards the eye.
-    v: V3,
+    pub(crate) v: V3,
     /// Per light: towards the light, half vector (None when degenerate), colour.
-    lights: Vec<(V3, Option<V3>, V3)>,
+    pub(crate) lights: Vec<(V3, Option<V3>, V3)>,
     /// The exponent when it is a small whole number (repeated multiplication instead of powf).
-    int_shininess: Option<i32>,
+    pub(crate) int_shininess: Option<i32>,
 }
 
 impl RayShading<'_> {
+    /// The shading coefficients.
+    pub(crate) fn params(&self) -> &Shading {
+        self.s
+    }
+
     /// Two-sided Blinn-Phong of `base` with world gradient `g` (zero/non-finite → `base`).
     #[inline]
     pub fn shade(&self, base: V3, g: V3) -> V3 {
