@@ -669,10 +669,9 @@ pub unsafe fn dvr<T: Gather>(
                 }
                 if any {
                     let gi = central_diff8(cb, &b);
-                    let shaded = match s.int_shininess {
-                        Some(ex) => Some(shade8(s, ex, &g.grad_to_world, &e, &gi)),
-                        None => None,
-                    };
+                    let shaded = s
+                        .int_shininess
+                        .map(|ex| shade8(s, ex, &g.grad_to_world, &e, &gi));
                     for j in 0..n {
                         let a = e[j][3];
                         if a > 0.0 {
