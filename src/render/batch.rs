@@ -631,24 +631,21 @@ pub unsafe fn dvr<T: Gather>(
                 let mut c = _mm256_set_pd(0.0, acc.c[2], acc.c[1], acc.c[0]);
                 let mut stop = false;
                 for j in 0..n {
-                    if keep >> j & 1 == 0 {
-                        continue;
-                    }
+                    // Accum::add without branches: a sample in a skipped cell, or without
+                    // opacity, has a = 0 here, and then changes nothing (T·(1 − 0) = T and
+                    // c + 0·col = c exactly); the colour's three channels share one vector
                     let e = entry(j);
-                    let a = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(e, e));
-                    if a > 0.0 {
-                        // Accum::add, the three colour channels in one vector (lane 3 unused)
-                        let a = a as f64;
-                        let w = acc.t * a;
-                        c = _mm256_add_pd(c, _mm256_mul_pd(_mm256_set1_pd(w), _mm256_cvtps_pd(e)));
-                        acc.t *= 1.0 - a;
-                        if acc.depth.is_infinite() && acc.t < 0.5 {
-                            acc.depth = b.t[j];
-                        }
-                        if acc.t < ctx.epsilon {
-                            stop = true;
-                            break;
-                        }
+                    let a = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(e, e)) as f64
+                        * ((keep >> j) & 1) as f64;
+                    let w = acc.t * a;
+                    c = _mm256_add_pd(c, _mm256_mul_pd(_mm256_set1_pd(w), _mm256_cvtps_pd(e)));
+                    acc.t *= 1.0 - a;
+                    if acc.t < 0.5 && acc.depth.is_infinite() {
+                        acc.depth = b.t[j];
+                    }
+                    if acc.t < ctx.epsilon {
+                        stop = true;
+                        break;
                     }
                 }
                 let mut cc = [0f64; 4];
