@@ -10,19 +10,26 @@ mkdir -p "$W"
 [ -f "$W/u8_256.raw" ] || python3 bench/phantom.py 256 "$W/u8_256.raw" u8
 [ -f "$W/u8.vbk" ] || "$B" convert "$W/u8_256.raw" -o "$W/u8.vbk" --dims 256,256,256 --type u8 --brick-size 32 --quiet --no-fsync
 TF="--tf-point 25.5:0.5,0.1,0.05:0 --tf-point 102:0.9,0.5,0.2:0.08 --tf-point 178.5:1,0.85,0.6:0.3 --tf-point 255:1,1,1:0.6"
+# each setting with the 8-wide path (default) and with the scalar path (--no-simd, the same image)
 for sh in off on; do
   for t in 1 2; do
-    for i in 1 2 3; do
+    for path in simd scalar; do
+      flag=""
+      [ "$path" = scalar ] && flag="--no-simd"
+      for i in 1 2 3; do
+        # shellcheck disable=SC2086
+        "$B" render "$W/u8.vbk" -o "$W/vb_$sh$t$path.png" --size 512x512 --lod 0 --sampling-rate 1 \
+          --shading $sh --threads $t --distance 768 --fov 30 $TF --force --stats $flag 2>&1 \
+          | grep -o "load_ms=.*" | sed "s/^/volbrick $path shading=$sh threads=$t run=$i /"
+      done
+      # turntable: 5 frames, later frames served from the brick cache
       # shellcheck disable=SC2086
-      "$B" render "$W/u8.vbk" -o "$W/vb_$sh$t.png" --size 512x512 --lod 0 --sampling-rate 1 \
-        --shading $sh --threads $t --distance 768 --fov 30 $TF --force --stats 2>&1 \
-        | grep -o "load_ms=.*" | sed "s/^/volbrick shading=$sh threads=$t run=$i /"
+      "$B" render "$W/u8.vbk" -o "$W/turn_$sh$t$path.png" --frames 5 --size 512x512 --lod 0 \
+        --shading $sh --threads $t --distance 768 --fov 30 $TF --force --stats --quiet $flag 2>&1 \
+        | grep -o "frame=[0-9]*\|load_ms=.*" | paste -sd' ' \
+        | sed "s/^/volbrick $path turntable shading=$sh threads=$t /"
     done
-    # turntable: 5 frames, later frames served from the brick cache
-    # shellcheck disable=SC2086
-    "$B" render "$W/u8.vbk" -o "$W/turn_$sh$t.png" --frames 5 --size 512x512 --lod 0 \
-      --shading $sh --threads $t --distance 768 --fov 30 $TF --force --stats --quiet 2>&1 \
-      | grep -o "frame=[0-9]*\|load_ms=.*" | paste -sd' ' | sed "s/^/volbrick turntable shading=$sh threads=$t /"
+    cmp "$W/vb_$sh${t}simd.png" "$W/vb_$sh${t}scalar.png" && echo "shading=$sh threads=$t: 8-wide and scalar PNGs identical"
   done
 done
 # accuracy: the one-sample-per-voxel image against a 16× supersampled reference (linear EXR,
