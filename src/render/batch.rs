@@ -306,10 +306,11 @@ unsafe fn table_pos(v: __m128, lo: __m256d, inv: __m256d, lastf: __m256d) -> (__
     (i, _mm256_cvtpd_ps(_mm256_sub_pd(x, _mm256_cvtepi32_pd(i))))
 }
 
-/// Table entry and fraction of eight values ([`TfLut::lookup`] per lane, for integer voxels).
+/// Table entries (i, min(i + 1, last)) and fraction of eight values ([`TfLut::lookup`] per lane,
+/// for integer voxels).
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn table_pos8(lut: &TfLut, v: &[f32; 8]) -> ([i32; 8], [f32; 8]) {
+unsafe fn table_pos8(lut: &TfLut, v: &[f32; 8]) -> ([i32; 8], [i32; 8], [f32; 8]) {
     let (lo, inv, last, _) = lut.parts();
     let lo = _mm256_set1_pd(lo);
     let inv = _mm256_set1_pd(inv);
@@ -317,11 +318,20 @@ unsafe fn table_pos8(lut: &TfLut, v: &[f32; 8]) -> ([i32; 8], [f32; 8]) {
     let vv = _mm256_loadu_ps(v.as_ptr());
     let (i_lo, f_lo) = table_pos(_mm256_castps256_ps128(vv), lo, inv, lastf);
     let (i_hi, f_hi) = table_pos(_mm256_extractf128_ps::<1>(vv), lo, inv, lastf);
-    let mut i = [0i32; 8];
+    // entries i and min(i + 1, last), held in [0, last] (so the table reads need no bounds test)
+    let lastv = _mm256_set1_epi32(last as i32);
+    let i = _mm256_min_epi32(
+        _mm256_max_epi32(_mm256_set_m128i(i_hi, i_lo), _mm256_setzero_si256()),
+        lastv,
+    );
+    let i1 = _mm256_min_epi32(_mm256_add_epi32(i, _mm256_set1_epi32(1)), lastv);
+    let mut a = [0i32; 8];
+    let mut b = [0i32; 8];
     let mut f = [0f32; 8];
-    _mm256_storeu_si256(i.as_mut_ptr() as *mut __m256i, _mm256_set_m128i(i_hi, i_lo));
+    _mm256_storeu_si256(a.as_mut_ptr() as *mut __m256i, i);
+    _mm256_storeu_si256(b.as_mut_ptr() as *mut __m256i, i1);
     _mm256_storeu_ps(f.as_mut_ptr(), _mm256_set_m128(f_hi, f_lo));
-    (i, f)
+    (a, b, f)
 }
 
 /// Index-space central differences at each lane's stencil (as [`super::volume::LevelView::gradient_at`]
@@ -617,13 +627,13 @@ pub unsafe fn dvr<T: Gather>(
             head = true;
             continue;
         }
-        let (ti, tf) = table_pos8(lut, &b.v);
-        let (_, _, last, table) = lut.parts();
+        let (ti, ti1, tf) = table_pos8(lut, &b.v);
+        let table = lut.parts().3.as_ptr();
         let entry = |j: usize| -> __m128 {
-            // the scalar lookup's a + (b − a)·f for all four channels at once
-            let i = ti[j] as usize;
-            let lo = _mm_loadu_ps(table[i].as_ptr());
-            let hi = _mm_loadu_ps(table[(i + 1).min(last)].as_ptr());
+            // the scalar lookup's a + (b − a)·f for all four channels at once; both indices are
+            // in [0, last] (table_pos8)
+            let lo = _mm_loadu_ps(table.add(ti[j] as usize) as *const f32);
+            let hi = _mm_loadu_ps(table.add(ti1[j] as usize) as *const f32);
             _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), _mm_set1_ps(tf[j])))
         };
         match shade {
