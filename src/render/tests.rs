@@ -910,8 +910,7 @@ impl BrickSource for AsInt<'_> {
     fn brick_meta(&self, level: usize, grid: [u32; 3]) -> Option<super::source::BrickMeta> {
         let mut m = self.v.brick_meta(level, grid)?;
         let f = |x: f64| (self.a as f64 * x + self.b as f64).round();
-        m.min = f(m.min);
-        m.max = f(m.max);
+        (m.min, m.max) = (f(m.min).min(f(m.max)), f(m.min).max(f(m.max)));
         Some(m)
     }
     fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<f32>, RenderError> {
@@ -1005,7 +1004,7 @@ fn batch_dvr_equals_scalar_dvr_to_the_bit() {
                             max_diff(&fast, &slow)
                         );
                         assert!(!st_slow.simd, "{what}");
-                        assert!(fast.rgba.iter().any(|p| p[3] > 0.05), "{what}: empty image");
+                        assert!(fast.rgba.iter().any(|p| p[0] > 0.05), "{what}: empty image");
                         batched += st.simd as u32;
                     }
                 }
@@ -1018,5 +1017,76 @@ fn batch_dvr_equals_scalar_dvr_to_the_bit() {
             2 * 3 * 3 * 2 * 2,
             "every case took the 8-wide path"
         );
+    }
+}
+
+/// The 8-wide path at the extremes, against the scalar path bit for bit: voxel values at the
+/// type limits (u16 up to 65 535, i16 from −32 768), prime-sized volumes (one partial brick
+/// per axis), a single-voxel-thick slab, very small and very large sampling rates, and a ray
+/// start exactly on the volume box.
+#[test]
+fn batch_dvr_equals_scalar_dvr_at_the_extremes() {
+    let mut checked = 0;
+    let cases: [(VoxelKind, f32, f32, [u64; 3], f64); 5] = [
+        (VoxelKind::U16, 655.35, 0.0, [37, 29, 23], 1.0),
+        (VoxelKind::I16, 655.35, -32768.0, [37, 29, 23], 0.05),
+        (VoxelKind::U8, 2.55, 0.0, [31, 17, 13], 40.0),
+        (VoxelKind::U8, 2.55, 0.0, [41, 37, 1], 1.0),
+        (VoxelKind::I16, -327.68, 0.0, [19, 23, 29], 3.0),
+    ];
+    for (kind, a, off, d, rate) in cases {
+        // a field over the whole type range: 0..100 mapped by a·v + off
+        let v = vol(d, [1.0, 1.3, 0.7], 16, 1, |x, y, z| {
+            let c = [d[0] as f64 / 2.0, d[1] as f64 / 2.0, d[2] as f64 / 2.0];
+            let r2 = (x - c[0]).powi(2) + (y - c[1]).powi(2) + (z - c[2]).powi(2);
+            (100.0 * (-r2 / (0.2 * (d[0] * d[0]) as f64)).exp()) as f32
+        });
+        let src = AsInt {
+            v: &v,
+            kind,
+            a,
+            b: off,
+        };
+        let (lo, hi) = if a > 0.0 {
+            (off as f64, a as f64 * 100.0 + off as f64)
+        } else {
+            (a as f64 * 100.0, 0.0)
+        };
+        for shading in [false, true] {
+            let mut sc = dvr_scene();
+            sc.tf.points = Some(vec![
+                ControlPoint {
+                    value: lo + 0.1 * (hi - lo),
+                    color: [1.0, 0.5, 0.2],
+                    opacity: 0.0,
+                },
+                ControlPoint {
+                    value: lo + 0.6 * (hi - lo),
+                    color: [1.0, 0.9, 0.7],
+                    opacity: 0.4,
+                },
+                ControlPoint {
+                    value: hi,
+                    color: [1.0, 1.0, 1.0],
+                    opacity: 0.9,
+                },
+            ]);
+            sc.shading.enabled = Some(shading);
+            sc.sampling_rate = Some(rate);
+            let (fast, st) = render(&src, &sc, 2);
+            sc.simd = Some(false);
+            let (slow, _) = render(&src, &sc, 2);
+            let what = format!("{kind:?} {d:?} rate {rate} shading {shading}");
+            assert!(
+                same(&fast, &slow),
+                "{what}: max diff {}",
+                max_diff(&fast, &slow)
+            );
+            assert!(fast.rgba.iter().any(|p| p[0] > 0.01), "{what}: empty image");
+            checked += st.simd as u32;
+        }
+    }
+    if super::batch_ok_on_this_cpu() {
+        assert_eq!(checked, 10, "every case took the 8-wide path");
     }
 }
