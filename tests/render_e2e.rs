@@ -236,3 +236,80 @@ fn scene_file_with_flag_overrides_and_auto_lod() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("s.toml"));
 }
+
+/// `--layout four` through the binary: one PNG of the asked size with four non-empty panels, a
+/// `--stats` line per panel, the top-left panel equal to a plain render at the panel size, and
+/// `--no-simd` giving the same file; a bad layout name is a usage error.
+#[test]
+fn four_view_layout_from_the_command_line() {
+    let d = tempfile::tempdir().unwrap();
+    let vbk = make(d.path(), 16);
+    let four = d.path().join("four.png");
+    let o = volbrick(&[
+        "render",
+        s(&vbk),
+        "-o",
+        s(&four),
+        "--layout",
+        "four",
+        "--size",
+        "80x60",
+        "--stats",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    for p in ["panel=3d", "panel=mip", "panel=axial", "panel=coronal"] {
+        assert!(err.contains(p), "{p} missing in {err}");
+    }
+    let img = png(&four);
+    assert_eq!(img.dimensions(), (80, 60));
+    for (x0, y0) in [(0, 0), (40, 0), (0, 30), (40, 30)] {
+        let bright = (y0..y0 + 30)
+            .flat_map(|y| (x0..x0 + 40).map(move |x| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0[0] > 10)
+            .count();
+        assert!(bright > 30, "panel at {x0},{y0}: {bright} bright pixels");
+    }
+    let single = d.path().join("single.png");
+    ok(&["render", s(&vbk), "-o", s(&single), "--size", "40x30"]);
+    let one = png(&single);
+    for y in 0..30 {
+        for x in 0..40 {
+            assert_eq!(
+                img.get_pixel(x, y),
+                one.get_pixel(x, y),
+                "3d panel pixel {x},{y}"
+            );
+        }
+    }
+    let scalar = d.path().join("scalar.png");
+    ok(&[
+        "render",
+        s(&vbk),
+        "-o",
+        s(&scalar),
+        "--layout",
+        "four",
+        "--size",
+        "80x60",
+        "--no-simd",
+    ]);
+    assert_eq!(
+        std::fs::read(&four).unwrap(),
+        std::fs::read(&scalar).unwrap()
+    );
+    assert_eq!(
+        volbrick(&[
+            "render",
+            s(&vbk),
+            "-o",
+            s(&four),
+            "--layout",
+            "six",
+            "--force"
+        ])
+        .status
+        .code(),
+        Some(2)
+    );
+}

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use volbrick::container::ContainerReader;
 use volbrick::render::container::ContainerSource;
 use volbrick::render::scene::{
-    ClipPlane, LightDesc, Lod, Mode, Projection, Scene, SliceOrientation,
+    ClipPlane, Layout, LightDesc, Lod, Mode, Projection, Scene, SliceOrientation,
 };
 use volbrick::render::tf::ControlPoint;
 use volbrick::render::Renderer;
@@ -129,6 +129,10 @@ pub struct RenderArgs {
     /// Disable the per-pixel jitter of ray starts.
     #[arg(long)]
     pub no_jitter: bool,
+    /// Image layout: single, or four (2×2: the 3D view, a MIP from the same camera, an axial
+    /// and a coronal slice through the volume centre) [default: single].
+    #[arg(long)]
+    pub layout: Option<Layout>,
     /// Sample one at a time even where the CPU has AVX2 (the image is the same to the bit;
     /// for checking that, and for timing the scalar path).
     #[arg(long)]
@@ -327,6 +331,7 @@ pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
     if a.no_simd {
         s.simd = Some(false);
     }
+    set!(a.layout, s.layout);
     set!(a.frames, s.frames);
     set!(a.cache_mb, s.cache_mb);
     s
@@ -398,15 +403,33 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
     let src = ContainerSource::new(reader)?;
     let cap = scene.cache_mb.unwrap_or(1024).saturating_mul(1 << 20);
     let mut r = Renderer::new(&src, a.threads, cap)?;
+    let [w, h] = scene.size.unwrap_or([512, 512]);
+    let panels = volbrick::render::layout::panels(&r, &scene, w, h)?;
     for (i, out) in outs.iter().enumerate() {
-        let (film, st) = r.render(&scene, i as u32, frames)?;
+        let (film, stats) = match &panels {
+            None => {
+                let (film, st) = r.render(&scene, i as u32, frames)?;
+                (film, vec![("", st)])
+            }
+            Some(p) => {
+                let bg = scene.background.unwrap_or([0.0, 0.0, 0.0, 1.0]);
+                volbrick::render::layout::render_four(&mut r, p, bg, w, h, i as u32, frames)?
+            }
+        };
         film.write(out, a.depth)?;
         if a.stats {
-            eprintln!(
-                "stats frame={i} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={}",
-                st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
-                st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8
-            );
+            for (name, st) in stats {
+                let panel = if name.is_empty() {
+                    String::new()
+                } else {
+                    format!(" panel={name}")
+                };
+                eprintln!(
+                    "stats frame={i}{panel} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={}",
+                    st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
+                    st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8
+                );
+            }
         }
         if !a.quiet && frames > 1 {
             eprintln!("wrote {}", out.display());

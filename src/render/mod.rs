@@ -24,6 +24,7 @@ pub mod container;
 pub mod film;
 pub mod geometry;
 pub mod integrator;
+pub mod layout;
 pub mod scene;
 pub mod source;
 pub mod tf;
@@ -246,6 +247,11 @@ impl<'a> Renderer<'a> {
     /// Bytes held by the brick cache.
     pub fn cache_bytes(&self) -> u64 {
         self.cache.used()
+    }
+
+    /// Geometry of `level` (clamped to the coarsest level).
+    pub fn level_geometry(&self, level: usize) -> &LevelGeom {
+        &self.geoms[level.min(self.geoms.len() - 1)]
     }
 
     /// Volume centre and bounding-sphere radius (level 0, world).

@@ -6,6 +6,28 @@ use super::RenderError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// How the image is laid out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    /// One view (the scene's mode).
+    #[default]
+    Single,
+    /// 2×2: the 3D view, a MIP, an axial and a coronal slice (ImageVis3D's four-view).
+    Four,
+}
+
+impl std::str::FromStr for Layout {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "single" => Ok(Layout::Single),
+            "four" => Ok(Layout::Four),
+            _ => Err(format!("unknown layout {s:?} (single, four)")),
+        }
+    }
+}
+
 /// Rendering mode (one integrator each).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -284,6 +306,8 @@ pub struct Scene {
     /// Sample eight at a time with AVX2 where the CPU has it (default true). The image is the
     /// same to the bit either way; false is for checking that.
     pub simd: Option<bool>,
+    /// `single` (default) or `four`: 3D view, MIP, axial and coronal slice in one 2×2 image.
+    pub layout: Option<Layout>,
     /// Turntable frames (default 1).
     pub frames: Option<u32>,
 }

@@ -1090,3 +1090,72 @@ fn batch_dvr_equals_scalar_dvr_at_the_extremes() {
         assert_eq!(checked, 10, "every case took the 8-wide path");
     }
 }
+
+/// The four-view: each panel holds, to the bit, what rendering its scene on its own gives (3D
+/// view in the scene's mode, MIP, axial and coronal slices), the slices keep the world aspect
+/// of the volume (anisotropic spacing here) centred in their panel, every other pixel is the
+/// background, and an odd image size splits without a gap.
+#[test]
+fn four_view_panels_equal_their_own_renders() {
+    let v = vol([40, 36, 20], [1.0, 1.0, 2.5], 16, 1, |x, y, z| {
+        let r2 = (x - 19.5).powi(2) + (y - 17.5).powi(2) + (2.5 * (z - 9.5)).powi(2);
+        (100.0 * (-r2 / 150.0).exp()) as f32
+    });
+    let mut sc = dvr_scene();
+    sc.mode = Some(Mode::Iso);
+    sc.isovalue = Some(40.0);
+    sc.layout = Some(Layout::Four);
+    sc.background = Some([0.1, 0.2, 0.3, 1.0]);
+    let (w, h) = (97u32, 70u32);
+    sc.size = Some([w, h]);
+    let mut r = Renderer::new(&v, 2, 1 << 30).unwrap();
+    let panels = layout::panels(&r, &sc, w, h).unwrap().unwrap();
+    assert_eq!(
+        panels.iter().map(|p| p.name).collect::<Vec<_>>(),
+        ["3d", "mip", "axial", "coronal"]
+    );
+    assert_eq!(panels[0].scene.mode, Some(Mode::Iso));
+    assert_eq!(
+        (panels[0].size, panels[1].at, panels[1].size),
+        ([49, 35], [49, 0], [48, 35])
+    );
+    // slices: world extents 40×36 (axial) and 40×50 (coronal) fitted into 49×35 and 48×35
+    assert_eq!(panels[2].size, [39, 35]);
+    assert_eq!(panels[3].size, [28, 35]);
+    let bg = sc.background.unwrap();
+    let (film, stats) = layout::render_four(&mut r, &panels, bg, w, h, 0, 1).unwrap();
+    assert_eq!(stats.len(), 4);
+    let mut owned = vec![false; (w * h) as usize];
+    for p in &panels {
+        let mut r1 = Renderer::new(&v, 1, 1 << 30).unwrap();
+        let (f, _) = r1.render(&p.scene, 0, 1).unwrap();
+        assert_eq!([f.width, f.height], p.size, "{}", p.name);
+        for y in 0..f.height {
+            for x in 0..f.width {
+                let s = (y * f.width + x) as usize;
+                let d = ((p.at[1] + y) * w + p.at[0] + x) as usize;
+                assert_eq!(
+                    film.rgba[d].map(f32::to_bits),
+                    f.rgba[s].map(f32::to_bits),
+                    "{}",
+                    p.name
+                );
+                assert_eq!(film.depth[d].to_bits(), f.depth[s].to_bits(), "{}", p.name);
+                assert_eq!(film.value[d].to_bits(), f.value[s].to_bits(), "{}", p.name);
+                owned[d] = true;
+            }
+        }
+        assert!(f.rgba.iter().any(|c| c[0] > 0.2), "{}: empty panel", p.name);
+    }
+    let b = [0.1f32, 0.2, 0.3, 1.0];
+    for (i, o) in owned.iter().enumerate() {
+        if !o {
+            assert_eq!(film.rgba[i], b, "letterbox pixel {i}");
+        }
+    }
+    assert!(owned.iter().filter(|&&o| !o).count() > 0);
+    // too small to split
+    assert!(layout::panels(&r, &sc, 1, 10).is_err());
+    sc.layout = Some(Layout::Single);
+    assert!(layout::panels(&r, &sc, w, h).unwrap().is_none());
+}
