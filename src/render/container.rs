@@ -141,20 +141,19 @@ impl BrickSource for ContainerSource {
         })?;
         Ok(match h.voxel_type {
             VoxelType::U8 => Voxels::U8(Arc::new(bytes)),
-            VoxelType::U16 => {
-                let mut v = vec![0u16; bytes.len() / 2];
-                for (o, c) in v.iter_mut().zip(bytes.chunks_exact(2)) {
-                    *o = u16::from_le_bytes([c[0], c[1]]);
-                }
-                Voxels::U16(Arc::new(v))
-            }
-            _ => {
-                let mut v = vec![0i16; bytes.len() / 2];
-                for (o, c) in v.iter_mut().zip(bytes.chunks_exact(2)) {
-                    *o = i16::from_le_bytes([c[0], c[1]]);
-                }
-                Voxels::I16(Arc::new(v))
-            }
+            // written once, without a zero fill first
+            VoxelType::U16 => Voxels::U16(Arc::new(
+                bytes
+                    .chunks_exact(2)
+                    .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                    .collect(),
+            )),
+            _ => Voxels::I16(Arc::new(
+                bytes
+                    .chunks_exact(2)
+                    .map(|c| i16::from_le_bytes([c[0], c[1]]))
+                    .collect(),
+            )),
         })
     }
     fn resident_voxel_bytes(&self) -> u64 {
