@@ -1159,3 +1159,98 @@ fn four_view_panels_equal_their_own_renders() {
     sc.layout = Some(Layout::Single);
     assert!(layout::panels(&r, &sc, w, h).unwrap().is_none());
 }
+
+/// Random scenes (fixed seed): cameras anywhere from inside the volume to far away, both
+/// projections, random sampling rates, clip planes, TFs, lights and jitter, u8 and u16 bricks
+/// of 16 and 32: the 8-wide path gives the scalar path's image to the bit every time.
+#[test]
+fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
+    let d = [45u64, 38, 31];
+    let vols = [
+        vol(d, [1.0, 1.0, 1.0], 16, 1, blob),
+        vol(d, [0.8, 1.1, 1.7], 32, 1, blob),
+    ];
+    let mut seed = 2026u64;
+    let mut rnd = move || {
+        seed = crate::render::splitmix(seed);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut batched = 0;
+    for case in 0..24 {
+        let v = &vols[case % 2];
+        let kind = if case % 4 < 2 {
+            VoxelKind::U8
+        } else {
+            VoxelKind::U16
+        };
+        let (a, off) = match kind {
+            VoxelKind::U8 => (2.0f32, 0.0f32),
+            _ => (500.0, 100.0),
+        };
+        let src = AsInt { v, kind, a, b: off };
+        let mut sc = dvr_scene();
+        sc.size = Some([40 + (rnd() * 30.0) as u32, 30 + (rnd() * 30.0) as u32]);
+        sc.camera = CameraDesc {
+            projection: Some(if rnd() < 0.3 {
+                Projection::Orthographic
+            } else {
+                Projection::Perspective
+            }),
+            azimuth: Some(rnd() * 360.0),
+            elevation: Some(rnd() * 170.0 - 85.0),
+            distance: Some(5.0 + rnd() * 200.0),
+            fov: Some(10.0 + rnd() * 60.0),
+            ortho_height: Some(20.0 + rnd() * 80.0),
+            ..Default::default()
+        };
+        let p = |x: f64| a as f64 * x + off as f64;
+        let (v0, v1, v2) = (5.0 + rnd() * 20.0, 30.0 + rnd() * 30.0, 70.0 + rnd() * 30.0);
+        sc.tf.points = Some(vec![
+            ControlPoint {
+                value: p(v0),
+                color: [rnd(), rnd(), rnd()],
+                opacity: 0.0,
+            },
+            ControlPoint {
+                value: p(v1),
+                color: [rnd(), rnd(), rnd()],
+                opacity: rnd() * 0.5,
+            },
+            ControlPoint {
+                value: p(v2),
+                color: [1.0, 1.0, 1.0],
+                opacity: 0.3 + rnd() * 0.7,
+            },
+        ]);
+        sc.sampling_rate = Some(0.3 + rnd() * 3.0);
+        sc.shading.enabled = Some(rnd() < 0.5);
+        sc.shading.shininess = Some(if rnd() < 0.8 { 32.0 } else { 7.5 });
+        sc.jitter = Some(rnd() < 0.7);
+        sc.early_termination = Some(if rnd() < 0.5 { 1e-3 } else { 0.02 });
+        if rnd() < 0.4 {
+            sc.clip_planes.push(ClipPlane {
+                point: [rnd() * 45.0, rnd() * 38.0, rnd() * 31.0],
+                normal: [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5],
+            });
+        }
+        if rnd() < 0.3 {
+            sc.lights = Some(vec![LightDesc {
+                direction: Some([rnd() - 0.5, rnd() - 0.5, -1.0]),
+                headlight: false,
+                color: Some([1.0, 0.9, 0.8]),
+            }]);
+        }
+        let (fast, st) = render(&src, &sc, 2);
+        sc.simd = Some(false);
+        let (slow, _) = render(&src, &sc, 2);
+        assert!(
+            same(&fast, &slow),
+            "case {case}: max diff {} in {sc:?}",
+            max_diff(&fast, &slow)
+        );
+        batched += st.simd as u32;
+    }
+    if super::batch_ok_on_this_cpu() {
+        assert_eq!(batched, 24);
+    }
+}
