@@ -1,14 +1,17 @@
-//! Eight consecutive samples of one ray at a time (x86_64 with AVX2, detected at run time): the
-//! sample positions, the brick and occupancy tests, the trilinear reads (by gathers) and the 1D
-//! TF lookup of `dvr`.
+//! Eight consecutive samples of one ray at a time for `dvr` (x86_64 with AVX2, detected at run
+//! time): the sample positions, the brick and occupancy tests, the trilinear reads (by
+//! gathers), the 1D TF table position, and for shaded frames the central differences and
+//! Blinn-Phong.
 //!
 //! Every lane performs the IEEE operations of the scalar path ([`super::integrator`]'s marcher,
-//! [`super::volume::trilinear`], [`TfLut::lookup`]) in the same order, without fused
-//! multiply-adds, so the values, and hence the images, are the same to the bit; a test renders
-//! every case both ways. Samples are taken and skipped exactly as the scalar marcher does: a
-//! batch ends before the first sample that leaves the current brick, enters a cell the
-//! occupancy grid skips, or lies past the ray's end, and the next batch starts there (with the
-//! scalar marcher's jump when the cell is skipped).
+//! [`super::volume::trilinear`], [`TfLut::lookup`], [`RayShading::shade`]) in the same order,
+//! without fused multiply-adds, and the samples are composited one by one in ray order, so the
+//! images are the same to the bit; tests render many scenes both ways. A batch ends before the
+//! first sample that leaves the current brick or lies past the ray's end; a sample in a cell
+//! the occupancy grid skips gets opacity 0, which changes nothing (the scalar marcher never
+//! takes it), and a batch wholly in skipped cells hands over to the scalar marcher's jump. The
+//! common case (eight samples in the brick) is decided by a predicted branch, so the next
+//! batch's reads do not wait for this one's.
 
 use super::geometry::{add, mat_vec, ray_box, scale, V3};
 use super::integrator::{ceil_i64, ray_interval, Accum, FrameCtx, RayShading};
