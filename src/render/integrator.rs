@@ -1,5 +1,5 @@
 //! Integrators: what happens along one ray, one enum variant per mode. The shared ray marcher
-//! ([`march`]) places samples at fixed positions `t_k = (k + u)·Δ` from the ray origin (u the
+//! (`march`) places samples at fixed positions `t_k = (k + u)·Δ` from the ray origin (u the
 //! pixel's jitter), so skipping empty bricks removes samples without moving the others.
 
 use super::camera::Camera;
