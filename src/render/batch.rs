@@ -493,21 +493,20 @@ unsafe fn shade8(
     out
 }
 
-/// Emission–absorption along one ray with the tabulated 1D TF, optionally shaded: the scalar
-/// `dvr` integrator eight samples at a time.
+/// The scalar marcher's walk along one ray, eight samples at a time: calls `f(batch, n, keep,
+/// brick)` for every batch with a sample in a cell the occupancy grid keeps (`n` leading lanes
+/// valid, `keep` the bits of those in kept cells); `f` returns false to stop the ray.
 ///
 /// # Safety
-/// AVX2 must be available ([`available`]) and `view_ok(ctx.view)` must hold; every brick of the
-/// level holds `T`.
+/// AVX2 must be available and `view_ok(ctx.view)` must hold; every brick of the level holds `T`.
 #[target_feature(enable = "avx2")]
-pub unsafe fn dvr<T: Gather>(
+#[inline]
+unsafe fn march8<T: Gather>(
     ctx: &FrameCtx,
     o: V3,
     d: V3,
     u: f64,
-    lut: &TfLut,
-    shade: Option<&RayShading>,
-    out: &mut Accum,
+    mut f: impl FnMut(&Batch, usize, u32, &Cur<T>) -> bool,
 ) {
     let (t0, t1) = ray_interval(ctx, o, d);
     let view = ctx.view;
@@ -542,14 +541,6 @@ pub unsafe fn dvr<T: Gather>(
         fz: _mm256_setzero_ps(),
         mask: _mm256_setzero_si256(),
     };
-    // the state lives in registers during the march and is written back once
-    let mut acc = *out;
-    macro_rules! done {
-        () => {{
-            *out = acc;
-            return;
-        }};
-    }
     let mut cur: Option<Cur<T>> = None;
     let mut cur_g = [i64::MIN; 3];
     // the last sample surely inside the current brick (rounding margin of Δ/1000)
@@ -563,7 +554,7 @@ pub unsafe fn dvr<T: Gather>(
             // decisions
             let t = (k as f64 + u) * r.step;
             if t > t1 {
-                done!();
+                return;
             }
             let p = add(r.oi, scale(r.di, t));
             let (fl, _) = view.split(p);
@@ -572,7 +563,7 @@ pub unsafe fn dvr<T: Gather>(
             if dist > 0 {
                 let te = view.empty_box_exit(c, dist, r.oi, r.di, inv);
                 if te - r.step >= t1 {
-                    done!();
+                    return;
                 }
                 k = (k + 1).max(ceil_i64(te * inv_step - u) - 1);
                 continue;
@@ -616,7 +607,7 @@ pub unsafe fn dvr<T: Gather>(
                 };
             }
         }
-        let Some(cb) = cur.as_ref() else { done!() };
+        let Some(cb) = cur.as_ref() else { return };
         let sure = k_sure.saturating_sub(k).saturating_add(1);
         let (n, keep) = sample8(view, &r, k, cb, sure, &mut b);
         if n == 0 {
@@ -630,6 +621,34 @@ pub unsafe fn dvr<T: Gather>(
             head = true;
             continue;
         }
+        if !f(&b, n, keep, cb) {
+            return;
+        }
+        k += n as i64;
+        head = n < 8;
+    }
+}
+
+/// Emission–absorption along one ray with the tabulated 1D TF, optionally shaded: the scalar
+/// `dvr` integrator eight samples at a time.
+///
+/// # Safety
+/// AVX2 must be available ([`available`]) and `view_ok(ctx.view)` must hold; every brick of the
+/// level holds `T`.
+#[target_feature(enable = "avx2")]
+pub unsafe fn dvr<T: Gather>(
+    ctx: &FrameCtx,
+    o: V3,
+    d: V3,
+    u: f64,
+    lut: &TfLut,
+    shade: Option<&RayShading>,
+    out: &mut Accum,
+) {
+    // the state lives in registers during the march and is written back once
+    let mut acc = *out;
+    let g = &ctx.view.geom;
+    march8::<T>(ctx, o, d, u, |b, n, keep, cb| {
         let (ti, ti1, tf) = table_pos8(lut, &b.v);
         let table = lut.parts().3.as_ptr();
         let entry = |j: usize| -> __m128 {
@@ -665,7 +684,7 @@ pub unsafe fn dvr<T: Gather>(
                 _mm256_storeu_pd(cc.as_mut_ptr(), c);
                 acc.c = [cc[0], cc[1], cc[2]];
                 if stop {
-                    done!();
+                    return false;
                 }
             }
             Some(s) => {
@@ -678,7 +697,7 @@ pub unsafe fn dvr<T: Gather>(
                     }
                 }
                 if any {
-                    let gi = central_diff8(cb, &b);
+                    let gi = central_diff8(cb, b);
                     let shaded = s
                         .int_shininess
                         .map(|ex| shade8(s, ex, &g.grad_to_world, &e, &gi));
@@ -696,14 +715,56 @@ pub unsafe fn dvr<T: Gather>(
                             };
                             acc.add(col, a as f64, b.t[j]);
                             if acc.t < ctx.epsilon {
-                                done!();
+                                return false;
                             }
                         }
                     }
                 }
             }
         }
-        k += n as i64;
-        head = n < 8;
-    }
+        true
+    });
+    *out = acc;
+}
+
+/// Maximum intensity along one ray, eight samples at a time: the largest sample value and the
+/// ray parameter of its first occurrence, as the scalar `mip` integrator finds them (samples
+/// in skipped cells do not count; the scalar marcher never takes them).
+///
+/// # Safety
+/// AVX2 must be available and `view_ok(ctx.view)` must hold; every brick of the level holds `T`.
+#[target_feature(enable = "avx2")]
+pub unsafe fn mip<T: Gather>(ctx: &FrameCtx, o: V3, d: V3, u: f64) -> (f32, f64) {
+    let mut best = f32::NEG_INFINITY;
+    let mut bt = f64::INFINITY;
+    march8::<T>(ctx, o, d, u, |b, n, keep, _| {
+        // the batch maximum over its kept lanes; when it beats the running maximum, its first
+        // lane is where a one-by-one scan with `v > best` ends up
+        let bits = _mm256_set_epi32(128, 64, 32, 16, 8, 4, 2, 1);
+        let lanes = _mm256_cmpgt_epi32(
+            _mm256_set1_epi32(n as i32),
+            _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0),
+        );
+        let kept = _mm256_and_si256(
+            lanes,
+            _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(keep as i32), bits), bits),
+        );
+        let v = _mm256_blendv_ps(
+            _mm256_set1_ps(f32::NEG_INFINITY),
+            _mm256_loadu_ps(b.v.as_ptr()),
+            _mm256_castsi256_ps(kept),
+        );
+        let m = _mm256_max_ps(v, _mm256_permute2f128_ps::<1>(v, v));
+        let m = _mm256_max_ps(m, _mm256_permute_ps::<0b01_00_11_10>(m));
+        let m = _mm256_max_ps(m, _mm256_permute_ps::<0b10_11_00_01>(m));
+        let mx = _mm256_cvtss_f32(m);
+        if mx > best {
+            let eq = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(v, _mm256_set1_ps(mx))) as u32;
+            let j = eq.trailing_zeros() as usize;
+            best = mx;
+            bt = b.t[j];
+        }
+        true
+    });
+    (best, bt)
 }

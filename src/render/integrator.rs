@@ -468,10 +468,15 @@ impl Integrator {
         }
     }
 
-    /// Whether the 8-wide path can run this integrator on `view`: `dvr` with its table, over
-    /// u8, u16 or i16 voxels, and a ghost layer of 2 when shaded (the gradient stencil).
+    /// Whether the 8-wide path can run this integrator on `view`: `dvr` with its table or
+    /// `mip`, over u8, u16 or i16 voxels, and a ghost layer of 2 when `dvr` is shaded (the
+    /// gradient stencil).
     pub fn batch_eligible(&self, view: &LevelView) -> bool {
         match self {
+            Integrator::Mip { .. } => matches!(
+                view.voxel_kind(),
+                Some(Voxels::U8(_) | Voxels::U16(_) | Voxels::I16(_))
+            ),
             Integrator::Dvr {
                 shading,
                 lut: Some(_),
@@ -671,13 +676,21 @@ impl Integrator {
                 }
                 let mut best = f32::NEG_INFINITY;
                 let mut bt = f64::INFINITY;
-                march::<T, 8>(ctx, o, d, u, |t, _, v, _, _| {
-                    if v > best {
-                        best = v;
-                        bt = t;
-                    }
-                    true
-                });
+                #[cfg(target_arch = "x86_64")]
+                if ctx.batch && T::GATHER {
+                    // SAFETY: `ctx.batch` is set only when AVX2 is available and `view_ok`
+                    // holds; T::GATHER holds only for u8, u16 and i16
+                    (best, bt) = unsafe { T::mip_batch(ctx, o, d, u) };
+                }
+                if !(ctx.batch && T::GATHER) {
+                    march::<T, 8>(ctx, o, d, u, |t, _, v, _, _| {
+                        if v > best {
+                            best = v;
+                            bt = t;
+                        }
+                        true
+                    });
+                }
                 let w = (window[1] - window[0]).max(f64::MIN_POSITIVE);
                 let gval = if best.is_finite() {
                     ((best as f64 - window[0]) / w).clamp(0.0, 1.0)

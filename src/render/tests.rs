@@ -1020,8 +1020,8 @@ fn batch_dvr_equals_scalar_dvr_to_the_bit() {
     }
 }
 
-/// The 8-wide path at the extremes, against the scalar path bit for bit: voxel values at the
-/// type limits (u16 up to 65 535, i16 from −32 768), prime-sized volumes (one partial brick
+/// The 8-wide path at the extremes (dvr unshaded and shaded, mip), against the scalar path bit
+/// for bit: voxel values at the type limits (u16 up to 65 535, i16 from −32 768), prime-sized volumes (one partial brick
 /// per axis), a single-voxel-thick slab, very small and very large sampling rates, and a ray
 /// start exactly on the volume box.
 #[test]
@@ -1052,8 +1052,13 @@ fn batch_dvr_equals_scalar_dvr_at_the_extremes() {
         } else {
             (a as f64 * 100.0, 0.0)
         };
-        for shading in [false, true] {
+        for variant in 0..3 {
+            let shading = variant == 1;
             let mut sc = dvr_scene();
+            if variant == 2 {
+                sc.mode = Some(Mode::Mip);
+                sc.window = Some([0.5 * (lo + hi), hi - lo]);
+            }
             sc.tf.points = Some(vec![
                 ControlPoint {
                     value: lo + 0.1 * (hi - lo),
@@ -1076,7 +1081,7 @@ fn batch_dvr_equals_scalar_dvr_at_the_extremes() {
             let (fast, st) = render(&src, &sc, 2);
             sc.simd = Some(false);
             let (slow, _) = render(&src, &sc, 2);
-            let what = format!("{kind:?} {d:?} rate {rate} shading {shading}");
+            let what = format!("{kind:?} {d:?} rate {rate} variant {variant}");
             assert!(
                 same(&fast, &slow),
                 "{what}: max diff {}",
@@ -1087,7 +1092,7 @@ fn batch_dvr_equals_scalar_dvr_at_the_extremes() {
         }
     }
     if super::batch_ok_on_this_cpu() {
-        assert_eq!(checked, 10, "every case took the 8-wide path");
+        assert_eq!(checked, 15, "every case took the 8-wide path");
     }
 }
 
@@ -1162,7 +1167,8 @@ fn four_view_panels_equal_their_own_renders() {
 
 /// Random scenes (fixed seed): cameras anywhere from inside the volume to far away, both
 /// projections, random sampling rates, clip planes, TFs, lights and jitter, u8 and u16 bricks
-/// of 16 and 32: the 8-wide path gives the scalar path's image to the bit every time.
+/// of 16 and 32, dvr and (every third case) mip with a random window: the 8-wide path gives
+/// the scalar path's image (colour, depth and measured value) to the bit every time.
 #[test]
 fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
     let d = [45u64, 38, 31];
@@ -1240,6 +1246,10 @@ fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
                 color: Some([1.0, 0.9, 0.8]),
             }]);
         }
+        if case % 3 == 2 {
+            sc.mode = Some(Mode::Mip);
+            sc.window = Some([p(v1), (p(v2) - p(v0)).abs().max(1.0)]);
+        }
         let (fast, st) = render(&src, &sc, 2);
         sc.simd = Some(false);
         let (slow, _) = render(&src, &sc, 2);
@@ -1248,6 +1258,14 @@ fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
             "case {case}: max diff {} in {sc:?}",
             max_diff(&fast, &slow)
         );
+        let bits = |f: &Film| f.value.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&fast), bits(&slow), "case {case}: measured values");
+        if case % 3 == 2 {
+            assert!(
+                fast.value.iter().any(|v| v.is_finite()),
+                "case {case}: no mip value"
+            );
+        }
         batched += st.simd as u32;
     }
     if super::batch_ok_on_this_cpu() {

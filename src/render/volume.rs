@@ -39,6 +39,15 @@ pub trait Voxel: Copy + Send + Sync + 'static {
         _acc: &mut super::integrator::Accum,
     ) {
     }
+    /// `mip` along one ray eight samples at a time ([`super::batch::mip`]): the maximum and
+    /// where it first occurs.
+    ///
+    /// # Safety
+    /// Only when `GATHER`, with AVX2 available and [`super::batch::view_ok`] true.
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn mip_batch(_ctx: &super::integrator::FrameCtx, _o: V3, _d: V3, _u: f64) -> (f32, f64) {
+        (f32::NEG_INFINITY, f64::INFINITY)
+    }
 }
 
 macro_rules! int_voxel {
@@ -78,6 +87,15 @@ macro_rules! int_voxel {
                 acc: &mut super::integrator::Accum,
             ) {
                 super::batch::dvr::<$t>(ctx, o, d, u, lut, shade, acc)
+            }
+            #[cfg(target_arch = "x86_64")]
+            unsafe fn mip_batch(
+                ctx: &super::integrator::FrameCtx,
+                o: V3,
+                d: V3,
+                u: f64,
+            ) -> (f32, f64) {
+                super::batch::mip::<$t>(ctx, o, d, u)
             }
         }
     };
