@@ -51,4 +51,23 @@ if [ -n "$PY" ]; then
         "$W/u8_256.raw" 256 512 $t $sh 5 "$W/vtk_$sh$t.png"
     done
   done
+  # image error of both renderers (unshaded), each against its own 16x supersampled reference
+  # and across, in linear [0, 1] on R, G, B (bench/vtk_accuracy.py)
+  env -u DISPLAY VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow "$PY" bench/vtk_fixedpoint.py \
+    "$W/u8_256.raw" 256 512 2 0 1 "$W/vtk_sd16.png" 0.0625
+  for r in 1 16; do
+    # shellcheck disable=SC2086
+    "$B" render "$W/u8.vbk" -o "$W/vb_rate$r.png" --size 512x512 --lod 0 --sampling-rate $r \
+      --shading off --threads 2 --distance 768 --fov 30 $TF --force --quiet
+  done
+  "$PY" bench/vtk_accuracy.py "$W/vb_rate1.png" "$W/vb_rate16.png" "$W/vtk_01.png" "$W/vtk_sd16.png"
+  # volbrick at fewer samples per voxel: frame time (turntable frames 2-4) and image error
+  for r in 0.125 0.25 0.5; do
+    # shellcheck disable=SC2086
+    "$B" render "$W/u8.vbk" -o "$W/vb_low$r.png" --frames 4 --size 512x512 --lod 0 \
+      --sampling-rate $r --shading off --threads 1 --distance 768 --fov 30 $TF --force --stats \
+      --quiet 2>&1 | grep -o " ms=[0-9]*" | paste -sd' ' | sed "s/^/volbrick rate $r threads=1 frames:/"
+    "$PY" bench/vtk_accuracy.py "$W/vb_low${r}_0000.png" "$W/vb_rate16.png" "$W/vtk_01.png" \
+      "$W/vtk_sd16.png" | sed -n "1s/rate 1/rate $r/p"
+  done
 fi

@@ -1,7 +1,9 @@
 """Frame time of VTK's vtkFixedPointVolumeRayCastMapper (CPU ray caster) on the same 256³ u8 raw
 volume and 1D transfer function as `volbrick render` (docs/performance.md, "Renderer").
 
-usage: python vtk_fixedpoint.py VOLUME.raw N SIZE THREADS SHADE(0|1) [FRAMES] [OUT.png]
+usage: python vtk_fixedpoint.py VOLUME.raw N SIZE THREADS SHADE(0|1) [FRAMES] [OUT.png] [SAMPLE_DISTANCE]
+(OUT.png is written after the turntable, which ends where it started; SAMPLE_DISTANCE in voxels,
+default 1: one sample per voxel; 0.0625 renders a 16x supersampled reference)
 Run offscreen: DISPLAY unset, VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow (or OSMesa).
 """
 import sys, time
@@ -9,6 +11,7 @@ import vtk
 
 path, n, size, threads, shade = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
 frames = int(sys.argv[6]) if len(sys.argv) > 6 else 5
+sample_distance = float(sys.argv[8]) if len(sys.argv) > 8 else 1.0
 data = open(path, "rb").read()
 imp = vtk.vtkImageImport()
 imp.CopyImportVoidPointer(data, len(data))
@@ -38,8 +41,8 @@ if shade:
 
 mapper = vtk.vtkFixedPointVolumeRayCastMapper()
 mapper.SetInputConnection(imp.GetOutputPort())
-mapper.SetSampleDistance(1.0)          # one sample per voxel
-mapper.SetInteractiveSampleDistance(1.0)
+mapper.SetSampleDistance(sample_distance)          # 1: one sample per voxel
+mapper.SetInteractiveSampleDistance(sample_distance)
 mapper.SetImageSampleDistance(1.0)     # one ray per pixel
 mapper.SetAutoAdjustSampleDistances(0)
 mapper.SetNumberOfThreads(threads)
@@ -73,4 +76,5 @@ if len(sys.argv) > 7:
     w2i = vtk.vtkWindowToImageFilter(); w2i.SetInput(win); w2i.Update()
     wr = vtk.vtkPNGWriter(); wr.SetFileName(sys.argv[7]); wr.SetInputConnection(w2i.GetOutputPort()); wr.Write()
 print(f"vtk {vtk.vtkVersion.GetVTKVersion()} {win.GetClassName()} threads={threads} shade={shade} "
+      f"sample_distance={sample_distance} "
       f"first={first*1000:.0f}ms median={times[len(times)//2]*1000:.0f}ms min={times[0]*1000:.0f}ms")
