@@ -1,7 +1,8 @@
-//! Eight consecutive samples of one ray at a time for `dvr` (x86_64 with AVX2, detected at run
-//! time): the sample positions, the brick and occupancy tests, the trilinear reads (by
-//! gathers), the 1D TF table position, and for shaded frames the central differences and
-//! Blinn-Phong.
+//! Eight consecutive samples of one ray at a time for `dvr`, `mip` and the first-hit search of
+//! `iso` and `clearview` (x86_64 with AVX2, detected at run time): the sample positions, the
+//! brick and occupancy tests, the trilinear reads (by gathers), the 1D TF table position, and
+//! for shaded `dvr` frames the central differences and Blinn-Phong. The hit refinement of `iso`
+//! and `clearview` (bisection and secant, a few samples per ray) stays scalar.
 //!
 //! Every lane performs the IEEE operations of the scalar path ([`super::integrator`]'s marcher,
 //! [`super::volume::trilinear`], [`TfLut::lookup`], [`RayShading::shade`]) in the same order,
@@ -132,6 +133,8 @@ struct Ray {
 
 /// Eight samples: parameters, values, and (for gradients) stencil indices and fractions.
 struct Batch {
+    /// Index of lane 0's sample (t = (k + u)·Δ).
+    k: i64,
     t: [f64; 8],
     v: [f32; 8],
     idx: __m256i,
@@ -290,6 +293,7 @@ unsafe fn sample8<T: Gather>(
     let keep = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_and_si256(keep, mask))) as u32;
     let v = trilinear8(c, idx, mask, f[0], f[1], f[2]);
     _mm256_storeu_ps(b.v.as_mut_ptr(), v);
+    b.k = k;
     b.idx = idx;
     b.fx = f[0];
     b.fy = f[1];
@@ -533,6 +537,7 @@ unsafe fn march8<T: Gather>(
     let inv_step = 1.0 / r.step;
     let mut k = ceil_i64(t0 / r.step - u);
     let mut b = Batch {
+        k: 0,
         t: [0.0; 8],
         v: [0.0; 8],
         idx: _mm256_setzero_si256(),
@@ -767,4 +772,40 @@ pub unsafe fn mip<T: Gather>(ctx: &FrameCtx, o: V3, d: V3, u: f64) -> (f32, f64)
         true
     });
     (best, bt)
+}
+
+/// The first sample at or above `iso` along one ray, eight samples at a time, as the scalar
+/// marcher meets it in [`super::integrator`]'s first-hit search (samples in skipped cells do not
+/// count): its ray parameter, its value, and whether it is the ray's first sample (index `k0`).
+/// The caller refines the hit as the scalar path does.
+///
+/// # Safety
+/// AVX2 must be available and `view_ok(ctx.view)` must hold; every brick of the level holds `T`.
+#[target_feature(enable = "avx2")]
+pub unsafe fn first_hit<T: Gather>(
+    ctx: &FrameCtx,
+    o: V3,
+    d: V3,
+    u: f64,
+    iso: f64,
+    k0: i64,
+) -> Option<(f64, f32, bool)> {
+    let mut hit = None;
+    let iso4 = _mm256_set1_pd(iso);
+    march8::<T>(ctx, o, d, u, |b, _, keep, _| {
+        // v ≥ iso in f64 (f32 → f64 is exact), as the scalar test; integer voxels are never NaN
+        let v = _mm256_loadu_ps(b.v.as_ptr());
+        let ge_lo = _mm256_cmp_pd::<_CMP_GE_OQ>(_mm256_cvtps_pd(_mm256_castps256_ps128(v)), iso4);
+        let ge_hi =
+            _mm256_cmp_pd::<_CMP_GE_OQ>(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)), iso4);
+        let ge = (_mm256_movemask_pd(ge_lo) | (_mm256_movemask_pd(ge_hi) << 4)) as u32;
+        let m = ge & keep;
+        if m == 0 {
+            return true;
+        }
+        let j = m.trailing_zeros() as usize;
+        hit = Some((b.t[j], b.v[j], b.k + j as i64 == k0));
+        false
+    });
+    hit
 }

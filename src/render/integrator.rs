@@ -468,15 +468,17 @@ impl Integrator {
         }
     }
 
-    /// Whether the 8-wide path can run this integrator on `view`: `dvr` with its table or
-    /// `mip`, over u8, u16 or i16 voxels, and a ghost layer of 2 when `dvr` is shaded (the
-    /// gradient stencil).
+    /// Whether the 8-wide path can run this integrator on `view`: `dvr` with its table, `mip`,
+    /// or the first-hit search of `iso` and `clearview`, over u8, u16 or i16 voxels, and a ghost
+    /// layer of 2 when `dvr` is shaded (the gradient stencil).
     pub fn batch_eligible(&self, view: &LevelView) -> bool {
         match self {
-            Integrator::Mip { .. } => matches!(
-                view.voxel_kind(),
-                Some(Voxels::U8(_) | Voxels::U16(_) | Voxels::I16(_))
-            ),
+            Integrator::Mip { .. } | Integrator::Iso { .. } | Integrator::ClearView { .. } => {
+                matches!(
+                    view.voxel_kind(),
+                    Some(Voxels::U8(_) | Voxels::U16(_) | Voxels::I16(_))
+                )
+            }
             Integrator::Dvr {
                 shading,
                 lut: Some(_),
@@ -713,53 +715,91 @@ impl Integrator {
 /// secant step on the bracket [t − Δ, t] (sampled afresh, so skipping cannot change it); a ray
 /// whose first sample is inside hits where it enters (box face or clip plane).
 fn first_hit<T: Voxel>(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)> {
-    let view = ctx.view;
-    let g = &view.geom;
+    let g = &ctx.view.geom;
     let oi = g.index(o);
     let di = g.index_dir(d);
-    let mut hit = None;
     let t_enter = ray_interval(ctx, o, d).0;
+    #[cfg(target_arch = "x86_64")]
+    if ctx.batch && T::GATHER {
+        // the scalar marcher's first sample: k0 = ⌈t0/Δ − u⌉ of the unclipped interval
+        let k0 = ceil_i64(t_enter / ctx.step - u);
+        // SAFETY: `ctx.batch` is set only when AVX2 is available and `view_ok` holds;
+        // T::GATHER holds only for u8, u16 and i16
+        let hit = unsafe { T::first_hit_batch(ctx, o, d, u, iso, k0) };
+        return hit.map(|(t, v, first)| {
+            refine_hit(
+                ctx,
+                oi,
+                di,
+                iso,
+                t,
+                add(oi, scale(di, t)),
+                v as f64,
+                first,
+                t_enter,
+            )
+        });
+    }
+    let mut hit = None;
+    march::<T, 8>(ctx, o, d, u, |t, p, v, first, _| {
+        let v = v as f64;
+        if v.is_nan() || v < iso {
+            return true;
+        }
+        hit = Some(refine_hit(ctx, oi, di, iso, t, p, v, first, t_enter));
+        false
+    });
+    hit
+}
+
+/// The hit of [`first_hit`] from its first sample at or above `iso` (parameter `t`, index
+/// position `p`, value `v`; `first`: the ray's first sample; `t_enter`: where the ray enters the
+/// box and clip half-spaces).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn refine_hit(
+    ctx: &FrameCtx,
+    oi: V3,
+    di: V3,
+    iso: f64,
+    t: f64,
+    p: V3,
+    v: f64,
+    first: bool,
+    t_enter: f64,
+) -> (f64, V3) {
+    let view = ctx.view;
     let at = |t: f64| -> Option<f64> {
         match view.sample(add(oi, scale(di, t))) {
             Some(x) if !x.is_nan() => Some(x as f64 - iso),
             _ => None,
         }
     };
-    march::<T, 8>(ctx, o, d, u, |t, p, v, first, _| {
-        let v = v as f64;
-        if v.is_nan() || v < iso {
-            return true;
-        }
-        let ta = t - ctx.step;
-        match at(ta) {
-            _ if first && t_enter.is_finite() => {
-                hit = Some((t_enter, add(oi, scale(di, t_enter))));
-            }
-            Some(fa0) if fa0 < 0.0 => {
-                let (mut a, mut fa, mut b, mut fb) = (ta, fa0, t, v - iso);
-                for _ in 0..12 {
-                    let m = 0.5 * (a + b);
-                    let Some(fm) = at(m) else { break };
-                    if fm >= 0.0 {
-                        b = m;
-                        fb = fm;
-                    } else {
-                        a = m;
-                        fa = fm;
-                    }
-                }
-                let ts = if fb - fa > 0.0 {
-                    a + (b - a) * (-fa) / (fb - fa)
+    let ta = t - ctx.step;
+    match at(ta) {
+        _ if first && t_enter.is_finite() => (t_enter, add(oi, scale(di, t_enter))),
+        Some(fa0) if fa0 < 0.0 => {
+            let (mut a, mut fa, mut b, mut fb) = (ta, fa0, t, v - iso);
+            for _ in 0..12 {
+                let m = 0.5 * (a + b);
+                let Some(fm) = at(m) else { break };
+                if fm >= 0.0 {
+                    b = m;
+                    fb = fm;
                 } else {
-                    b
-                };
-                hit = Some((ts, add(oi, scale(di, ts))));
+                    a = m;
+                    fa = fm;
+                }
             }
-            _ => hit = Some((t, p)),
+            let ts = if fb - fa > 0.0 {
+                a + (b - a) * (-fa) / (fb - fa)
+            } else {
+                b
+            };
+            (ts, add(oi, scale(di, ts)))
         }
-        false
-    });
-    hit
+        _ => (t, p),
+    }
 }
 
 /// Mean curvature −½ ∇·(∇f/|∇f|) in world units (0 where the gradient vanishes).

@@ -1020,7 +1020,7 @@ fn batch_dvr_equals_scalar_dvr_to_the_bit() {
     }
 }
 
-/// The 8-wide path at the extremes (dvr unshaded and shaded, mip), against the scalar path bit
+/// The 8-wide path at the extremes (dvr unshaded and shaded, mip, iso, clearview), against the scalar path bit
 /// for bit: voxel values at the type limits (u16 up to 65 535, i16 from −32 768), prime-sized volumes (one partial brick
 /// per axis), a single-voxel-thick slab, very small and very large sampling rates, and a ray
 /// start exactly on the volume box.
@@ -1052,12 +1052,22 @@ fn batch_dvr_equals_scalar_dvr_at_the_extremes() {
         } else {
             (a as f64 * 100.0, 0.0)
         };
-        for variant in 0..3 {
+        for variant in 0..5 {
             let shading = variant == 1;
             let mut sc = dvr_scene();
             if variant == 2 {
                 sc.mode = Some(Mode::Mip);
                 sc.window = Some([0.5 * (lo + hi), hi - lo]);
+            }
+            if variant == 3 {
+                sc.mode = Some(Mode::Iso);
+                sc.isovalue = Some(lo + 0.5 * (hi - lo));
+            }
+            if variant == 4 {
+                sc.mode = Some(Mode::Clearview);
+                sc.clearview.context_iso = Some(lo + 0.3 * (hi - lo));
+                sc.clearview.focus_iso = Some(lo + 0.7 * (hi - lo));
+                sc.clearview.lens_radius = Some(4.0);
             }
             sc.tf.points = Some(vec![
                 ControlPoint {
@@ -1092,7 +1102,7 @@ fn batch_dvr_equals_scalar_dvr_at_the_extremes() {
         }
     }
     if super::batch_ok_on_this_cpu() {
-        assert_eq!(checked, 15, "every case took the 8-wide path");
+        assert_eq!(checked, 25, "every case took the 8-wide path");
     }
 }
 
@@ -1167,8 +1177,9 @@ fn four_view_panels_equal_their_own_renders() {
 
 /// Random scenes (fixed seed): cameras anywhere from inside the volume to far away, both
 /// projections, random sampling rates, clip planes, TFs, lights and jitter, u8 and u16 bricks
-/// of 16 and 32, dvr and (every third case) mip with a random window: the 8-wide path gives
-/// the scalar path's image (colour, depth and measured value) to the bit every time.
+/// of 16 and 32, dvr, mip with a random window, iso and clearview with random isovalues: the
+/// 8-wide path gives the scalar path's image (colour, depth and measured value) to the bit
+/// every time.
 #[test]
 fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
     let d = [45u64, 38, 31];
@@ -1182,7 +1193,8 @@ fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
     let mut batched = 0;
-    for case in 0..24 {
+    let (mut hits, mut mip_values) = (0, 0);
+    for case in 0..36 {
         let v = &vols[case % 2];
         let kind = if case % 4 < 2 {
             VoxelKind::U8
@@ -1246,9 +1258,23 @@ fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
                 color: Some([1.0, 0.9, 0.8]),
             }]);
         }
-        if case % 3 == 2 {
-            sc.mode = Some(Mode::Mip);
-            sc.window = Some([p(v1), (p(v2) - p(v0)).abs().max(1.0)]);
+        match case % 6 {
+            2 | 5 => {
+                sc.mode = Some(Mode::Mip);
+                sc.window = Some([p(v1), (p(v2) - p(v0)).abs().max(1.0)]);
+            }
+            1 => {
+                sc.mode = Some(Mode::Iso);
+                sc.isovalue = Some(p(v0 + rnd() * (v1 - v0)));
+            }
+            4 => {
+                sc.mode = Some(Mode::Clearview);
+                sc.clearview.context_iso = Some(p(v0 + rnd() * (v1 - v0)));
+                sc.clearview.focus_iso = Some(p(v1 + rnd() * (v2 - v1)));
+                sc.clearview.focus_point = Some([rnd() * 45.0, rnd() * 38.0, rnd() * 31.0]);
+                sc.clearview.lens_radius = Some(2.0 + rnd() * 20.0);
+            }
+            _ => {}
         }
         let (fast, st) = render(&src, &sc, 2);
         sc.simd = Some(false);
@@ -1260,15 +1286,24 @@ fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
         );
         let bits = |f: &Film| f.value.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&fast), bits(&slow), "case {case}: measured values");
+        // a clip plane or the camera may hide everything in a case, not in most
         if case % 3 == 2 {
-            assert!(
-                fast.value.iter().any(|v| v.is_finite()),
-                "case {case}: no mip value"
-            );
+            mip_values += fast.value.iter().any(|v| v.is_finite()) as u32;
+        }
+        if case % 3 == 1 {
+            hits += fast.depth.iter().any(|z| z.is_finite()) as u32;
         }
         batched += st.simd as u32;
     }
+    assert!(
+        hits >= 10,
+        "only {hits} of 12 iso/clearview cases hit a surface"
+    );
+    assert!(
+        mip_values >= 10,
+        "only {mip_values} of 12 mip cases found a value"
+    );
     if super::batch_ok_on_this_cpu() {
-        assert_eq!(batched, 24);
+        assert_eq!(batched, 36);
     }
 }

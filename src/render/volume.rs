@@ -48,6 +48,22 @@ pub trait Voxel: Copy + Send + Sync + 'static {
     unsafe fn mip_batch(_ctx: &super::integrator::FrameCtx, _o: V3, _d: V3, _u: f64) -> (f32, f64) {
         (f32::NEG_INFINITY, f64::INFINITY)
     }
+    /// The first sample at or above `iso` eight samples at a time ([`super::batch::first_hit`]):
+    /// its ray parameter, value and whether it has index `k0`.
+    ///
+    /// # Safety
+    /// Only when `GATHER`, with AVX2 available and [`super::batch::view_ok`] true.
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn first_hit_batch(
+        _ctx: &super::integrator::FrameCtx,
+        _o: V3,
+        _d: V3,
+        _u: f64,
+        _iso: f64,
+        _k0: i64,
+    ) -> Option<(f64, f32, bool)> {
+        None
+    }
 }
 
 macro_rules! int_voxel {
@@ -96,6 +112,17 @@ macro_rules! int_voxel {
                 u: f64,
             ) -> (f32, f64) {
                 super::batch::mip::<$t>(ctx, o, d, u)
+            }
+            #[cfg(target_arch = "x86_64")]
+            unsafe fn first_hit_batch(
+                ctx: &super::integrator::FrameCtx,
+                o: V3,
+                d: V3,
+                u: f64,
+                iso: f64,
+                k0: i64,
+            ) -> Option<(f64, f32, bool)> {
+                super::batch::first_hit::<$t>(ctx, o, d, u, iso, k0)
             }
         }
     };
