@@ -108,6 +108,39 @@ fn every_mode_renders_a_picture_from_defaults() {
     );
 }
 
+/// An EXR of many chunks (a 320×240 image: 15 chunks of 16 lines) is the same file, byte for
+/// byte, on every run and thread count: the chunks are written in order, not as the parallel
+/// compressor finishes them.
+#[test]
+fn exr_files_are_byte_identical_across_runs_and_threads() {
+    let d = tempfile::tempdir().unwrap();
+    let vbk = make(d.path(), 16);
+    let run = |name: &str, threads: &str| -> Vec<u8> {
+        let out = d.path().join(name);
+        ok(&[
+            "render",
+            s(&vbk),
+            "-o",
+            s(&out),
+            "--size",
+            "320x240",
+            "--depth",
+            "--threads",
+            threads,
+            "--quiet",
+        ]);
+        std::fs::read(&out).unwrap()
+    };
+    let first = run("r0.exr", "4");
+    for i in 1..6 {
+        let threads = ["1", "2", "3", "4", "8"][i - 1];
+        assert!(
+            first == run(&format!("r{i}.exr"), threads),
+            "run {i} ({threads} threads) wrote other bytes"
+        );
+    }
+}
+
 #[test]
 fn iso_depth_from_container_and_brick_size_and_threads_do_not_matter() {
     let d = tempfile::tempdir().unwrap();

@@ -425,9 +425,9 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
                     format!(" panel={name}")
                 };
                 eprintln!(
-                    "stats frame={i}{panel} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={}",
+                    "stats frame={i}{panel} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={} rays={}",
                     st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
-                    st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8
+                    st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8, st.rays
                 );
             }
         }

@@ -135,7 +135,12 @@ impl Film {
         let layer = Layer::new(
             (self.width as usize, self.height as usize),
             LayerAttributes::named("volbrick"),
-            Encoding::FAST_LOSSLESS,
+            // chunks in increasing order: the parallel compressor otherwise writes them as they
+            // finish, so the file's bytes would depend on timing
+            Encoding {
+                line_order: LineOrder::Increasing,
+                ..Encoding::FAST_LOSSLESS
+            },
             AnyChannels::sort(SmallVec::from_vec(list)),
         );
         Image::from_layer(layer)

@@ -89,9 +89,12 @@ pub struct FrameStats {
     pub millis: u64,
     /// Of that, planning and making bricks resident, milliseconds.
     pub load_millis: u64,
-    /// Whether the 8-wide path sampled the frame (`dvr` over 8/16-bit integer voxels on a CPU
-    /// with AVX2; the image is the same to the bit either way).
+    /// Whether the 8-wide path sampled the frame (`dvr`, `mip`, `iso`, `clearview` over
+    /// 8/16-bit integer voxels on a CPU with AVX2; the image is the same to the bit either way).
     pub simd: bool,
+    /// Pixels whose ray was traced: the others lie in tiles outside the screen rectangle of the
+    /// level's sampled cells and take the empty pixel directly (their rays would sample nothing).
+    pub rays: u64,
 }
 
 type Key = (usize, [u32; 3]);
@@ -697,7 +700,7 @@ impl<'a> Renderer<'a> {
                 batch: plan.simd && batch_ok(&view) && plan.integrator.batch_eligible(&view),
             };
             st.simd |= ctx.batch;
-            render_tiles(
+            st.rays += render_tiles(
                 &self.pool,
                 &plan.integrator,
                 &ctx,
@@ -952,8 +955,50 @@ const TILE: u32 = 16;
 /// One pass of a frame: tile indices (row-major over the tile grid) and the bricks they need.
 type TileGroup = (Vec<u32>, Vec<[u32; 3]>);
 
+/// Screen rectangle `[x0, y0, x1, y1]` (continuous pixel coordinates) outside which no ray
+/// takes a sample, for the integrators whose ray without samples gives [`PixelOut::EMPTY`]
+/// (`dvr`, `tf2d`, `iso`, `clearview`; `mip` gives opaque black inside the level box and `slice`
+/// casts no rays): the projection of the level's box of sampled cells (`occ_box`, within the
+/// level box). An empty rectangle when nothing is sampled; `None` when every tile is traced
+/// (also when empty-space skipping is off).
+fn sampled_screen_rect(integ: &Integrator, ctx: &FrameCtx) -> Option<[f64; 4]> {
+    let empty = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    if !ctx.skip {
+        return None; // no empty-space skipping: every ray is traced (the reference it is tested against)
+    }
+    match integ {
+        Integrator::Dvr { .. }
+        | Integrator::Tf2d { .. }
+        | Integrator::Iso { .. }
+        | Integrator::ClearView { .. } => {}
+        Integrator::Mip { .. } | Integrator::Slice { .. } => return None,
+    }
+    let Some((lo, hi)) = ctx.view.occ_box else {
+        return Some(empty);
+    };
+    // rays sample only inside the level box [−½, n − ½] (see integrator::ray_interval)
+    let g = &ctx.view.geom;
+    let lo: V3 = std::array::from_fn(|a| lo[a].max(-0.5));
+    let hi: V3 = std::array::from_fn(|a| hi[a].min(g.dims[a] as f64 - 0.5));
+    if (0..3).any(|a| lo[a] > hi[a]) {
+        return Some(empty);
+    }
+    Some(
+        ctx.camera
+            .screen_box(&g.box_corners(lo, hi))
+            .unwrap_or(empty),
+    )
+}
+
 /// Renders the listed 16×16 tiles in parallel into `film`; each pixel depends only on its
-/// coordinates.
+/// coordinates. Tiles wholly outside the screen rectangle of the sampled cells
+/// ([`sampled_screen_rect`]) get the empty pixel without tracing (the pixel their rays give).
+/// Returns the number of pixels traced.
 fn render_tiles(
     pool: &rayon::ThreadPool,
     integ: &Integrator,
@@ -961,27 +1006,45 @@ fn render_tiles(
     jitter: bool,
     tiles: &[u32],
     film: &mut Film,
-) {
+) -> u64 {
     let (w, h) = (film.width, film.height);
     let tx = w.div_ceil(TILE);
-    let px: Vec<Vec<PixelOut>> = pool.install(|| {
+    let rect = sampled_screen_rect(integ, ctx);
+    let px: Vec<(Vec<PixelOut>, bool)> = pool.install(|| {
         tiles
             .par_iter()
             .map(|&t| {
                 let (x0, y0) = ((t % tx) * TILE, (t / tx) * TILE);
+                let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
                 let mut out = Vec::with_capacity((TILE * TILE) as usize);
+                if let Some(r) = rect {
+                    // pixel centres x0 + ½ … x1 − ½ (and y) against the rectangle grown by a
+                    // pixel for rounding; NaN bounds compare false and keep the tile
+                    let miss = (x1 as f64 - 0.5) < r[0] - 1.0
+                        || (x0 as f64 + 0.5) > r[2] + 1.0
+                        || (y1 as f64 - 0.5) < r[1] - 1.0
+                        || (y0 as f64 + 0.5) > r[3] + 1.0;
+                    if miss {
+                        out.resize(((x1 - x0) * (y1 - y0)) as usize, PixelOut::EMPTY);
+                        return (out, false);
+                    }
+                }
                 for y in y0..(y0 + TILE).min(h) {
                     for x in x0..(x0 + TILE).min(w) {
                         let u = if jitter { pixel_jitter(x, y) } else { 0.5 };
                         out.push(integ.li(ctx, x as f64 + 0.5, y as f64 + 0.5, u));
                     }
                 }
-                out
+                (out, true)
             })
             .collect()
     });
-    for (&t, px) in tiles.iter().zip(px) {
+    let mut rays = 0u64;
+    for (&t, (px, traced)) in tiles.iter().zip(px) {
         let (x0, y0) = ((t % tx) * TILE, (t / tx) * TILE);
+        if traced {
+            rays += px.len() as u64;
+        }
         let mut it = px.into_iter();
         for y in y0..(y0 + TILE).min(h) {
             for x in x0..(x0 + TILE).min(w) {
@@ -994,6 +1057,7 @@ fn render_tiles(
             }
         }
     }
+    rays
 }
 
 #[cfg(test)]

@@ -412,6 +412,64 @@ fn empty_space_skipping_identical_and_reads_less() {
     }
 }
 
+/// Tiles outside the screen rectangle of the sampled cells are not traced, and the image is
+/// the same to the bit as tracing every pixel (skipping off): a small object off the centre
+/// of a large volume (so the rectangle has edges inside the image on all four sides), under
+/// perspective and orthographic cameras, in every mode that culls tiles.
+#[test]
+fn untraced_tiles_change_no_pixel() {
+    let v = vol([96, 80, 64], [1.0, 1.0, 1.2], 16, 1, |x, y, z| {
+        let r2 = (x - 30.0).powi(2) + (y - 52.0).powi(2) + (z - 40.0).powi(2);
+        (100.0 * (-r2 / 60.0).exp()) as f32
+    });
+    for ortho in [false, true] {
+        for mode in [Mode::Dvr, Mode::Iso, Mode::Tf2d, Mode::Clearview] {
+            let mut sc = dvr_scene();
+            sc.size = Some([160, 128]);
+            sc.camera.distance = Some(260.0);
+            if ortho {
+                sc.camera.projection = Some(Projection::Orthographic);
+                sc.camera.ortho_height = Some(110.0);
+            }
+            sc.mode = Some(mode);
+            sc.isovalue = Some(30.0);
+            sc.clearview.context_iso = Some(20.0);
+            sc.clearview.focus_iso = Some(60.0);
+            sc.tf.points = Some(vec![
+                ControlPoint {
+                    value: 1.0,
+                    color: [1.0, 0.6, 0.3],
+                    opacity: 0.0,
+                },
+                ControlPoint {
+                    value: 100.0,
+                    color: [1.0, 1.0, 1.0],
+                    opacity: 0.8,
+                },
+            ]);
+            sc.tf2d = Some(vec![super::tf::Widget::Rectangle {
+                value: [2.0, 200.0],
+                gradient: [0.0, 100.0],
+                color: [1.0, 0.8, 0.5],
+                opacity: 0.3,
+            }]);
+            let (on, st_on) = render(&v, &sc, 2);
+            sc.empty_space_skipping = Some(false);
+            let (off, st_off) = render(&v, &sc, 2);
+            let what = format!("{mode:?} ortho {ortho}");
+            assert!(same(&on, &off), "{what}: max diff {}", max_diff(&on, &off));
+            assert_eq!(st_off.rays, 160 * 128, "{what}");
+            assert!(
+                st_on.rays < st_off.rays / 2,
+                "{what}: {} rays traced",
+                st_on.rays
+            );
+            let lit = on.rgba.iter().filter(|p| p[3] > 0.0).count();
+            assert!(lit > 200, "{what}: {lit} pixels lit");
+        }
+    }
+}
+
 /// Every mode renders bit-identically for 1, 2 and 3 threads.
 #[test]
 fn thread_count_determinism_every_mode() {
