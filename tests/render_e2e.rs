@@ -108,7 +108,7 @@ fn every_mode_renders_a_picture_from_defaults() {
     );
 }
 
-/// An EXR of many chunks (a 320×240 image: 15 chunks of 16 lines) is the same file, byte for
+/// An EXR of many chunks (a 320×240 image: 20 RLE tiles of 64×64) is the same file, byte for
 /// byte, on every run and thread count: the chunks are written in order, not as the parallel
 /// compressor finishes them.
 #[test]

@@ -49,6 +49,9 @@ pub enum PairKind {
     U16,
     /// Signed 16-bit: the dword at `idx` is the pair (sign-extended).
     I16,
+    /// f32: two gathers, at `idx` and `idx + 1`; NaN and ±Inf follow the scalar rules (a lerp
+    /// weight of exactly 0 does not read its corner; NaN samples do not contribute).
+    F32,
 }
 
 /// A voxel type whose x-neighbour pairs the 8-wide path can gather.
@@ -66,6 +69,9 @@ impl Gather for u16 {
 impl Gather for i16 {
     const KIND: PairKind = PairKind::I16;
 }
+impl Gather for f32 {
+    const KIND: PairKind = PairKind::F32;
+}
 
 /// For each lane of `mask` (all bits set), `v[idx]` and `v[idx + 1]` as f32; other lanes give 0
 /// and read nothing.
@@ -76,6 +82,15 @@ impl Gather for i16 {
 #[inline]
 unsafe fn pair<T: Gather>(v: &[T], idx: __m256i, mask: __m256i) -> (__m256, __m256) {
     let z = _mm256_setzero_si256();
+    if T::KIND == PairKind::F32 {
+        let base = v.as_ptr() as *const f32;
+        let m = _mm256_castsi256_ps(mask);
+        let zf = _mm256_setzero_ps();
+        return (
+            _mm256_mask_i32gather_ps::<4>(zf, base, idx, m),
+            _mm256_mask_i32gather_ps::<4>(zf, base, _mm256_add_epi32(idx, _mm256_set1_epi32(1)), m),
+        );
+    }
     let (lo, hi) = match T::KIND {
         PairKind::U8 => {
             let base = (v.as_ptr() as *const u8).wrapping_sub(2) as *const i32;
@@ -99,15 +114,23 @@ unsafe fn pair<T: Gather>(v: &[T], idx: __m256i, mask: __m256i) -> (__m256, __m2
                 _mm256_srai_epi32::<16>(x),
             )
         }
+        PairKind::F32 => unreachable!("handled above"),
     };
     (_mm256_cvtepi32_ps(lo), _mm256_cvtepi32_ps(hi))
 }
 
-/// `l·(1 − t) + h·t` with `g` = 1 − t (the scalar lerp's operations).
+/// `l·(1 − t) + h·t` with `g` = 1 − t (the scalar lerp's operations); with `CHECK` (f32
+/// voxels) a lane with t = 0 gives `l` itself, so a NaN or ±Inf `h` of weight 0 stays out, as
+/// in the scalar lerp.
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn lerp(l: __m256, h: __m256, g: __m256, t: __m256) -> __m256 {
-    _mm256_add_ps(_mm256_mul_ps(l, g), _mm256_mul_ps(h, t))
+unsafe fn lerp<const CHECK: bool>(l: __m256, h: __m256, g: __m256, t: __m256) -> __m256 {
+    let r = _mm256_add_ps(_mm256_mul_ps(l, g), _mm256_mul_ps(h, t));
+    if CHECK {
+        _mm256_blendv_ps(r, l, _mm256_cmp_ps::<_CMP_EQ_OQ>(t, _mm256_setzero_ps()))
+    } else {
+        r
+    }
 }
 
 /// The brick the current batch reads.
@@ -163,15 +186,26 @@ unsafe fn trilinear8<T: Gather>(
     let (l01, h01) = pair(c.vox, _mm256_add_epi32(idx, sz), mask);
     let (l11, h11) = pair(c.vox, _mm256_add_epi32(idx, _mm256_add_epi32(sy, sz)), mask);
     let one = _mm256_set1_ps(1.0);
+    if T::KIND == PairKind::F32 {
+        let gx = _mm256_sub_ps(one, fx);
+        let c00 = lerp::<true>(l00, h00, gx, fx);
+        let c10 = lerp::<true>(l10, h10, gx, fx);
+        let c01 = lerp::<true>(l01, h01, gx, fx);
+        let c11 = lerp::<true>(l11, h11, gx, fx);
+        let gy = _mm256_sub_ps(one, fy);
+        let c0 = lerp::<true>(c00, c10, gy, fy);
+        let c1 = lerp::<true>(c01, c11, gy, fy);
+        return lerp::<true>(c0, c1, _mm256_sub_ps(one, fz), fz);
+    }
     let gx = _mm256_sub_ps(one, fx);
-    let c00 = lerp(l00, h00, gx, fx);
-    let c10 = lerp(l10, h10, gx, fx);
-    let c01 = lerp(l01, h01, gx, fx);
-    let c11 = lerp(l11, h11, gx, fx);
+    let c00 = lerp::<false>(l00, h00, gx, fx);
+    let c10 = lerp::<false>(l10, h10, gx, fx);
+    let c01 = lerp::<false>(l01, h01, gx, fx);
+    let c11 = lerp::<false>(l11, h11, gx, fx);
     let gy = _mm256_sub_ps(one, fy);
-    let c0 = lerp(c00, c10, gy, fy);
-    let c1 = lerp(c01, c11, gy, fy);
-    lerp(c0, c1, _mm256_sub_ps(one, fz), fz)
+    let c0 = lerp::<false>(c00, c10, gy, fy);
+    let c1 = lerp::<false>(c01, c11, gy, fy);
+    lerp::<false>(c0, c1, _mm256_sub_ps(one, fz), fz)
 }
 
 /// Samples `k … k + 7` of `r` while they lie before the ray's end and in brick `c` (the first
@@ -376,6 +410,19 @@ unsafe fn central_diff8<T: Gather>(c: &Cur<T>, b: &Batch) -> [[f64; 8]; 3] {
             ),
             half,
         );
+        let (d_lo, d_hi) = if T::KIND == PairKind::F32 {
+            // a non-finite difference gives 0 (|d| < inf is false for NaN and ±inf)
+            let fin = |d: __m256d| {
+                let abs = _mm256_andnot_pd(_mm256_set1_pd(-0.0), d);
+                _mm256_and_pd(
+                    d,
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(abs, _mm256_set1_pd(f64::INFINITY)),
+                )
+            };
+            (fin(d_lo), fin(d_hi))
+        } else {
+            (d_lo, d_hi)
+        };
         _mm256_storeu_pd(out[a].as_mut_ptr(), d_lo);
         _mm256_storeu_pd(out[a].as_mut_ptr().add(4), d_hi);
     }
@@ -614,7 +661,12 @@ unsafe fn march8<T: Gather>(
         }
         let Some(cb) = cur.as_ref() else { return };
         let sure = k_sure.saturating_sub(k).saturating_add(1);
-        let (n, keep) = sample8(view, &r, k, cb, sure, &mut b);
+        let (n, mut keep) = sample8(view, &r, k, cb, sure, &mut b);
+        if T::KIND == PairKind::F32 {
+            // a NaN sample contributes nothing in any mode (the NaN rule), as if skipped
+            let v = _mm256_loadu_ps(b.v.as_ptr());
+            keep &= !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_UNORD_Q>(v, v)) as u32);
+        }
         if n == 0 {
             // the batch's first sample left the brick or the ray
             head = true;

@@ -469,26 +469,19 @@ impl Integrator {
     }
 
     /// Whether the 8-wide path can run this integrator on `view`: `dvr` with its table, `mip`,
-    /// or the first-hit search of `iso` and `clearview`, over u8, u16 or i16 voxels, and a ghost
-    /// layer of 2 when `dvr` is shaded (the gradient stencil).
+    /// or the first-hit search of `iso` and `clearview`, over resident voxels of any type (u8,
+    /// u16, i16, f32), and a ghost layer of 2 when `dvr` is shaded (the gradient stencil).
     pub fn batch_eligible(&self, view: &LevelView) -> bool {
+        let resident = view.voxel_kind().is_some();
         match self {
             Integrator::Mip { .. } | Integrator::Iso { .. } | Integrator::ClearView { .. } => {
-                matches!(
-                    view.voxel_kind(),
-                    Some(Voxels::U8(_) | Voxels::U16(_) | Voxels::I16(_))
-                )
+                resident
             }
             Integrator::Dvr {
                 shading,
                 lut: Some(_),
                 ..
-            } => {
-                matches!(
-                    view.voxel_kind(),
-                    Some(Voxels::U8(_) | Voxels::U16(_) | Voxels::I16(_))
-                ) && (shading.is_none() || view.ghost >= 2)
-            }
+            } => resident && (shading.is_none() || view.ghost >= 2),
             _ => false,
         }
     }

@@ -1164,6 +1164,97 @@ fn batch_dvr_equals_scalar_dvr_at_the_extremes() {
     }
 }
 
+/// The 8-wide path over f32 bricks holding NaN, +Inf and −Inf voxels (the NaN rule: a stencil
+/// corner of weight 0 is not read; a NaN sample contributes nothing; a non-finite gradient
+/// component is 0), values near the f32 limits and tiny ones, in dvr unshaded and shaded, mip,
+/// iso and clearview, bricks of 16 and 32 (prime-sized volume), sampling rates 0.05, 1 and 40:
+/// the scalar path's image to the bit (colour, depth, measured value).
+#[test]
+fn batch_equals_scalar_on_f32_with_nan_and_inf() {
+    let d = [37u64, 29, 23];
+    let field = |scale: f32| {
+        move |x: f64, y: f64, z: f64| {
+            let h = (x as i64 * 7 + y as i64 * 3 + z as i64 * 5) % 41;
+            match h {
+                0 => f32::NAN,
+                1 => f32::INFINITY,
+                2 => f32::NEG_INFINITY,
+                _ => {
+                    let r2 = (x - 18.0).powi(2) + (y - 14.0).powi(2) + (z - 11.0).powi(2);
+                    scale * (100.0 * (-r2 / 90.0).exp()) as f32
+                }
+            }
+        }
+    };
+    let mut checked = 0;
+    // (scale, brick): values up to 3.4e38 (near f32::MAX) and down to 1e-30
+    for (scale, b) in [(1.0f32, 16u32), (3.4e36, 32), (1e-32, 16)] {
+        let v = vol(d, [1.0, 1.3, 0.7], b, 1, field(scale));
+        let s = |x: f64| x * scale as f64;
+        for rate in [0.05, 1.0, 40.0] {
+            for variant in 0..5 {
+                let mut sc = dvr_scene();
+                sc.size = Some([48, 40]);
+                sc.sampling_rate = Some(rate);
+                sc.shading.enabled = Some(variant == 1);
+                sc.tf.points = Some(vec![
+                    ControlPoint {
+                        value: s(5.0),
+                        color: [1.0, 0.5, 0.2],
+                        opacity: 0.0,
+                    },
+                    ControlPoint {
+                        value: s(60.0),
+                        color: [1.0, 0.9, 0.7],
+                        opacity: 0.4,
+                    },
+                    ControlPoint {
+                        value: s(100.0),
+                        color: [1.0, 1.0, 1.0],
+                        opacity: 0.9,
+                    },
+                ]);
+                match variant {
+                    2 => {
+                        sc.mode = Some(Mode::Mip);
+                        sc.window = Some([s(50.0), s(100.0)]);
+                    }
+                    3 => {
+                        sc.mode = Some(Mode::Iso);
+                        sc.isovalue = Some(s(40.0));
+                    }
+                    4 => {
+                        sc.mode = Some(Mode::Clearview);
+                        sc.clearview.context_iso = Some(s(20.0));
+                        sc.clearview.focus_iso = Some(s(70.0));
+                        sc.clearview.lens_radius = Some(5.0);
+                    }
+                    _ => {}
+                }
+                let (fast, st) = render(&v, &sc, 2);
+                sc.simd = Some(false);
+                let (slow, _) = render(&v, &sc, 2);
+                let what = format!("scale {scale} brick {b} rate {rate} variant {variant}");
+                assert!(
+                    same(&fast, &slow),
+                    "{what}: max diff {}",
+                    max_diff(&fast, &slow)
+                );
+                let bits = |f: &Film| f.value.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&fast), bits(&slow), "{what}: measured values");
+                assert!(
+                    fast.rgba.iter().any(|p| p[3] > 0.0 && p[0] > 0.0),
+                    "{what}: empty image"
+                );
+                checked += st.simd as u32;
+            }
+        }
+    }
+    if super::batch_ok_on_this_cpu() {
+        assert_eq!(checked, 45, "every case took the 8-wide path");
+    }
+}
+
 /// The four-view: each panel holds, to the bit, what rendering its scene on its own gives (3D
 /// view in the scene's mode, MIP, axial and coronal slices), the slices keep the world aspect
 /// of the volume (anisotropic spacing here) centred in their panel, every other pixel is the

@@ -22,7 +22,7 @@ pub trait Voxel: Copy + Send + Sync + 'static {
     fn vmin(a: Self, b: Self) -> Self;
     /// Maximum ignoring NaN.
     fn vmax(a: Self, b: Self) -> Self;
-    /// Whether [`Voxel::dvr_batch`] is implemented (u8, u16, i16).
+    /// Whether [`Voxel::dvr_batch`] is implemented (u8, u16, i16, f32).
     const GATHER: bool = false;
     /// `dvr` along one ray eight samples at a time ([`super::batch::dvr`]).
     ///
@@ -154,6 +154,34 @@ impl Voxel for f32 {
     #[inline(always)]
     fn vmax(a: Self, b: Self) -> Self {
         a.max(b)
+    }
+    const GATHER: bool = true;
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn dvr_batch(
+        ctx: &super::integrator::FrameCtx,
+        o: V3,
+        d: V3,
+        u: f64,
+        lut: &super::tf::TfLut,
+        shade: Option<&super::integrator::RayShading>,
+        acc: &mut super::integrator::Accum,
+    ) {
+        super::batch::dvr::<f32>(ctx, o, d, u, lut, shade, acc)
+    }
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn mip_batch(ctx: &super::integrator::FrameCtx, o: V3, d: V3, u: f64) -> (f32, f64) {
+        super::batch::mip::<f32>(ctx, o, d, u)
+    }
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn first_hit_batch(
+        ctx: &super::integrator::FrameCtx,
+        o: V3,
+        d: V3,
+        u: f64,
+        iso: f64,
+        k0: i64,
+    ) -> Option<(f64, f32, bool)> {
+        super::batch::first_hit::<f32>(ctx, o, d, u, iso, k0)
     }
 }
 
