@@ -346,3 +346,110 @@ fn four_view_layout_from_the_command_line() {
         Some(2)
     );
 }
+
+/// Runs volbrick with `TMPDIR` set (the temporary container of a non-container input goes
+/// there).
+fn volbrick_tmp(args: &[&str], tmp: &Path) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_volbrick"))
+        .args(args)
+        .env("TMPDIR", tmp)
+        .output()
+        .expect("run volbrick")
+}
+
+/// An input `convert` reads by itself (a NRRD written by hand, a DICOM series chosen with
+/// `--series`) renders directly to the same file as `convert` followed by `render`, and the
+/// temporary container is gone afterwards.
+#[test]
+fn non_container_inputs_render_like_their_conversion() {
+    let d = tempfile::tempdir().unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let series = "1.2.826.0.1.3680043.8.498.77039640622952254053442305861432065680";
+    let cases: [(&str, &[&str]); 2] = [
+        ("fixtures/nrrd/hand_aliases.nrrd", &[]),
+        ("fixtures/dicom/series", &["--series", series]),
+    ];
+    for (i, (input, extra)) in cases.iter().enumerate() {
+        let vbk = d.path().join(format!("c{i}.vbk"));
+        let mut conv = vec!["convert", input, "-o", s(&vbk), "--quiet", "--no-fsync"];
+        conv.extend_from_slice(extra);
+        ok(&conv);
+        for mode in ["dvr", "iso", "mip"] {
+            let a = d.path().join(format!("a{i}{mode}.png"));
+            let b = d.path().join(format!("b{i}{mode}.png"));
+            ok(&[
+                "render",
+                s(&vbk),
+                "-o",
+                s(&a),
+                "--mode",
+                mode,
+                "--size",
+                "48x40",
+            ]);
+            let mut direct = vec![
+                "render",
+                input,
+                "-o",
+                s(&b),
+                "--mode",
+                mode,
+                "--size",
+                "48x40",
+            ];
+            direct.extend_from_slice(extra);
+            let o = volbrick_tmp(&direct, tmp.path());
+            assert!(
+                o.status.success(),
+                "{input} {mode}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            assert!(
+                String::from_utf8_lossy(&o.stderr).contains("not a container"),
+                "{input}: says what it does"
+            );
+            assert_eq!(
+                std::fs::read(&a).unwrap(),
+                std::fs::read(&b).unwrap(),
+                "{input} {mode}: direct render differs from convert + render"
+            );
+            assert_eq!(
+                std::fs::read_dir(tmp.path()).unwrap().count(),
+                0,
+                "{input}: temporary container left behind"
+            );
+        }
+    }
+}
+
+/// Inputs that are neither containers nor convertible fail with exit 1, a message naming the
+/// file and the way out, no output, and no temporary files: raw voxels (no header), a
+/// truncated NRRD, a DICOM folder of several series without `--series`, a missing path.
+#[test]
+fn non_container_inputs_that_cannot_be_read_fail_cleanly() {
+    let d = tempfile::tempdir().unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let raw = d.path().join("voxels.raw");
+    std::fs::write(&raw, vec![7u8; 4096]).unwrap();
+    let missing = d.path().join("missing.nrrd");
+    let cases: [(&str, &str); 4] = [
+        (s(&raw), "--dims X,Y,Z --type T"),
+        ("fixtures/bad/nrrd-truncated.nrrd", "truncated"),
+        ("fixtures/dicom/series", "--series"),
+        (s(&missing), "no such file"),
+    ];
+    for (input, says) in cases {
+        let out = d.path().join("x.png");
+        let o = volbrick_tmp(&["render", input, "-o", s(&out)], tmp.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{input}: {err}");
+        assert!(err.contains(input), "{input}: names the file: {err}");
+        assert!(err.contains(says), "{input}: says `{says}`: {err}");
+        assert!(!out.exists(), "{input}: no output");
+        assert_eq!(
+            std::fs::read_dir(tmp.path()).unwrap().count(),
+            0,
+            "{input}: temp left"
+        );
+    }
+}

@@ -1,7 +1,11 @@
 //! `volbrick render`: the offline CPU renderer (scene file + flags overriding each field).
 use clap::Args;
 use std::path::{Path, PathBuf};
-use volbrick::container::ContainerReader;
+use volbrick::container::{Codec, ContainerReader, WriterOptions};
+use volbrick::convert::{convert, ConvertOptions};
+use volbrick::input::{InputFormat, InputOptions};
+use volbrick::pyramid::plan::Halving;
+use volbrick::pyramid::{BuildOptions, Filter};
 use volbrick::render::container::ContainerSource;
 use volbrick::render::scene::{
     ClipPlane, Layout, LightDesc, Lod, Mode, Projection, Scene, SliceOrientation,
@@ -12,7 +16,9 @@ use volbrick::render::Renderer;
 /// Arguments of `render`. Every flag overrides the matching scene field (docs/render.md).
 #[derive(Args, Debug)]
 pub struct RenderArgs {
-    /// The container (.vbk) to render.
+    /// The container (.vbk) to render, or any input `convert` reads by itself (NRRD, MetaImage,
+    /// NIfTI, TIFF, a DICOM series folder): that is first converted to a temporary container
+    /// (uncompressed, in the system temporary folder, removed afterwards); the image is the same.
     pub input: PathBuf,
     /// Output image: .png (8-bit sRGB) or .exr (f32 linear premultiplied RGBA). With --frames N > 1,
     /// frames are written as NAME_0000.EXT, NAME_0001.EXT, …
@@ -162,6 +168,15 @@ pub struct RenderArgs {
     /// No messages except errors.
     #[arg(long)]
     pub quiet: bool,
+    /// Input that is not a container: force its format instead of detecting it.
+    #[arg(long, value_parser = clap::value_parser!(InputFormat))]
+    pub format: Option<InputFormat>,
+    /// Input that is a DICOM folder with several series: the SeriesInstanceUID to render.
+    #[arg(long)]
+    pub series: Option<String>,
+    /// Input that is a 4D NRRD/NIfTI: the time step to render.
+    #[arg(long)]
+    pub timestep: Option<u64>,
 }
 
 fn parse_size(s: &str) -> Result<[u32; 2], String> {
@@ -393,7 +408,24 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
             return Ok(1);
         }
     }
-    let reader = match ContainerReader::open(&a.input) {
+    // anything but a container is converted to a temporary one first (removed on return,
+    // and by the interrupt handler)
+    let mut _scratch = None;
+    let container = if is_container(&a.input) {
+        a.input.clone()
+    } else {
+        match temporary_container(a) {
+            Ok(path) => {
+                _scratch = Some(Scratch(path.clone()));
+                path
+            }
+            Err(msg) => {
+                eprintln!("volbrick render: {msg}");
+                return Ok(1);
+            }
+        }
+    };
+    let reader = match ContainerReader::open(&container) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("volbrick render: {}", e.with_file(&a.input));
@@ -436,4 +468,87 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
         }
     }
     Ok(0)
+}
+
+/// Whether `p` is a file that starts with the container magic (anything else goes through
+/// [`temporary_container`]; a damaged container still reports its own error).
+fn is_container(p: &Path) -> bool {
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    std::fs::File::open(p)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .is_ok()
+        && magic == volbrick::container::format::MAGIC
+}
+
+/// A temporary container, removed when this drops (and by the interrupt handler, which knows it
+/// from [`volbrick::tempfiles::register`]).
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        volbrick::tempfiles::unregister(&self.0);
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+/// Converts `a.input` with `convert`'s defaults (bricks of 64, mean filter, automatic halving)
+/// but without compression into `volbrick-render-PID.vbk` in the system temporary folder, and
+/// returns its path. Errors name the input and say how to convert it by hand.
+fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
+    let input = a.input.display();
+    if !a.input.exists() {
+        return Err(format!("{input}: no such file or folder"));
+    }
+    if a.format.is_none() && volbrick::input::detect(&a.input).is_err() {
+        return Err(format!(
+            "{input}: not a container, and its format cannot be told from its content or \
+             extension: give --format, or for raw voxels run `volbrick convert {input} --dims \
+             X,Y,Z --type T -o X.vbk` and render that"
+        ));
+    }
+    let path = std::env::temp_dir().join(format!("volbrick-render-{}.vbk", std::process::id()));
+    volbrick::tempfiles::register(&path);
+    if !a.quiet {
+        eprintln!(
+            "volbrick render: {input} is not a container; converting it to a temporary one \
+             (`volbrick convert {input} -o X.vbk` keeps it for later renders)"
+        );
+    }
+    let opts = ConvertOptions {
+        inputs: vec![a.input.clone()],
+        input: InputOptions {
+            format: a.format,
+            raw: None,
+            spacing: None,
+            origin: None,
+            series: a.series.clone(),
+            keep_phi: false,
+            timestep: a.timestep,
+        },
+        output: path.clone(),
+        build: BuildOptions {
+            brick_size: 64,
+            ghost: 2,
+            filter: Filter::Mean,
+            halving: Halving::Auto,
+        },
+        writer: WriterOptions {
+            codec: Codec::None,
+            fsync: false,
+            force: true,
+            direct_io: false,
+            shuffle: true,
+        },
+        command_line: std::env::args().collect(),
+    };
+    match convert(&opts, &|_, _| {}) {
+        Ok(_) => Ok(path),
+        Err(e) => {
+            volbrick::tempfiles::unregister(&path);
+            Err(format!(
+                "{input}: not a container, and converting it failed: {e}"
+            ))
+        }
+    }
 }
