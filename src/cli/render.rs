@@ -542,7 +542,18 @@ fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
         },
         command_line: std::env::args().collect(),
     };
-    match convert(&opts, &|_, _| {}) {
+    // a plain line every 10 % (a large DICOM series takes a while); none with --quiet
+    let last_decile = std::sync::atomic::AtomicU64::new(u64::MAX);
+    let progress = |done: u64, total: u64| {
+        if a.quiet || total == 0 {
+            return;
+        }
+        let decile = done * 10 / total;
+        if last_decile.swap(decile, std::sync::atomic::Ordering::Relaxed) != decile {
+            eprintln!("converting: {}% ({done}/{total} slices)", decile * 10);
+        }
+    };
+    match convert(&opts, &progress) {
         Ok(_) => Ok(path),
         Err(e) => {
             volbrick::tempfiles::unregister(&path);
