@@ -617,7 +617,18 @@ unsafe fn march8<T: Gather>(
                 if te - r.step >= t1 {
                     return;
                 }
-                k = (k + 1).max(ceil_i64(te * inv_step - u) - 1);
+                // land one sample before the exit (a margin for rounding), and past it when that
+                // sample's own cell lies in the skipped cube (so it needs no second jump)
+                let mut kn = ceil_i64(te * inv_step - u) - 1;
+                if kn > k {
+                    let (fl, _) = view.split(add(r.oi, scale(r.di, (kn as f64 + u) * r.step)));
+                    let cl = view.cell_of(fl);
+                    let rad = dist as i64 - 1;
+                    if (0..3).all(|a| (cl[a] - c[a]).abs() <= rad) {
+                        kn += 1;
+                    }
+                }
+                k = (k + 1).max(kn);
                 continue;
             }
             let (bi, off) = view.cell_brick(c);

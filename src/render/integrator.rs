@@ -362,7 +362,18 @@ fn march<T: Voxel, const B: usize>(
                         end = true; // the rest of the ray (with a sample of margin) is skippable
                         break;
                     }
-                    k = (k + 1).max(ceil_i64(te * inv_step - u) - 1);
+                    // one sample before the exit (a rounding margin), or past it when that
+                    // sample's cell lies in the skipped cube
+                    let mut kn = ceil_i64(te * inv_step - u) - 1;
+                    if kn > k {
+                        let (fl, _) = view.split(add(oi, scale(di, (kn as f64 + u) * step)));
+                        let cl = view.cell_of(fl);
+                        let rad = dist as i64 - 1;
+                        if (0..3).all(|a| (cl[a] - c[a]).abs() <= rad) {
+                            kn += 1;
+                        }
+                    }
+                    k = (k + 1).max(kn);
                     continue;
                 }
                 let (bi, o3) = view.cell_brick(c);
