@@ -136,7 +136,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub no_jitter: bool,
     /// Image layout: single, or four (2×2: the 3D view, a MIP from the same camera, an axial
-    /// and a coronal slice through the volume centre) [default: single].
+    /// and a coronal slice through the volume centre, or through --slice-point) [default: single].
     #[arg(long)]
     pub layout: Option<Layout>,
     /// Sample one at a time even where the CPU has AVX2 (the image is the same to the bit;

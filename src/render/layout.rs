@@ -1,5 +1,6 @@
 //! The four-view layout (as ImageVis3D's 2×2 view): one image holding the 3D view, a MIP from
-//! the same camera, and an axial and a coronal slice through the volume centre.
+//! the same camera, and an axial and a coronal slice through the volume centre, or through the
+//! scene's `slice.point` (`--slice-point`) when it is given.
 //!
 //! Each panel is an ordinary render of a derived scene at the panel's size, so every panel has
 //! the bits of the same render made on its own; the slices keep the volume's aspect ratio in
@@ -63,7 +64,20 @@ pub fn panels(
         ];
         let mut s = view(Mode::Slice, fit);
         s.slice.orientation = Some(ori);
-        s.slice.index = None;
+        // through slice.point: its voxel index along the slice's normal axis (z for axial, y
+        // for coronal); the middle otherwise
+        let axis = match ori {
+            SliceOrientation::Axial => 2,
+            _ => 1,
+        };
+        // (index space of the level the slice samples: a fixed `lod`, else level 0)
+        let gs = r.level_geometry(match base.lod {
+            Some(super::scene::Lod::Level(n)) => n,
+            _ => 0,
+        });
+        s.slice.index = base.slice.point.map(|p| gs.index(p)[axis]);
+        s.slice.point = None;
+        s.slice.normal = None;
         Panel {
             name: match ori {
                 SliceOrientation::Axial => "axial",

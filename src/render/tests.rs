@@ -1318,6 +1318,29 @@ fn four_view_panels_equal_their_own_renders() {
         }
     }
     assert!(owned.iter().filter(|&&o| !o).count() > 0);
+    // slices through a given point (world [10, 12, 13.25] = index [10, 12, 5.3]): the axial
+    // panel is the slice at z index 5.3, the coronal one at y index 12, each as a slice render
+    // of its own gives it, and not the centre slices
+    let mut sp = sc.clone();
+    sp.slice.point = Some([10.0, 12.0, 13.25]);
+    let pp = layout::panels(&r, &sp, w, h).unwrap().unwrap();
+    for (k, ori, idx) in [
+        (2usize, SliceOrientation::Axial, 5.3),
+        (3, SliceOrientation::Coronal, 12.0),
+    ] {
+        let mut own = dvr_scene();
+        own.mode = Some(Mode::Slice);
+        own.background = sc.background;
+        own.slice.orientation = Some(ori);
+        own.slice.index = Some(idx);
+        own.size = Some(pp[k].size);
+        let mut r1 = Renderer::new(&v, 1, 1 << 30).unwrap();
+        let (want, _) = r1.render(&own, 0, 1).unwrap();
+        let (got, _) = r1.render(&pp[k].scene, 0, 1).unwrap();
+        let (centre, _) = r1.render(&panels[k].scene, 0, 1).unwrap();
+        assert!(same(&got, &want), "{ori:?} panel through the point");
+        assert!(!same(&got, &centre), "{ori:?}: the point moved the slice");
+    }
     // too small to split
     assert!(layout::panels(&r, &sc, 1, 10).is_err());
     sc.layout = Some(Layout::Single);
