@@ -453,3 +453,108 @@ fn non_container_inputs_that_cannot_be_read_fail_cleanly() {
         );
     }
 }
+
+/// 16-bit containers (u16 and i16, values out to the type limits) render the same EXR, byte for
+/// byte, as an f32 container holding the same values: the bricks stay 16-bit in memory (read by
+/// one copy of the little-endian words), the f32 container goes through the float path.
+#[test]
+fn sixteen_bit_containers_render_like_their_f32_copy() {
+    let d = tempfile::tempdir().unwrap();
+    let (nx, ny, nz) = (23usize, 19usize, 17usize);
+    for (ty, lo, hi) in [("u16", 0.0f64, 65535.0f64), ("i16", -32768.0, 32767.0)] {
+        let mut ints = Vec::new();
+        let mut floats = Vec::new();
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let r2 = (x as f64 - 11.0).powi(2)
+                        + (y as f64 - 9.0).powi(2)
+                        + (z as f64 - 8.0).powi(2);
+                    let t = (-r2 / 40.0).exp();
+                    // the corners hold the type limits
+                    let v = if (x, y, z) == (0, 0, 0) {
+                        lo
+                    } else if (x, y, z) == (nx - 1, ny - 1, nz - 1) {
+                        hi
+                    } else {
+                        (lo + t * (hi - lo)).round()
+                    };
+                    if ty == "u16" {
+                        ints.extend_from_slice(&(v as u16).to_le_bytes());
+                    } else {
+                        ints.extend_from_slice(&(v as i16).to_le_bytes());
+                    }
+                    floats.extend_from_slice(&(v as f32).to_le_bytes());
+                }
+            }
+        }
+        let dims = format!("{nx},{ny},{nz}");
+        let mut vbks = Vec::new();
+        for (name, bytes, t) in [("int", &ints, ty), ("float", &floats, "f32")] {
+            let raw = d.path().join(format!("{ty}_{name}.raw"));
+            std::fs::write(&raw, bytes).unwrap();
+            let vbk = d.path().join(format!("{ty}_{name}.vbk"));
+            ok(&[
+                "convert",
+                s(&raw),
+                "-o",
+                s(&vbk),
+                "--dims",
+                &dims,
+                "--type",
+                t,
+                "--brick-size",
+                "16",
+                "--quiet",
+                "--no-fsync",
+            ]);
+            vbks.push(vbk);
+        }
+        let mid = format!("{}", 0.5 * (lo + hi));
+        let tf = [
+            format!("{}:1,0.5,0.2:0", lo + 0.1 * (hi - lo)),
+            format!("{}:1,1,1:0.8", hi),
+        ];
+        let window = format!("{},{}", 0.5 * (lo + hi), hi - lo);
+        let scenes: [Vec<&str>; 4] = [
+            vec![
+                "--mode",
+                "dvr",
+                "--tf-point",
+                &tf[0],
+                "--tf-point",
+                &tf[1],
+                "--shading",
+                "on",
+            ],
+            vec!["--mode", "mip", "--window", &window],
+            vec!["--mode", "iso", "--isovalue", &mid],
+            vec![
+                "--mode", "slice", "--interp", "nearest", "--window", &window,
+            ],
+        ];
+        for sc in &scenes {
+            let mut outs = Vec::new();
+            for (i, vbk) in vbks.iter().enumerate() {
+                let out = d.path().join(format!("{ty}{i}.exr"));
+                let mut args = vec![
+                    "render",
+                    s(vbk),
+                    "-o",
+                    s(&out),
+                    "--size",
+                    "40x36",
+                    "--force",
+                    "--depth",
+                ];
+                args.extend(sc.iter().copied());
+                ok(&args);
+                outs.push(std::fs::read(&out).unwrap());
+            }
+            assert!(
+                outs[0] == outs[1],
+                "{ty} {sc:?}: 16-bit and f32 containers differ"
+            );
+        }
+    }
+}

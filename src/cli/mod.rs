@@ -35,7 +35,7 @@ pub enum Command {
     /// Compare two images (PNG or OpenEXR) for CI: exit 0 within tolerance, 1 outside it,
     /// 2 on error.
     Compare(compare::CompareArgs),
-    /// Render a container offline to PNG or EXR (dvr, tf2d, iso, clearview, mip, slice).
+    /// Render a container (or a scan convert reads) offline to PNG or EXR (dvr, tf2d, iso, clearview, mip, slice).
     Render(render::RenderArgs),
 }
 
