@@ -470,6 +470,52 @@ fn untraced_tiles_change_no_pixel() {
     }
 }
 
+/// Scenes no frame can be made from are refused with the field named, before any brick is
+/// read: NaN and infinite numbers, out-of-range camera values, a zero up vector, an
+/// early-termination threshold outside [0, 1), a negative window width or shading coefficient.
+#[test]
+fn bad_scene_values_are_refused_naming_the_field() {
+    let v = vol([8, 8, 8], [1.0; 3], 16, 1, |x, _, _| x as f32);
+    type Edit = fn(&mut Scene);
+    let cases: [(&str, Edit); 14] = [
+        ("camera.fov", |s| s.camera.fov = Some(0.0)),
+        ("camera.fov", |s| s.camera.fov = Some(f64::NAN)),
+        ("camera.distance", |s| s.camera.distance = Some(0.0)),
+        ("camera.distance", |s| {
+            s.camera.distance = Some(f64::INFINITY)
+        }),
+        ("camera.ortho_height", |s| s.camera.ortho_height = Some(0.0)),
+        ("camera.up", |s| s.camera.up = Some([0.0; 3])),
+        ("camera.eye", |s| s.camera.eye = Some([0.0, f64::NAN, 0.0])),
+        ("isovalue", |s| s.isovalue = Some(f64::NAN)),
+        ("clearview.lens_radius", |s| {
+            s.clearview.lens_radius = Some(-1.0)
+        }),
+        ("window", |s| s.window = Some([1.0, -2.0])),
+        ("early_termination", |s| s.early_termination = Some(1.0)),
+        ("early_termination", |s| s.early_termination = Some(-0.1)),
+        ("shading.shininess", |s| s.shading.shininess = Some(-3.0)),
+        ("background", |s| {
+            s.background = Some([0.0, 0.0, f64::NAN, 1.0])
+        }),
+    ];
+    for (field, edit) in cases {
+        let mut sc = dvr_scene();
+        edit(&mut sc);
+        let mut r = Renderer::new(&v, 1, 1 << 30).unwrap();
+        match r.render(&sc, 0, 1) {
+            Err(RenderError::Scene(m)) => assert!(m.contains(field), "{field}: {m}"),
+            other => panic!("{field}: {:?}", other.map(|(_, st)| st)),
+        }
+    }
+    // the limits themselves are accepted
+    let mut sc = dvr_scene();
+    sc.early_termination = Some(0.0);
+    sc.window = Some([1.0, 0.0]);
+    sc.camera.fov = Some(178.0);
+    assert!(render(&v, &sc, 1).1.passes >= 1);
+}
+
 /// Every mode renders bit-identically for 1, 2 and 3 threads.
 #[test]
 fn thread_count_determinism_every_mode() {
