@@ -680,6 +680,13 @@ unsafe fn march8<T: Gather>(
         }
         if n == 0 {
             // the batch's first sample left the brick or the ray
+            if head {
+                // unreachable: the scalar tests just placed sample k in this brick before the
+                // ray's end, and sample8 decides that with the same operations; never loop on a
+                // disagreement
+                debug_assert!(false, "scalar and 8-wide tests disagree at sample {k}");
+                k += 1;
+            }
             head = true;
             continue;
         }
