@@ -185,27 +185,29 @@ unsafe fn trilinear8<T: Gather>(
     let (l10, h10) = pair(c.vox, _mm256_add_epi32(idx, sy), mask);
     let (l01, h01) = pair(c.vox, _mm256_add_epi32(idx, sz), mask);
     let (l11, h11) = pair(c.vox, _mm256_add_epi32(idx, _mm256_add_epi32(sy, sz)), mask);
-    let one = _mm256_set1_ps(1.0);
+    let c = [l00, h00, l10, h10, l01, h01, l11, h11];
     if T::KIND == PairKind::F32 {
-        let gx = _mm256_sub_ps(one, fx);
-        let c00 = lerp::<true>(l00, h00, gx, fx);
-        let c10 = lerp::<true>(l10, h10, gx, fx);
-        let c01 = lerp::<true>(l01, h01, gx, fx);
-        let c11 = lerp::<true>(l11, h11, gx, fx);
-        let gy = _mm256_sub_ps(one, fy);
-        let c0 = lerp::<true>(c00, c10, gy, fy);
-        let c1 = lerp::<true>(c01, c11, gy, fy);
-        return lerp::<true>(c0, c1, _mm256_sub_ps(one, fz), fz);
+        lerp3::<true>(c, fx, fy, fz)
+    } else {
+        lerp3::<false>(c, fx, fy, fz)
     }
+}
+
+/// The seven lerps of a trilinear stencil (corners low/high in x for the four (y, z) rows, in the
+/// order [`trilinear8`] gathers them): x, then y, then z, as the scalar code.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn lerp3<const CHECK: bool>(c: [__m256; 8], fx: __m256, fy: __m256, fz: __m256) -> __m256 {
+    let one = _mm256_set1_ps(1.0);
     let gx = _mm256_sub_ps(one, fx);
-    let c00 = lerp::<false>(l00, h00, gx, fx);
-    let c10 = lerp::<false>(l10, h10, gx, fx);
-    let c01 = lerp::<false>(l01, h01, gx, fx);
-    let c11 = lerp::<false>(l11, h11, gx, fx);
+    let c00 = lerp::<CHECK>(c[0], c[1], gx, fx);
+    let c10 = lerp::<CHECK>(c[2], c[3], gx, fx);
+    let c01 = lerp::<CHECK>(c[4], c[5], gx, fx);
+    let c11 = lerp::<CHECK>(c[6], c[7], gx, fx);
     let gy = _mm256_sub_ps(one, fy);
-    let c0 = lerp::<false>(c00, c10, gy, fy);
-    let c1 = lerp::<false>(c01, c11, gy, fy);
-    lerp::<false>(c0, c1, _mm256_sub_ps(one, fz), fz)
+    let c0 = lerp::<CHECK>(c00, c10, gy, fy);
+    let c1 = lerp::<CHECK>(c01, c11, gy, fy);
+    lerp::<CHECK>(c0, c1, _mm256_sub_ps(one, fz), fz)
 }
 
 /// Samples `k … k + 7` of `r` while they lie before the ray's end and in brick `c` (the first

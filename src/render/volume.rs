@@ -66,6 +66,40 @@ pub trait Voxel: Copy + Send + Sync + 'static {
     }
 }
 
+/// The [`Voxel`] hooks of the 8-wide path ([`super::batch`]) for voxel type `$t`.
+macro_rules! batch_hooks {
+    ($t:ty) => {
+        const GATHER: bool = true;
+        #[cfg(target_arch = "x86_64")]
+        unsafe fn dvr_batch(
+            ctx: &super::integrator::FrameCtx,
+            o: V3,
+            d: V3,
+            u: f64,
+            lut: &super::tf::TfLut,
+            shade: Option<&super::integrator::RayShading>,
+            acc: &mut super::integrator::Accum,
+        ) {
+            super::batch::dvr::<$t>(ctx, o, d, u, lut, shade, acc)
+        }
+        #[cfg(target_arch = "x86_64")]
+        unsafe fn mip_batch(ctx: &super::integrator::FrameCtx, o: V3, d: V3, u: f64) -> (f32, f64) {
+            super::batch::mip::<$t>(ctx, o, d, u)
+        }
+        #[cfg(target_arch = "x86_64")]
+        unsafe fn first_hit_batch(
+            ctx: &super::integrator::FrameCtx,
+            o: V3,
+            d: V3,
+            u: f64,
+            iso: f64,
+            k0: i64,
+        ) -> Option<(f64, f32, bool)> {
+            super::batch::first_hit::<$t>(ctx, o, d, u, iso, k0)
+        }
+    };
+}
+
 macro_rules! int_voxel {
     ($t:ty, $var:ident) => {
         impl Voxel for $t {
@@ -91,39 +125,7 @@ macro_rules! int_voxel {
             fn vmax(a: Self, b: Self) -> Self {
                 a.max(b)
             }
-            const GATHER: bool = true;
-            #[cfg(target_arch = "x86_64")]
-            unsafe fn dvr_batch(
-                ctx: &super::integrator::FrameCtx,
-                o: V3,
-                d: V3,
-                u: f64,
-                lut: &super::tf::TfLut,
-                shade: Option<&super::integrator::RayShading>,
-                acc: &mut super::integrator::Accum,
-            ) {
-                super::batch::dvr::<$t>(ctx, o, d, u, lut, shade, acc)
-            }
-            #[cfg(target_arch = "x86_64")]
-            unsafe fn mip_batch(
-                ctx: &super::integrator::FrameCtx,
-                o: V3,
-                d: V3,
-                u: f64,
-            ) -> (f32, f64) {
-                super::batch::mip::<$t>(ctx, o, d, u)
-            }
-            #[cfg(target_arch = "x86_64")]
-            unsafe fn first_hit_batch(
-                ctx: &super::integrator::FrameCtx,
-                o: V3,
-                d: V3,
-                u: f64,
-                iso: f64,
-                k0: i64,
-            ) -> Option<(f64, f32, bool)> {
-                super::batch::first_hit::<$t>(ctx, o, d, u, iso, k0)
-            }
+            batch_hooks!($t);
         }
     };
 }
@@ -155,34 +157,7 @@ impl Voxel for f32 {
     fn vmax(a: Self, b: Self) -> Self {
         a.max(b)
     }
-    const GATHER: bool = true;
-    #[cfg(target_arch = "x86_64")]
-    unsafe fn dvr_batch(
-        ctx: &super::integrator::FrameCtx,
-        o: V3,
-        d: V3,
-        u: f64,
-        lut: &super::tf::TfLut,
-        shade: Option<&super::integrator::RayShading>,
-        acc: &mut super::integrator::Accum,
-    ) {
-        super::batch::dvr::<f32>(ctx, o, d, u, lut, shade, acc)
-    }
-    #[cfg(target_arch = "x86_64")]
-    unsafe fn mip_batch(ctx: &super::integrator::FrameCtx, o: V3, d: V3, u: f64) -> (f32, f64) {
-        super::batch::mip::<f32>(ctx, o, d, u)
-    }
-    #[cfg(target_arch = "x86_64")]
-    unsafe fn first_hit_batch(
-        ctx: &super::integrator::FrameCtx,
-        o: V3,
-        d: V3,
-        u: f64,
-        iso: f64,
-        k0: i64,
-    ) -> Option<(f64, f32, bool)> {
-        super::batch::first_hit::<f32>(ctx, o, d, u, iso, k0)
-    }
+    batch_hooks!(f32);
 }
 
 /// Edge of the cells (in core voxels) whose value ranges drive skipping inside a brick, for
