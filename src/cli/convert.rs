@@ -164,11 +164,8 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
             b.set_length(total);
             b.set_position(done);
         }
-        if plain && total > 0 {
-            let decile = done * 10 / total;
-            if last_decile.swap(decile, std::sync::atomic::Ordering::Relaxed) != decile {
-                eprintln!("converting: {}% ({done}/{total} slices)", decile * 10);
-            }
+        if plain {
+            super::progress_line(&last_decile, done, total);
         }
     });
     if let Some(b) = &bar {

@@ -4,8 +4,7 @@ use std::path::{Path, PathBuf};
 use volbrick::container::{Codec, ContainerReader, WriterOptions};
 use volbrick::convert::{convert, ConvertOptions};
 use volbrick::input::{InputFormat, InputOptions};
-use volbrick::pyramid::plan::Halving;
-use volbrick::pyramid::{BuildOptions, Filter};
+use volbrick::pyramid::BuildOptions;
 use volbrick::render::container::ContainerSource;
 use volbrick::render::scene::{
     ClipPlane, Layout, LightDesc, Lod, Mode, Projection, Scene, SliceOrientation,
@@ -492,7 +491,8 @@ impl Drop for Scratch {
     }
 }
 
-/// Converts `a.input` with `convert`'s defaults (bricks of 64, mean filter, automatic halving)
+/// Converts `a.input` with `convert`'s defaults ([`BuildOptions::default`]: bricks of 64, mean
+/// filter, automatic halving)
 /// but without compression into `volbrick-render-PID.vbk` in the system temporary folder, and
 /// returns its path. Errors name the input and say how to convert it by hand.
 fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
@@ -519,20 +519,12 @@ fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
         inputs: vec![a.input.clone()],
         input: InputOptions {
             format: a.format,
-            raw: None,
-            spacing: None,
-            origin: None,
             series: a.series.clone(),
-            keep_phi: false,
             timestep: a.timestep,
+            ..Default::default()
         },
         output: path.clone(),
-        build: BuildOptions {
-            brick_size: 64,
-            ghost: 2,
-            filter: Filter::Mean,
-            halving: Halving::Auto,
-        },
+        build: BuildOptions::default(),
         writer: WriterOptions {
             codec: Codec::None,
             fsync: false,
@@ -545,12 +537,8 @@ fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
     // a plain line every 10 % (a large DICOM series takes a while); none with --quiet
     let last_decile = std::sync::atomic::AtomicU64::new(u64::MAX);
     let progress = |done: u64, total: u64| {
-        if a.quiet || total == 0 {
-            return;
-        }
-        let decile = done * 10 / total;
-        if last_decile.swap(decile, std::sync::atomic::Ordering::Relaxed) != decile {
-            eprintln!("converting: {}% ({done}/{total} slices)", decile * 10);
+        if !a.quiet {
+            super::progress_line(&last_decile, done, total);
         }
     };
     match convert(&opts, &progress) {

@@ -15,7 +15,7 @@
 //! batch's reads do not wait for this one's.
 
 use super::geometry::{add, mat_vec, ray_box, scale, V3};
-use super::integrator::{ceil_i64, ray_interval, Accum, FrameCtx, RayShading};
+use super::integrator::{ceil_i64, Accum, FrameCtx, RayShading};
 use super::tf::TfLut;
 use super::volume::{LevelView, Voxel};
 use std::arch::x86_64::*;
@@ -82,16 +82,21 @@ impl Gather for f32 {
 #[inline]
 unsafe fn pair<T: Gather>(v: &[T], idx: __m256i, mask: __m256i) -> (__m256, __m256) {
     let z = _mm256_setzero_si256();
-    if T::KIND == PairKind::F32 {
-        let base = v.as_ptr() as *const f32;
-        let m = _mm256_castsi256_ps(mask);
-        let zf = _mm256_setzero_ps();
-        return (
-            _mm256_mask_i32gather_ps::<4>(zf, base, idx, m),
-            _mm256_mask_i32gather_ps::<4>(zf, base, _mm256_add_epi32(idx, _mm256_set1_epi32(1)), m),
-        );
-    }
     let (lo, hi) = match T::KIND {
+        PairKind::F32 => {
+            let base = v.as_ptr() as *const f32;
+            let m = _mm256_castsi256_ps(mask);
+            let zf = _mm256_setzero_ps();
+            return (
+                _mm256_mask_i32gather_ps::<4>(zf, base, idx, m),
+                _mm256_mask_i32gather_ps::<4>(
+                    zf,
+                    base,
+                    _mm256_add_epi32(idx, _mm256_set1_epi32(1)),
+                    m,
+                ),
+            );
+        }
         PairKind::U8 => {
             let base = (v.as_ptr() as *const u8).wrapping_sub(2) as *const i32;
             let x = _mm256_mask_i32gather_epi32::<1>(z, base, idx, mask);
@@ -114,7 +119,6 @@ unsafe fn pair<T: Gather>(v: &[T], idx: __m256i, mask: __m256i) -> (__m256, __m2
                 _mm256_srai_epi32::<16>(x),
             )
         }
-        PairKind::F32 => unreachable!("handled above"),
     };
     (_mm256_cvtepi32_ps(lo), _mm256_cvtepi32_ps(hi))
 }
@@ -212,8 +216,9 @@ unsafe fn lerp3<const CHECK: bool>(c: [__m256; 8], fx: __m256, fy: __m256, fz: _
 
 /// Samples `k … k + 7` of `r` while they lie before the ray's end and in brick `c` (the first
 /// `sure` of them are known to be in it); returns how many leading samples qualified (into
-/// `b`), and as bits the lanes whose cell the occupancy grid samples (the others must not
-/// contribute: the scalar marcher never takes them).
+/// `b`), and as bits the lanes whose cell the occupancy grid samples and (f32) whose value is
+/// not NaN (the others must not contribute: the scalar marcher never takes them, or gets no
+/// contribution from them).
 ///
 /// The common case (all eight qualify) is decided by a predicted branch, so the next batch
 /// does not wait for this one's gathers.
@@ -326,8 +331,12 @@ unsafe fn sample8<T: Gather>(
         _mm256_and_si256(occ, _mm256_set1_epi32(0xff)),
         _mm256_setzero_si256(),
     );
-    let keep = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_and_si256(keep, mask))) as u32;
+    let mut keep = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_and_si256(keep, mask))) as u32;
     let v = trilinear8(c, idx, mask, f[0], f[1], f[2]);
+    if T::KIND == PairKind::F32 {
+        // a NaN sample contributes nothing in any mode (the NaN rule), as if skipped
+        keep &= !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_UNORD_Q>(v, v)) as u32);
+    }
     _mm256_storeu_ps(b.v.as_mut_ptr(), v);
     b.k = k;
     b.idx = idx;
@@ -559,9 +568,9 @@ unsafe fn march8<T: Gather>(
     o: V3,
     d: V3,
     u: f64,
+    (t0, t1): (f64, f64),
     mut f: impl FnMut(&Batch, usize, u32, &Cur<T>) -> bool,
 ) {
-    let (t0, t1) = ray_interval(ctx, o, d);
     let view = ctx.view;
     let g = &view.geom;
     let oi = g.index(o);
@@ -619,18 +628,7 @@ unsafe fn march8<T: Gather>(
                 if te - r.step >= t1 {
                     return;
                 }
-                // land one sample before the exit (a margin for rounding), and past it when that
-                // sample's own cell lies in the skipped cube (so it needs no second jump)
-                let mut kn = ceil_i64(te * inv_step - u) - 1;
-                if kn > k {
-                    let (fl, _) = view.split(add(r.oi, scale(r.di, (kn as f64 + u) * r.step)));
-                    let cl = view.cell_of(fl);
-                    let rad = dist as i64 - 1;
-                    if (0..3).all(|a| (cl[a] - c[a]).abs() <= rad) {
-                        kn += 1;
-                    }
-                }
-                k = (k + 1).max(kn);
+                k = view.jump_landing(c, dist, r.oi, r.di, te, k, u, (r.step, inv_step));
                 continue;
             }
             let (bi, off) = view.cell_brick(c);
@@ -674,12 +672,7 @@ unsafe fn march8<T: Gather>(
         }
         let Some(cb) = cur.as_ref() else { return };
         let sure = k_sure.saturating_sub(k).saturating_add(1);
-        let (n, mut keep) = sample8(view, &r, k, cb, sure, &mut b);
-        if T::KIND == PairKind::F32 {
-            // a NaN sample contributes nothing in any mode (the NaN rule), as if skipped
-            let v = _mm256_loadu_ps(b.v.as_ptr());
-            keep &= !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_UNORD_Q>(v, v)) as u32);
-        }
+        let (n, keep) = sample8(view, &r, k, cb, sure, &mut b);
         if n == 0 {
             // the batch's first sample left the brick or the ray
             if head {
@@ -713,11 +706,13 @@ unsafe fn march8<T: Gather>(
 /// AVX2 must be available ([`available`]) and `view_ok(ctx.view)` must hold; every brick of the
 /// level holds `T`.
 #[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
 pub unsafe fn dvr<T: Gather>(
     ctx: &FrameCtx,
     o: V3,
     d: V3,
     u: f64,
+    iv: (f64, f64),
     lut: &TfLut,
     shade: Option<&RayShading>,
     out: &mut Accum,
@@ -725,7 +720,7 @@ pub unsafe fn dvr<T: Gather>(
     // the state lives in registers during the march and is written back once
     let mut acc = *out;
     let g = &ctx.view.geom;
-    march8::<T>(ctx, o, d, u, |b, n, keep, cb| {
+    march8::<T>(ctx, o, d, u, iv, |b, n, keep, cb| {
         let (ti, ti1, tf) = table_pos8(lut, &b.v);
         let table = lut.parts().3.as_ptr();
         let entry = |j: usize| -> __m128 {
@@ -811,10 +806,10 @@ pub unsafe fn dvr<T: Gather>(
 /// # Safety
 /// AVX2 must be available and `view_ok(ctx.view)` must hold; every brick of the level holds `T`.
 #[target_feature(enable = "avx2")]
-pub unsafe fn mip<T: Gather>(ctx: &FrameCtx, o: V3, d: V3, u: f64) -> (f32, f64) {
+pub unsafe fn mip<T: Gather>(ctx: &FrameCtx, o: V3, d: V3, u: f64, iv: (f64, f64)) -> (f32, f64) {
     let mut best = f32::NEG_INFINITY;
     let mut bt = f64::INFINITY;
-    march8::<T>(ctx, o, d, u, |b, n, keep, _| {
+    march8::<T>(ctx, o, d, u, iv, |b, n, keep, _| {
         // the batch maximum over its kept lanes; when it beats the running maximum, its first
         // lane is where a one-by-one scan with `v > best` ends up
         let bits = _mm256_set_epi32(128, 64, 32, 16, 8, 4, 2, 1);
@@ -859,12 +854,13 @@ pub unsafe fn first_hit<T: Gather>(
     o: V3,
     d: V3,
     u: f64,
+    iv: (f64, f64),
     iso: f64,
     k0: i64,
 ) -> Option<(f64, f32, bool)> {
     let mut hit = None;
     let iso4 = _mm256_set1_pd(iso);
-    march8::<T>(ctx, o, d, u, |b, _, keep, _| {
+    march8::<T>(ctx, o, d, u, iv, |b, _, keep, _| {
         // v ≥ iso in f64 (f32 → f64 is exact), as the scalar test; integer voxels are never NaN
         let v = _mm256_loadu_ps(b.v.as_ptr());
         let ge_lo = _mm256_cmp_pd::<_CMP_GE_OQ>(_mm256_cvtps_pd(_mm256_castps256_ps128(v)), iso4);

@@ -284,8 +284,8 @@ pub(crate) fn ceil_i64(x: f64) -> i64 {
     }
 }
 
-/// Marches from `t0` to `t1` calling `f(t, index_position, value, first, loc)` at every sample
-/// that can contribute (`first`: the ray's first sample; `loc`: where it was read, for
+/// Marches over the ray's interval `(t0, t1)` ([`ray_interval`]) calling
+/// `f(t, index_position, value, first, loc)` at every sample that can contribute (`first`: the ray's first sample; `loc`: where it was read, for
 /// gradients); `f` returns false to stop.
 ///
 /// Samples sit at `t_k = (k + u)·Δ`, each computed afresh as `o + d·t_k` (no accumulated
@@ -293,8 +293,8 @@ pub(crate) fn ceil_i64(x: f64) -> i64 {
 /// size). The brick and cell of the previous sample are kept, so a sample is only looked up when
 /// it enters a new cell. A cell the occupancy grid marks as skippable (non-resident, or unable
 /// to contribute) is left in one jump to the exit of the largest box of skippable cells around
-/// it (Chebyshev distance grid), landing one sample early: that removes only samples whose
-/// contribution is exactly zero, so the image does not change with skipping.
+/// it (Chebyshev distance grid), landing as [`LevelView::jump_landing`] says: that removes only
+/// samples whose contribution is exactly zero, so the image does not change with skipping.
 /// `T` is the voxel type every brick of the level holds (a brick of another type is never
 /// read; see [`Integrator::li`]).
 #[inline(always)]
@@ -303,9 +303,9 @@ fn march<T: Voxel, const B: usize>(
     o: V3,
     d: V3,
     u: f64,
+    (t0, t1): (f64, f64),
     mut f: impl FnMut(f64, V3, f32, bool, &Loc) -> bool,
 ) {
-    let (t0, t1) = ray_interval(ctx, o, d);
     if t0.is_nan() || t1.is_nan() || t0 > t1 {
         return;
     }
@@ -362,18 +362,7 @@ fn march<T: Voxel, const B: usize>(
                         end = true; // the rest of the ray (with a sample of margin) is skippable
                         break;
                     }
-                    // one sample before the exit (a rounding margin), or past it when that
-                    // sample's cell lies in the skipped cube
-                    let mut kn = ceil_i64(te * inv_step - u) - 1;
-                    if kn > k {
-                        let (fl, _) = view.split(add(oi, scale(di, (kn as f64 + u) * step)));
-                        let cl = view.cell_of(fl);
-                        let rad = dist as i64 - 1;
-                        if (0..3).all(|a| (cl[a] - c[a]).abs() <= rad) {
-                            kn += 1;
-                        }
-                    }
-                    k = (k + 1).max(kn);
+                    k = view.jump_landing(c, dist, oi, di, te, k, u, (step, inv_step));
                     continue;
                 }
                 let (bi, o3) = view.cell_brick(c);
@@ -526,6 +515,8 @@ impl Integrator {
             return slice_pixel(ctx, plane, *window, *nearest, px, py);
         }
         let (o, d) = ctx.camera.ray(px, py);
+        // the ray's interval, once for every march of this pixel
+        let iv = ray_interval(ctx, o, d);
         let view = ctx.view;
         match self {
             #[cfg(target_arch = "x86_64")]
@@ -541,8 +532,8 @@ impl Integrator {
                 };
                 let rs = shading.as_ref().map(|s| s.for_ray(d));
                 // SAFETY: `ctx.batch` is set only when AVX2 is available and `view_ok` holds;
-                // T::GATHER holds only for u8, u16 and i16
-                unsafe { T::dvr_batch(ctx, o, d, u, lut, rs.as_ref(), &mut acc) };
+                // T::GATHER holds only for the types with batch hooks (u8, u16, i16, f32)
+                unsafe { T::dvr_batch(ctx, o, d, u, iv, lut, rs.as_ref(), &mut acc) };
                 acc.out()
             }
             Integrator::Dvr { tf, shading, lut } => {
@@ -561,7 +552,7 @@ impl Integrator {
                     }
                 };
                 match &rs {
-                    Some(s) => march::<T, 1>(ctx, o, d, u, |t, p, v, _, loc| {
+                    Some(s) => march::<T, 1>(ctx, o, d, u, iv, |t, p, v, _, loc| {
                         let (col, a) = lut.lookup(v);
                         if a > 0.0 {
                             let col = [col[0] as f64, col[1] as f64, col[2] as f64];
@@ -569,7 +560,7 @@ impl Integrator {
                         }
                         acc.t >= ctx.epsilon
                     }),
-                    None => march::<T, 8>(ctx, o, d, u, |t, _, v, _, _| {
+                    None => march::<T, 8>(ctx, o, d, u, iv, |t, _, v, _, _| {
                         let (col, a) = lut.lookup(v);
                         if a > 0.0 {
                             let col = [col[0] as f64, col[1] as f64, col[2] as f64];
@@ -587,7 +578,7 @@ impl Integrator {
                     t: 1.0,
                     depth: f64::INFINITY,
                 };
-                march::<T, 1>(ctx, o, d, u, |t, p, v, _, loc| {
+                march::<T, 1>(ctx, o, d, u, iv, |t, p, v, _, loc| {
                     if v.is_nan() {
                         return true;
                     }
@@ -609,7 +600,7 @@ impl Integrator {
                 iso,
                 color,
                 shading,
-            } => match first_hit::<T>(ctx, o, d, u, *iso) {
+            } => match first_hit::<T>(ctx, o, d, u, iv, *iso) {
                 Some((t, p)) => {
                     let c = shading.shade(*color, view.gradient(p), d);
                     PixelOut {
@@ -630,8 +621,8 @@ impl Integrator {
                 focus_color,
                 shading,
             } => {
-                let ctxh = first_hit::<T>(ctx, o, d, u, *context_iso);
-                let foch = first_hit::<T>(ctx, o, d, u, *focus_iso);
+                let ctxh = first_hit::<T>(ctx, o, d, u, iv, *context_iso);
+                let foch = first_hit::<T>(ctx, o, d, u, iv, *focus_iso);
                 let shade_at = |p: V3, col: &V3| shading.shade(*col, view.gradient(p), d);
                 match (ctxh, foch) {
                     (None, None) => PixelOut::EMPTY,
@@ -676,7 +667,7 @@ impl Integrator {
                 }
             }
             Integrator::Mip { window } => {
-                let (t0, t1) = ray_interval(ctx, o, d);
+                let (t0, t1) = iv;
                 if t0.is_nan() || t1.is_nan() || t0 > t1 {
                     return PixelOut::EMPTY;
                 }
@@ -685,11 +676,11 @@ impl Integrator {
                 #[cfg(target_arch = "x86_64")]
                 if ctx.batch && T::GATHER {
                     // SAFETY: `ctx.batch` is set only when AVX2 is available and `view_ok`
-                    // holds; T::GATHER holds only for u8, u16 and i16
-                    (best, bt) = unsafe { T::mip_batch(ctx, o, d, u) };
+                    // holds; T::GATHER holds only for the types with batch hooks
+                    (best, bt) = unsafe { T::mip_batch(ctx, o, d, u, iv) };
                 }
                 if !(ctx.batch && T::GATHER) {
-                    march::<T, 8>(ctx, o, d, u, |t, _, v, _, _| {
+                    march::<T, 8>(ctx, o, d, u, iv, |t, _, v, _, _| {
                         if v > best {
                             best = v;
                             bt = t;
@@ -718,18 +709,25 @@ impl Integrator {
 /// First crossing into `v ≥ iso` along the ray, refined by bisection (12 halvings) and a final
 /// secant step on the bracket [t − Δ, t] (sampled afresh, so skipping cannot change it); a ray
 /// whose first sample is inside hits where it enters (box face or clip plane).
-fn first_hit<T: Voxel>(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option<(f64, V3)> {
+fn first_hit<T: Voxel>(
+    ctx: &FrameCtx,
+    o: V3,
+    d: V3,
+    u: f64,
+    iv: (f64, f64),
+    iso: f64,
+) -> Option<(f64, V3)> {
     let g = &ctx.view.geom;
     let oi = g.index(o);
     let di = g.index_dir(d);
-    let t_enter = ray_interval(ctx, o, d).0;
+    let t_enter = iv.0;
     #[cfg(target_arch = "x86_64")]
     if ctx.batch && T::GATHER {
         // the scalar marcher's first sample: k0 = ⌈t0/Δ − u⌉ of the unclipped interval
         let k0 = ceil_i64(t_enter / ctx.step - u);
         // SAFETY: `ctx.batch` is set only when AVX2 is available and `view_ok` holds;
-        // T::GATHER holds only for u8, u16 and i16
-        let hit = unsafe { T::first_hit_batch(ctx, o, d, u, iso, k0) };
+        // T::GATHER holds only for the types with batch hooks
+        let hit = unsafe { T::first_hit_batch(ctx, o, d, u, iv, iso, k0) };
         return hit.map(|(t, v, first)| {
             refine_hit(
                 ctx,
@@ -745,7 +743,7 @@ fn first_hit<T: Voxel>(ctx: &FrameCtx, o: V3, d: V3, u: f64, iso: f64) -> Option
         });
     }
     let mut hit = None;
-    march::<T, 8>(ctx, o, d, u, |t, p, v, first, _| {
+    march::<T, 8>(ctx, o, d, u, iv, |t, p, v, first, _| {
         let v = v as f64;
         if v.is_nan() || v < iso {
             return true;

@@ -70,11 +70,7 @@ pub fn panels(
             SliceOrientation::Axial => 2,
             _ => 1,
         };
-        // (index space of the level the slice samples: a fixed `lod`, else level 0)
-        let gs = r.level_geometry(match base.lod {
-            Some(super::scene::Lod::Level(n)) => n,
-            _ => 0,
-        });
+        let gs = r.slice_geometry(&base);
         s.slice.index = base.slice.point.map(|p| gs.index(p)[axis]);
         s.slice.point = None;
         s.slice.normal = None;

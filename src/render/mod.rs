@@ -89,8 +89,8 @@ pub struct FrameStats {
     pub millis: u64,
     /// Of that, planning and making bricks resident, milliseconds.
     pub load_millis: u64,
-    /// Whether the 8-wide path sampled the frame (`dvr`, `mip`, `iso`, `clearview` over
-    /// 8/16-bit integer voxels on a CPU with AVX2; the image is the same to the bit either way).
+    /// Whether the 8-wide path sampled the frame (`dvr`, `mip`, `iso`, `clearview` over u8,
+    /// u16, i16 or f32 voxels on a CPU with AVX2; the image is the same to the bit either way).
     pub simd: bool,
     /// Pixels whose ray was traced: the others lie in tiles outside the screen rectangle of the
     /// level's sampled cells and take the empty pixel directly (their rays would sample nothing).
@@ -257,6 +257,11 @@ impl<'a> Renderer<'a> {
         &self.geoms[level.min(self.geoms.len() - 1)]
     }
 
+    /// Geometry of the level `scene`'s slice samples (its `slice.index` counts voxels of it).
+    pub fn slice_geometry(&self, scene: &Scene) -> &LevelGeom {
+        &self.geoms[slice_level_of(scene.lod.unwrap_or_default(), self.geoms.len())]
+    }
+
     /// Volume centre and bounding-sphere radius (level 0, world).
     fn bounds(&self) -> (V3, f64) {
         let g = &self.geoms[0];
@@ -314,10 +319,7 @@ impl<'a> Renderer<'a> {
         let mut slice_plane = None;
         let mut slice_level = 0usize;
         if mode == Mode::Slice {
-            slice_level = match lod_sel {
-                Lod::Level(n) => n.min(nlev - 1),
-                Lod::Auto => 0,
-            };
+            slice_level = slice_level_of(lod_sel, nlev);
             let g = &self.geoms[slice_level];
             let n: V3 = std::array::from_fn(|a| g.dims[a] as f64);
             let ori = scene.slice.orientation.unwrap_or_default();
@@ -917,6 +919,15 @@ impl<'a> Renderer<'a> {
     }
 }
 
+/// The level a slice samples: a fixed `lod` (clamped to the `levels` of the pyramid), else
+/// level 0.
+fn slice_level_of(lod: Lod, levels: usize) -> usize {
+    match lod {
+        Lod::Level(n) => n.min(levels - 1),
+        Lod::Auto => 0,
+    }
+}
+
 /// Rejects scene values no frame can be made from, naming the field: non-finite numbers
 /// anywhere, a camera distance, orthographic height, lens radius or `fov` out of range, a zero
 /// up vector, an early-termination threshold outside [0, 1), a negative window width, shading
@@ -976,8 +987,8 @@ fn validate(sc: &Scene) -> Result<(), RenderError> {
             return bad(format!("clearview.lens_radius {r} must be > 0"));
         }
     }
-    if let Some([_, w]) = sc.window {
-        finite("window", &sc.window.map(|w| w.to_vec()).unwrap_or_default())?;
+    if let Some([l, w]) = sc.window {
+        finite("window", &[l, w])?;
         if w < 0.0 {
             return bad(format!("window width {w} must be ≥ 0"));
         }
@@ -1096,8 +1107,9 @@ fn sampled_screen_rect(integ: &Integrator, ctx: &FrameCtx) -> Option<[f64; 4]> {
 
 /// Renders the listed 16×16 tiles in parallel into `film`; each pixel depends only on its
 /// coordinates. Tiles wholly outside the screen rectangle of the sampled cells
-/// ([`sampled_screen_rect`]) get the empty pixel without tracing (the pixel their rays give).
-/// Returns the number of pixels traced.
+/// ([`sampled_screen_rect`]) are not traced: they keep the empty pixel `film` starts with
+/// (every tile belongs to one pass), which is what their rays would give. Returns the number
+/// of pixels traced.
 fn render_tiles(
     pool: &rayon::ThreadPool,
     integ: &Integrator,
@@ -1108,45 +1120,47 @@ fn render_tiles(
 ) -> u64 {
     let (w, h) = (film.width, film.height);
     let tx = w.div_ceil(TILE);
+    let bounds = |t: u32| {
+        let (x0, y0) = ((t % tx) * TILE, (t / tx) * TILE);
+        (x0, y0, (x0 + TILE).min(w), (y0 + TILE).min(h))
+    };
     let rect = sampled_screen_rect(integ, ctx);
-    let px: Vec<(Vec<PixelOut>, bool)> = pool.install(|| {
+    // None: a tile left untraced (the film already holds the empty pixel there)
+    let px: Vec<Option<Vec<PixelOut>>> = pool.install(|| {
         tiles
             .par_iter()
             .map(|&t| {
-                let (x0, y0) = ((t % tx) * TILE, (t / tx) * TILE);
-                let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
-                let mut out = Vec::with_capacity((TILE * TILE) as usize);
+                let (x0, y0, x1, y1) = bounds(t);
                 if let Some(r) = rect {
                     // pixel centres x0 + ½ … x1 − ½ (and y) against the rectangle grown by a
                     // pixel for rounding; NaN bounds compare false and keep the tile
-                    let miss = (x1 as f64 - 0.5) < r[0] - 1.0
+                    if (x1 as f64 - 0.5) < r[0] - 1.0
                         || (x0 as f64 + 0.5) > r[2] + 1.0
                         || (y1 as f64 - 0.5) < r[1] - 1.0
-                        || (y0 as f64 + 0.5) > r[3] + 1.0;
-                    if miss {
-                        out.resize(((x1 - x0) * (y1 - y0)) as usize, PixelOut::EMPTY);
-                        return (out, false);
+                        || (y0 as f64 + 0.5) > r[3] + 1.0
+                    {
+                        return None;
                     }
                 }
-                for y in y0..(y0 + TILE).min(h) {
-                    for x in x0..(x0 + TILE).min(w) {
+                let mut out = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
+                for y in y0..y1 {
+                    for x in x0..x1 {
                         let u = if jitter { pixel_jitter(x, y) } else { 0.5 };
                         out.push(integ.li(ctx, x as f64 + 0.5, y as f64 + 0.5, u));
                     }
                 }
-                (out, true)
+                Some(out)
             })
             .collect()
     });
     let mut rays = 0u64;
-    for (&t, (px, traced)) in tiles.iter().zip(px) {
-        let (x0, y0) = ((t % tx) * TILE, (t / tx) * TILE);
-        if traced {
-            rays += px.len() as u64;
-        }
+    for (&t, px) in tiles.iter().zip(px) {
+        let Some(px) = px else { continue };
+        rays += px.len() as u64;
+        let (x0, y0, x1, y1) = bounds(t);
         let mut it = px.into_iter();
-        for y in y0..(y0 + TILE).min(h) {
-            for x in x0..(x0 + TILE).min(w) {
+        for y in y0..y1 {
+            for x in x0..x1 {
                 if let Some(p) = it.next() {
                     let i = (y * w + x) as usize;
                     film.rgba[i] = p.rgba;

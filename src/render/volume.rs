@@ -1,7 +1,8 @@
 //! Trilinear sampling of one level from its resident bricks (ghost layer makes every sample and
 //! every central difference local to one brick; no seams at brick boundaries).
 
-use super::geometry::{mat_vec, LevelGeom, V3};
+use super::geometry::{add, mat_vec, scale, LevelGeom, V3};
+use super::integrator::ceil_i64;
 pub use super::source::Voxels;
 use std::sync::Arc;
 
@@ -29,11 +30,13 @@ pub trait Voxel: Copy + Send + Sync + 'static {
     /// # Safety
     /// Only when `GATHER`, with AVX2 available and [`super::batch::view_ok`] true.
     #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
     unsafe fn dvr_batch(
         _ctx: &super::integrator::FrameCtx,
         _o: V3,
         _d: V3,
         _u: f64,
+        _iv: (f64, f64),
         _lut: &super::tf::TfLut,
         _shade: Option<&super::integrator::RayShading>,
         _acc: &mut super::integrator::Accum,
@@ -45,7 +48,13 @@ pub trait Voxel: Copy + Send + Sync + 'static {
     /// # Safety
     /// Only when `GATHER`, with AVX2 available and [`super::batch::view_ok`] true.
     #[cfg(target_arch = "x86_64")]
-    unsafe fn mip_batch(_ctx: &super::integrator::FrameCtx, _o: V3, _d: V3, _u: f64) -> (f32, f64) {
+    unsafe fn mip_batch(
+        _ctx: &super::integrator::FrameCtx,
+        _o: V3,
+        _d: V3,
+        _u: f64,
+        _iv: (f64, f64),
+    ) -> (f32, f64) {
         (f32::NEG_INFINITY, f64::INFINITY)
     }
     /// The first sample at or above `iso` eight samples at a time ([`super::batch::first_hit`]):
@@ -59,6 +68,7 @@ pub trait Voxel: Copy + Send + Sync + 'static {
         _o: V3,
         _d: V3,
         _u: f64,
+        _iv: (f64, f64),
         _iso: f64,
         _k0: i64,
     ) -> Option<(f64, f32, bool)> {
@@ -71,20 +81,28 @@ macro_rules! batch_hooks {
     ($t:ty) => {
         const GATHER: bool = true;
         #[cfg(target_arch = "x86_64")]
+        #[allow(clippy::too_many_arguments)]
         unsafe fn dvr_batch(
             ctx: &super::integrator::FrameCtx,
             o: V3,
             d: V3,
             u: f64,
+            iv: (f64, f64),
             lut: &super::tf::TfLut,
             shade: Option<&super::integrator::RayShading>,
             acc: &mut super::integrator::Accum,
         ) {
-            super::batch::dvr::<$t>(ctx, o, d, u, lut, shade, acc)
+            super::batch::dvr::<$t>(ctx, o, d, u, iv, lut, shade, acc)
         }
         #[cfg(target_arch = "x86_64")]
-        unsafe fn mip_batch(ctx: &super::integrator::FrameCtx, o: V3, d: V3, u: f64) -> (f32, f64) {
-            super::batch::mip::<$t>(ctx, o, d, u)
+        unsafe fn mip_batch(
+            ctx: &super::integrator::FrameCtx,
+            o: V3,
+            d: V3,
+            u: f64,
+            iv: (f64, f64),
+        ) -> (f32, f64) {
+            super::batch::mip::<$t>(ctx, o, d, u, iv)
         }
         #[cfg(target_arch = "x86_64")]
         unsafe fn first_hit_batch(
@@ -92,10 +110,11 @@ macro_rules! batch_hooks {
             o: V3,
             d: V3,
             u: f64,
+            iv: (f64, f64),
             iso: f64,
             k0: i64,
         ) -> Option<(f64, f32, bool)> {
-            super::batch::first_hit::<$t>(ctx, o, d, u, iso, k0)
+            super::batch::first_hit::<$t>(ctx, o, d, u, iv, iso, k0)
         }
     };
 }
@@ -499,6 +518,36 @@ impl LevelView {
             }
         }
         te
+    }
+
+    /// Index of the sample a ray `oi + t·di` (index space; samples at `t_k = (k + u)·step`,
+    /// `inv_step` = 1/step) at sample `k` goes on with after jumping out of skippable cell `c`
+    /// (occupancy `dist`) at `te` ([`LevelView::empty_box_exit`]): one sample before the exit,
+    /// a margin for rounding, or the one past it when that sample's own cell lies in the skipped
+    /// cube (so it needs no second jump); at least `k + 1`.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    pub fn jump_landing(
+        &self,
+        c: [i64; 3],
+        dist: u8,
+        oi: V3,
+        di: V3,
+        te: f64,
+        k: i64,
+        u: f64,
+        (step, inv_step): (f64, f64),
+    ) -> i64 {
+        let mut kn = ceil_i64(te * inv_step - u) - 1;
+        if kn > k {
+            let (fl, _) = self.split(add(oi, scale(di, (kn as f64 + u) * step)));
+            let cl = self.cell_of(fl);
+            let rad = dist as i64 - 1;
+            if (0..3).all(|a| (cl[a] - c[a]).abs() <= rad) {
+                kn += 1;
+            }
+        }
+        (k + 1).max(kn)
     }
 
     /// Clamps continuous index `p` to the voxel centres and splits it into voxel `fl` (floor)
