@@ -1,6 +1,6 @@
 //! The `volbrick` command line (thin: parse → options → library call → exit code).
 //!
-//! Exit codes (shared/cli.md): 0 success, 1 the input or the work failed, 2 usage error.
+//! Exit codes (docs/cli-contract.md): 0 success, 1 the input or the work failed, 2 usage error.
 mod cli;
 
 use clap::Parser;

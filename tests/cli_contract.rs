@@ -1,4 +1,4 @@
-//! The names, JSON keys and exit codes that ../shared/cli.md promises, checked in one place.
+//! The names, JSON keys and exit codes that docs/cli-contract.md promises, checked in one place.
 mod common;
 use common::*;
 

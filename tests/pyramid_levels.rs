@@ -1,5 +1,5 @@
 //! Levels 1 and 2 against the plainly written reference in tests/common (level rule of
-//! shared/cli.md): odd, prime and singleton dims, type extremes, float specials, components.
+//! docs/cli-contract.md): odd, prime and singleton dims, type extremes, float specials, components.
 mod common;
 use common::*;
 

@@ -32,7 +32,7 @@ fn flags(f: u32) -> Vec<&'static str> {
     v
 }
 
-/// Builds the `--json` object (keys of shared/cli.md plus extras).
+/// Builds the `--json` object (keys of docs/cli-contract.md plus extras).
 pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value {
     let h = r.header();
     let c = h.components as usize;

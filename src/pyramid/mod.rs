@@ -7,7 +7,7 @@
 //! `(brick_size + 2·ghost) × nx × ny × voxel size × 4/3` plus one row of bricks in flight, and
 //! does not depend on nz (see docs/architecture.md for the full bound).
 //!
-//! Levels follow the contract in shared/cli.md: level 0 is the input unchanged; a halved axis of
+//! Levels follow the contract in docs/cli-contract.md: level 0 is the input unchanged; a halved axis of
 //! size n becomes ceil(n/2); blocks at an odd edge combine only the voxels that exist.
 pub mod downsample;
 pub mod plan;

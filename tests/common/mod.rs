@@ -1,5 +1,5 @@
 //! Helpers shared by the integration tests: running the real binary, and a plainly written
-//! reference implementation of the level rule of shared/cli.md.
+//! reference implementation of the level rule of docs/cli-contract.md.
 #![allow(dead_code)]
 
 use std::path::Path;

@@ -21,10 +21,97 @@ pub struct StreamSource {
     cursor: SequentialCursor,
     name: &'static str,
     next_file: usize,
-    current: Option<Box<dyn Read + Send>>,
+    current: Option<Box<Decoder>>,
     left_in_file: u64,
+    /// Decoded payload bytes delivered so far (all files together).
+    consumed: u64,
     started: bool,
     scratch: Vec<u8>,
+}
+
+type Input = Box<dyn BufRead + Send>;
+
+/// The decoder of one data file. Compressed streams keep their input reachable so that, once
+/// the declared bytes are read, [`Decoder::finish`] can read each stream to its end (which
+/// checks its CRC32/ISIZE, Adler-32 or bzip2 CRCs) and find bytes left after it.
+enum Decoder {
+    Plain(Input),
+    Text(TextDecoder<Input>),
+    Hex(HexDecoder<Input>),
+    Gzip(flate2::bufread::MultiGzDecoder<Input>),
+    Bzip2(bzip2::bufread::MultiBzDecoder<Input>),
+    Zlib(flate2::bufread::ZlibDecoder<Input>),
+}
+
+/// What [`Decoder::finish`] found wrong at the end of a compressed stream.
+enum EndProblem {
+    /// The stream decodes to more bytes than the header declares.
+    TooLong,
+    /// Compressed bytes follow the end of the stream.
+    Trailing(u64),
+    /// Reading to the end failed (a checksum mismatch, a corrupt or truncated stream).
+    Io(io::Error),
+}
+
+impl Read for Decoder {
+    fn read(&mut self, out: &mut [u8]) -> io::Result<usize> {
+        match self {
+            Decoder::Plain(r) => r.read(out),
+            Decoder::Text(r) => r.read(out),
+            Decoder::Hex(r) => r.read(out),
+            Decoder::Gzip(r) => r.read(out),
+            Decoder::Bzip2(r) => r.read(out),
+            Decoder::Zlib(r) => r.read(out),
+        }
+    }
+}
+
+impl Decoder {
+    /// Called once all declared bytes of the file have been read. For compressed streams: the
+    /// decoder must yield nothing more (reading that far verifies the trailer checksums) and no
+    /// input may remain. Uncompressed encodings are not checked here.
+    fn finish(&mut self) -> Result<(), EndProblem> {
+        let mut probe = [0u8; 64];
+        let more = loop {
+            let r = match self {
+                Decoder::Plain(_) | Decoder::Text(_) | Decoder::Hex(_) => return Ok(()),
+                Decoder::Gzip(r) => r.read(&mut probe),
+                Decoder::Bzip2(r) => r.read(&mut probe),
+                Decoder::Zlib(r) => r.read(&mut probe),
+            };
+            match r {
+                Ok(n) => break n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(EndProblem::Io(e)),
+            }
+        };
+        if more > 0 {
+            return Err(EndProblem::TooLong);
+        }
+        let input = match self {
+            Decoder::Gzip(r) => r.get_mut(),
+            Decoder::Bzip2(r) => r.get_mut(),
+            Decoder::Zlib(r) => r.get_mut(),
+            _ => return Ok(()),
+        };
+        let mut left = 0u64;
+        loop {
+            let n = match input.fill_buf() {
+                Ok(b) => b.len(),
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(EndProblem::Io(e)),
+            };
+            if n == 0 {
+                break;
+            }
+            left += n as u64;
+            input.consume(n);
+        }
+        if left > 0 {
+            return Err(EndProblem::Trailing(left));
+        }
+        Ok(())
+    }
 }
 
 impl std::fmt::Debug for StreamSource {
@@ -56,6 +143,7 @@ impl StreamSource {
             next_file: 0,
             current: None,
             left_in_file: 0,
+            consumed: 0,
             started: false,
             scratch: Vec::new(),
         }
@@ -139,25 +227,39 @@ impl StreamSource {
                 }
             }
         }
-        let limited: Box<dyn BufRead + Send> = match f.compressed_len {
-            Some(n) => Box::new(BufReader::with_capacity(BUF, r.take(n))),
+        let limited: Input = match f.compressed_len {
+            Some(n) => {
+                let pos = r
+                    .stream_position()
+                    .map_err(|e| SourceError::io(&f.path, e))?;
+                let after = len.saturating_sub(pos).saturating_sub(n);
+                if after > 0 {
+                    return Err(SourceError::malformed(
+                        &f.path,
+                        format!(
+                            "{after} bytes of data follow the {n} bytes of compressed data the header declares"
+                        ),
+                    ));
+                }
+                Box::new(BufReader::with_capacity(BUF, r.take(n)))
+            }
             None => Box::new(r),
         };
-        let mut dec: Box<dyn Read + Send> = match codec {
-            Codec::Raw => limited,
-            Codec::Text => Box::new(TextDecoder::new(limited, self.payload.voxel_type)),
-            Codec::Hex => Box::new(HexDecoder::new(limited)),
-            Codec::Gzip => Box::new(flate2::bufread::MultiGzDecoder::new(limited)),
-            Codec::Bzip2 => Box::new(bzip2::bufread::MultiBzDecoder::new(limited)),
+        let mut dec = match codec {
+            Codec::Raw => Decoder::Plain(limited),
+            Codec::Text => Decoder::Text(TextDecoder::new(limited, self.payload.voxel_type)),
+            Codec::Hex => Decoder::Hex(HexDecoder::new(limited)),
+            Codec::Gzip => Decoder::Gzip(flate2::bufread::MultiGzDecoder::new(limited)),
+            Codec::Bzip2 => Decoder::Bzip2(bzip2::bufread::MultiBzDecoder::new(limited)),
             Codec::Zlib => {
                 let mut limited = limited;
                 let head = limited
                     .fill_buf()
                     .map_err(|e| SourceError::io(&f.path, e))?;
                 if head.starts_with(&[0x1f, 0x8b]) {
-                    Box::new(flate2::bufread::MultiGzDecoder::new(limited))
+                    Decoder::Gzip(flate2::bufread::MultiGzDecoder::new(limited))
                 } else {
-                    Box::new(flate2::bufread::ZlibDecoder::new(limited))
+                    Decoder::Zlib(flate2::bufread::ZlibDecoder::new(limited))
                 }
             }
         };
@@ -177,7 +279,7 @@ impl StreamSource {
                 }
             })?;
         }
-        self.current = Some(dec);
+        self.current = Some(Box::new(dec));
         self.left_in_file = self.payload.bytes_per_file;
         Ok(())
     }
@@ -187,7 +289,7 @@ impl StreamSource {
         let mut done = 0usize;
         while done < out.len() {
             if self.left_in_file == 0 || self.current.is_none() {
-                self.current = None;
+                self.finish_file()?;
                 if self.next_file >= self.payload.files.len() {
                     return Err(SourceError::BadRequest(
                         "read past the end of the payload".into(),
@@ -215,10 +317,48 @@ impl StreamSource {
                 Ok(n) => {
                     done += n;
                     self.left_in_file -= n as u64;
+                    self.consumed += n as u64;
                 }
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
                 Err(e) => return Err(self.io_error(e)),
             }
+        }
+        Ok(())
+    }
+
+    /// Checks the end of the open data file's stream (see [`Decoder::finish`]) and closes it.
+    fn finish_file(&mut self) -> Result<(), SourceError> {
+        let Some(mut dec) = self.current.take() else {
+            return Ok(());
+        };
+        let codec = self.payload.codec.name();
+        let declared = self.payload.bytes_per_file;
+        dec.finish().map_err(|p| match p {
+            EndProblem::TooLong => SourceError::malformed(
+                self.current_path(),
+                format!(
+                    "{codec} stream is too long: it decodes to more than the {declared} bytes of voxels the header declares for this file"
+                ),
+            ),
+            EndProblem::Trailing(n) => SourceError::malformed(
+                self.current_path(),
+                format!("{n} bytes of data follow the end of the {codec} stream"),
+            ),
+            EndProblem::Io(e) => self.io_error(e),
+        })
+    }
+
+    /// After the volume's last slab: decodes whatever of the payload lies beyond the volume (the
+    /// other time steps) and checks the end of every stream, so a corrupt stream or checksum
+    /// anywhere in the payload is an error rather than silently wrong or unverified voxels.
+    fn finish_payload(&mut self) -> Result<(), SourceError> {
+        let total = self.payload.total_bytes()?;
+        self.skip(total.saturating_sub(self.consumed))?;
+        self.finish_file()?;
+        while self.next_file < self.payload.files.len() {
+            // Data files holding no volume bytes at all (only possible with zero-sized files).
+            self.open_file(self.next_file)?;
+            self.finish_file()?;
         }
         Ok(())
     }
@@ -297,6 +437,9 @@ impl VolumeSource for StreamSource {
         }
         if self.payload.codec != Codec::Text && self.payload.endian == Endian::Big {
             volbrick_source::endian::swap_in_place(buf, self.header.voxel_type.size());
+        }
+        if self.cursor.next_z() == self.header.dims[2] {
+            self.finish_payload()?;
         }
         Ok(())
     }
