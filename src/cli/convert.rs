@@ -52,7 +52,7 @@ pub struct ConvertArgs {
     /// DICOM: keep patient-identifying attributes in the container's metadata.
     #[arg(long)]
     pub keep_phi: bool,
-    /// NRRD/NIfTI 4D input: the time step to convert.
+    /// NRRD 4D input (a time axis): the time step to convert (NIfTI time series are refused).
     #[arg(long)]
     pub timestep: Option<u64>,
     /// Brick core edge without ghosts (a power of two from 16 to 512).

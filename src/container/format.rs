@@ -1,4 +1,4 @@
-//! Byte layout of container format v1 (the normative description is docs/container-format.md).
+//! Byte layout of container format v2 (v1 files are read too; the normative description is docs/container-format.md).
 //! Every multi-byte value is little-endian; every offset is u64.
 use super::ContainerError;
 use volbrick_source::VoxelType;
@@ -14,13 +14,13 @@ pub const VERSION_MAJOR_OLDEST: u16 = 1;
 pub const VERSION_MINOR: u16 = 0;
 /// Bytes reserved for the superblock at offset 0 (the first payload starts after it).
 pub const SUPERBLOCK_RESERVED: u64 = 4096;
-/// Bytes of the v1.0 superblock (including its own checksum).
+/// Bytes of the superblock (including its own checksum).
 pub const SUPERBLOCK_LEN: usize = 104;
-/// Bytes of the fixed part of the v1.0 header block.
+/// Bytes of the fixed part of the header block (the same in v1 and v2).
 pub const HEADER_FIXED_LEN: usize = 192;
-/// Bytes of one v1.0 level record.
+/// Bytes of one level record.
 pub const LEVEL_RECORD_LEN: usize = 112;
-/// Bytes of one v1.0 brick index entry.
+/// Bytes of one brick index entry.
 pub const INDEX_ENTRY_LEN: usize = 136;
 /// Payloads start at multiples of this.
 pub const PAYLOAD_ALIGN: u64 = 4096;

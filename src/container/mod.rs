@@ -1,4 +1,4 @@
-//! The bricked container (`.vbk`), format v1: writer, reader and verification.
+//! The bricked container (`.vbk`), format v2 (v1 read too): writer, reader and verification.
 //!
 //! docs/container-format.md specifies the layout byte for byte. In short: a superblock at offset
 //! 0 (magic, version, block offsets and checksums), bricks as 4 KiB-aligned payloads written
