@@ -10,6 +10,7 @@ pub mod container;
 pub mod convert;
 pub mod extract;
 pub mod input;
+pub mod inspect;
 pub mod pyramid;
 pub mod render;
 pub mod tempfiles;

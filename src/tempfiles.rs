@@ -45,3 +45,61 @@ pub fn remove_all() {
         }
     }
 }
+
+/// Why [`write_new`] did not publish a file.
+#[derive(Debug, thiserror::Error)]
+pub enum PublishError {
+    /// The target exists and overwriting was not asked for.
+    #[error("{0}: already exists (use --force to overwrite)")]
+    Exists(PathBuf),
+    /// Writing, syncing or renaming failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file concerned.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+}
+
+/// Publishes `bytes` as `target` atomically: written to a registered temporary file beside it,
+/// synced, then linked into place (no-replace, so a file that appeared meanwhile is not
+/// clobbered) or, with `force`, renamed over it. On any error nothing is left under either name.
+pub fn write_new(target: &Path, bytes: &[u8], force: bool) -> Result<(), PublishError> {
+    use std::io::Write;
+    if !force && target.exists() {
+        return Err(PublishError::Exists(target.to_path_buf()));
+    }
+    let tmp = beside(target, "tmp");
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| PublishError::Io { path, source }
+    };
+    register(&tmp);
+    let result = (|| {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+            .map_err(io(&tmp))?;
+        f.write_all(bytes).map_err(io(&tmp))?;
+        f.sync_all().map_err(io(&tmp))?;
+        drop(f);
+        if force {
+            std::fs::rename(&tmp, target).map_err(io(target))
+        } else {
+            match std::fs::hard_link(&tmp, target) {
+                Ok(()) => Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    Err(PublishError::Exists(target.to_path_buf()))
+                }
+                // a file system without hard links: check, then rename
+                Err(_) if !target.exists() => std::fs::rename(&tmp, target).map_err(io(target)),
+                Err(_) => Err(PublishError::Exists(target.to_path_buf())),
+            }
+        }
+    })();
+    let _ = std::fs::remove_file(&tmp);
+    unregister(&tmp);
+    result
+}

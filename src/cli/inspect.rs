@@ -4,6 +4,7 @@ use clap::Args;
 use serde_json::json;
 use std::path::PathBuf;
 use volbrick::container::{ContainerReader, FLAG_CONSTANT, FLAG_HAS_INF, FLAG_HAS_NAN};
+use volbrick::inspect::{self as pics, Axis, BrickClass, InspectError, Stat};
 
 /// Arguments of `inspect`.
 #[derive(Args, Debug)]
@@ -16,6 +17,38 @@ pub struct InspectArgs {
     /// Also list every brick (offset, sizes, codec, min/max per component).
     #[arg(long)]
     pub bricks: bool,
+    /// Write the brick map of one slice as PNG: the slice's voxels with the brick grid over
+    /// them, each brick tinted by --by and marked absent, constant, stored or corrupt.
+    #[arg(long, value_name = "OUT.png")]
+    pub map: Option<PathBuf>,
+    /// Write the 1D histogram (linear and log) and the 2D value × gradient-magnitude
+    /// histogram as one PNG.
+    #[arg(long, value_name = "OUT.png")]
+    pub histogram: Option<PathBuf>,
+    /// Write one self-contained HTML page (header, levels, maps of every level with a slice
+    /// slider, histograms, brick table); it opens offline.
+    #[arg(long, value_name = "OUT.html")]
+    pub html: Option<PathBuf>,
+    /// Level the map shows [default: 0].
+    #[arg(long, value_name = "L")]
+    pub level: Option<usize>,
+    /// Axis the map's slice is perpendicular to (x, y or z); also the axis of the page's maps.
+    #[arg(long, default_value = "z", value_name = "x|y|z")]
+    pub axis: Axis,
+    /// Voxel index of the map's slice at that level [default: the middle slice].
+    #[arg(long, value_name = "N")]
+    pub slice: Option<u64>,
+    /// Statistic bricks are tinted by: bytes (stored), ratio (logical/stored), min, max,
+    /// range, constant, flags (NaN/Inf).
+    #[arg(long, default_value = "bytes", value_name = "STAT")]
+    pub by: Stat,
+    /// Read every shown brick to check its checksum, so corrupt bricks are drawn as corrupt
+    /// (without it, only bricks read for the background are checked).
+    #[arg(long)]
+    pub verify: bool,
+    /// Overwrite existing --map/--histogram/--html outputs.
+    #[arg(long)]
+    pub force: bool,
 }
 
 fn flags(f: u32) -> Vec<&'static str> {
@@ -45,6 +78,7 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
             let stored: u64 = es.iter().map(|e| e.stored_len).sum();
             let raw: u64 = es.iter().map(|e| e.raw_len).sum();
             let constant = es.iter().filter(|e| e.flags & FLAG_CONSTANT != 0).count();
+            let lb = pics::level_bytes(r, l);
             let mut o = json!({
                 "level": l,
                 "dims": lv.dims,
@@ -56,6 +90,11 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
                 "spacing": lv.spacing,
                 "origin": lv.origin,
                 "factor": lv.factor,
+                "logical_bytes": lb.logical,
+                "on_disk_bytes": lb.on_disk,
+                "absent_bricks": lb.absent,
+                "payload_bricks": lb.stored_bricks,
+                "ratio_logical_to_stored": if lb.stored > 0 { json!(lb.ratio()) } else { json!(null) },
             });
             if with_bricks {
                 let g = lv.brick_grid;
@@ -64,8 +103,11 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
                     .enumerate()
                     .map(|(i, e)| {
                         let gi = i as u32;
+                        let grid = [gi % g[0], (gi / g[0]) % g[1], gi / (g[0] * g[1])];
                         json!({
-                            "grid": [gi % g[0], (gi / g[0]) % g[1], gi / (g[0] * g[1])],
+                            "grid": grid,
+                            "logical_bytes": pics::brick_logical_bytes(r, l, grid),
+                            "class": BrickClass::of(e, h.value_range[0]).name(),
                             "offset": e.offset,
                             "stored_bytes": e.stored_len,
                             "raw_bytes": e.raw_len,
@@ -101,14 +143,106 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
         "halving": h.halving,
         "checksum": "xxh3-64",
         "levels": levels,
+        "stop_reason": pics::stop_explanation(r),
+        "histogram": { "range": h.histogram.range, "bins": h.histogram.counts.len() },
         "provenance": h.metadata["provenance"],
         "source_metadata": h.metadata["source_metadata"],
     })
 }
 
+/// Exit code and message of a picture error (usage errors exit 2).
+fn report(e: InspectError) -> i32 {
+    eprintln!("volbrick inspect: {e}");
+    match e {
+        InspectError::Usage(_) => 2,
+        _ => 1,
+    }
+}
+
+/// Writes the pictures asked for; `Some(code)` when one failed.
+fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
+    let outs = [&a.map, &a.histogram, &a.html];
+    let named: Vec<&PathBuf> = outs.iter().filter_map(|o| o.as_ref()).collect();
+    for (i, p) in named.iter().enumerate() {
+        if named[..i].contains(p) {
+            eprintln!(
+                "volbrick inspect: {} is named for two outputs",
+                p.display()
+            );
+            return Some(2);
+        }
+    }
+    if let Some(out) = &a.map {
+        let opts = pics::map::MapOptions {
+            level: a.level.unwrap_or(0),
+            axis: a.axis,
+            slice: a.slice,
+            by: a.by,
+            verify: a.verify,
+            ..Default::default()
+        };
+        let m = match pics::map::render(r, &opts) {
+            Ok(m) => m,
+            Err(e) => return Some(report(e)),
+        };
+        if let Err(e) = volbrick::tempfiles::write_new(out, &m.canvas.png(), a.force) {
+            return Some(report(e.into()));
+        }
+        for (g, why) in &m.corrupt {
+            eprintln!(
+                "volbrick inspect: {}: level {} brick {g:?} is corrupt: {why}",
+                a.file.display(),
+                opts.level
+            );
+        }
+    }
+    if let Some(out) = &a.histogram {
+        let img = pics::histogram::render(r);
+        if let Err(e) = volbrick::tempfiles::write_new(out, &img.canvas.png(), a.force) {
+            return Some(report(e.into()));
+        }
+    }
+    if let Some(out) = &a.html {
+        let opts = pics::html::PageOptions {
+            axis: a.axis,
+            by: a.by,
+            verify: a.verify,
+        };
+        let page = match pics::html::page(r, &opts) {
+            Ok(p) => p,
+            Err(e) => return Some(report(e)),
+        };
+        if let Err(e) = volbrick::tempfiles::write_new(out, page.html.as_bytes(), a.force) {
+            return Some(report(e.into()));
+        }
+    }
+    None
+}
+
 /// Runs `inspect`.
 pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
+    let pictures_asked = a.map.is_some() || a.histogram.is_some() || a.html.is_some();
+    if !pictures_asked
+        && (a.level.is_some() || a.slice.is_some() || a.verify || a.force)
+    {
+        eprintln!(
+            "volbrick inspect: --level, --slice, --verify and --force go with --map, --histogram or --html"
+        );
+        return Ok(2);
+    }
+    if a.map.is_none() && (a.level.is_some() || a.slice.is_some()) {
+        eprintln!("volbrick inspect: --level and --slice go with --map");
+        return Ok(2);
+    }
     let r = ContainerReader::open(&a.file).map_err(|e| anyhow::anyhow!(e.with_file(&a.file)))?;
+    if pictures_asked {
+        if let Some(code) = pictures(a, &r) {
+            return Ok(code);
+        }
+        if !a.json && !a.bricks {
+            return Ok(0);
+        }
+    }
     let j = inspect_json(&r, a.bricks);
     if a.json {
         println!("{}", serde_json::to_string_pretty(&j)?);

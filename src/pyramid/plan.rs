@@ -60,6 +60,47 @@ pub fn axes_to_halve(dims: [u64; 3], spacing: [f64; 3], policy: Halving) -> [boo
     }
 }
 
+/// Why the pyramid has no level after one of size `dims`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// Every axis is at most one brick edge long: the level is a single brick.
+    FitsInOneBrick,
+    /// No axis has more than one voxel, so none can be halved.
+    NothingToHalve,
+}
+
+impl StopReason {
+    /// A sentence for people, naming the level and the brick edge.
+    pub fn explain(self, level: usize, dims: [u64; 3], brick_size: u64) -> String {
+        match self {
+            StopReason::FitsInOneBrick => format!(
+                "the pyramid stops at level {level}: its {}×{}×{} voxels fit in one brick \
+                 ({brick_size}³ core), the first level that does",
+                dims[0], dims[1], dims[2]
+            ),
+            StopReason::NothingToHalve => format!(
+                "the pyramid stops at level {level}: no axis has more than one voxel to halve"
+            ),
+        }
+    }
+}
+
+/// The rule that ends the pyramid: `Some` when a level of `dims` is the last one.
+pub fn stop_reason(
+    dims: [u64; 3],
+    spacing: [f64; 3],
+    brick_size: u64,
+    policy: Halving,
+) -> Option<StopReason> {
+    if dims.iter().all(|&n| n <= brick_size) {
+        return Some(StopReason::FitsInOneBrick);
+    }
+    if !axes_to_halve(dims, spacing, policy).iter().any(|&x| x) {
+        return Some(StopReason::NothingToHalve);
+    }
+    None
+}
+
 /// Plans every level from level 0 until a level fits in one brick of edge `brick_size`.
 pub fn plan_levels(
     dims: [u64; 3],
@@ -79,13 +120,10 @@ pub fn plan_levels(
     }];
     loop {
         let cur = levels.last().unwrap().clone();
-        if cur.dims.iter().all(|&n| n <= brick_size) {
+        if stop_reason(cur.dims, cur.spacing, brick_size, policy).is_some() {
             break;
         }
         let h = axes_to_halve(cur.dims, cur.spacing, policy);
-        if !h.iter().any(|&x| x) {
-            break;
-        }
         levels.last_mut().unwrap().halve_next = h;
         let mut next = cur.clone();
         let mut shift = [0.0f64; 3];

@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# Real-browser checks of volbrick's HTML pages in Debian's headless chromium.
+#
+#   tests/browser/run.sh [VOLBRICK_BINARY]
+#
+# Installs what is missing (chromium from Debian, playwright-core from npm into
+# tests/browser/node_modules at the version package-lock.json pins), makes each page with the
+# given binary (default target/release/volbrick, built if absent), opens it offline and checks
+# it (tests/browser/check_page.mjs): no console or page error, every image decoded, and the
+# page's own checks. Screenshots go to $BROWSER_OUT (default target/browser).
+#
+# To add a page: one `page NAME --check CHECK -- COMMAND...` line below; COMMAND writes
+# "$OUT/NAME.html".
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+root="$(cd "$here/../.." && pwd)"
+bin="${1:-$root/target/release/volbrick}"
+out="${BROWSER_OUT:-$root/target/browser}"
+t_start=$(date +%s)
+
+if [ ! -x "$bin" ]; then
+  (cd "$root" && cargo build --release --locked --bin volbrick)
+fi
+if ! command -v chromium >/dev/null 2>&1; then
+  echo "browser tests: installing chromium (Debian)" >&2
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -q >/dev/null || { echo "browser tests: apt-get update failed" >&2; exit 1; }
+  apt-get install -y -q --no-install-recommends chromium >/dev/null \
+    || { echo "browser tests: apt-get install chromium failed" >&2; exit 1; }
+fi
+if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
+  echo "browser tests: node and npm are needed (apt-get install nodejs npm)" >&2
+  exit 1
+fi
+if [ ! -f "$here/node_modules/playwright-core/package.json" ] \
+  || ! cmp -s "$here/package-lock.json" "$here/node_modules/.package-lock.json" 2>/dev/null; then
+  echo "browser tests: installing playwright-core (npm ci)" >&2
+  (cd "$here" && npm ci --no-audit --no-fund --loglevel=error) \
+    || { echo "browser tests: npm ci in tests/browser failed" >&2; exit 1; }
+fi
+if ! chromium --headless --no-sandbox --disable-gpu --dump-dom about:blank >/dev/null 2>&1; then
+  echo "browser tests: chromium is installed but cannot start headless (chromium --headless --dump-dom about:blank failed)" >&2
+  exit 1
+fi
+
+rm -rf "$out"
+mkdir -p "$out"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+passed=0
+failed=0
+
+# page NAME [--check CHECK]... -- COMMAND...: runs COMMAND (which writes $OUT/NAME.html),
+# then checks the page.
+page() {
+  local name="$1"
+  shift
+  local checks=()
+  while [ "$1" != "--" ]; do
+    checks+=("$1")
+    shift
+  done
+  shift
+  local t0
+  t0=$(date +%s%N)
+  if ! OUT="$out" "$@"; then
+    echo "FAIL $name: making the page failed: $*" >&2
+    failed=$((failed + 1))
+    return
+  fi
+  echo "$name: made in $((($(date +%s%N) - t0) / 1000000)) ms, $(stat -c %s "$out/$name.html") bytes"
+  if node "$here/check_page.mjs" "$out/$name.html" "$out/$name.png" "${checks[@]}"; then
+    passed=$((passed + 1))
+  else
+    rc=$?
+    if [ "$rc" = 3 ]; then
+      echo "browser tests: chromium could not start (see above)" >&2
+      exit 1
+    fi
+    failed=$((failed + 1))
+  fi
+}
+
+# The inputs: the shipped sample, converted.
+"$bin" convert "$root/fixtures/sample/ct_phantom.nrrd" -o "$work/ct.vbk" --brick-size 16 --no-fsync -q
+
+page inspect --check inspect-slider -- "$bin" inspect "$work/ct.vbk" --html "$out/inspect.html"
+
+echo "browser tests: $passed passed, $failed failed ($(($(date +%s) - t_start)) s)"
+[ "$failed" = 0 ]
