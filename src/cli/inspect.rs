@@ -172,6 +172,7 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
             return Some(2);
         }
     }
+    let mut corrupt = 0;
     if let Some(out) = &a.map {
         let opts = pics::map::MapOptions {
             level: a.level.unwrap_or(0),
@@ -195,6 +196,7 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
                 opts.level
             );
         }
+        corrupt += m.corrupt.len();
     }
     if let Some(out) = &a.histogram {
         let img = pics::histogram::render(r);
@@ -207,6 +209,7 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
             axis: a.axis,
             by: a.by,
             verify: a.verify,
+            ..Default::default()
         };
         let page = match pics::html::page(r, &opts) {
             Ok(p) => p,
@@ -215,6 +218,20 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
         if let Err(e) = volbrick::tempfiles::write_new(out, page.html.as_bytes(), a.force) {
             return Some(report(e.into()));
         }
+        for (l, g, why) in &page.corrupt {
+            eprintln!(
+                "volbrick inspect: {}: level {l} brick {g:?} is corrupt: {why}",
+                a.file.display()
+            );
+        }
+        corrupt += page.corrupt.len();
+    }
+    if corrupt > 0 {
+        eprintln!(
+            "volbrick inspect: {}: {corrupt} corrupt brick(s) drawn as corrupt; the pictures were written",
+            a.file.display()
+        );
+        return Some(1);
     }
     None
 }

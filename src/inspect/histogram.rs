@@ -161,6 +161,26 @@ pub fn hist2d_panel(r: &ContainerReader) -> (Canvas, Plot) {
     } else {
         [h2.grad_range[0], h2.grad_range[0] + 1.0]
     };
+    // Crop both axes to the cells in use (bin edges kept, so labels stay exact).
+    let used = |axis: usize| -> Option<(usize, usize)> {
+        let n = [nv, ng][axis];
+        let on = |i: usize| {
+            if axis == 0 {
+                (0..ng).any(|g| h2.counts.get(g * nv + i).is_some_and(|&c| c > 0))
+            } else {
+                (0..nv).any(|v| h2.counts.get(i * nv + v).is_some_and(|&c| c > 0))
+            }
+        };
+        let a = (0..n).find(|&i| on(i))?;
+        let b = (0..n).rev().find(|&i| on(i))?;
+        Some((a, b + 1))
+    };
+    let (va, vb) = used(0).unwrap_or((0, nv.max(1)));
+    let (ga, gb) = used(1).map(|(_, b)| (0, b)).unwrap_or((0, ng.max(1)));
+    let vstep = (vr[1] - vr[0]) / nv.max(1) as f64;
+    let gstep = (gr[1] - gr[0]) / ng.max(1) as f64;
+    let vr = [vr[0] + va as f64 * vstep, vr[0] + vb as f64 * vstep];
+    let gr = [gr[0] + ga as f64 * gstep, gr[0] + gb as f64 * gstep];
     let plot = Plot {
         frame,
         x_range: vr,
@@ -188,9 +208,9 @@ pub fn hist2d_panel(r: &ContainerReader) -> (Canvas, Plot) {
         let lmax = (1.0 + max as f64).ln();
         for py in 0..ph {
             // gradient grows upward
-            let gi = (((ph - 1 - py) as usize * ng) / ph as usize).min(ng - 1);
+            let gi = ga + (((ph - 1 - py) as usize * (gb - ga)) / ph as usize).min(gb - ga - 1);
             for px in 0..PLOT_W {
-                let vi = ((px as usize * nv) / PLOT_W as usize).min(nv - 1);
+                let vi = va + ((px as usize * (vb - va)) / PLOT_W as usize).min(vb - va - 1);
                 let cnt = h2.counts[gi * nv + vi];
                 if cnt > 0 {
                     let t = (1.0 + cnt as f64).ln() / lmax;

@@ -24,6 +24,19 @@ pub struct PageOptions {
     pub by: Stat,
     /// Check the shown bricks' checksums on every map.
     pub verify: bool,
+    /// Most brick rows carried (at most [`MAX_BRICK_ROWS`]).
+    pub max_rows: usize,
+}
+
+impl Default for PageOptions {
+    fn default() -> Self {
+        PageOptions {
+            axis: Axis::Z,
+            by: Stat::Bytes,
+            verify: false,
+            max_rows: MAX_BRICK_ROWS,
+        }
+    }
 }
 
 /// The page, with counts for the caller's summary.
@@ -35,6 +48,8 @@ pub struct Page {
     pub maps: usize,
     /// Brick rows embedded, and bricks in the container.
     pub rows: (usize, usize),
+    /// Corrupt bricks found on the maps: (level, grid, what failed).
+    pub corrupt: Vec<(usize, [u32; 3], String)>,
 }
 
 /// `data:` URI of a PNG of `c`.
@@ -164,7 +179,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
     o.push_str("<nav><a href=\"#header\">Header</a><a href=\"#levels\">Levels</a><a href=\"#maps\">Brick maps</a><a href=\"#histograms\">Histograms</a><a href=\"#bricks\">Bricks</a></nav>\n<main>\n");
 
     // Header and thumbnail.
-    let thumb = map::thumbnail(r, 256)?;
+    let (thumb, thumb_level) = map::thumbnail(r, 256)?;
     let prov = &h.metadata["provenance"];
     let mut rows: Vec<(String, String)> = vec![
         ("file".into(), r.path().display().to_string()),
@@ -187,7 +202,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
             "direction".into(),
             h.direction
                 .chunks(3)
-                .map(|c| format!("[{}]", vec3(c).replace(" × ", ", ")))
+                .map(|c| format!("[{}]", vec3(&c.iter().map(|&v| fmt_num(v)).collect::<Vec<_>>()).replace(" × ", ", ")))
                 .collect::<Vec<_>>()
                 .join(" "),
         ),
@@ -224,9 +239,9 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
         o.push_str(&format!("<tr><th>{}</th><td>{}</td></tr>", esc(k), esc(v)));
     }
     o.push_str(&format!(
-        "</table><figure><img id=\"thumbnail\" alt=\"thumbnail\" src=\"{}\"><figcaption>level {} (coarsest), middle z slice</figcaption></figure></div></section>\n",
+        "</table><figure><img id=\"thumbnail\" alt=\"thumbnail\" src=\"{}\"><figcaption>level {thumb_level} (the coarsest with {} voxels across), middle z slice</figcaption></figure></div></section>\n",
         data_uri(&thumb),
-        h.levels.len() - 1
+        map::THUMB_MIN_VOXELS
     ));
 
     // Levels.
@@ -283,6 +298,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
     }
     o.push_str("</div><p class=\"note\">Each map shows the middle slice of one brick layer; the slider steps through the layers. Grid lines are brick boundaries; numbers along the edges are brick indices; the bar under each map is a scale in world units.</p>");
     let mut nmaps = 0;
+    let mut corrupt: Vec<(usize, [u32; 3], String)> = Vec::new();
     for l in 0..h.levels.len() {
         let slices = page_slices(r, l, opts.axis);
         let mut items = Vec::new();
@@ -303,6 +319,11 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
                 },
             )?;
             corrupt_total += m.corrupt.len();
+            for (g, why) in &m.corrupt {
+                if !corrupt.iter().any(|(cl, cg, _)| *cl == l && cg == g) {
+                    corrupt.push((l, *g, why.clone()));
+                }
+            }
             range = m.stat_range;
             verified &= m.verified;
             items.push(json!({
@@ -347,7 +368,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
     let mut data = Vec::new();
     'outer: for (l, lv) in h.levels.iter().enumerate() {
         for (i, e) in r.level_entries(l).iter().enumerate() {
-            if data.len() >= MAX_BRICK_ROWS {
+            if data.len() >= opts.max_rows.min(MAX_BRICK_ROWS) {
                 break 'outer;
             }
             let g = grid_of(i, lv.brick_grid);
@@ -406,6 +427,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
         html: o,
         maps: nmaps,
         rows: (shown, total),
+        corrupt,
     })
 }
 
@@ -418,7 +440,7 @@ h2 small,h3 small{font-weight:normal;color:#666}
 table.kv th{text-align:left;padding:2px 12px 2px 0;color:#555;font-weight:normal;vertical-align:top}
 table.kv td{font-family:ui-monospace,monospace}
 table.grid{border-collapse:collapse;font-variant-numeric:tabular-nums}
-table.grid th,table.grid td{border:1px solid #ccd;padding:3px 8px;text-align:right}
+table.grid th,table.grid td{border:1px solid #ccd;padding:3px 8px;text-align:right;white-space:nowrap}
 table.grid th{background:#e8ecef;cursor:pointer;user-select:none}
 table.grid th.asc::after{content:" \25B2"}table.grid th.desc::after{content:" \25BC"}
 .row{display:flex;gap:32px;align-items:flex-start;flex-wrap:wrap}

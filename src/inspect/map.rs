@@ -373,7 +373,7 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
     let (left, top) = if opts.legend { (46, 64) } else { (34, 22) };
     let bottom = 46;
     let panel = if opts.legend { 340 } else { 0 };
-    let width = left + mw as i32 + 24 + panel;
+    let width = left + mw as i32 + 24 + if opts.legend { panel } else { 70 };
     let height = (top + mh as i32 + bottom).max(if opts.legend { 600 } else { 0 });
     let mut c = Canvas::new(width as u32, height as u32, BACKGROUND);
     let frame = [left, top, left + mw as i32, top + mh as i32];
@@ -449,13 +449,12 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
         MUTED,
         Anchor::Left,
     );
-    c.text_vertical(
-        8,
-        top + mh as i32 / 2,
-        &format!("<- brick {}", names[av]),
-        Font::Small,
-        MUTED,
-    );
+    let down = format!("<- brick {}", names[av]);
+    if (mh as i32) >= Font::Small.width(&down) + 8 {
+        c.text_vertical(8, top + mh as i32 / 2, &down, Font::Small, MUTED);
+    } else {
+        c.text(2, top - 13, names[av], Font::Small, MUTED, Anchor::Left);
+    }
 
     // Scale bar in world units (mm).
     let target = ext_u / 4.0;
@@ -517,7 +516,7 @@ fn draw_title(c: &mut Canvas, r: &ContainerReader, opts: &MapOptions, slice: u64
     c.text(
         12,
         8,
-        &format!("{name}  level {} of {}", opts.level, h.levels.len() - 1),
+        &format!("{name}  level {} (levels 0..{})", opts.level, h.levels.len() - 1),
         Font::Title,
         INK,
         Anchor::Left,
@@ -585,7 +584,19 @@ fn draw_panel(c: &mut Canvas, p: PanelInput) {
         }
         c.frame(x - 1, y - 1, x + bw + 1, y + bh + 1, INK);
         let [lo, hi] = p.range;
-        let mut ticks = raster::nice_ticks(lo, hi, 5);
+        // bytes tick at round numbers of the unit the labels use
+        let unit = if p.by == Stat::Bytes {
+            [1u64 << 30, 1 << 20, 1 << 10, 1]
+                .into_iter()
+                .find(|&u| hi >= u as f64)
+                .unwrap_or(1) as f64
+        } else {
+            1.0
+        };
+        let mut ticks: Vec<f64> = raster::nice_ticks(lo / unit, hi / unit, 5)
+            .into_iter()
+            .map(|t| t * unit)
+            .collect();
         if ticks.is_empty() || hi <= lo {
             ticks = vec![lo];
         }
@@ -706,10 +717,18 @@ fn draw_panel(c: &mut Canvas, p: PanelInput) {
     }
 }
 
-/// A grey thumbnail of the middle z slice of the coarsest level, `max_px` on its longer side.
-pub fn thumbnail(r: &ContainerReader, max_px: u32) -> Result<Canvas, InspectError> {
+/// Fewest voxels across a thumbnail's source level (coarser levels look like a few blocks).
+pub const THUMB_MIN_VOXELS: u64 = 64;
+
+/// A grey thumbnail of the middle z slice, `max_px` on its longer side, from the coarsest level
+/// with at least [`THUMB_MIN_VOXELS`] voxels along x or y (the finest level if none has),
+/// interpolated bilinearly.
+pub fn thumbnail(r: &ContainerReader, max_px: u32) -> Result<(Canvas, usize), InspectError> {
     let h = r.header();
-    let level = h.levels.len() - 1;
+    let level = (0..h.levels.len())
+        .rev()
+        .find(|&l| h.levels[l].dims[0].max(h.levels[l].dims[1]) >= THUMB_MIN_VOXELS)
+        .unwrap_or(0);
     let lv = &h.levels[level];
     let plane = read_plane(r, level, Axis::Z, lv.dims[2] / 2)?;
     let ext_u = lv.dims[0] as f64 * lv.spacing[0];
@@ -719,14 +738,18 @@ pub fn thumbnail(r: &ContainerReader, max_px: u32) -> Result<Canvas, InspectErro
     let hh = ((ext_v * s).round() as u32).clamp(1, max_px);
     let win = display_window(r);
     let mut c = Canvas::new(w, hh, BACKGROUND);
+    let at = |u: usize, v: usize| plane.values[v.min(plane.nv - 1) * plane.nu + u.min(plane.nu - 1)];
     for y in 0..hh {
-        let sv = ((((y as f64 + 0.5) / hh as f64) * plane.nv as f64) as usize).min(plane.nv - 1);
+        let fv = ((y as f64 + 0.5) / hh as f64 * plane.nv as f64 - 0.5).max(0.0);
+        let (v0, tv) = (fv.floor() as usize, (fv - fv.floor()) as f32);
         for x in 0..w {
-            let su =
-                ((((x as f64 + 0.5) / w as f64) * plane.nu as f64) as usize).min(plane.nu - 1);
-            let g = grey(plane.values[sv * plane.nu + su], win);
+            let fu = ((x as f64 + 0.5) / w as f64 * plane.nu as f64 - 0.5).max(0.0);
+            let (u0, tu) = (fu.floor() as usize, (fu - fu.floor()) as f32);
+            let top = at(u0, v0) * (1.0 - tu) + at(u0 + 1, v0) * tu;
+            let bot = at(u0, v0 + 1) * (1.0 - tu) + at(u0 + 1, v0 + 1) * tu;
+            let g = grey(top * (1.0 - tv) + bot * tv, win);
             c.set(x as i32, y as i32, [g; 3]);
         }
     }
-    Ok(c)
+    Ok((c, level))
 }

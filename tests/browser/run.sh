@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Real-browser checks of volbrick's HTML pages in Debian's headless chromium.
 #
-#   tests/browser/run.sh [VOLBRICK_BINARY]
+#   tests/browser/run.sh [VOLBRICK_BINARY]   (default: target/debug/volbrick, as cargo test builds it)
 #
 # Installs what is missing (chromium from Debian, playwright-core from npm into
 # tests/browser/node_modules at the version package-lock.json pins), makes each page with the
-# given binary (default target/release/volbrick, built if absent), opens it offline and checks
+# given binary (built if absent), opens it offline and checks
 # it (tests/browser/check_page.mjs): no console or page error, every image decoded, and the
 # page's own checks. Screenshots go to $BROWSER_OUT (default target/browser).
 #
@@ -14,12 +14,16 @@
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
-bin="${1:-$root/target/release/volbrick}"
+bin="${1:-$root/target/debug/volbrick}"
 out="${BROWSER_OUT:-$root/target/browser}"
 t_start=$(date +%s)
 
 if [ ! -x "$bin" ]; then
-  (cd "$root" && cargo build --release --locked --bin volbrick)
+  if [ -n "${1:-}" ]; then
+    echo "browser tests: $bin is not an executable volbrick" >&2
+    exit 1
+  fi
+  (cd "$root" && cargo build --locked --bin volbrick)
 fi
 if ! command -v chromium >/dev/null 2>&1; then
   echo "browser tests: installing chromium (Debian)" >&2
@@ -32,8 +36,9 @@ if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
   echo "browser tests: node and npm are needed (apt-get install nodejs npm)" >&2
   exit 1
 fi
-if [ ! -f "$here/node_modules/playwright-core/package.json" ] \
-  || ! cmp -s "$here/package-lock.json" "$here/node_modules/.package-lock.json" 2>/dev/null; then
+want=$(node -e 'console.log(require(process.argv[1]).packages["node_modules/playwright-core"].version)' "$here/package-lock.json")
+have=$(node -e 'try{console.log(require(process.argv[1]).version)}catch(e){console.log("none")}' "$here/node_modules/playwright-core/package.json")
+if [ "$want" != "$have" ]; then
   echo "browser tests: installing playwright-core (npm ci)" >&2
   (cd "$here" && npm ci --no-audit --no-fund --loglevel=error) \
     || { echo "browser tests: npm ci in tests/browser failed" >&2; exit 1; }
