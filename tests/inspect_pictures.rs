@@ -66,12 +66,7 @@ fn brick_box(frame: [i32; 4], i: usize, j: usize) -> (i32, i32, i32, i32) {
     let y0 = frame[1] as f64 + h * (j * 16) as f64 / NY as f64;
     let y1 = frame[1] as f64 + h * ((j + 1) * 16) as f64 / NY as f64;
     // stay 6 pixels clear of the grid lines
-    (
-        x0 as i32 + 6,
-        y0 as i32 + 6,
-        x1 as i32 - 6,
-        y1 as i32 - 6,
-    )
+    (x0 as i32 + 6, y0 as i32 + 6, x1 as i32 - 6, y1 as i32 - 6)
 }
 
 fn pixels(img: &image::RgbImage, b: (i32, i32, i32, i32)) -> Vec<(i32, i32, [u8; 3])> {
@@ -89,7 +84,16 @@ fn map_draws_absent_constant_stored_and_corrupt_bricks_as_their_marks() {
     let dir = tempfile::tempdir().unwrap();
     let vbk = layout_volume(dir.path());
     let png = dir.path().join("map.png");
-    ok(&["inspect", s(&vbk), "--map", s(&png), "--level", "0", "--by", "bytes"]);
+    ok(&[
+        "inspect",
+        s(&vbk),
+        "--map",
+        s(&png),
+        "--level",
+        "0",
+        "--by",
+        "bytes",
+    ]);
     let img = load_png(&png);
     let r = ContainerReader::open(&vbk).unwrap();
     let m = map::render(
@@ -101,7 +105,10 @@ fn map_draws_absent_constant_stored_and_corrupt_bricks_as_their_marks() {
         },
     )
     .unwrap();
-    assert_eq!((img.width(), img.height()), (m.canvas.width, m.canvas.height));
+    assert_eq!(
+        (img.width(), img.height()),
+        (m.canvas.width, m.canvas.height)
+    );
     // aspect of the frame is the volume's (unit spacing): 96 : 64
     let (fw, fh) = (m.frame[2] - m.frame[0], m.frame[3] - m.frame[1]);
     assert!((fw as f64 / fh as f64 - 1.5).abs() < 0.01, "{fw}×{fh}");
@@ -126,15 +133,30 @@ fn map_draws_absent_constant_stored_and_corrupt_bricks_as_their_marks() {
                     for &(x, y, c) in &px {
                         let on_hatch = (x + y).rem_euclid(7) == 0;
                         let light = c.iter().map(|&v| v as u32).sum::<u32>()
-                            > colours.iter().map(|c| c.iter().map(|&v| v as u32).sum::<u32>()).min().unwrap();
+                            > colours
+                                .iter()
+                                .map(|c| c.iter().map(|&v| v as u32).sum::<u32>())
+                                .min()
+                                .unwrap();
                         assert_eq!(on_hatch, light, "brick {i},{j} pixel {x},{y}");
                     }
-                    let base = px.iter().find(|p| (p.0 + p.1).rem_euclid(7) != 0).unwrap().2;
-                    assert!(base[0] != base[1] || base[1] != base[2], "untinted {base:?}");
+                    let base = px
+                        .iter()
+                        .find(|p| (p.0 + p.1).rem_euclid(7) != 0)
+                        .unwrap()
+                        .2;
+                    assert!(
+                        base[0] != base[1] || base[1] != base[2],
+                        "untinted {base:?}"
+                    );
                 }
                 _ => {
                     // stored: the noise shows through the tint (many colours), no checker greys
-                    assert!(colours.len() > 40, "brick {i},{j}: {} colours", colours.len());
+                    assert!(
+                        colours.len() > 40,
+                        "brick {i},{j}: {} colours",
+                        colours.len()
+                    );
                     assert!(!colours.contains(&[58, 58, 58]) && !colours.contains(&[88, 88, 88]));
                     assert!(!colours.contains(&map::CORRUPT));
                 }
@@ -157,7 +179,10 @@ fn map_draws_absent_constant_stored_and_corrupt_bricks_as_their_marks() {
     let o = volbrick(&["inspect", s(&vbk), "--map", s(&bad), "--verify"]);
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("[4, 1, 0]") && err.contains("corrupt"), "{err}");
+    assert!(
+        err.contains("[4, 1, 0]") && err.contains("corrupt"),
+        "{err}"
+    );
     let img = load_png(&bad);
     let b = brick_box(m.frame, 4, 1);
     let px = pixels(&img, b);
@@ -180,7 +205,8 @@ fn map_draws_absent_constant_stored_and_corrupt_bricks_as_their_marks() {
 fn map_json_and_outputs_follow_the_contract() {
     let dir = tempfile::tempdir().unwrap();
     let vbk = layout_volume(dir.path());
-    let j: serde_json::Value = serde_json::from_str(&ok(&["inspect", s(&vbk), "--json", "--bricks"])).unwrap();
+    let j: serde_json::Value =
+        serde_json::from_str(&ok(&["inspect", s(&vbk), "--json", "--bricks"])).unwrap();
     let l0 = &j["levels"][0];
     assert_eq!(l0["logical_bytes"], (NX * NY * NZ) as u64);
     assert_eq!(l0["absent_bricks"], 8);
@@ -189,12 +215,21 @@ fn map_json_and_outputs_follow_the_contract() {
     // raw bytes count ghosts, logical bytes do not: 24 bricks of 20³ vs 96·64·16
     assert_eq!(l0["raw_bytes"], 24 * 20 * 20 * 20);
     let list = l0["brick_list"].as_array().unwrap();
-    let b30 = list.iter().find(|b| b["grid"] == serde_json::json!([3, 0, 0])).unwrap();
+    let b30 = list
+        .iter()
+        .find(|b| b["grid"] == serde_json::json!([3, 0, 0]))
+        .unwrap();
     assert_eq!(b30["class"], "constant");
     assert_eq!(b30["logical_bytes"], 16 * 16 * 16);
-    let b00 = list.iter().find(|b| b["grid"] == serde_json::json!([0, 0, 0])).unwrap();
+    let b00 = list
+        .iter()
+        .find(|b| b["grid"] == serde_json::json!([0, 0, 0]))
+        .unwrap();
     assert_eq!(b00["class"], "absent");
-    assert!(j["stop_reason"].as_str().unwrap().contains("fit in one brick"));
+    assert!(j["stop_reason"]
+        .as_str()
+        .unwrap()
+        .contains("fit in one brick"));
 
     // outputs: no overwrite without --force, nothing left beside them, usage errors exit 2
     let png = dir.path().join("m.png");
@@ -204,7 +239,15 @@ fn map_json_and_outputs_follow_the_contract() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
     assert_eq!(std::fs::read(&png).unwrap(), first);
-    ok(&["inspect", s(&vbk), "--map", s(&png), "--by", "ratio", "--force"]);
+    ok(&[
+        "inspect",
+        s(&vbk),
+        "--map",
+        s(&png),
+        "--by",
+        "ratio",
+        "--force",
+    ]);
     assert_ne!(std::fs::read(&png).unwrap(), first);
     // deterministic: the same picture twice is the same bytes
     let again = dir.path().join("m2.png");
@@ -220,7 +263,12 @@ fn map_json_and_outputs_follow_the_contract() {
         let mut args = vec!["inspect", s(&vbk)];
         args.extend(bad.iter());
         let o = volbrick(&args);
-        assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{bad:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
     }
     let left: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
@@ -232,7 +280,18 @@ fn map_json_and_outputs_follow_the_contract() {
     for axis in ["x", "y", "z"] {
         for by in ["bytes", "ratio", "min", "max", "range", "constant", "flags"] {
             let p = dir.path().join(format!("{axis}-{by}.png"));
-            ok(&["inspect", s(&vbk), "--map", s(&p), "--axis", axis, "--by", by, "--level", "1"]);
+            ok(&[
+                "inspect",
+                s(&vbk),
+                "--map",
+                s(&p),
+                "--axis",
+                axis,
+                "--by",
+                by,
+                "--level",
+                "1",
+            ]);
             assert!(load_png(&p).width() > 300);
         }
     }
@@ -254,14 +313,28 @@ fn histogram_peaks_stand_at_the_labelled_values() {
     let raw = dir.path().join("h.raw");
     std::fs::write(&raw, v).unwrap();
     let vbk = dir.path().join("h.vbk");
-    ok(&["convert", s(&raw), "--dims", "64,64,16", "--type", "u8", "--no-fsync", "-q", "-o", s(&vbk)]);
+    ok(&[
+        "convert",
+        s(&raw),
+        "--dims",
+        "64,64,16",
+        "--type",
+        "u8",
+        "--no-fsync",
+        "-q",
+        "-o",
+        s(&vbk),
+    ]);
     let png = dir.path().join("h.png");
     ok(&["inspect", s(&vbk), "--histogram", s(&png)]);
     let img = load_png(&png);
     let r = ContainerReader::open(&vbk).unwrap();
     let hist = &r.header().histogram;
     let out = histogram::render(&r);
-    assert_eq!((img.width(), img.height()), (out.canvas.width, out.canvas.height));
+    assert_eq!(
+        (img.width(), img.height()),
+        (out.canvas.width, out.canvas.height)
+    );
     let ink = [30, 30, 30];
     for (panel, plot) in out.plots[..2].iter().enumerate() {
         let [x0, y0, x1, y1] = plot.frame;
@@ -284,7 +357,10 @@ fn histogram_peaks_stand_at_the_labelled_values() {
             let h = (x - 2..=x + 2).map(bar_height).max().unwrap();
             if panel == 0 {
                 let want = tallest * share / 2;
-                assert!((h - want).abs() <= 1, "panel {panel} value {value}: {h} vs {want}");
+                assert!(
+                    (h - want).abs() <= 1,
+                    "panel {panel} value {value}: {h} vs {want}"
+                );
             } else {
                 assert!(h > tallest / 2, "log panel value {value}: {h}");
             }
@@ -318,9 +394,16 @@ fn html_page_is_self_contained_and_bounded() {
     let html = dir.path().join("p.html");
     ok(&["inspect", s(&vbk), "--html", s(&html)]);
     let text = std::fs::read_to_string(&html).unwrap();
-    assert!(!text.contains("http://") && !text.contains("https://"), "network reference");
+    assert!(
+        !text.contains("http://") && !text.contains("https://"),
+        "network reference"
+    );
     // every image inline
-    let srcs: Vec<&str> = text.split("src=\"").skip(1).map(|t| &t[..t.find('"').unwrap()]).collect();
+    let srcs: Vec<&str> = text
+        .split("src=\"")
+        .skip(1)
+        .map(|t| &t[..t.find('"').unwrap()])
+        .collect();
     assert!(srcs.len() >= 8);
     assert!(srcs.iter().all(|s| s.starts_with("data:image/png;base64,")));
     assert!(text.contains("id=\"stop-reason\""));
@@ -337,7 +420,9 @@ fn html_page_is_self_contained_and_bounded() {
     .unwrap();
     let total: u64 = r.header().levels.iter().map(|l| l.brick_count()).sum();
     assert_eq!(page.rows, (5, total as usize));
-    assert!(page.html.contains(&format!("the first 5 of {total} bricks")));
+    assert!(page
+        .html
+        .contains(&format!("the first 5 of {total} bricks")));
     // a level's maps are one per brick layer along the axis (level 0 has one z layer; along x six)
     let px = volbrick::inspect::html::page_slices(&r, 0, volbrick::inspect::Axis::X);
     assert_eq!(px, vec![8, 24, 40, 56, 72, 88]);

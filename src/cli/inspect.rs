@@ -165,10 +165,7 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
     let named: Vec<&PathBuf> = outs.iter().filter_map(|o| o.as_ref()).collect();
     for (i, p) in named.iter().enumerate() {
         if named[..i].contains(p) {
-            eprintln!(
-                "volbrick inspect: {} is named for two outputs",
-                p.display()
-            );
+            eprintln!("volbrick inspect: {} is named for two outputs", p.display());
             return Some(2);
         }
     }
@@ -239,9 +236,7 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
 /// Runs `inspect`.
 pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
     let pictures_asked = a.map.is_some() || a.histogram.is_some() || a.html.is_some();
-    if !pictures_asked
-        && (a.level.is_some() || a.slice.is_some() || a.verify || a.force)
-    {
+    if !pictures_asked && (a.level.is_some() || a.slice.is_some() || a.verify || a.force) {
         eprintln!(
             "volbrick inspect: --level, --slice, --verify and --force go with --map, --histogram or --html"
         );

@@ -40,7 +40,11 @@ pub struct HistogramImage {
 /// What the x axis of the plots is called.
 fn value_title(r: &ContainerReader) -> String {
     let h = r.header();
-    let comp = if h.components > 1 { ", component 0" } else { "" };
+    let comp = if h.components > 1 {
+        ", component 0"
+    } else {
+        ""
+    };
     format!("voxel value ({}{comp})", h.voxel_type.name())
 }
 
@@ -55,7 +59,14 @@ fn x_axis(c: &mut Canvas, p: &Plot, title: &str) {
         c.fill(x, y1, x + 1, y1 + 5, INK);
         c.text(x, y1 + 7, &fmt_num(t), Font::Normal, INK, Anchor::Centre);
     }
-    c.text((x0 + x1) / 2, y1 + 24, title, Font::Normal, INK, Anchor::Centre);
+    c.text(
+        (x0 + x1) / 2,
+        y1 + 24,
+        title,
+        Font::Normal,
+        INK,
+        Anchor::Centre,
+    );
 }
 
 /// A 1D panel (`log` for a logarithmic count axis) of width [`PANEL_W`].
@@ -110,7 +121,9 @@ pub fn hist1d_panel(r: &ContainerReader, log: bool) -> (Canvas, Plot) {
     let mut cols = vec![0u64; PLOT_W as usize];
     for (i, &cnt) in hist.counts.iter().enumerate() {
         let a = (i * PLOT_W as usize) / n;
-        let b = (((i + 1) * PLOT_W as usize) / n).max(a + 1).min(PLOT_W as usize);
+        let b = (((i + 1) * PLOT_W as usize) / n)
+            .max(a + 1)
+            .min(PLOT_W as usize);
         for col in &mut cols[a..b] {
             *col = (*col).max(cnt);
         }
@@ -137,7 +150,14 @@ pub fn hist1d_panel(r: &ContainerReader, log: bool) -> (Canvas, Plot) {
         for gx in (frame[0]..frame[2]).step_by(4) {
             c.blend(gx, y, MUTED, 0.35);
         }
-        c.text(frame[0] - 8, y - 6, &fmt_num(t), Font::Normal, INK, Anchor::Right);
+        c.text(
+            frame[0] - 8,
+            y - 6,
+            &fmt_num(t),
+            Font::Normal,
+            INK,
+            Anchor::Right,
+        );
     }
     c.text_vertical(12, top + ph / 2, "voxels per bin", Font::Normal, INK);
     x_axis(&mut c, &plot, &value_title(r));
@@ -181,10 +201,7 @@ pub fn hist2d_panel(r: &ContainerReader) -> (Canvas, Plot) {
     let gstep = (gr[1] - gr[0]) / ng.max(1) as f64;
     let vr = [vr[0] + va as f64 * vstep, vr[0] + vb as f64 * vstep];
     let gr = [gr[0] + ga as f64 * gstep, gr[0] + gb as f64 * gstep];
-    let plot = Plot {
-        frame,
-        x_range: vr,
-    };
+    let plot = Plot { frame, x_range: vr };
     c.text(
         PLOT_LEFT,
         8,
@@ -224,9 +241,22 @@ pub fn hist2d_panel(r: &ContainerReader) -> (Canvas, Plot) {
         let f = (t - gr[0]) / (gr[1] - gr[0]);
         let y = frame[3] - (f * ph as f64).round() as i32;
         c.fill(frame[0] - 5, y, frame[0], y + 1, INK);
-        c.text(frame[0] - 8, y - 6, &fmt_num(t), Font::Normal, INK, Anchor::Right);
+        c.text(
+            frame[0] - 8,
+            y - 6,
+            &fmt_num(t),
+            Font::Normal,
+            INK,
+            Anchor::Right,
+        );
     }
-    c.text_vertical(12, top + ph / 2, "|gradient| (value / mm)", Font::Normal, INK);
+    c.text_vertical(
+        12,
+        top + ph / 2,
+        "|gradient| (value / mm)",
+        Font::Normal,
+        INK,
+    );
     // Count colour bar.
     let (bx, bw) = (frame[2] + 14, 12);
     for k in 0..ph {
@@ -234,7 +264,14 @@ pub fn hist2d_panel(r: &ContainerReader) -> (Canvas, Plot) {
         c.fill(bx, top + k, bx + bw, top + k + 1, raster::ramp(t));
     }
     c.frame(bx - 1, top - 1, bx + bw + 1, top + ph + 1, INK);
-    c.text(bx + bw / 2, top + ph + 4, "1", Font::Small, INK, Anchor::Centre);
+    c.text(
+        bx + bw / 2,
+        top + ph + 4,
+        "1",
+        Font::Small,
+        INK,
+        Anchor::Centre,
+    );
     c.text(
         bx + bw / 2,
         top - 12,

@@ -96,7 +96,9 @@ pub fn page_slices(r: &ContainerReader, level: usize, axis: Axis) -> Vec<u64> {
         (0..layers).collect()
     } else {
         let n = MAX_SLICES_PER_LEVEL as u64;
-        (0..n).map(|k| (k * (layers - 1) + (n - 1) / 2) / (n - 1)).collect()
+        (0..n)
+            .map(|k| (k * (layers - 1) + (n - 1) / 2) / (n - 1))
+            .collect()
     };
     let mut out: Vec<u64> = pick
         .into_iter()
@@ -202,13 +204,23 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
             "direction".into(),
             h.direction
                 .chunks(3)
-                .map(|c| format!("[{}]", vec3(&c.iter().map(|&v| fmt_num(v)).collect::<Vec<_>>()).replace(" × ", ", ")))
+                .map(|c| {
+                    format!(
+                        "[{}]",
+                        vec3(&c.iter().map(|&v| fmt_num(v)).collect::<Vec<_>>())
+                            .replace(" × ", ", ")
+                    )
+                })
                 .collect::<Vec<_>>()
                 .join(" "),
         ),
         (
             "value range".into(),
-            format!("{} .. {}", fmt_num(h.value_range[0]), fmt_num(h.value_range[1])),
+            format!(
+                "{} .. {}",
+                fmt_num(h.value_range[0]),
+                fmt_num(h.value_range[1])
+            ),
         ),
         (
             "bricks".into(),
@@ -222,7 +234,10 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
                 if h.shuffle { " (byte-shuffled)" } else { "" }
             ),
         ),
-        ("filter / halving".into(), format!("{} / {}", h.filter, h.halving)),
+        (
+            "filter / halving".into(),
+            format!("{} / {}", h.filter, h.halving),
+        ),
         ("checksum".into(), "xxh3-64 of stored bytes".into()),
     ];
     if let Some(obj) = prov.as_object() {
@@ -389,7 +404,11 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
                 e.stored_len,
                 logical,
                 e.raw_len,
-                if e.stored_len > 0 { num(logical as f64 / e.stored_len as f64) } else { json!(null) },
+                if e.stored_len > 0 {
+                    num(logical as f64 / e.stored_len as f64)
+                } else {
+                    json!(null)
+                },
                 num(e.min[..c].iter().copied().fold(f64::INFINITY, f64::min)),
                 num(e.max[..c].iter().copied().fold(f64::NEG_INFINITY, f64::max)),
                 flags.join(","),

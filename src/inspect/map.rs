@@ -365,7 +365,10 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
                 .by
                 .value(e, brick_logical_bytes(r, opts.level, gp))
                 .map(|v| stat_colour(opts.by, v, range));
-            counts[BrickClass::ALL.iter().position(|&c| c == class).unwrap_or(0)] += 1;
+            counts[BrickClass::ALL
+                .iter()
+                .position(|&c| c == class)
+                .unwrap_or(0)] += 1;
         }
     }
 
@@ -428,18 +431,37 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
     // Brick indices along the top and the left, thinned to fit.
     let names = ["x", "y", "z"];
     let label_every = |edges: &[i32], widest: i32| {
-        let cell = edges.windows(2).map(|w| w[1] - w[0]).min().unwrap_or(1).max(1);
+        let cell = edges
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .min()
+            .unwrap_or(1)
+            .max(1);
         ((widest + 4) / cell + 1) as usize
     };
     let ku = label_every(&eu, Font::Small.width(&format!("{}", grid[au])));
     for i in (0..grid[au] as usize).step_by(ku) {
         let x = left + (eu[i] + eu[i + 1]) / 2;
-        c.text(x, top - 13, &i.to_string(), Font::Small, MUTED, Anchor::Centre);
+        c.text(
+            x,
+            top - 13,
+            &i.to_string(),
+            Font::Small,
+            MUTED,
+            Anchor::Centre,
+        );
     }
     let kv = label_every(&ev, Font::Small.height());
     for j in (0..grid[av] as usize).step_by(kv) {
         let y = top + (ev[j] + ev[j + 1]) / 2 - 5;
-        c.text(left - 5, y, &j.to_string(), Font::Small, MUTED, Anchor::Right);
+        c.text(
+            left - 5,
+            y,
+            &j.to_string(),
+            Font::Small,
+            MUTED,
+            Anchor::Right,
+        );
     }
     c.text(
         left + mw as i32 + 4,
@@ -516,7 +538,11 @@ fn draw_title(c: &mut Canvas, r: &ContainerReader, opts: &MapOptions, slice: u64
     c.text(
         12,
         8,
-        &format!("{name}  level {} (levels 0..{})", opts.level, h.levels.len() - 1),
+        &format!(
+            "{name}  level {} (levels 0..{})",
+            opts.level,
+            h.levels.len() - 1
+        ),
         Font::Title,
         INK,
         Anchor::Left,
@@ -642,7 +668,14 @@ fn draw_panel(c: &mut Canvas, p: PanelInput) {
         y += bh + 18;
     }
     y += 6;
-    c.text(x, y, "Marks (bricks in this slice)", Font::Title, INK, Anchor::Left);
+    c.text(
+        x,
+        y,
+        "Marks (bricks in this slice)",
+        Font::Title,
+        INK,
+        Anchor::Left,
+    );
     y += 22;
     let tint = raster::ramp(0.6);
     let desc = [
@@ -703,7 +736,14 @@ fn draw_panel(c: &mut Canvas, p: PanelInput) {
     };
     c.text(x, y, "ratio", Font::Normal, INK, Anchor::Left);
     c.text(x + 140, y, &ratio, Font::Normal, INK, Anchor::Right);
-    c.text(x + 150, y, "logical / stored", Font::Small, MUTED, Anchor::Left);
+    c.text(
+        x + 150,
+        y,
+        "logical / stored",
+        Font::Small,
+        MUTED,
+        Anchor::Left,
+    );
     y += 24;
     if p.src != p.level {
         c.text(
@@ -738,7 +778,8 @@ pub fn thumbnail(r: &ContainerReader, max_px: u32) -> Result<(Canvas, usize), In
     let hh = ((ext_v * s).round() as u32).clamp(1, max_px);
     let win = display_window(r);
     let mut c = Canvas::new(w, hh, BACKGROUND);
-    let at = |u: usize, v: usize| plane.values[v.min(plane.nv - 1) * plane.nu + u.min(plane.nu - 1)];
+    let at =
+        |u: usize, v: usize| plane.values[v.min(plane.nv - 1) * plane.nu + u.min(plane.nu - 1)];
     for y in 0..hh {
         let fv = ((y as f64 + 0.5) / hh as f64 * plane.nv as f64 - 0.5).max(0.0);
         let (v0, tv) = (fv.floor() as usize, (fv - fv.floor()) as f32);

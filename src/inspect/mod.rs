@@ -152,16 +152,25 @@ impl Stat {
         let finite = |v: f64| if v.is_nan() { None } else { Some(v) };
         match self {
             Stat::Bytes => Some(e.stored_len as f64),
-            Stat::Ratio => {
-                (e.stored_len > 0).then(|| logical_bytes as f64 / e.stored_len as f64)
-            }
+            Stat::Ratio => (e.stored_len > 0).then(|| logical_bytes as f64 / e.stored_len as f64),
             Stat::Min => finite(e.min[0]),
             Stat::Max => finite(e.max[0]),
             Stat::Range => finite(e.max[0] - e.min[0]),
-            Stat::Constant => Some(if e.flags & FLAG_CONSTANT != 0 { 1.0 } else { 0.0 }),
+            Stat::Constant => Some(if e.flags & FLAG_CONSTANT != 0 {
+                1.0
+            } else {
+                0.0
+            }),
             Stat::Flags => Some(
-                (if e.flags & FLAG_HAS_NAN != 0 { 1.0 } else { 0.0 })
-                    + (if e.flags & FLAG_HAS_INF != 0 { 2.0 } else { 0.0 }),
+                (if e.flags & FLAG_HAS_NAN != 0 {
+                    1.0
+                } else {
+                    0.0
+                }) + (if e.flags & FLAG_HAS_INF != 0 {
+                    2.0
+                } else {
+                    0.0
+                }),
             ),
         }
     }

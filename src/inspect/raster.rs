@@ -336,8 +336,14 @@ mod tests {
 
     #[test]
     fn ticks_are_round_and_inside() {
-        assert_eq!(nice_ticks(0.0, 10.0, 5), vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
-        assert_eq!(nice_ticks(-1024.0, 3071.0, 4), vec![-1000.0, 0.0, 1000.0, 2000.0, 3000.0]);
+        assert_eq!(
+            nice_ticks(0.0, 10.0, 5),
+            vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]
+        );
+        assert_eq!(
+            nice_ticks(-1024.0, 3071.0, 4),
+            vec![-1000.0, 0.0, 1000.0, 2000.0, 3000.0]
+        );
         assert_eq!(nice_step(0.3), 0.5);
         assert_eq!(fmt_num(2.5), "2.5");
         assert_eq!(fmt_num(-1000.0), "-1000");
