@@ -371,8 +371,8 @@ fn histogram_peaks_stand_at_the_labelled_values() {
             assert_eq!(bar_height(x), 0, "panel {panel}: a bar at {v}");
         }
         // the axis is labelled at round values where the mapping puts them: a tick at 200
-        // just under the 200 bar, and at 50, 100, 150
-        for t in [50.0, 100.0, 150.0, 200.0] {
+        // just under the 200 bar, and at 100 (ticks are 1, 2 or 5 × 10^k apart)
+        for t in [100.0, 200.0] {
             let x = x_of(t).round() as i32;
             let tick = (x - 1..=x + 1).any(|x| img.get_pixel(x as u32, (y1 + 3) as u32).0 == ink);
             assert!(tick, "panel {panel}: no tick at {t}");

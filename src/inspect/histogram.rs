@@ -53,7 +53,7 @@ fn x_axis(c: &mut Canvas, p: &Plot, title: &str) {
     c.fill(x0, y1, x1, y1 + 1, INK);
     for t in raster::nice_ticks(p.x_range[0], p.x_range[1], 8) {
         let x = p.x_of(t).round() as i32;
-        if x < x0 || x >= x1 + 1 {
+        if x < x0 || x > x1 {
             continue;
         }
         c.fill(x, y1, x + 1, y1 + 5, INK);

@@ -85,6 +85,9 @@ pub struct MapImage {
     pub bytes: LevelBytes,
 }
 
+/// A brick whose read failed, and what failed.
+type Failed = ([u32; 3], String);
+
 /// One slice plane of a level: `nu × nv` values of component 0 (NaN where a brick failed).
 struct Plane {
     nu: usize,
@@ -122,7 +125,7 @@ fn read_plane(
     let t = h.voxel_type;
     let stride = t.size() * h.components as usize;
     // Each brick yields its patch of the plane (core voxels only), or its error.
-    let patches: Vec<Result<Vec<f32>, ([u32; 3], String)>> = bricks
+    let patches: Vec<Result<Vec<f32>, Failed>> = bricks
         .par_iter()
         .map(|&gp| {
             let sd = r.brick_dims(level, gp);
@@ -479,8 +482,8 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
     }
 
     // Scale bar in world units (mm).
-    let target = ext_u / 4.0;
-    let len = raster::nice_step(target * 0.8);
+    // the largest of 1, 2, 5 × 10^k that is at most a quarter of the width
+    let len = raster::nice_floor(ext_u / 4.0);
     let len_px = (len * ppw).round() as i32;
     let sy = top + mh as i32 + 14;
     c.fill(left, sy, left + len_px, sy + 4, INK);

@@ -101,9 +101,9 @@ impl Canvas {
             return;
         }
         let i = (y as usize * self.width as usize + x as usize) * 3;
-        for k in 0..3 {
-            let v = self.rgb[i + k] as f32 * (1.0 - a) + c[k] as f32 * a;
-            self.rgb[i + k] = v.round().clamp(0.0, 255.0) as u8;
+        for (dst, &src) in self.rgb[i..i + 3].iter_mut().zip(&c) {
+            let v = *dst as f32 * (1.0 - a) + src as f32 * a;
+            *dst = v.round().clamp(0.0, 255.0) as u8;
         }
     }
 
@@ -263,7 +263,11 @@ pub fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     if !(lo.is_finite() && hi.is_finite()) || hi <= lo || n == 0 {
         return if lo.is_finite() { vec![lo] } else { Vec::new() };
     }
-    let step = nice_step((hi - lo) / n as f64);
+    // the 1, 2, 5 × 10^k nearest (in ratio) to an even split
+    let raw = (hi - lo) / n as f64;
+    let up = nice_step(raw);
+    let down = nice_floor(raw);
+    let step = if up / raw < raw / down { up } else { down };
     let first = (lo / step).ceil();
     let last = (hi / step).floor();
     let mut out = Vec::new();
@@ -288,6 +292,20 @@ pub fn nice_step(raw: f64) -> f64 {
         }
     }
     10.0 * p
+}
+
+/// The largest of 1, 2, 5 × 10^k that is at most `raw`.
+pub fn nice_floor(raw: f64) -> f64 {
+    if !(raw.is_finite() && raw > 0.0) {
+        return 1.0;
+    }
+    let p = 10f64.powf(raw.log10().floor());
+    for m in [5.0, 2.0, 1.0] {
+        if m * p <= raw * (1.0 + 1e-9) {
+            return m * p;
+        }
+    }
+    p
 }
 
 /// A short label for a number: integers plainly, otherwise up to 4 significant digits, and
@@ -345,6 +363,9 @@ mod tests {
             vec![-1000.0, 0.0, 1000.0, 2000.0, 3000.0]
         );
         assert_eq!(nice_step(0.3), 0.5);
+        assert_eq!(nice_floor(128.0), 100.0);
+        assert_eq!(nice_floor(22.4), 20.0);
+        assert_eq!(nice_floor(0.7), 0.5);
         assert_eq!(fmt_num(2.5), "2.5");
         assert_eq!(fmt_num(-1000.0), "-1000");
         assert_eq!(fmt_num(1.5e7), "1.50e7");
