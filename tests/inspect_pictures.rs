@@ -199,6 +199,14 @@ fn map_draws_absent_constant_stored_and_corrupt_bricks_as_their_marks() {
     // its neighbours are still stored bricks
     let px = pixels(&img, brick_box(m.frame, 5, 1));
     assert!(!px.iter().any(|p| p.2 == map::CORRUPT));
+    // the page finds it too: written, the brick named, exit 1
+    let page = dir.path().join("bad.html");
+    let o = volbrick(&["inspect", s(&vbk), "--html", s(&page)]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("level 0 brick [4, 1, 0]"));
+    assert!(std::fs::read_to_string(&page)
+        .unwrap()
+        .contains("1 corrupt"));
 }
 
 #[test]

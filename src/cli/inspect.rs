@@ -193,7 +193,14 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
                 opts.level
             );
         }
-        corrupt += m.corrupt.len();
+        for (g, why) in &m.background_corrupt {
+            eprintln!(
+                "volbrick inspect: {}: level {} brick {g:?} (read for the background) is corrupt: {why}",
+                a.file.display(),
+                m.source_level
+            );
+        }
+        corrupt += m.corrupt.len() + m.background_corrupt.len();
     }
     if let Some(out) = &a.histogram {
         let img = pics::histogram::render(r);

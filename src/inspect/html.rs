@@ -181,7 +181,17 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
     o.push_str("<nav><a href=\"#header\">Header</a><a href=\"#levels\">Levels</a><a href=\"#maps\">Brick maps</a><a href=\"#histograms\">Histograms</a><a href=\"#bricks\">Bricks</a></nav>\n<main>\n");
 
     // Header and thumbnail.
-    let (thumb, thumb_level) = map::thumbnail(r, 256)?;
+    let thumbnail = map::thumbnail(r, 256)?;
+    let (thumb, thumb_level) = (&thumbnail.canvas, thumbnail.level);
+    let mut corrupt: Vec<(usize, [u32; 3], String)> = Vec::new();
+    fn note(l: usize, g: [u32; 3], why: &str, corrupt: &mut Vec<(usize, [u32; 3], String)>) {
+        if !corrupt.iter().any(|(cl, cg, _)| *cl == l && *cg == g) {
+            corrupt.push((l, g, why.to_string()));
+        }
+    }
+    for (g, why) in &thumbnail.corrupt {
+        note(thumb_level, *g, why, &mut corrupt);
+    }
     let prov = &h.metadata["provenance"];
     let mut rows: Vec<(String, String)> = vec![
         ("file".into(), r.path().display().to_string()),
@@ -255,7 +265,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
     }
     o.push_str(&format!(
         "</table><figure><img id=\"thumbnail\" alt=\"thumbnail\" src=\"{}\"><figcaption>level {thumb_level} (the coarsest with {} voxels across), middle z slice</figcaption></figure></div></section>\n",
-        data_uri(&thumb),
+        data_uri(thumb),
         map::THUMB_MIN_VOXELS
     ));
 
@@ -313,7 +323,6 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
     }
     o.push_str("</div><p class=\"note\">Each map shows the middle slice of one brick layer; the slider steps through the layers. Grid lines are brick boundaries; numbers along the edges are brick indices; the bar under each map is a scale in world units.</p>");
     let mut nmaps = 0;
-    let mut corrupt: Vec<(usize, [u32; 3], String)> = Vec::new();
     for l in 0..h.levels.len() {
         let slices = page_slices(r, l, opts.axis);
         let mut items = Vec::new();
@@ -335,9 +344,10 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
             )?;
             corrupt_total += m.corrupt.len();
             for (g, why) in &m.corrupt {
-                if !corrupt.iter().any(|(cl, cg, _)| *cl == l && cg == g) {
-                    corrupt.push((l, *g, why.clone()));
-                }
+                note(l, *g, why, &mut corrupt);
+            }
+            for (g, why) in &m.background_corrupt {
+                note(m.source_level, *g, why, &mut corrupt);
             }
             range = m.stat_range;
             verified &= m.verified;

@@ -79,6 +79,9 @@ pub struct MapImage {
     pub counts: [u64; 4],
     /// Shown bricks whose read failed, with what failed.
     pub corrupt: Vec<([u32; 3], String)>,
+    /// Bricks of the background's level (when it is not the mapped one) whose read failed;
+    /// their part of the slice is drawn black.
+    pub background_corrupt: Vec<([u32; 3], String)>,
     /// Range of the statistic over the level (for ramp statistics).
     pub stat_range: [f64; 2],
     /// The level's byte accounting.
@@ -523,6 +526,11 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
         verified,
         counts,
         corrupt,
+        background_corrupt: if src == opts.level {
+            Vec::new()
+        } else {
+            plane.failed
+        },
         stat_range: range,
         bytes,
     })
@@ -766,7 +774,8 @@ pub const THUMB_MIN_VOXELS: u64 = 64;
 /// A grey thumbnail of the middle z slice, `max_px` on its longer side, from the coarsest level
 /// with at least [`THUMB_MIN_VOXELS`] voxels along x or y (the finest level if none has),
 /// interpolated bilinearly.
-pub fn thumbnail(r: &ContainerReader, max_px: u32) -> Result<(Canvas, usize), InspectError> {
+/// Also returns the level read and the bricks of it whose read failed (drawn black).
+pub fn thumbnail(r: &ContainerReader, max_px: u32) -> Result<Thumbnail, InspectError> {
     let h = r.header();
     let level = (0..h.levels.len())
         .rev()
@@ -795,5 +804,20 @@ pub fn thumbnail(r: &ContainerReader, max_px: u32) -> Result<(Canvas, usize), In
             c.set(x as i32, y as i32, [g; 3]);
         }
     }
-    Ok((c, level))
+    Ok(Thumbnail {
+        canvas: c,
+        level,
+        corrupt: plane.failed,
+    })
+}
+
+/// A thumbnail, the level it shows and the bricks whose read failed.
+#[derive(Debug, Clone)]
+pub struct Thumbnail {
+    /// The picture.
+    pub canvas: Canvas,
+    /// The level read.
+    pub level: usize,
+    /// Bricks of that level whose read failed.
+    pub corrupt: Vec<([u32; 3], String)>,
 }

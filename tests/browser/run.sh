@@ -9,8 +9,8 @@
 # it (tests/browser/check_page.mjs): no console or page error, every image decoded, and the
 # page's own checks. Screenshots go to $BROWSER_OUT (default target/browser).
 #
-# To add a page: one `page NAME --check CHECK -- COMMAND...` line below; COMMAND writes
-# "$OUT/NAME.html".
+# To add a page: one `page NAME [--check CHECK] [--exit CODE] -- COMMAND...` line at the end;
+# COMMAND writes "$out/NAME.html".
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
@@ -55,21 +55,27 @@ trap 'rm -rf "$work"' EXIT
 passed=0
 failed=0
 
-# page NAME [--check CHECK]... -- COMMAND...: runs COMMAND (which writes $OUT/NAME.html),
-# then checks the page.
+# page NAME [--check CHECK]... [--exit CODE] -- COMMAND...: runs COMMAND, which must exit with
+# CODE (default 0) and write "$out/NAME.html", then checks the page with the generic checks and
+# each named CHECK of check_page.mjs.
 page() {
   local name="$1"
   shift
   local checks=()
+  local want=0
   while [ "$1" != "--" ]; do
-    checks+=("$1")
-    shift
+    case "$1" in
+      --check) checks+=("--check" "$2"); shift 2 ;;
+      --exit) want="$2"; shift 2 ;;
+      *) echo "browser tests: page $name: unknown option $1" >&2; exit 2 ;;
+    esac
   done
   shift
-  local t0
+  local t0 got=0
   t0=$(date +%s%N)
-  if ! OUT="$out" "$@"; then
-    echo "FAIL $name: making the page failed: $*" >&2
+  "$@" || got=$?
+  if [ "$got" != "$want" ] || [ ! -f "$out/$name.html" ]; then
+    echo "FAIL $name: making the page exited $got (expected $want) or wrote no $out/$name.html: $*" >&2
     failed=$((failed + 1))
     return
   fi
