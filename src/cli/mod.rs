@@ -26,7 +26,8 @@ pub enum Command {
     Convert(convert::ConvertArgs),
     /// List every DICOM series under a directory (UID, description, modality, slices, dims).
     ListSeries(list_series::ListSeriesArgs),
-    /// Show a container's header, levels and bricks (a table, or --json).
+    /// Show a container's header, levels and bricks (a table, or --json), or draw them
+    /// (--map, --histogram, --html).
     Inspect(inspect::InspectArgs),
     /// Check a container's structure and every brick checksum (exit 0 only if all are right).
     Verify(verify::VerifyArgs),
