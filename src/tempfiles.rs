@@ -103,3 +103,37 @@ pub fn write_new(target: &Path, bytes: &[u8], force: bool) -> Result<(), Publish
     unregister(&tmp);
     result
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn write_new_publishes_once_and_leaves_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        let t = dir.path().join("out.png");
+        write_new(&t, b"one", false).unwrap();
+        assert!(matches!(
+            write_new(&t, b"two", false),
+            Err(PublishError::Exists(_))
+        ));
+        assert_eq!(std::fs::read(&t).unwrap(), b"one");
+        write_new(&t, b"three", true).unwrap();
+        assert_eq!(std::fs::read(&t).unwrap(), b"three");
+        let missing = dir.path().join("no-such-dir").join("x.png");
+        assert!(matches!(
+            write_new(&missing, b"x", false),
+            Err(PublishError::Io { .. })
+        ));
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("out.png")]);
+        assert!(PATHS
+            .lock()
+            .unwrap()
+            .iter()
+            .all(|p| !p.starts_with(dir.path())));
+    }
+}
