@@ -163,3 +163,16 @@ pub fn convert(
         peak_rss: peak_rss(),
     })
 }
+
+/// Conversion progress as plain lines (off a terminal, or where no bar is drawn): one
+/// `converting: N% (done/total slices)` line each time the tenth done changes; `last` holds the
+/// tenth printed last (start it at `u64::MAX`).
+pub fn progress_line(last: &std::sync::atomic::AtomicU64, done: u64, total: u64) {
+    if total == 0 {
+        return;
+    }
+    let decile = done * 10 / total;
+    if last.swap(decile, std::sync::atomic::Ordering::Relaxed) != decile {
+        eprintln!("converting: {}% ({done}/{total} slices)", decile * 10);
+    }
+}

@@ -12,6 +12,7 @@ pub mod extract;
 pub mod input;
 pub mod inspect;
 pub mod pyramid;
+pub mod regress;
 pub mod render;
 pub mod tempfiles;
 

@@ -13,7 +13,7 @@ pub struct CompareArgs {
     pub reference: PathBuf,
     /// The image to check against the reference.
     pub test: PathBuf,
-    /// Metric checked against --threshold: rmse, max-abs, mean-abs, psnr, ssim, fraction.
+    /// Metric checked against --threshold: rmse, max-abs, mean-abs, psnr, ssim, fraction, flip.
     /// [default: rmse, when neither a shorthand like --max-rmse nor --metric is given]
     #[arg(long, value_parser = parse_metric)]
     pub metric: Option<Metric>,
@@ -39,6 +39,10 @@ pub struct CompareArgs {
     /// Fail if more than this fraction of pixels differ by more than --pixel-tolerance.
     #[arg(long, value_name = "X")]
     pub max_fraction: Option<f64>,
+    /// Fail if the mean ꟻLIP error (LDR, 0..1) exceeds X; the --diff image is then the ꟻLIP
+    /// error map in magma.
+    #[arg(long, value_name = "X")]
+    pub max_flip: Option<f64>,
     /// Per-pixel tolerance of the `fraction` metric (largest channel difference).
     #[arg(long, default_value_t = 0.0, value_name = "X")]
     pub pixel_tolerance: f64,
@@ -86,17 +90,20 @@ impl CompareArgs {
     pub fn options(&self) -> anyhow::Result<Options> {
         let mut checks = Vec::new();
         let shorthands = [
-            (Metric::Rmse, self.max_rmse, "--max-rmse"),
-            (Metric::MaxAbs, self.max_abs, "--max-abs"),
-            (Metric::MeanAbs, self.max_mean_abs, "--max-mean-abs"),
-            (Metric::Psnr, self.min_psnr, "--min-psnr"),
-            (Metric::Ssim, self.min_ssim, "--min-ssim"),
-            (Metric::Fraction, self.max_fraction, "--max-fraction"),
+            (Metric::Rmse, self.max_rmse),
+            (Metric::MaxAbs, self.max_abs),
+            (Metric::MeanAbs, self.max_mean_abs),
+            (Metric::Psnr, self.min_psnr),
+            (Metric::Ssim, self.min_ssim),
+            (Metric::Fraction, self.max_fraction),
+            (Metric::Flip, self.max_flip),
         ];
-        for (metric, value, flag) in shorthands {
+        for (metric, value) in shorthands {
             if let Some(threshold) = value {
-                anyhow::ensure!(!threshold.is_nan(), "{flag}: threshold is NaN");
-                checks.push(Check { metric, threshold });
+                checks.push(
+                    Check::from_key(metric.check_key(), threshold)
+                        .map_err(|e| anyhow::anyhow!("--{e}"))?,
+                );
             }
         }
         if self.metric.is_some() || self.threshold.is_some() {
@@ -176,10 +183,7 @@ fn compute(args: &CompareArgs) -> anyhow::Result<Computed> {
     let mut written = None;
     if let (Some(path), Outcome::Compared(c)) = (&args.diff, &outcome) {
         if !c.pass || args.diff_always {
-            let scale = args
-                .diff_scale
-                .unwrap_or_else(|| diff::auto_scale(&c.stats.pixel_max));
-            let rgb = diff::render(&c.stats.pixel_max, scale);
+            let rgb = diff::image(c, args.diff_scale);
             diff::write_png_atomic(path, &rgb, c.width, c.height, args.force)?;
             written = Some(path.clone());
         }
@@ -193,7 +197,7 @@ fn fmt_value(m: Metric, v: f64) -> String {
     }
     match m {
         Metric::Psnr => format!("{v:.3} dB"),
-        Metric::Ssim | Metric::Fraction => format!("{v:.6}"),
+        Metric::Ssim | Metric::Fraction | Metric::Flip => format!("{v:.6}"),
         _ => format!("{v:.6e}"),
     }
 }

@@ -4,6 +4,7 @@ pub mod convert;
 pub mod extract;
 pub mod inspect;
 pub mod list_series;
+pub mod regress;
 pub mod render;
 pub mod verify;
 
@@ -38,6 +39,10 @@ pub enum Command {
     Compare(compare::CompareArgs),
     /// Render a container (or a scan convert reads) offline to PNG or EXR (dvr, tf2d, iso, clearview, mip, slice).
     Render(render::RenderArgs),
+    /// Run a regression-render suite (SUITE.toml): render each case, check it against its
+    /// goldens, write JUnit / Markdown / HTML reports; exit 0 all pass, 1 a case failed, 2 the
+    /// suite cannot run.
+    Regress(regress::RegressArgs),
 }
 
 /// Runs a parsed command; returns the exit code.
@@ -50,6 +55,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Command::Extract(a) => extract::run(&a),
         Command::Compare(a) => compare::run(&a),
         Command::Render(a) => render::run(&a),
+        Command::Regress(a) => regress::run(&a),
     }
 }
 
@@ -70,18 +76,7 @@ pub fn triple<T: std::str::FromStr>(s: &str) -> Result<[T; 3], String> {
     Ok([it.next().unwrap(), it.next().unwrap(), it.next().unwrap()])
 }
 
-/// Conversion progress as plain lines (off a terminal, or where no bar is drawn): one
-/// `converting: N% (done/total slices)` line each time the tenth done changes; `last` holds the
-/// tenth printed last (start it at `u64::MAX`).
-pub fn progress_line(last: &std::sync::atomic::AtomicU64, done: u64, total: u64) {
-    if total == 0 {
-        return;
-    }
-    let decile = done * 10 / total;
-    if last.swap(decile, std::sync::atomic::Ordering::Relaxed) != decile {
-        eprintln!("converting: {}% ({done}/{total} slices)", decile * 10);
-    }
-}
+pub use volbrick::convert::progress_line;
 
 /// Sets the rayon pool size (`--threads`); 0 means all cores.
 pub fn set_threads(n: usize) {

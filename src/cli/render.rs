@@ -1,403 +1,25 @@
-//! `volbrick render`: the offline CPU renderer (scene file + flags overriding each field).
-use clap::Args;
-use std::path::{Path, PathBuf};
-use volbrick::container::{Codec, ContainerReader, WriterOptions};
-use volbrick::convert::{convert, ConvertOptions};
-use volbrick::input::{InputFormat, InputOptions};
-use volbrick::pyramid::BuildOptions;
-use volbrick::render::container::ContainerSource;
-use volbrick::render::scene::{
-    ClipPlane, Layout, LightDesc, Lod, Mode, Projection, Scene, SliceOrientation,
-};
-use volbrick::render::tf::ControlPoint;
-use volbrick::render::Renderer;
-
-/// Arguments of `render`. Every flag overrides the matching scene field (docs/render.md).
-#[derive(Args, Debug)]
-pub struct RenderArgs {
-    /// The container (.vbk) to render, or any input `convert` reads by itself (NRRD, MetaImage,
-    /// NIfTI, TIFF, a DICOM series folder): that is first converted to a temporary container
-    /// (uncompressed, in the system temporary folder, removed afterwards); the image is the same.
-    pub input: PathBuf,
-    /// Output image: .png (8-bit sRGB) or .exr (f32 linear premultiplied RGBA). With --frames N > 1,
-    /// frames are written as NAME_0000.EXT, NAME_0001.EXT, …
-    #[arg(short, long)]
-    pub output: PathBuf,
-    /// Scene description (.json or .toml); flags override its fields.
-    #[arg(long)]
-    pub scene: Option<PathBuf>,
-    /// Mode: dvr | tf2d | iso | clearview | mip | slice [default: dvr].
-    #[arg(long)]
-    pub mode: Option<Mode>,
-    /// Image size WxH [default: 512x512; slice: the plane's voxel dims].
-    #[arg(long, value_parser = parse_size)]
-    pub size: Option<[u32; 2]>,
-    /// perspective | orthographic [default: perspective].
-    #[arg(long, value_parser = parse_projection)]
-    pub projection: Option<Projection>,
-    /// Orbit azimuth in degrees about +z; 0 looks from anterior [default: 0].
-    #[arg(long, allow_hyphen_values = true)]
-    pub azimuth: Option<f64>,
-    /// Orbit elevation in degrees [default: 0].
-    #[arg(long, allow_hyphen_values = true)]
-    pub elevation: Option<f64>,
-    /// Orbit distance from the look-at point [default: fits the bounding sphere].
-    #[arg(long)]
-    pub distance: Option<f64>,
-    /// Vertical field of view, degrees [default: 30].
-    #[arg(long)]
-    pub fov: Option<f64>,
-    /// Look-at point X,Y,Z (world, LPS) [default: volume centre].
-    #[arg(long, value_parser = parse3, allow_hyphen_values = true)]
-    pub look_at: Option<[f64; 3]>,
-    /// Eye position X,Y,Z (overrides the orbit).
-    #[arg(long, value_parser = parse3, allow_hyphen_values = true)]
-    pub eye: Option<[f64; 3]>,
-    /// Up vector X,Y,Z [default: 0,0,1 (superior)].
-    #[arg(long, value_parser = parse3, allow_hyphen_values = true)]
-    pub up: Option<[f64; 3]>,
-    /// Orthographic view height, world units [default: bounding-sphere diameter × 1.05].
-    #[arg(long)]
-    pub ortho_height: Option<f64>,
-    /// Background R,G,B[,A], linear 0..1 [default: 0,0,0,1].
-    #[arg(long, value_parser = parse_bg)]
-    pub background: Option<[f64; 4]>,
-    /// Transfer function preset: ct-bone | ct-skin | mr | default [default: chosen from the data].
-    #[arg(long)]
-    pub tf: Option<String>,
-    /// Transfer function control point VALUE:R,G,B:OPACITY (repeatable; replaces the preset).
-    #[arg(long = "tf-point", value_parser = parse_tf_point, allow_hyphen_values = true)]
-    pub tf_point: Vec<ControlPoint>,
-    /// Reference distance Δ0 of TF opacities, world units [default: level-0 smallest spacing].
-    #[arg(long)]
-    pub opacity_unit: Option<f64>,
-    /// Shading of dvr/tf2d samples: on | off [default: on].
-    #[arg(long, value_parser = parse_onoff)]
-    pub shading: Option<bool>,
-    /// Directional light travelling along X,Y,Z (repeatable; default: one headlight).
-    #[arg(long, value_parser = parse3, allow_hyphen_values = true)]
-    pub light: Vec<[f64; 3]>,
-    /// Isovalue for iso [default: halfway between background and the far end of the range].
-    #[arg(long, allow_hyphen_values = true)]
-    pub isovalue: Option<f64>,
-    /// Window LEVEL,WIDTH for mip and slice [default: the value range].
-    #[arg(long, value_parser = parse2, allow_hyphen_values = true)]
-    pub window: Option<[f64; 2]>,
-    /// Slice orientation: axial | coronal | sagittal | arbitrary [default: axial].
-    #[arg(long, value_parser = parse_orientation)]
-    pub slice: Option<SliceOrientation>,
-    /// Slice voxel index along the normal axis [default: middle].
-    #[arg(long)]
-    pub slice_index: Option<f64>,
-    /// Arbitrary slice point X,Y,Z (world) [default: volume centre].
-    #[arg(long, value_parser = parse3, allow_hyphen_values = true)]
-    pub slice_point: Option<[f64; 3]>,
-    /// Arbitrary slice normal X,Y,Z (world).
-    #[arg(long, value_parser = parse3, allow_hyphen_values = true)]
-    pub slice_normal: Option<[f64; 3]>,
-    /// Slice interpolation: nearest | linear [default: linear].
-    #[arg(long)]
-    pub interp: Option<String>,
-    /// ClearView context isovalue.
-    #[arg(long, allow_hyphen_values = true)]
-    pub context_iso: Option<f64>,
-    /// ClearView focus isovalue.
-    #[arg(long, allow_hyphen_values = true)]
-    pub focus_iso: Option<f64>,
-    /// ClearView focus point X,Y,Z (world) [default: volume centre].
-    #[arg(long, value_parser = parse3, allow_hyphen_values = true)]
-    pub focus: Option<[f64; 3]>,
-    /// ClearView lens radius, world units [default: half the bounding-sphere radius].
-    #[arg(long)]
-    pub lens_radius: Option<f64>,
-    /// ClearView curvature weight (0 = distance to the focus line only) [default: 0.3].
-    #[arg(long)]
-    pub curvature_weight: Option<f64>,
-    /// Clip plane PX,PY,PZ,NX,NY,NZ: removes points on the side the normal points to (repeatable).
-    #[arg(long, value_parser = parse_clip, allow_hyphen_values = true)]
-    pub clip: Vec<ClipPlane>,
-    /// Samples per voxel of the rendered level along each ray [default: 1].
-    #[arg(long)]
-    pub sampling_rate: Option<f64>,
-    /// Level of detail: auto | N [default: auto].
-    #[arg(long)]
-    pub lod: Option<Lod>,
-    /// LoD bias in levels (positive = coarser) [default: 0].
-    #[arg(long, allow_hyphen_values = true)]
-    pub lod_bias: Option<f64>,
-    /// Transmittance below which a ray stops [default: 0.001].
-    #[arg(long)]
-    pub early_termination: Option<f64>,
-    /// Render every brick in view, even those that cannot contribute.
-    #[arg(long)]
-    pub no_skip: bool,
-    /// Disable the per-pixel jitter of ray starts.
-    #[arg(long)]
-    pub no_jitter: bool,
-    /// Image layout: single, or four (2×2: the 3D view, a MIP from the same camera, an axial
-    /// and a coronal slice through the volume centre, or through --slice-point) [default: single].
-    #[arg(long)]
-    pub layout: Option<Layout>,
-    /// Sample one at a time even where the CPU has AVX2 (the image is the same to the bit;
-    /// for checking that, and for timing the scalar path).
-    #[arg(long)]
-    pub no_simd: bool,
-    /// Turntable frames (azimuth advances 360°/N) [default: 1].
-    #[arg(long)]
-    pub frames: Option<u32>,
-    /// Brick cache cap in MiB [default: 1024]. A frame whose bricks do not fit is rendered in
-    /// passes over groups of tiles: the same image, more brick reads.
-    #[arg(long)]
-    pub cache_mb: Option<u64>,
-    /// Add a Z (depth) channel to EXR output.
-    #[arg(long)]
-    pub depth: bool,
-    /// Worker threads (0 = all cores); images are identical for any count.
-    #[arg(long, default_value_t = 0)]
-    pub threads: usize,
-    /// Print per-frame statistics (bricks touched, read, decoded, cache hits, bytes read) to stderr.
-    #[arg(long)]
-    pub stats: bool,
-    /// Print the effective scene (file + flags) as JSON to stdout.
-    #[arg(long)]
-    pub print_scene: bool,
-    /// Overwrite existing outputs.
-    #[arg(long)]
-    pub force: bool,
-    /// No messages except errors.
-    #[arg(long)]
-    pub quiet: bool,
-    /// Input that is not a container: force its format instead of detecting it.
-    #[arg(long, value_parser = clap::value_parser!(InputFormat))]
-    pub format: Option<InputFormat>,
-    /// Input that is a DICOM folder with several series: the SeriesInstanceUID to render.
-    #[arg(long)]
-    pub series: Option<String>,
-    /// Input that is a 4D NRRD/NIfTI: the time step to render.
-    #[arg(long)]
-    pub timestep: Option<u64>,
-}
-
-fn parse_size(s: &str) -> Result<[u32; 2], String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("size `{s}` must be WxH"))?;
-    let p = |v: &str| {
-        v.trim()
-            .parse::<u32>()
-            .ok()
-            .filter(|&n| (1..=16384).contains(&n))
-            .ok_or_else(|| format!("size `{s}`: each side must be 1..16384"))
-    };
-    Ok([p(w)?, p(h)?])
-}
-
-fn nums(s: &str, n: usize) -> Result<Vec<f64>, String> {
-    let v: Result<Vec<f64>, _> = s.split(',').map(|x| x.trim().parse::<f64>()).collect();
-    let v = v.map_err(|_| format!("`{s}`: expected {n} comma-separated numbers"))?;
-    if v.len() != n || v.iter().any(|x| !x.is_finite()) {
-        return Err(format!(
-            "`{s}`: expected {n} comma-separated finite numbers"
-        ));
-    }
-    Ok(v)
-}
-
-fn parse2(s: &str) -> Result<[f64; 2], String> {
-    let v = nums(s, 2)?;
-    Ok([v[0], v[1]])
-}
-
-fn parse3(s: &str) -> Result<[f64; 3], String> {
-    let v = nums(s, 3)?;
-    Ok([v[0], v[1], v[2]])
-}
-
-fn parse_bg(s: &str) -> Result<[f64; 4], String> {
-    match s.split(',').count() {
-        3 => {
-            let v = nums(s, 3)?;
-            Ok([v[0], v[1], v[2], 1.0])
-        }
-        _ => {
-            let v = nums(s, 4)?;
-            Ok([v[0], v[1], v[2], v[3]])
-        }
-    }
-}
-
-fn parse_clip(s: &str) -> Result<ClipPlane, String> {
-    let v = nums(s, 6)?;
-    Ok(ClipPlane {
-        point: [v[0], v[1], v[2]],
-        normal: [v[3], v[4], v[5]],
-    })
-}
-
-fn parse_tf_point(s: &str) -> Result<ControlPoint, String> {
-    let parts: Vec<&str> = s.split(':').collect();
-    if parts.len() != 3 {
-        return Err(format!("tf point `{s}` must be VALUE:R,G,B:OPACITY"));
-    }
-    let value = nums(parts[0], 1)?[0];
-    let c = parse3(parts[1])?;
-    let opacity = nums(parts[2], 1)?[0];
-    Ok(ControlPoint {
-        value,
-        color: c,
-        opacity,
-    })
-}
-
-fn parse_onoff(s: &str) -> Result<bool, String> {
-    match s {
-        "on" | "true" | "1" => Ok(true),
-        "off" | "false" | "0" => Ok(false),
-        _ => Err(format!("`{s}`: expected on or off")),
-    }
-}
-
-fn parse_projection(s: &str) -> Result<Projection, String> {
-    match s {
-        "perspective" => Ok(Projection::Perspective),
-        "orthographic" | "ortho" => Ok(Projection::Orthographic),
-        _ => Err(format!("`{s}`: expected perspective or orthographic")),
-    }
-}
-
-fn parse_orientation(s: &str) -> Result<SliceOrientation, String> {
-    match s {
-        "axial" => Ok(SliceOrientation::Axial),
-        "coronal" => Ok(SliceOrientation::Coronal),
-        "sagittal" => Ok(SliceOrientation::Sagittal),
-        "arbitrary" => Ok(SliceOrientation::Arbitrary),
-        _ => Err(format!(
-            "`{s}`: expected axial, coronal, sagittal or arbitrary"
-        )),
-    }
-}
-
-/// Applies the flags on top of a scene.
-pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
-    macro_rules! set {
-        ($flag:expr, $field:expr) => {
-            if let Some(v) = $flag.clone() {
-                $field = Some(v);
-            }
-        };
-    }
-    set!(a.mode, s.mode);
-    set!(a.size, s.size);
-    set!(a.projection, s.camera.projection);
-    set!(a.azimuth, s.camera.azimuth);
-    set!(a.elevation, s.camera.elevation);
-    set!(a.distance, s.camera.distance);
-    set!(a.fov, s.camera.fov);
-    set!(a.look_at, s.camera.look_at);
-    set!(a.eye, s.camera.eye);
-    set!(a.up, s.camera.up);
-    set!(a.ortho_height, s.camera.ortho_height);
-    set!(a.background, s.background);
-    if let Some(p) = &a.tf {
-        s.tf.preset = Some(p.clone());
-        s.tf.points = None;
-    }
-    if !a.tf_point.is_empty() {
-        s.tf.points = Some(a.tf_point.clone());
-    }
-    set!(a.opacity_unit, s.tf.opacity_unit);
-    set!(a.shading, s.shading.enabled);
-    if !a.light.is_empty() {
-        s.lights = Some(
-            a.light
-                .iter()
-                .map(|d| LightDesc {
-                    direction: Some(*d),
-                    headlight: false,
-                    color: None,
-                })
-                .collect(),
-        );
-    }
-    set!(a.isovalue, s.isovalue);
-    set!(a.window, s.window);
-    set!(a.slice, s.slice.orientation);
-    set!(a.slice_index, s.slice.index);
-    set!(a.slice_point, s.slice.point);
-    set!(a.slice_normal, s.slice.normal);
-    set!(a.interp, s.slice.interpolation);
-    set!(a.context_iso, s.clearview.context_iso);
-    set!(a.focus_iso, s.clearview.focus_iso);
-    set!(a.focus, s.clearview.focus_point);
-    set!(a.lens_radius, s.clearview.lens_radius);
-    set!(a.curvature_weight, s.clearview.curvature_weight);
-    s.clip_planes.extend(a.clip.iter().cloned());
-    set!(a.sampling_rate, s.sampling_rate);
-    set!(a.lod, s.lod);
-    set!(a.lod_bias, s.lod_bias);
-    set!(a.early_termination, s.early_termination);
-    if a.no_skip {
-        s.empty_space_skipping = Some(false);
-    }
-    if a.no_jitter {
-        s.jitter = Some(false);
-    }
-    if a.no_simd {
-        s.simd = Some(false);
-    }
-    set!(a.layout, s.layout);
-    set!(a.frames, s.frames);
-    set!(a.cache_mb, s.cache_mb);
-    s
-}
-
-fn frame_path(out: &Path, i: u32, frames: u32) -> PathBuf {
-    if frames <= 1 {
-        return out.to_path_buf();
-    }
-    let stem = out
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let ext = out
-        .extension()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    out.with_file_name(format!("{stem}_{i:04}.{ext}"))
-}
+//! `volbrick render`: the offline CPU renderer (scene file + flags overriding each field). The
+//! flags live in [`volbrick::render::args`], shared with `volbrick regress`.
+pub use volbrick::render::args::RenderArgs;
 
 /// Runs `render`; returns the exit code.
 pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
-    let ext = a
-        .output
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase());
-    if !matches!(ext.as_deref(), Some("png") | Some("exr")) {
-        eprintln!(
-            "volbrick render: output {} must end in .png or .exr",
-            a.output.display()
-        );
+    if let Err(msg) = a.validate() {
+        eprintln!("volbrick render: {msg}");
         return Ok(2);
     }
-    let base = match &a.scene {
-        Some(p) => match Scene::load(p) {
-            Ok(s) => s,
-            Err(e) => {
-                eprintln!("volbrick render: {e}");
-                return Ok(1);
-            }
-        },
-        None => Scene::default(),
+    let scene = match a.scene() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("volbrick render: {e}");
+            return Ok(1);
+        }
     };
-    let scene = apply_flags(a, base);
     if a.print_scene {
         println!("{}", serde_json::to_string_pretty(&scene)?);
     }
     let frames = scene.frames.unwrap_or(1).max(1);
-    let outs: Vec<PathBuf> = (0..frames)
-        .map(|i| frame_path(&a.output, i, frames))
-        .collect();
+    let outs: Vec<_> = (0..frames).map(|i| a.frame_path(i, frames)).collect();
     if !a.force {
         if let Some(p) = outs.iter().find(|p| p.exists()) {
             eprintln!(
@@ -409,145 +31,47 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
     }
     // anything but a container is converted to a temporary one first (removed on return,
     // and by the interrupt handler)
-    let mut _scratch = None;
-    let container = if is_container(&a.input) {
-        a.input.clone()
-    } else {
-        match temporary_container(a) {
-            Ok(path) => {
-                _scratch = Some(Scratch(path.clone()));
-                path
-            }
-            Err(msg) => {
-                eprintln!("volbrick render: {msg}");
-                return Ok(1);
-            }
-        }
-    };
-    let reader = match ContainerReader::open(&container) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("volbrick render: {}", e.with_file(&a.input));
+    let prepared = match a.prepare_input() {
+        Ok(p) => p,
+        Err(msg) => {
+            eprintln!("volbrick render: {msg}");
             return Ok(1);
         }
     };
-    let src = ContainerSource::new(reader)?;
-    let cap = scene.cache_mb.unwrap_or(1024).saturating_mul(1 << 20);
-    let mut r = Renderer::new(&src, a.threads, cap)?;
-    let [w, h] = scene.size.unwrap_or([512, 512]);
-    let panels = volbrick::render::layout::panels(&r, &scene, w, h)?;
-    for (i, out) in outs.iter().enumerate() {
-        let (film, stats) = match &panels {
-            None => {
-                let (film, st) = r.render(&scene, i as u32, frames)?;
-                (film, vec![("", st)])
+    let result = volbrick::render::args::render_frames(
+        prepared.path(),
+        &a.input,
+        &scene,
+        a.threads,
+        |i, film, stats| {
+            let out = &outs[i as usize];
+            film.write(out, a.depth)?;
+            if a.stats {
+                for (name, st) in stats {
+                    let panel = if name.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" panel={name}")
+                    };
+                    eprintln!(
+                        "stats frame={i}{panel} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={} rays={}",
+                        st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
+                        st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8, st.rays
+                    );
+                }
             }
-            Some(p) => {
-                let bg = scene.background.unwrap_or([0.0, 0.0, 0.0, 1.0]);
-                volbrick::render::layout::render_four(&mut r, p, bg, w, h, i as u32, frames)?
+            if !a.quiet && frames > 1 {
+                eprintln!("wrote {}", out.display());
             }
-        };
-        film.write(out, a.depth)?;
-        if a.stats {
-            for (name, st) in stats {
-                let panel = if name.is_empty() {
-                    String::new()
-                } else {
-                    format!(" panel={name}")
-                };
-                eprintln!(
-                    "stats frame={i}{panel} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={} rays={}",
-                    st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
-                    st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8, st.rays
-                );
-            }
-        }
-        if !a.quiet && frames > 1 {
-            eprintln!("wrote {}", out.display());
-        }
-    }
-    Ok(0)
-}
-
-/// Whether `p` is a file that starts with the container magic (anything else goes through
-/// [`temporary_container`]; a damaged container still reports its own error).
-fn is_container(p: &Path) -> bool {
-    use std::io::Read;
-    let mut magic = [0u8; 8];
-    std::fs::File::open(p)
-        .and_then(|mut f| f.read_exact(&mut magic))
-        .is_ok()
-        && magic == volbrick::container::format::MAGIC
-}
-
-/// A temporary container, removed when this drops (and by the interrupt handler, which knows it
-/// from [`volbrick::tempfiles::register`]).
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        volbrick::tempfiles::unregister(&self.0);
-        let _ = std::fs::remove_file(&self.0);
-    }
-}
-
-/// Converts `a.input` with `convert`'s defaults ([`BuildOptions::default`]: bricks of 64, mean
-/// filter, automatic halving)
-/// but without compression into `volbrick-render-PID.vbk` in the system temporary folder, and
-/// returns its path. Errors name the input and say how to convert it by hand.
-fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
-    let input = a.input.display();
-    if !a.input.exists() {
-        return Err(format!("{input}: no such file or folder"));
-    }
-    if a.format.is_none() && volbrick::input::detect(&a.input).is_err() {
-        return Err(format!(
-            "{input}: not a container, and its format cannot be told from its content or \
-             extension: give --format, or for raw voxels run `volbrick convert {input} --dims \
-             X,Y,Z --type T -o X.vbk` and render that"
-        ));
-    }
-    let path = std::env::temp_dir().join(format!("volbrick-render-{}.vbk", std::process::id()));
-    volbrick::tempfiles::register(&path);
-    if !a.quiet {
-        eprintln!(
-            "volbrick render: {input} is not a container; converting it to a temporary one \
-             (`volbrick convert {input} -o X.vbk` keeps it for later renders)"
-        );
-    }
-    let opts = ConvertOptions {
-        inputs: vec![a.input.clone()],
-        input: InputOptions {
-            format: a.format,
-            series: a.series.clone(),
-            timestep: a.timestep,
-            ..Default::default()
+            Ok(())
         },
-        output: path.clone(),
-        build: BuildOptions::default(),
-        writer: WriterOptions {
-            codec: Codec::None,
-            fsync: false,
-            force: true,
-            direct_io: false,
-            shuffle: true,
-        },
-        command_line: std::env::args().collect(),
-    };
-    // a plain line every 10 % (a large DICOM series takes a while); none with --quiet
-    let last_decile = std::sync::atomic::AtomicU64::new(u64::MAX);
-    let progress = |done: u64, total: u64| {
-        if !a.quiet {
-            super::progress_line(&last_decile, done, total);
+    );
+    match result {
+        Ok(()) => Ok(0),
+        Err(volbrick::render::RenderError::Input(msg)) => {
+            eprintln!("volbrick render: {msg}");
+            Ok(1)
         }
-    };
-    match convert(&opts, &progress) {
-        Ok(_) => Ok(path),
-        Err(e) => {
-            volbrick::tempfiles::unregister(&path);
-            Err(format!(
-                "{input}: not a container, and converting it failed: {e}"
-            ))
-        }
+        Err(e) => Err(e.into()),
     }
 }

@@ -51,6 +51,19 @@ pub fn auto_scale(pixel_max: &[f64]) -> f64 {
     }
 }
 
+/// The diff image of a comparison as interleaved RGB8: the ꟻLIP error map in magma when `flip`
+/// was checked, else the false-colour largest channel difference ([`render`]) amplified by
+/// `scale` (default [`auto_scale`]).
+pub fn image(c: &super::Comparison, scale: Option<f64>) -> Vec<u8> {
+    match &c.flip_map {
+        Some(map) => super::flip::magma(map, c.width, c.height),
+        None => {
+            let s = scale.unwrap_or_else(|| auto_scale(&c.stats.pixel_max));
+            render(&c.stats.pixel_max, s)
+        }
+    }
+}
+
 /// Renders the diff image as interleaved RGB8, row-major.
 pub fn render(pixel_max: &[f64], scale: f64) -> Vec<u8> {
     pixel_max.iter().flat_map(|&d| colour(d, scale)).collect()

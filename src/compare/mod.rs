@@ -6,6 +6,7 @@
 //! [`diff::render`] + [`diff::write_png_atomic`] from [`Comparison::stats`]. See
 //! `docs/compare.md` for the rules (domains, alpha, NaN, SSIM window).
 pub mod diff;
+pub mod flip;
 pub mod metrics;
 pub mod raster;
 #[cfg(test)]
@@ -53,6 +54,9 @@ pub enum CompareError {
     /// SSIM was asked for but the images have no `Y` or `R,G,B` channels.
     #[error("ssim needs a Y channel or R,G,B channels; the images have {0}")]
     NoLuminance(String),
+    /// FLIP was asked for but the images have no `Y` or `R,G,B` channels.
+    #[error("flip needs a Y channel or R,G,B channels; the images have {0}")]
+    NoColour(String),
     /// The diff output exists and `--force` was not given.
     #[error("{0}: already exists (use --force to overwrite)")]
     Exists(PathBuf),
@@ -74,17 +78,21 @@ pub enum Metric {
     /// Fraction of pixels whose largest channel difference exceeds the pixel tolerance (lower
     /// is better).
     Fraction,
+    /// Mean ꟻLIP error (NVIDIA's perceptual difference, LDR, in `[0, 1]`; lower is better);
+    /// computed only when checked. See [`flip`].
+    Flip,
 }
 
 impl Metric {
     /// Every metric, in report order.
-    pub const ALL: [Metric; 6] = [
+    pub const ALL: [Metric; 7] = [
         Metric::Rmse,
         Metric::MaxAbs,
         Metric::MeanAbs,
         Metric::Psnr,
         Metric::Ssim,
         Metric::Fraction,
+        Metric::Flip,
     ];
 
     /// The command-line / JSON name.
@@ -96,6 +104,22 @@ impl Metric {
             Metric::Psnr => "psnr",
             Metric::Ssim => "ssim",
             Metric::Fraction => "fraction",
+            Metric::Flip => "flip",
+        }
+    }
+
+    /// The shorthand flag of `compare` (without `--`) and suite-file key of a check on this
+    /// metric: `max-rmse`, `max-abs`, `max-mean-abs`, `min-psnr`, `min-ssim`, `max-fraction`,
+    /// `max-flip`.
+    pub fn check_key(self) -> &'static str {
+        match self {
+            Metric::Rmse => "max-rmse",
+            Metric::MaxAbs => "max-abs",
+            Metric::MeanAbs => "max-mean-abs",
+            Metric::Psnr => "min-psnr",
+            Metric::Ssim => "min-ssim",
+            Metric::Fraction => "max-fraction",
+            Metric::Flip => "max-flip",
         }
     }
 
@@ -121,7 +145,7 @@ impl std::str::FromStr for Metric {
             .into_iter()
             .find(|m| m.name() == s)
             .ok_or_else(|| {
-                format!("unknown metric `{s}` (expected rmse, max-abs, mean-abs, psnr, ssim or fraction)")
+                format!("unknown metric `{s}` (expected rmse, max-abs, mean-abs, psnr, ssim, fraction or flip)")
             })
     }
 }
@@ -136,6 +160,26 @@ pub struct Check {
 }
 
 impl Check {
+    /// A check from a shorthand key ([`Metric::check_key`], e.g. `max-rmse`) or a bare metric
+    /// name (`flip`, `ssim`: the threshold is a maximum or minimum as for `--metric`). A NaN
+    /// threshold is refused.
+    pub fn from_key(key: &str, threshold: f64) -> Result<Check, String> {
+        let metric = Metric::ALL
+            .into_iter()
+            .find(|m| m.check_key() == key || m.name() == key)
+            .ok_or_else(|| {
+                let keys: Vec<&str> = Metric::ALL.iter().map(|m| m.check_key()).collect();
+                format!(
+                    "unknown check `{key}` (expected {} or a metric name)",
+                    keys.join(", ")
+                )
+            })?;
+        if threshold.is_nan() {
+            return Err(format!("{key}: threshold is NaN"));
+        }
+        Ok(Check { metric, threshold })
+    }
+
     /// Whether `value` satisfies the check; NaN never does.
     pub fn passes(&self, value: f64) -> bool {
         if self.metric.higher_is_better() {
@@ -200,6 +244,9 @@ pub struct Comparison {
     pub pass: bool,
     /// Difference statistics, including the per-pixel map for the diff image.
     pub stats: DiffStats,
+    /// The per-pixel ꟻLIP error (row-major, `[0, 1]`), when `flip` was checked; the diff image
+    /// is then its magma rendering ([`flip::magma`]).
+    pub flip_map: Option<Vec<f32>>,
 }
 
 /// Either a comparison, or the reason the images cannot be compared (outside tolerance).
@@ -258,6 +305,15 @@ pub fn compare_rasters(
     } else {
         None
     };
+    let flip_map = if checks.iter().any(|c| c.metric == Metric::Flip) {
+        let srgb = |r: &Raster| flip::srgb8(r, domain);
+        match (srgb(&reference), srgb(&test)) {
+            (Some(a), Some(b)) => Some(flip::error_map(&a, &b, reference.width, reference.height)),
+            _ => return Err(CompareError::NoColour(reference.channel_names().join(","))),
+        }
+    } else {
+        None
+    };
     let mut results = Vec::new();
     for m in Metric::ALL {
         let value = match m {
@@ -268,6 +324,10 @@ pub fn compare_rasters(
             Metric::Fraction => stats.fraction(),
             Metric::Ssim => match ssim {
                 Some(v) => v,
+                None => continue,
+            },
+            Metric::Flip => match &flip_map {
+                Some(map) => flip::mean(map),
                 None => continue,
             },
         };
@@ -301,6 +361,7 @@ pub fn compare_rasters(
         metrics: results,
         pass,
         stats,
+        flip_map,
     }))
 }
 

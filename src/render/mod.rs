@@ -18,6 +18,7 @@
 #![allow(clippy::needless_range_loop)]
 
 #[cfg(target_arch = "x86_64")]
+pub mod args;
 pub mod batch;
 pub mod camera;
 pub mod container;
@@ -55,6 +56,9 @@ pub enum RenderError {
     /// Writing the image failed.
     #[error("output: {0}")]
     Output(String),
+    /// The input cannot be opened as a container (the message names the file).
+    #[error("{0}")]
+    Input(String),
 }
 
 /// What one frame did (printed by `--stats`).
