@@ -202,7 +202,7 @@ impl Suite {
         let dir = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."))
+            .unwrap_or(Path::new(""))
             .to_path_buf();
         if raw.case.is_empty() {
             return Err(ctx.err(0..0, "no [[case]] in the suite"));
@@ -307,6 +307,12 @@ impl Suite {
                     .to_string();
                 ctx.err(args_span.clone(), format!("args: {first}"))
             })?;
+            if render.threads != 0 {
+                return Err(ctx.err(
+                    args_span,
+                    "args: --threads is set by the runner (see --jobs)",
+                ));
+            }
             if render.frames.is_some_and(|f| f > 1) {
                 return Err(ctx.err(args_span, "args: --frames: a case renders one image"));
             }

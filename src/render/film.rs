@@ -46,10 +46,14 @@ impl Film {
             (bg[2] * bg[3]) as f32,
             bg[3] as f32,
         ];
+        let nudge = composite_ulp_test_hook();
         for p in &mut self.rgba {
             let k = 1.0 - p[3];
             for c in 0..4 {
                 p[c] += k * b[c];
+            }
+            if nudge {
+                p[0] = f32::from_bits(p[0].to_bits() + 1);
             }
         }
     }
@@ -148,6 +152,14 @@ impl Film {
             .to_file(tmp)
             .map_err(|e| RenderError::Output(format!("{}: {e}", tmp.display())))
     }
+}
+
+/// TEST HOOK, not a feature: with `VOLBRICK_TEST_COMPOSITE_ULP=1` in the environment the
+/// background compositing moves every pixel's red by one ULP (read once per process). The
+/// project's regression suite uses it to show that a one-ULP change in compositing is caught.
+fn composite_ulp_test_hook() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var_os("VOLBRICK_TEST_COMPOSITE_ULP").is_some_and(|v| v == "1"))
 }
 
 /// Linear → sRGB transfer curve.
