@@ -48,8 +48,9 @@ fn mean_flip_matches_flip_evaluator() {
         let want = v["mean"].as_f64().unwrap();
         let rel = (got - want).abs() / want;
         eprintln!("{pair}: volbrick {got:.6}, flip-evaluator {want:.6}, relative {rel:.2e}");
-        // 8-bit pairs: the same C++ algorithm; grey16 is rounded to 8 bits on our side
-        let tol = if pair == "grey16" { 2e-2 } else { 1e-3 };
+        // 8-bit pairs: the same algorithm on the same bytes (measured 2e-6, f32 summation);
+        // grey16 is rounded to 8 bits on our side (measured 9e-3)
+        let tol = if pair == "grey16" { 2e-2 } else { 1e-5 };
         assert!(rel <= tol, "{pair}: mean FLIP {got} vs reference {want}");
     }
 }
@@ -76,7 +77,9 @@ fn flip_error_map_matches_flip_evaluator() {
             .map(|(a, b)| (a - b).abs())
             .fold(0f32, f32::max);
         eprintln!("{pair}: largest per-pixel difference {max:.2e}");
-        let tol = if pair == "grey16" { 0.08 } else { 2e-3 };
+        // 8-bit: within the 16-bit storage step of the reference map (½ / 65535 = 7.6e-6);
+        // grey16: measured 3.2e-2 (8-bit rounding of the inputs)
+        let tol = if pair == "grey16" { 0.05 } else { 1e-5 };
         assert!(max <= tol, "{pair}: error map differs by {max}");
         // the magma picture: our colour map against the one flip-evaluator drew
         let magma = flip::magma(map, c.width, c.height);
@@ -91,7 +94,7 @@ fn flip_error_map_matches_flip_evaluator() {
             .unwrap();
         eprintln!("{pair}: magma largest code-value difference {worst}");
         if pair != "grey16" {
-            assert!(worst <= 2, "{pair}: magma map differs by {worst} code values");
+            assert_eq!(worst, 0, "{pair}: magma map differs by {worst} code values");
         }
     }
 }

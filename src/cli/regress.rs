@@ -40,7 +40,10 @@ pub struct RegressArgs {
     /// [default: regress-out beside the suite file].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Print only failing cases and the totals.
+    /// A line on stderr as each case finishes [default: on a terminal].
+    #[arg(long)]
+    pub progress: bool,
+    /// Print only failing cases and the totals; no progress lines.
     #[arg(long)]
     pub quiet: bool,
 }
@@ -75,7 +78,14 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
         bless: a.bless || env_bless,
         platform_goldens: a.platform_goldens,
     };
-    let result = match volbrick::regress::run(&suite, &opts) {
+    use std::io::IsTerminal;
+    let show = !a.quiet && (a.progress || std::io::stderr().is_terminal());
+    let progress = |c: &volbrick::regress::CaseResult, done: usize, total: usize| {
+        if show {
+            eprintln!("[{done}/{total}] {} {}", c.name, c.status.name());
+        }
+    };
+    let result = match volbrick::regress::run_with_progress(&suite, &opts, &progress) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("volbrick regress: {e}");

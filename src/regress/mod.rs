@@ -146,6 +146,9 @@ pub struct CaseResult {
     pub matched: Option<(PathBuf, MatchKind)>,
     /// The new image this run rendered.
     pub new_image: Option<PathBuf>,
+    /// A PNG of the new image when that is an EXR (`OUT/CASE/new-preview.png`), for CI pages
+    /// that show only PNGs.
+    pub preview_image: Option<PathBuf>,
     /// The diff image written (against the first golden present).
     pub diff_image: Option<PathBuf>,
     /// Size (w, h) of the new image.
@@ -199,5 +202,5 @@ impl SuiteResult {
     }
 }
 
-pub use run::{platform_key, run, RunOptions};
+pub use run::{platform_key, run, run_with_progress, RunOptions};
 pub use suite::{Case, Expect, Suite};

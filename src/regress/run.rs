@@ -110,6 +110,15 @@ fn input_key(c: &Case) -> InputKey {
 
 /// Runs the cases of `suite` that `opts.filter` selects.
 pub fn run(suite: &Suite, opts: &RunOptions) -> Result<SuiteResult, RegressError> {
+    run_with_progress(suite, opts, &|_, _, _| {})
+}
+
+/// [`run`], calling `progress(case, done, total)` as each case finishes (from worker threads).
+pub fn run_with_progress(
+    suite: &Suite,
+    opts: &RunOptions,
+    progress: &(dyn Fn(&CaseResult, usize, usize) + Sync),
+) -> Result<SuiteResult, RegressError> {
     let start = Instant::now();
     if !(1..=MAX_REPEAT).contains(&opts.repeat) {
         return Err(RegressError::Usage(format!(
@@ -163,12 +172,17 @@ pub fn run(suite: &Suite, opts: &RunOptions) -> Result<SuiteResult, RegressError
             })
             .collect()
     });
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let total = cases.len();
     let mut results: Vec<CaseResult> = pool.install(|| {
         cases
             .par_iter()
             .map(|c| {
                 let input = &prepared[&input_key(c)];
-                run_case(c, input, opts, threads, platform.as_deref())
+                let r = run_case(c, input, opts, threads, platform.as_deref());
+                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                progress(&r, n, total);
+                r
             })
             .collect()
     });
@@ -203,6 +217,22 @@ pub fn run(suite: &Suite, opts: &RunOptions) -> Result<SuiteResult, RegressError
     })
 }
 
+#[cfg(test)]
+mod tests {
+    use super::matches_filter;
+
+    #[test]
+    fn filter_is_a_glob_or_a_substring() {
+        assert!(matches_filter("dvr", "ct-dvr-front"));
+        assert!(!matches_filter("mip", "ct-dvr"));
+        assert!(matches_filter("ct-*", "ct-dvr"));
+        assert!(!matches_filter("ct-*", "mr-ct-dvr"));
+        assert!(matches_filter("*-dvr", "ct-dvr"));
+        assert!(matches_filter("c?-d*", "ct-dvr"));
+        assert!(!matches_filter("c?-d", "ct-dvr"));
+    }
+}
+
 fn error_result(c: &Case, msg: String, seconds: f64) -> CaseResult {
     CaseResult {
         name: c.name.clone(),
@@ -212,6 +242,7 @@ fn error_result(c: &Case, msg: String, seconds: f64) -> CaseResult {
         goldens: Vec::new(),
         matched: None,
         new_image: None,
+        preview_image: None,
         diff_image: None,
         new_size: None,
         blessed: Vec::new(),
@@ -287,7 +318,8 @@ fn run_case(
     let dir = opts.out_dir.join(&c.name);
     let new_path = dir.join(format!("new.{}", c.ext));
     let diff_path = dir.join("diff.png");
-    for stale in [&new_path, &diff_path] {
+    let preview_path = dir.join("new-preview.png");
+    for stale in [&new_path, &diff_path, &preview_path] {
         let _ = std::fs::remove_file(stale);
     }
     if let Err(e) = std::fs::create_dir_all(&dir) {
@@ -335,11 +367,19 @@ fn run_case(
         goldens: Vec::new(),
         matched: None,
         new_image: Some(new_path.clone()),
+        preview_image: None,
         diff_image: None,
         new_size: Some((film.width, film.height)),
         blessed: Vec::new(),
         seconds: 0.0,
     };
+    if c.ext == "exr" {
+        if let Some(png) = super::report::thumbnail(&new_path, usize::MAX) {
+            if super::report::write_atomic(&preview_path, &png).is_ok() {
+                res.preview_image = Some(preview_path.clone());
+            }
+        }
+    }
     let differing: Vec<(usize, usize)> = films
         .iter()
         .enumerate()

@@ -2,7 +2,6 @@
 //! thumbnails inline as `data:` PNGs, the metrics with pass/fail, and each golden's outcome. No
 //! external resource: it opens offline, from a CI artifact or an e-mail attachment.
 use super::super::{CaseResult, GoldenOutcome, SuiteResult};
-use crate::compare::raster::{self, FileKind};
 use base64::Engine;
 use std::path::Path;
 
@@ -24,55 +23,8 @@ fn esc(s: &str) -> String {
     o
 }
 
-/// An image file (PNG or EXR) as a PNG thumbnail: RGB (or grey) as displayed — PNG code values
-/// as stored, EXR linear values clamped and sRGB-encoded — alpha dropped, at most
-/// [`THUMB_MAX`] pixels on its long side. `None` when it cannot be read.
-pub fn thumbnail(path: &Path) -> Option<Vec<u8>> {
-    use image::ImageEncoder;
-    let r = raster::load(path).ok()?;
-    let planes: [&[f32]; 3] = match (r.channel("R"), r.channel("G"), r.channel("B")) {
-        (Some(a), Some(b), Some(c)) => [&a.data, &b.data, &c.data],
-        _ => {
-            let y = &r.channel("Y")?.data;
-            [y, y, y]
-        }
-    };
-    let exr = r.kind == FileKind::Exr;
-    let long = r.width.max(r.height);
-    let (tw, th) = if long > THUMB_MAX {
-        (
-            (r.width * THUMB_MAX / long).max(1),
-            (r.height * THUMB_MAX / long).max(1),
-        )
-    } else {
-        (r.width, r.height)
-    };
-    let mut rgb = Vec::with_capacity(tw * th * 3);
-    for y in 0..th {
-        let sy = y * r.height / th;
-        for x in 0..tw {
-            let sx = x * r.width / tw;
-            for p in planes {
-                let v = p[sy * r.width + sx];
-                let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
-                let v = if exr {
-                    crate::render::film::srgb_encode(v)
-                } else {
-                    v
-                };
-                rgb.push((v * 255.0).round() as u8);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut out)
-        .write_image(&rgb, tw as u32, th as u32, image::ExtendedColorType::Rgb8)
-        .ok()?;
-    Some(out)
-}
-
 fn img(path: Option<&Path>, label: &str) -> String {
-    match path.and_then(|p| thumbnail(p).map(|b| (p, b))) {
+    match path.and_then(|p| super::thumbnail(p, THUMB_MAX).map(|b| (p, b))) {
         Some((p, bytes)) => format!(
             "<figure><img alt=\"{label}: {}\" title=\"{}\" src=\"data:image/png;base64,{}\"><figcaption>{label}</figcaption></figure>",
             esc(&p.display().to_string()),

@@ -17,7 +17,12 @@ fn system_out(c: &CaseResult) -> String {
     for g in &c.goldens {
         s.push_str(&format!("golden: {}\n", clean(&g.path.display().to_string())));
     }
-    for p in c.new_image.iter().chain(c.diff_image.iter()) {
+    if let (Some(n), Some(_)) = (&c.new_image, &c.preview_image) {
+        s.push_str(&format!("new image: {}\n", clean(&n.display().to_string())));
+    }
+    // the images a CI page can show: the new image (its PNG preview for an EXR) and the diff
+    let shown = c.preview_image.as_ref().or(c.new_image.as_ref());
+    for p in shown.into_iter().chain(c.diff_image.iter()) {
         s.push_str(&format!("[[ATTACHMENT|{}]]\n", clean(&p.display().to_string())));
     }
     for p in &c.blessed {

@@ -8,6 +8,53 @@ use super::{CaseResult, GoldenOutcome, SuiteResult};
 use std::io::Write;
 use std::path::Path;
 
+/// An image file (PNG or EXR) as a PNG thumbnail: RGB (or grey) as displayed — PNG code values
+/// as stored, EXR linear values clamped and sRGB-encoded — alpha dropped, at most
+/// `max_side` pixels on its long side. `None` when it cannot be read.
+pub fn thumbnail(path: &Path, max_side: usize) -> Option<Vec<u8>> {
+    use image::ImageEncoder;
+    let r = crate::compare::raster::load(path).ok()?;
+    let planes: [&[f32]; 3] = match (r.channel("R"), r.channel("G"), r.channel("B")) {
+        (Some(a), Some(b), Some(c)) => [&a.data, &b.data, &c.data],
+        _ => {
+            let y = &r.channel("Y")?.data;
+            [y, y, y]
+        }
+    };
+    let exr = r.kind == crate::compare::raster::FileKind::Exr;
+    let long = r.width.max(r.height);
+    let (tw, th) = if long > max_side {
+        (
+            (r.width * max_side / long).max(1),
+            (r.height * max_side / long).max(1),
+        )
+    } else {
+        (r.width, r.height)
+    };
+    let mut rgb = Vec::with_capacity(tw * th * 3);
+    for y in 0..th {
+        let sy = y * r.height / th;
+        for x in 0..tw {
+            let sx = x * r.width / tw;
+            for p in planes {
+                let v = p[sy * r.width + sx];
+                let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
+                let v = if exr {
+                    crate::render::film::srgb_encode(v)
+                } else {
+                    v
+                };
+                rgb.push((v * 255.0).round() as u8);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut out)
+        .write_image(&rgb, tw as u32, th as u32, image::ExtendedColorType::Rgb8)
+        .ok()?;
+    Some(out)
+}
+
 /// Writes `bytes` to `path` through a temporary file beside it and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), super::RegressError> {
     let err = |e: std::io::Error| super::RegressError::Io {
