@@ -109,7 +109,12 @@ fn identical_images_have_zero_flip_and_cli_reports_it() {
         .args(["--metric", "flip", "--threshold", "0", "--json"])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["metrics"]["flip"]["value"].as_f64(), Some(0.0));
 }
@@ -122,7 +127,14 @@ fn cli_flip_threshold_fails_and_writes_the_magma_error_map() {
         .arg("compare")
         .arg(dir().join("rgb8_ref.png"))
         .arg(dir().join("rgb8_test.png"))
-        .args(["--metric", "flip", "--threshold", "0.05", "--json", "--diff"])
+        .args([
+            "--metric",
+            "flip",
+            "--threshold",
+            "0.05",
+            "--json",
+            "--diff",
+        ])
         .arg(&diff)
         .output()
         .unwrap();

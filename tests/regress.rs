@@ -99,7 +99,8 @@ fn own_suite_passes_with_valid_junit_and_its_expected_failure_fails() {
     assert!(xml.contains("[[ATTACHMENT|"));
     let page = std::fs::read_to_string(&html).unwrap();
     // self-contained: every image inline, nothing fetched
-    assert!(page.matches("src=\"data:image/png;base64,").count() >= 9 * 2);
+    // exact matches show their picture once; the expected failure golden, new and diff
+    assert_eq!(page.matches("src=\"data:image/png;base64,").count(), 8 + 3);
     assert!(!page.contains("src=\"http") && !page.contains("href=\"http"));
     assert!(!page.contains("<link"));
     eprintln!(
@@ -108,6 +109,20 @@ fn own_suite_passes_with_valid_junit_and_its_expected_failure_fails() {
         xml.len(),
         std::fs::read(&md).unwrap().len()
     );
+    // goldens carry no time or software attribute (EXR) and no text/time chunk (PNG)
+    for e in std::fs::read_dir(root().join("tests/regress/goldens")).unwrap() {
+        let bytes = std::fs::read(e.unwrap().path()).unwrap();
+        for word in [
+            &b"capDate"[..],
+            b"software",
+            b"utcOffset",
+            b"tIME",
+            b"tEXt",
+            b"iTXt",
+        ] {
+            assert!(!bytes.windows(word.len()).any(|w| w == word));
+        }
+    }
     let summary = std::fs::read_to_string(&md).unwrap();
     assert!(summary.contains("| ✅ | `dvr` | pass |"), "{summary}");
 }
@@ -122,7 +137,11 @@ fn own_suite_copy(t: &Path) -> PathBuf {
         t.join("fixtures/sample/ct_phantom.nrrd"),
     )
     .unwrap();
-    std::fs::copy(root().join("tests/regress/suite.toml"), dst.join("suite.toml")).unwrap();
+    std::fs::copy(
+        root().join("tests/regress/suite.toml"),
+        dst.join("suite.toml"),
+    )
+    .unwrap();
     for e in std::fs::read_dir(root().join("tests/regress/goldens")).unwrap() {
         let e = e.unwrap();
         std::fs::copy(e.path(), dst.join("goldens").join(e.file_name())).unwrap();
@@ -238,11 +257,17 @@ golden = "g/mip.png"
         .unwrap();
     let v: serde_json::Value = serde_json::from_slice(&cmp.stdout).unwrap();
     let rmse = v["metrics"]["rmse"]["value"].as_f64().unwrap();
-    assert!(line.contains(&format!("rmse {rmse:.6e} > 1.000000e-4")), "{line} vs {rmse}");
+    assert!(
+        line.contains(&format!("rmse {rmse:.6e} > 1.000000e-4")),
+        "{line} vs {rmse}"
+    );
     assert!(line.contains("diff.png"));
     xmllint_valid(&junit);
     let xml = std::fs::read_to_string(&junit).unwrap();
-    assert!(xml.contains("<failure message=\"") && xml.contains("rmse"), "{xml}");
+    assert!(
+        xml.contains("<failure message=\"") && xml.contains("rmse"),
+        "{xml}"
+    );
     assert!(xml.contains("diff.png]]"), "{xml}");
 }
 
@@ -290,7 +315,10 @@ golden = "goldens/iso.png"
 fn two_accepted_goldens_either_passes_and_the_other_is_unused() {
     let sm = Small::new();
     sm.golden("g/a.exr", &["--mode", "dvr", "--size", "16x16"]);
-    sm.golden("g/b.exr", &["--mode", "dvr", "--size", "16x16", "--azimuth", "40"]);
+    sm.golden(
+        "g/b.exr",
+        &["--mode", "dvr", "--size", "16x16", "--azimuth", "40"],
+    );
     let suite = sm.suite(
         r#"
 [[case]]
@@ -319,7 +347,9 @@ golden = ["g/a.exr", "g/b.exr"]
     assert!(line("front").contains("a.exr (exact bytes)"), "{text}");
     assert!(line("turned").contains("b.exr (exact bytes)"), "{text}");
     assert!(text.contains("unused golden") && text.contains("b.exr (no match"));
-    assert!(std::fs::read_to_string(&html).unwrap().contains("Unused goldens"));
+    assert!(std::fs::read_to_string(&html)
+        .unwrap()
+        .contains("Unused goldens"));
 }
 
 #[test]
@@ -347,7 +377,11 @@ fn bad_suite_files_name_the_line_and_exit_2() {
         let o = regress(&[s(&suite)], &[]);
         assert_eq!(o.status.code(), Some(2), "{body}: {}", err(&o));
         let want = format!("suite.toml:{line}:");
-        assert!(err(&o).contains(&want), "{body}: wanted {want} in {}", err(&o));
+        assert!(
+            err(&o).contains(&want),
+            "{body}: wanted {want} in {}",
+            err(&o)
+        );
     }
 }
 
@@ -397,14 +431,23 @@ golden = "g/s.png"
     let text = out(&o);
     assert_eq!(o.status.code(), Some(1), "{text}");
     let lines: Vec<&str> = text.lines().collect();
-    assert!(lines[0].starts_with("ERROR") && lines[0].contains("c-broken"), "{text}");
+    assert!(
+        lines[0].starts_with("ERROR") && lines[0].contains("c-broken"),
+        "{text}"
+    );
     assert!(lines[0].contains("no such file"), "{text}");
-    assert!(lines[1].starts_with("FAIL") && lines[1].contains("b-size"), "{text}");
+    assert!(
+        lines[1].starts_with("FAIL") && lines[1].contains("b-size"),
+        "{text}"
+    );
     assert!(
         lines[1].contains("golden is 24×20, new image is 20×20"),
         "{text}"
     );
-    assert!(lines[2].starts_with("pass") && lines[2].contains("a-ok"), "{text}");
+    assert!(
+        lines[2].starts_with("pass") && lines[2].contains("a-ok"),
+        "{text}"
+    );
     xmllint_valid(&junit);
     let xml = std::fs::read_to_string(&junit).unwrap();
     assert!(xml.find("c-broken").unwrap() < xml.find("a-ok").unwrap());

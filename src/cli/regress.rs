@@ -71,7 +71,10 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
         }
     };
     let opts = RunOptions {
-        out_dir: a.out.clone().unwrap_or_else(|| suite.dir.join("regress-out")),
+        out_dir: a
+            .out
+            .clone()
+            .unwrap_or_else(|| suite.dir.join("regress-out")),
         jobs: a.jobs,
         filter: a.filter.clone(),
         repeat: a.repeat,
@@ -92,7 +95,8 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
             return Ok(2);
         }
     };
-    let outputs: [(&Option<PathBuf>, fn(&volbrick::regress::SuiteResult) -> String); 3] = [
+    type Make = fn(&volbrick::regress::SuiteResult) -> String;
+    let outputs: [(&Option<PathBuf>, Make); 3] = [
         (&a.junit, report::junit::xml),
         (&a.markdown, report::markdown::markdown),
         (&a.html, report::html::html),

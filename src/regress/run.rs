@@ -1,7 +1,9 @@
 //! Running a suite: inputs converted once, cases rendered in parallel (cases × threads ≤ cores),
 //! each new image checked against its goldens, then `--bless` from this run's images.
 use super::suite::{Case, Expect, Suite};
-use super::{CaseResult, GoldenOutcome, GoldenResult, MatchKind, RegressError, Status, SuiteResult};
+use super::{
+    CaseResult, GoldenOutcome, GoldenResult, MatchKind, RegressError, Status, SuiteResult,
+};
 use crate::compare::raster::{self, Mismatch, Raster};
 use crate::compare::{compare_rasters, diff, Outcome};
 use crate::render::args::{render_frames, Prepared};
@@ -135,7 +137,11 @@ pub fn run_with_progress(
     let cases: Vec<&Case> = suite
         .cases
         .iter()
-        .filter(|c| opts.filter.as_deref().is_none_or(|p| matches_filter(p, &c.name)))
+        .filter(|c| {
+            opts.filter
+                .as_deref()
+                .is_none_or(|p| matches_filter(p, &c.name))
+        })
         .collect();
     if cases.is_empty() {
         return Err(RegressError::Usage(format!(
@@ -217,22 +223,6 @@ pub fn run_with_progress(
     })
 }
 
-#[cfg(test)]
-mod tests {
-    use super::matches_filter;
-
-    #[test]
-    fn filter_is_a_glob_or_a_substring() {
-        assert!(matches_filter("dvr", "ct-dvr-front"));
-        assert!(!matches_filter("mip", "ct-dvr"));
-        assert!(matches_filter("ct-*", "ct-dvr"));
-        assert!(!matches_filter("ct-*", "mr-ct-dvr"));
-        assert!(matches_filter("*-dvr", "ct-dvr"));
-        assert!(matches_filter("c?-d*", "ct-dvr"));
-        assert!(!matches_filter("c?-d", "ct-dvr"));
-    }
-}
-
 fn error_result(c: &Case, msg: String, seconds: f64) -> CaseResult {
     CaseResult {
         name: c.name.clone(),
@@ -280,7 +270,11 @@ fn same_pixels(a: &Raster, b: &Raster) -> bool {
 }
 
 fn fmt_metric(m: &crate::compare::MetricResult) -> String {
-    let op = if m.metric.higher_is_better() { "<" } else { ">" };
+    let op = if m.metric.higher_is_better() {
+        "<"
+    } else {
+        ">"
+    };
     match m.threshold {
         Some(t) => format!("{} {:.6e} {op} {:.6e}", m.metric.name(), m.value, t),
         None => format!("{} {:.6e}", m.metric.name(), m.value),
@@ -444,8 +438,7 @@ fn run_case(
             Ok(Outcome::Compared(cmp)) => {
                 if !diff_written {
                     let rgb = diff::image(&cmp, None);
-                    if diff::write_png_atomic(&diff_path, &rgb, cmp.width, cmp.height, true)
-                        .is_ok()
+                    if diff::write_png_atomic(&diff_path, &rgb, cmp.width, cmp.height, true).is_ok()
                     {
                         diff_written = true;
                     }
@@ -502,10 +495,7 @@ fn run_case(
             }
             Status::Pass => {
                 res.status = Status::UnexpectedPass;
-                res.message = format!(
-                    "expected to fail, but {} (expect = \"fail\")",
-                    res.message
-                );
+                res.message = format!("expected to fail, but {} (expect = \"fail\")", res.message);
             }
             _ => {}
         }
@@ -595,4 +585,20 @@ fn copy_atomic(from: &Path, to: &Path) -> Result<(), String> {
         let _ = std::fs::remove_file(&tmp);
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::matches_filter;
+
+    #[test]
+    fn filter_is_a_glob_or_a_substring() {
+        assert!(matches_filter("dvr", "ct-dvr-front"));
+        assert!(!matches_filter("mip", "ct-dvr"));
+        assert!(matches_filter("ct-*", "ct-dvr"));
+        assert!(!matches_filter("ct-*", "mr-ct-dvr"));
+        assert!(matches_filter("*-dvr", "ct-dvr"));
+        assert!(matches_filter("c?-d*", "ct-dvr"));
+        assert!(!matches_filter("c?-d", "ct-dvr"));
+    }
 }

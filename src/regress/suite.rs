@@ -169,8 +169,7 @@ fn valid_name(n: &str) -> bool {
         && n.len() <= 128
         && n != "."
         && n != ".."
-        && n
-            .chars()
+        && n.chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
 }
 

@@ -471,8 +471,8 @@ pub fn render_frames(
     threads: usize,
     mut each: impl FnMut(u32, Film, Vec<(&'static str, FrameStats)>) -> Result<(), RenderError>,
 ) -> Result<(), RenderError> {
-    let reader = ContainerReader::open(container)
-        .map_err(|e| RenderError::Input(e.with_file(input)))?;
+    let reader =
+        ContainerReader::open(container).map_err(|e| RenderError::Input(e.with_file(input)))?;
     let src = ContainerSource::new(reader)?;
     let cap = scene.cache_mb.unwrap_or(1024).saturating_mul(1 << 20);
     let mut r = Renderer::new(&src, threads, cap)?;

@@ -1,7 +1,7 @@
 //! The self-contained HTML report: one row per case (failures first) with golden, new and diff
 //! thumbnails inline as `data:` PNGs, the metrics with pass/fail, and each golden's outcome. No
 //! external resource: it opens offline, from a CI artifact or an e-mail attachment.
-use super::super::{CaseResult, GoldenOutcome, SuiteResult};
+use super::super::{CaseResult, GoldenOutcome, MatchKind, SuiteResult};
 use base64::Engine;
 use std::path::Path;
 
@@ -47,17 +47,17 @@ fn outcome_text(o: &GoldenOutcome) -> String {
 }
 
 fn row(c: &CaseResult) -> String {
-    let cls = if c.status.is_failure() { "fail" } else { "pass" };
-    let golden = c
-        .matched
-        .as_ref()
-        .map(|m| m.0.as_path())
-        .or_else(|| {
-            c.goldens
-                .iter()
-                .find(|g| !matches!(g.outcome, GoldenOutcome::Missing))
-                .map(|g| g.path.as_path())
-        });
+    let cls = if c.status.is_failure() {
+        "fail"
+    } else {
+        "pass"
+    };
+    let golden = c.matched.as_ref().map(|m| m.0.as_path()).or_else(|| {
+        c.goldens
+            .iter()
+            .find(|g| !matches!(g.outcome, GoldenOutcome::Missing))
+            .map(|g| g.path.as_path())
+    });
     let mut metrics = String::new();
     for m in super::deciding_metrics(c) {
         let verdict = match m.pass {
@@ -68,7 +68,11 @@ fn row(c: &CaseResult) -> String {
         let thr = m
             .threshold
             .map(|t| {
-                let op = if m.metric.higher_is_better() { "≥" } else { "≤" };
+                let op = if m.metric.higher_is_better() {
+                    "≥"
+                } else {
+                    "≤"
+                };
                 format!("{op} {t:.4e}")
             })
             .unwrap_or_default();
@@ -98,19 +102,35 @@ fn row(c: &CaseResult) -> String {
             esc(&b.display().to_string())
         ));
     }
+    // an exact or pixel-identical match shows the picture once (half the page for a green run)
+    let identical = matches!(
+        c.matched,
+        Some((_, MatchKind::Exact)) | Some((_, MatchKind::Pixels))
+    );
+    let thumbs = if identical {
+        format!(
+            "{}<figure class=\"none\"><div>identical</div><figcaption>diff</figcaption></figure>",
+            img(c.new_image.as_deref(), "golden = new")
+        )
+    } else {
+        format!(
+            "{}{}{}",
+            img(golden, "golden"),
+            img(c.new_image.as_deref(), "new"),
+            img(c.diff_image.as_deref(), "diff")
+        )
+    };
     let size = c
         .new_size
         .map(|(w, h)| format!(" · {w}×{h}"))
         .unwrap_or_default();
     format!(
-        "<tr class=\"{cls}\" data-status=\"{cls}\"><td><span class=\"badge {cls}\">{}</span><div class=\"name\">{}</div><div class=\"small\">line {} · {:.2} s{size}</div></td><td class=\"thumbs\">{}{}{}</td><td><p>{}</p>{metrics}<ul>{goldens}</ul></td></tr>\n",
+        "<tr class=\"{cls}\" data-status=\"{cls}\"><td><span class=\"badge {cls}\">{}</span><div class=\"name\">{}</div><div class=\"small\">line {} · {:.2} s{size}</div></td><td class=\"thumbs\">{}</td><td><p>{}</p>{metrics}<ul>{goldens}</ul></td></tr>\n",
         esc(c.status.name()),
         esc(&c.name),
         c.line,
         c.seconds,
-        img(golden, "golden"),
-        img(c.new_image.as_deref(), "new"),
-        img(c.diff_image.as_deref(), "diff"),
+        thumbs,
         esc(&c.message)
     )
 }
@@ -157,7 +177,9 @@ pub fn html(r: &SuiteResult) -> String {
         esc(&r.path.display().to_string()),
         env!("CARGO_PKG_VERSION")
     ));
-    s.push_str("<p><label><input type=\"checkbox\" id=\"only-failures\"> show failures only</label></p>\n");
+    s.push_str(
+        "<p><label><input type=\"checkbox\" id=\"only-failures\"> show failures only</label></p>\n",
+    );
     s.push_str("<table class=\"cases\"><tbody>\n");
     for c in &r.cases {
         s.push_str(&row(c));

@@ -8,14 +8,19 @@ use quick_xml::Writer;
 /// XML 1.0 forbids most control characters even escaped; they are dropped.
 fn clean(s: &str) -> String {
     s.chars()
-        .filter(|&c| matches!(c, '\t' | '\n' | '\r') || (c >= ' ' && c != '\u{FFFE}' && c != '\u{FFFF}'))
+        .filter(|&c| {
+            matches!(c, '\t' | '\n' | '\r') || (c >= ' ' && c != '\u{FFFE}' && c != '\u{FFFF}')
+        })
         .collect()
 }
 
 fn system_out(c: &CaseResult) -> String {
     let mut s = format!("{}\n", clean(&c.message));
     for g in &c.goldens {
-        s.push_str(&format!("golden: {}\n", clean(&g.path.display().to_string())));
+        s.push_str(&format!(
+            "golden: {}\n",
+            clean(&g.path.display().to_string())
+        ));
     }
     if let (Some(n), Some(_)) = (&c.new_image, &c.preview_image) {
         s.push_str(&format!("new image: {}\n", clean(&n.display().to_string())));
@@ -23,7 +28,10 @@ fn system_out(c: &CaseResult) -> String {
     // the images a CI page can show: the new image (its PNG preview for an EXR) and the diff
     let shown = c.preview_image.as_ref().or(c.new_image.as_ref());
     for p in shown.into_iter().chain(c.diff_image.iter()) {
-        s.push_str(&format!("[[ATTACHMENT|{}]]\n", clean(&p.display().to_string())));
+        s.push_str(&format!(
+            "[[ATTACHMENT|{}]]\n",
+            clean(&p.display().to_string())
+        ));
     }
     for p in &c.blessed {
         s.push_str(&format!("blessed: {}\n", clean(&p.display().to_string())));
@@ -103,7 +111,11 @@ pub fn xml(r: &SuiteResult) -> String {
     if !r.unused_goldens.is_empty() {
         let mut s = String::new();
         for (case, g) in &r.unused_goldens {
-            s.push_str(&format!("unused golden ({}): {}\n", clean(case), clean(&g.display().to_string())));
+            s.push_str(&format!(
+                "unused golden ({}): {}\n",
+                clean(case),
+                clean(&g.display().to_string())
+            ));
         }
         ev(Event::Start(BytesStart::new("system-out")));
         ev(Event::Text(BytesText::new(&s)));

@@ -25,7 +25,11 @@ pub fn markdown(r: &SuiteResult) -> String {
             .iter()
             .filter(|m| m.threshold.is_some())
             .map(|m| {
-                let v = if m.pass == Some(false) { "fail" } else { "pass" };
+                let v = if m.pass == Some(false) {
+                    "fail"
+                } else {
+                    "pass"
+                };
                 format!("{} {:.4e} ({v})", m.metric.name(), m.value)
             })
             .collect();
@@ -43,7 +47,11 @@ pub fn markdown(r: &SuiteResult) -> String {
     if !r.unused_goldens.is_empty() {
         s.push_str("\n**Unused goldens** (no case matched them this run; a stale alternate can hide a regression):\n\n");
         for (case, g) in &r.unused_goldens {
-            s.push_str(&format!("- `{}`: `{}`\n", cell(case), cell(&g.display().to_string())));
+            s.push_str(&format!(
+                "- `{}`: `{}`\n",
+                cell(case),
+                cell(&g.display().to_string())
+            ));
         }
     }
     s
