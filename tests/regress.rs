@@ -177,7 +177,9 @@ fn one_ulp_change_in_compositing_fails_then_bless_and_rerun_pass() {
             "{name} not blessed:\n{text}"
         );
     }
+    // never the expected failure, never a passing case (one ULP does not change the 8-bit PNG)
     assert!(!text.contains("blessed dvr-turned-must-fail"));
+    assert!(!text.contains("blessed dvr-png-flip"));
     let o = regress(&[s(&suite)], &ulp);
     assert_eq!(o.status.code(), Some(0), "{}{}", out(&o), err(&o));
     // and the unperturbed renderer now differs from the blessed goldens

@@ -589,7 +589,22 @@ fn copy_atomic(from: &Path, to: &Path) -> Result<(), String> {
 
 #[cfg(test)]
 mod tests {
-    use super::matches_filter;
+    use super::{film_differences, matches_filter};
+    use crate::render::film::Film;
+
+    #[test]
+    fn repeat_sees_a_one_bit_difference_in_colour_or_depth() {
+        let a = Film::empty(4, 3);
+        let mut b = a.clone();
+        assert_eq!(film_differences(&a, &b, true), 0);
+        b.rgba[5][2] = f32::from_bits(b.rgba[5][2].to_bits() + 1);
+        assert_eq!(film_differences(&a, &b, false), 1);
+        let mut c = a.clone();
+        c.depth[7] = 1.0;
+        assert_eq!(film_differences(&a, &c, false), 0);
+        assert_eq!(film_differences(&a, &c, true), 1);
+        assert_eq!(film_differences(&a, &Film::empty(3, 4), false), 12);
+    }
 
     #[test]
     fn filter_is_a_glob_or_a_substring() {
