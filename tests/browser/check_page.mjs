@@ -57,6 +57,21 @@ const CHECKS = {
     if (stored.length === 0) fail('no rows after sorting');
     console.log(`  brick table: ${total} rows on the first page, search and sort work`);
   },
+  // The regress report: one row per case; a failing row shows golden, new and diff pictures;
+  // "show failures only" hides the passing rows and shows them again.
+  async 'regress-report'(page, fail) {
+    const rows = await page.$$eval('tr[data-status]', (rs) => rs.map((r) => ({ s: r.dataset.status, imgs: r.querySelectorAll('img').length })));
+    if (rows.length === 0) fail('no case rows');
+    const failing = rows.filter((r) => r.s === 'fail');
+    for (const r of failing) if (r.imgs !== 3) fail(`a failing row shows ${r.imgs} pictures, not golden, new and diff`);
+    for (const r of rows) if (r.imgs < 1) fail('a row without a picture');
+    const visible = () => page.$$eval('tr[data-status]', (rs) => rs.filter((r) => r.offsetParent !== null).length);
+    await page.check('#only-failures');
+    if ((await visible()) !== failing.length) fail(`failures only: ${await visible()} rows shown, ${failing.length} failing`);
+    await page.uncheck('#only-failures');
+    if ((await visible()) !== rows.length) fail('unchecking "failures only" did not show every row again');
+    console.log(`  ${rows.length} cases, ${failing.length} failing with golden/new/diff, the failures-only switch works`);
+  },
 };
 
 function usage(msg) {

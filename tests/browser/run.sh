@@ -97,5 +97,13 @@ page() {
 
 page inspect --check inspect-slider -- "$bin" inspect "$work/ct.vbk" --html "$out/inspect.html"
 
+# The regression report of the project's own suite (tests/regress): passing, and with the
+# one-ULP compositing test hook, where every exact case fails with golden, new and diff.
+page regress --check regress-report -- "$bin" regress "$root/tests/regress/suite.toml" \
+  --out "$work/regress-out" --html "$out/regress.html" --quiet
+page regress-failing --check regress-report --exit 1 -- env VOLBRICK_TEST_COMPOSITE_ULP=1 \
+  "$bin" regress "$root/tests/regress/suite.toml" --out "$work/regress-failing-out" \
+  --html "$out/regress-failing.html" --quiet
+
 echo "browser tests: $passed passed, $failed failed ($(($(date +%s) - t_start)) s)"
 [ "$failed" = 0 ]
