@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use volbrick_source::{Header, SourceError};
 
+pub mod flags;
+
 /// Everything `convert` needs.
 #[derive(Debug, Clone)]
 pub struct ConvertOptions {
@@ -23,6 +25,8 @@ pub struct ConvertOptions {
     /// The command line as typed, recorded in provenance without flags that do not change the
     /// output (`--threads`, `--progress`, `--quiet`, `--force`, `--no-fsync`, `-o`).
     pub command_line: Vec<String>,
+    /// Record the completion fingerprint ([`crate::batch::fingerprint`]) in the provenance.
+    pub fingerprint: bool,
 }
 
 /// What `convert` did.
@@ -69,6 +73,7 @@ const NON_CONTENT_FLAGS: &[(&str, bool)] = &[
     ("--force", false),
     ("--no-fsync", false),
     ("--buffered-io", false),
+    ("--fingerprint", false),
 ];
 
 /// The command line as recorded in provenance (see [`ConvertOptions::command_line`]).
@@ -124,6 +129,13 @@ pub fn convert(
     let mut src = open_input(&opts.inputs, &opts.input)?;
     let header = src.header().clone();
     let format = src.format_name();
+    let fingerprint = opts.fingerprint.then(|| {
+        let files = crate::batch::fingerprint::files_of(&*src, &opts.inputs);
+        crate::batch::fingerprint::Fingerprint::compute(
+            &canonical_command(&opts.command_line),
+            &files,
+        )
+    });
     let levels = pyramid::plan_for(&header, &opts.build);
     let mut writer =
         ContainerWriter::create(&opts.output, &header, &levels, &opts.build, opts.writer)?;
@@ -134,14 +146,18 @@ pub fn convert(
         .iter()
         .map(|p| json!({"name": p.to_string_lossy(), "bytes": input_size(p)}))
         .collect();
+    let mut provenance = json!({
+        "tool": "volbrick",
+        "version": env!("CARGO_PKG_VERSION"),
+        "command": canonical_command(&opts.command_line),
+        "inputs": inputs,
+        "reader": format,
+    });
+    if let Some(fp) = fingerprint {
+        provenance["fingerprint"] = fp.to_json();
+    }
     let meta = json!({
-        "provenance": {
-            "tool": "volbrick",
-            "version": env!("CARGO_PKG_VERSION"),
-            "command": canonical_command(&opts.command_line),
-            "inputs": inputs,
-            "reader": format,
-        },
+        "provenance": provenance,
         "pyramid": {
             "filter": opts.build.filter.name(),
             "halving": format!("{:?}", opts.build.halving).to_lowercase(),

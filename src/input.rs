@@ -88,6 +88,9 @@ impl VolumeSource for Overridden {
     fn format_name(&self) -> &'static str {
         self.inner.format_name()
     }
+    fn input_files(&self) -> Vec<PathBuf> {
+        self.inner.input_files()
+    }
 }
 
 /// Opens `inputs` as one volume source, applying geometry overrides.

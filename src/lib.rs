@@ -5,6 +5,7 @@
 //! `VolumeSource` for any level, feeding `inspect`, `verify`, `extract` and the renderer.
 #![deny(missing_docs)]
 
+pub mod batch;
 pub mod compare;
 pub mod container;
 pub mod convert;

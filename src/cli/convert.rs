@@ -1,17 +1,12 @@
 //! `volbrick convert`.
-use super::{bytes, set_threads, triple};
+use super::{bytes, set_threads};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
-use volbrick::container::{Codec, WriterOptions};
+use volbrick::container::WriterOptions;
+use volbrick::convert::flags::ConvertFlags;
 use volbrick::convert::{convert, ConvertOptions};
-use volbrick::input::{InputFormat, InputOptions};
-use volbrick::pyramid::plan::Halving;
-use volbrick::pyramid::{BuildOptions, Filter};
-use volbrick::source::endian::Endian;
-use volbrick::source::VoxelType;
-use volbrick_raw::RawOptions;
 
 /// Arguments of `convert`.
 #[derive(Args, Debug)]
@@ -22,51 +17,9 @@ pub struct ConvertArgs {
     /// Output container (.vbk).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Force the input format instead of detecting it from content and extension.
-    #[arg(long, value_parser = clap::value_parser!(InputFormat))]
-    pub format: Option<InputFormat>,
-    /// Raw input: voxels along x,y,z.
-    #[arg(long, value_parser = triple::<u64>, value_name = "X,Y,Z")]
-    pub dims: Option<[u64; 3]>,
-    /// Raw input: voxel type (u8 i8 u16 i16 u32 i32 u64 i64 f32 f64).
-    #[arg(long = "type", value_name = "T")]
-    pub voxel_type: Option<String>,
-    /// Raw input: byte order of the file.
-    #[arg(long, default_value = "little", value_parser = ["little", "big"])]
-    pub endian: String,
-    /// Raw input: bytes to skip before the voxels.
-    #[arg(long, default_value_t = 0)]
-    pub header_bytes: u64,
-    /// Raw input: components per voxel (1–4, interleaved).
-    #[arg(long, default_value_t = 1)]
-    pub components: u32,
-    /// Override the spacing (any input).
-    #[arg(long, value_parser = triple::<f64>, value_name = "SX,SY,SZ")]
-    pub spacing: Option<[f64; 3]>,
-    /// Override the origin, LPS (any input).
-    #[arg(long, value_parser = triple::<f64>, value_name = "OX,OY,OZ", allow_hyphen_values = true)]
-    pub origin: Option<[f64; 3]>,
-    /// DICOM: the SeriesInstanceUID to convert when the folder holds several series.
-    #[arg(long)]
-    pub series: Option<String>,
-    /// DICOM: keep patient-identifying attributes in the container's metadata.
-    #[arg(long)]
-    pub keep_phi: bool,
-    /// NRRD 4D input (a time axis): the time step to convert (NIfTI time series are refused).
-    #[arg(long)]
-    pub timestep: Option<u64>,
-    /// Brick core edge without ghosts (a power of two from 16 to 512).
-    #[arg(long, default_value_t = 64)]
-    pub brick_size: u32,
-    /// Downsampling filter: mean, nearest, min, max, mode (label maps).
-    #[arg(long, default_value = "mean")]
-    pub filter: Filter,
-    /// Which axes each level halves: auto (only the finer axes of anisotropic data) or all.
-    #[arg(long, default_value = "auto")]
-    pub halving: Halving,
-    /// Brick codec: none, zstd or zstd:LEVEL (bricks that do not shrink are stored raw).
-    #[arg(long, default_value = "zstd:3")]
-    pub codec: Codec,
+    /// Options that change the output (input interpretation, pyramid, codec).
+    #[command(flatten)]
+    pub flags: ConvertFlags,
     /// Overwrite the output if it exists.
     #[arg(long)]
     pub force: bool,
@@ -87,59 +40,32 @@ pub struct ConvertArgs {
     /// throttling); the bytes written are the same either way.
     #[arg(long)]
     pub buffered_io: bool,
-    /// With zstd, do not byte-shuffle multi-byte scalars first. Shuffling (the default) splits
-    /// each brick into byte planes, which zstd compresses faster and smaller; unshuffled files
-    /// stay readable by format 1.x readers.
+    /// Record a completion fingerprint (sizes and modification times of every input file,
+    /// and the options) in the container's provenance, as `batch` does, so that `batch`
+    /// recognises the output as complete. Off by default: without it the output's bytes do not
+    /// depend on file times.
     #[arg(long)]
-    pub no_shuffle: bool,
+    pub fingerprint: bool,
 }
 
 /// Runs `convert`.
 pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
     set_threads(a.threads);
-    let raw = match (a.dims, &a.voxel_type) {
-        (Some(dims), Some(t)) => Some(RawOptions {
-            dims,
-            voxel_type: t
-                .parse::<VoxelType>()
-                .map_err(|e| anyhow::anyhow!("--type: {e}"))?,
-            endian: if a.endian == "big" {
-                Endian::Big
-            } else {
-                Endian::Little
-            },
-            header_bytes: a.header_bytes,
-            components: a.components,
-        }),
-        (None, None) => None,
-        _ => anyhow::bail!("raw input needs both --dims and --type"),
-    };
+    let content = a.flags.resolve().map_err(|e| anyhow::anyhow!(e))?;
     let opts = ConvertOptions {
         inputs: a.inputs.clone(),
-        input: InputOptions {
-            format: a.format,
-            raw,
-            spacing: a.spacing,
-            origin: a.origin,
-            series: a.series.clone(),
-            keep_phi: a.keep_phi,
-            timestep: a.timestep,
-        },
+        input: content.input,
         output: a.output.clone(),
-        build: BuildOptions {
-            brick_size: a.brick_size,
-            ghost: 2,
-            filter: a.filter,
-            halving: a.halving,
-        },
+        build: content.build,
         writer: WriterOptions {
-            codec: a.codec,
+            codec: content.codec,
             fsync: !a.no_fsync,
             force: a.force,
             direct_io: !a.buffered_io,
-            shuffle: !a.no_shuffle,
+            shuffle: content.shuffle,
         },
         command_line: std::env::args().collect(),
+        fingerprint: a.fingerprint,
     };
     let tty = std::io::stderr().is_terminal();
     let show = !a.quiet && (a.progress || tty);

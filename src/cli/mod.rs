@@ -1,4 +1,5 @@
 //! Argument definitions and dispatch.
+pub mod batch;
 pub mod compare;
 pub mod convert;
 pub mod extract;
@@ -37,6 +38,12 @@ pub enum Command {
     /// Compare two images (PNG or OpenEXR) for CI: exit 0 within tolerance, 1 outside it,
     /// 2 on error.
     Compare(compare::CompareArgs),
+    /// Convert every series and file under a folder (or a manifest's items), resumably, on one
+    /// machine or as shards of a Slurm job array / Kubernetes Indexed Job.
+    Batch(batch::BatchArgs),
+    /// Merge the reports of a batch (every shard's) into one summary; exit 1 if any item failed
+    /// or is missing.
+    BatchReport(batch::BatchReportArgs),
     /// Render a container (or a scan convert reads) offline to PNG or EXR (dvr, tf2d, iso, clearview, mip, slice).
     Render(render::RenderArgs),
     /// Run a regression-render suite (SUITE.toml): render each case, check it against its
@@ -56,25 +63,12 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Command::Compare(a) => compare::run(&a),
         Command::Render(a) => render::run(&a),
         Command::Regress(a) => regress::run(&a),
+        Command::Batch(a) => batch::run(&a),
+        Command::BatchReport(a) => batch::run_report(&a),
     }
 }
 
-/// Parses `A,B,C` into three numbers.
-pub fn triple<T: std::str::FromStr>(s: &str) -> Result<[T; 3], String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    if parts.len() != 3 {
-        return Err(format!("expected three comma-separated numbers, got `{s}`"));
-    }
-    let mut out = Vec::with_capacity(3);
-    for p in parts {
-        out.push(
-            p.parse::<T>()
-                .map_err(|_| format!("`{p}` is not a valid number"))?,
-        );
-    }
-    let mut it = out.into_iter();
-    Ok([it.next().unwrap(), it.next().unwrap(), it.next().unwrap()])
-}
+pub use volbrick::convert::flags::triple;
 
 pub use volbrick::convert::progress_line;
 

@@ -551,6 +551,7 @@ fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
             shuffle: true,
         },
         command_line: std::env::args().collect(),
+        fingerprint: false,
     };
     // a plain line every 10 % (a large DICOM series takes a while); none with --quiet
     let last_decile = std::sync::atomic::AtomicU64::new(u64::MAX);

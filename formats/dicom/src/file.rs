@@ -73,6 +73,8 @@ pub struct FileHeader {
     pub sop_instance_uid: String,
     pub series_uid: String,
     pub description: String,
+    /// SeriesNumber as written (may be empty).
+    pub series_number: String,
     pub modality: String,
     pub rows: u32,
     pub columns: u32,
@@ -507,6 +509,7 @@ pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
         sop_instance_uid: text(&obj, tags::SOP_INSTANCE_UID).unwrap_or_default(),
         series_uid: text(&obj, tags::SERIES_INSTANCE_UID).unwrap_or_default(),
         description: text(&obj, tags::SERIES_DESCRIPTION).unwrap_or_default(),
+        series_number: text(&obj, tags::SERIES_NUMBER).unwrap_or_default(),
         modality: text(&obj, tags::MODALITY).unwrap_or_default(),
         rows,
         columns,

@@ -56,6 +56,13 @@ pub struct SeriesInfo {
     pub dims: [u64; 3],
     /// Components per voxel (1, or 3 for RGB).
     pub components: u32,
+    /// SeriesNumber (may be empty).
+    pub series_number: String,
+    /// ImageType (may be empty; contains `LOCALIZER` for scouts).
+    pub image_type: String,
+    /// Why this part was split from the largest part of the same SeriesInstanceUID (`None`
+    /// for the largest part and for series that are not split).
+    pub split_reason: Option<String>,
     /// The files in slice order (by position along the slice normal; by path where positions
     /// are missing).
     pub files: Vec<PathBuf>,
@@ -132,6 +139,7 @@ fn read_headers(path: &Path) -> Result<Vec<FileHeader>, SourceError> {
 struct Group {
     id: String,
     files: Vec<FileHeader>,
+    split_reason: Option<String>,
 }
 
 fn orientation_key(h: &FileHeader) -> Vec<i64> {
@@ -166,14 +174,33 @@ fn group(headers: Vec<FileHeader>) -> Vec<Group> {
                 .then_with(|| a.1[0].path.cmp(&b.1[0].path))
         });
         let n = parts.len();
-        for (k, (_, mut files)) in parts.into_iter().enumerate() {
+        let main_key = parts[0].0.clone();
+        for (k, (key, mut files)) in parts.into_iter().enumerate() {
             geometry::sort_files(&mut files);
             let id = if n == 1 || k == 0 {
                 uid.clone()
             } else {
                 format!("{uid}#{}", k + 1)
             };
-            out.push(Group { id, files });
+            let split_reason = (k > 0).then(|| {
+                let mut why = Vec::new();
+                if key.0 != main_key.0 {
+                    why.push("orientation differs");
+                }
+                if (key.1, key.2) != (main_key.1, main_key.2) {
+                    why.push("rows/columns differ");
+                }
+                format!(
+                    "part {} of {n} of SeriesInstanceUID {uid}: {} from the largest part",
+                    k + 1,
+                    why.join(" and ")
+                )
+            });
+            out.push(Group {
+                id,
+                files,
+                split_reason,
+            });
         }
     }
     out
@@ -200,6 +227,9 @@ fn info(g: &Group) -> SeriesInfo {
         slices,
         dims: [h.columns as u64, h.rows as u64, slices],
         components: h.samples as u32,
+        series_number: h.series_number.clone(),
+        image_type: h.public.get("dicom.image_type").cloned().unwrap_or_default(),
+        split_reason: g.split_reason.clone(),
         files: g.files.iter().map(|f| f.path.clone()).collect(),
     }
 }
@@ -210,6 +240,30 @@ fn info(g: &Group) -> SeriesInfo {
 pub fn scan(dir: &Path) -> Result<Vec<SeriesInfo>, SourceError> {
     let groups = group(read_headers(dir)?);
     Ok(groups.iter().map(info).collect())
+}
+
+/// Groups the given files into series like [`scan`], but never stops at a bad file: files that
+/// are not DICOM are left out, and each DICOM file whose header cannot be read is returned with
+/// its error. For `batch`, which must report a broken file and go on with the rest.
+pub fn scan_files(files: &[PathBuf]) -> (Vec<SeriesInfo>, Vec<SourceError>) {
+    let results: Vec<Result<Option<FileHeader>, SourceError>> =
+        files.par_iter().map(|f| file::read_header(f)).collect();
+    let mut headers = Vec::new();
+    let mut errors = Vec::new();
+    for r in results {
+        match r {
+            Ok(Some(h)) => headers.push(h),
+            Ok(None) => {}
+            Err(e) => errors.push(e),
+        }
+    }
+    let series = group(headers).iter().map(info).collect();
+    (series, errors)
+}
+
+/// True if `path` starts like a DICOM file (reads at most 132 bytes).
+pub fn sniff_file(path: &Path) -> bool {
+    matches!(file::sniff(path), Ok(Some(_)))
 }
 
 fn list_series(groups: &[Group]) -> String {
@@ -564,6 +618,11 @@ impl VolumeSource for DicomSource {
 
     fn format_name(&self) -> &'static str {
         "dicom"
+    }
+    fn input_files(&self) -> Vec<PathBuf> {
+        let mut v = self.series.files.clone();
+        v.dedup();
+        v
     }
 }
 

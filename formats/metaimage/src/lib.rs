@@ -73,6 +73,7 @@ pub fn sniff(first_bytes: &[u8]) -> bool {
 #[derive(Debug)]
 pub struct MetaImageSource {
     inner: PayloadSource,
+    files: Vec<PathBuf>,
 }
 
 impl MetaImageSource {
@@ -96,6 +97,9 @@ impl VolumeSource for MetaImageSource {
     }
     fn format_name(&self) -> &'static str {
         "metaimage"
+    }
+    fn input_files(&self) -> Vec<PathBuf> {
+        self.files.clone()
     }
 }
 
@@ -533,8 +537,11 @@ pub fn open(path: &Path, _opts: &MetaImageOptions) -> Result<MetaImageSource, So
         skip_field: "HeaderSize",
         line_field: "HeaderSize",
     };
+    let mut files = vec![path.to_path_buf()];
+    files.extend(payload.files.iter().map(|f| f.path.clone()));
+    files.dedup();
     let inner = open_payload(header, payload, Selection::All, "metaimage")?;
-    Ok(MetaImageSource { inner })
+    Ok(MetaImageSource { inner, files })
 }
 
 #[cfg(test)]

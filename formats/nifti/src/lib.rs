@@ -187,6 +187,7 @@ pub fn open(path: &Path, opts: &NiftiOptions) -> Result<NiftiSource, SourceError
     };
     Ok(NiftiSource {
         header: h,
+        hdr_path: hdr_path.clone(),
         data_path,
         data,
         scaling: applied,
@@ -342,6 +343,7 @@ enum Data {
 /// An open NIfTI-1 volume.
 pub struct NiftiSource {
     header: Header,
+    hdr_path: PathBuf,
     data_path: PathBuf,
     data: Data,
     scaling: Option<Scaling>,
@@ -500,5 +502,12 @@ impl VolumeSource for NiftiSource {
 
     fn format_name(&self) -> &'static str {
         "nifti"
+    }
+    fn input_files(&self) -> Vec<PathBuf> {
+        let mut v = vec![self.hdr_path.clone()];
+        if self.data_path != self.hdr_path {
+            v.push(self.data_path.clone());
+        }
+        v
     }
 }

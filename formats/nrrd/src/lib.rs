@@ -56,6 +56,7 @@ pub fn sniff(first_bytes: &[u8]) -> bool {
 #[derive(Debug)]
 pub struct NrrdSource {
     inner: PayloadSource,
+    files: Vec<PathBuf>,
 }
 
 impl NrrdSource {
@@ -81,6 +82,9 @@ impl VolumeSource for NrrdSource {
     fn format_name(&self) -> &'static str {
         "nrrd"
     }
+    fn input_files(&self) -> Vec<PathBuf> {
+        self.files.clone()
+    }
 }
 
 /// Opens an NRRD file (`.nrrd` with attached data or `.nhdr` with detached data), validating
@@ -89,8 +93,11 @@ pub fn open(path: &Path, opts: &NrrdOptions) -> Result<NrrdSource, SourceError> 
     let raw = read_header(path)?;
     let parsed = Parsed::from_raw(path, &raw)?;
     let (header, payload, selection) = parsed.build(path, &raw, opts)?;
+    let mut files = vec![path.to_path_buf()];
+    files.extend(payload.files.iter().map(|f| f.path.clone()));
+    files.dedup();
     let inner = open_payload(header, payload, selection, "nrrd")?;
-    Ok(NrrdSource { inner })
+    Ok(NrrdSource { inner, files })
 }
 
 /// The header lines of a file and where its attached data start.

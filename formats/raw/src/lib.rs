@@ -138,6 +138,9 @@ impl VolumeSource for RawSource {
     fn format_name(&self) -> &'static str {
         self.name
     }
+    fn input_files(&self) -> Vec<PathBuf> {
+        vec![self.path_buf()]
+    }
 }
 
 #[cfg(test)]

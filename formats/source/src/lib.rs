@@ -42,6 +42,13 @@ pub trait VolumeSource: Send {
 
     /// A short name of the reader, e.g. `"raw"` or `"nrrd"`, for summaries and provenance.
     fn format_name(&self) -> &'static str;
+
+    /// Every file this source reads (header and data files, every slice of a series), for
+    /// change detection (`batch`'s completion fingerprint). Empty when the reader does not say;
+    /// callers then fall back to the paths they opened.
+    fn input_files(&self) -> Vec<std::path::PathBuf> {
+        Vec::new()
+    }
 }
 
 impl<T: VolumeSource + ?Sized> VolumeSource for Box<T> {
@@ -53,6 +60,9 @@ impl<T: VolumeSource + ?Sized> VolumeSource for Box<T> {
     }
     fn format_name(&self) -> &'static str {
         (**self).format_name()
+    }
+    fn input_files(&self) -> Vec<std::path::PathBuf> {
+        (**self).input_files()
     }
 }
 

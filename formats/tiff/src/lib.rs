@@ -586,6 +586,12 @@ impl VolumeSource for TiffSource {
     fn format_name(&self) -> &'static str {
         "tiff"
     }
+    fn input_files(&self) -> Vec<PathBuf> {
+        match &self.kind {
+            Kind::Multi { path, .. } => vec![path.clone()],
+            Kind::Slices { files, .. } => files.clone(),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,370 @@
+//! Finding every convertible input under a tree, from headers only.
+//!
+//! The walk streams (walkdir, one directory open at a time, entries sorted by name) and keeps
+//! per file only its path and, for DICOM files, the few header fields that group them into
+//! series; no voxel data is read. Classification, in order:
+//! - `.nrrd`/`.nhdr`, `.mha`/`.mhd`, `.nii`/`.nii.gz`/`.hdr`: one item each, opened with its
+//!   reader to learn dims, type and the data files it reads; those data files (`.raw` beside
+//!   an `.nhdr`, `.img` beside an `.hdr`) are then not counted again;
+//! - `.tif`/`.tiff`: a folder with two or more is one stack (slices in natural name order), a
+//!   lone one is a (multi-page) file;
+//! - anything that starts like DICOM: grouped by SeriesInstanceUID (then orientation and
+//!   size) over the whole tree, whatever the folder layout; one item per series part;
+//! - everything else is skipped with the reason.
+use super::naming::{self, Fields};
+use super::{BatchError, Item, Skipped, WorkList};
+use crate::convert::flags::ConvertFlags;
+use crate::input::{open_input, InputFormat};
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+
+/// What discovery needs.
+#[derive(Debug, Clone)]
+pub struct DiscoveryOptions {
+    /// The tree.
+    pub root: PathBuf,
+    /// Output folder (left out of the walk when it lies inside ROOT).
+    pub out_dir: PathBuf,
+    /// Batch-wide convert options.
+    pub flags: ConvertFlags,
+    /// `--name`, if given.
+    pub template: Option<String>,
+    /// `--skip-localizers`.
+    pub skip_localizers: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    Header(InputFormat),
+    Tiff,
+    Data,
+    Container,
+    Other,
+}
+
+fn classify(p: &Path) -> Kind {
+    let n = p
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let ends = |e: &[&str]| e.iter().any(|x| n.ends_with(x));
+    if ends(&[".nrrd", ".nhdr"]) {
+        Kind::Header(InputFormat::Nrrd)
+    } else if ends(&[".mha", ".mhd"]) {
+        Kind::Header(InputFormat::MetaImage)
+    } else if ends(&[".nii", ".nii.gz", ".hdr"]) {
+        Kind::Header(InputFormat::Nifti)
+    } else if ends(&[".tif", ".tiff"]) {
+        Kind::Tiff
+    } else if ends(&[".raw", ".img", ".zraw", ".raw.gz", ".raw.bz2", ".dat", ".bin"]) {
+        Kind::Data
+    } else if ends(&[".vbk"]) {
+        Kind::Container
+    } else {
+        Kind::Other
+    }
+}
+
+fn rel(root: &Path, p: &Path) -> String {
+    let r = p.strip_prefix(root).unwrap_or(p);
+    let s: Vec<String> = r
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    s.join("/")
+}
+
+fn rel_dir(root: &Path, p: &Path) -> String {
+    p.parent().map(|d| rel(root, d)).unwrap_or_default()
+}
+
+fn common_dir(files: &[PathBuf]) -> PathBuf {
+    let mut it = files.iter();
+    let Some(first) = it.next() else {
+        return PathBuf::new();
+    };
+    let mut base: PathBuf = first.parent().map(Path::to_path_buf).unwrap_or_default();
+    for f in it {
+        while !f.starts_with(&base) {
+            if !base.pop() {
+                return PathBuf::new();
+            }
+        }
+    }
+    base
+}
+
+fn file_bytes(files: &[PathBuf]) -> u64 {
+    files
+        .iter()
+        .map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0))
+        .sum()
+}
+
+/// Opens a file item's input with its reader (headers only) and fills in what it says.
+pub(crate) fn probe(item: &mut Item) {
+    let content = match item.flags.resolve() {
+        Ok(c) => c,
+        Err(e) => {
+            item.error = Some(e);
+            return;
+        }
+    };
+    match open_input(&item.inputs, &content.input) {
+        Ok(src) => {
+            let h = src.header();
+            item.format = src.format_name().to_string();
+            item.dims = Some(h.dims);
+            item.voxel_type = Some(h.voxel_type.to_string());
+            item.components = h.components;
+            item.est_bytes = h.total_bytes();
+            item.files = super::fingerprint::files_of(&*src, &item.inputs);
+            item.input_bytes = file_bytes(&item.files);
+        }
+        Err(e) => {
+            item.input_bytes = file_bytes(&item.inputs);
+            item.est_bytes = item.input_bytes;
+            item.files = item.inputs.clone();
+            item.error = Some(e.to_string());
+        }
+    }
+}
+
+fn name_for(o: &DiscoveryOptions, f: &Fields, dicom: bool) -> PathBuf {
+    let t = o.template.as_deref().unwrap_or(if dicom {
+        naming::DEFAULT_TEMPLATE
+    } else {
+        naming::DEFAULT_FILE_TEMPLATE
+    });
+    naming::expand(t, f)
+}
+
+/// Walks `o.root` and builds the work list (every shard's), sorted by key.
+pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
+    let root = &o.root;
+    if !root.is_dir() {
+        return Err(BatchError::Usage(format!(
+            "{}: not a directory (batch ROOT is a folder to walk; give a single file to \
+             `volbrick convert`, or list inputs with --manifest)",
+            root.display()
+        )));
+    }
+    let out_canon = std::fs::canonicalize(&o.out_dir).ok();
+    let mut headers: Vec<(PathBuf, InputFormat)> = Vec::new();
+    let mut tiffs: BTreeMap<PathBuf, Vec<PathBuf>> = BTreeMap::new();
+    let mut dicom: Vec<PathBuf> = Vec::new();
+    let mut other: Vec<(PathBuf, Kind)> = Vec::new();
+    let walker = walkdir::WalkDir::new(root)
+        .follow_links(false)
+        .sort_by_file_name()
+        .into_iter()
+        .filter_entry(|e| {
+            !(e.file_type().is_dir()
+                && out_canon.as_ref().is_some_and(|oc| {
+                    std::fs::canonicalize(e.path()).is_ok_and(|c| &c == oc)
+                }))
+        });
+    for entry in walker {
+        let entry = entry.map_err(|e| {
+            let p = e.path().unwrap_or(root).to_path_buf();
+            BatchError::io(
+                &p,
+                e.into_io_error()
+                    .unwrap_or_else(|| std::io::Error::other("file system loop")),
+            )
+        })?;
+        if !entry.file_type().is_file() {
+            continue;
+        }
+        let p = entry.into_path();
+        match classify(&p) {
+            Kind::Header(f) => headers.push((p, f)),
+            Kind::Tiff => tiffs
+                .entry(p.parent().map(Path::to_path_buf).unwrap_or_default())
+                .or_default()
+                .push(p),
+            k => {
+                if volbrick_dicom::sniff_file(&p) {
+                    dicom.push(p);
+                } else {
+                    other.push((p, k));
+                }
+            }
+        }
+    }
+    let mut items: Vec<Item> = Vec::new();
+    let mut skipped: Vec<Skipped> = Vec::new();
+    let base = |inputs: Vec<PathBuf>, key: String| Item {
+        key,
+        inputs,
+        output: PathBuf::new(),
+        format: String::new(),
+        series: None,
+        flags: o.flags.clone(),
+        dims: None,
+        voxel_type: None,
+        components: 1,
+        est_bytes: 0,
+        input_bytes: 0,
+        files: Vec::new(),
+        warnings: Vec::new(),
+        error: None,
+        origin: String::new(),
+    };
+    // Header formats and TIFF.
+    for (p, f) in &headers {
+        let mut it = base(vec![p.clone()], rel(root, p));
+        probe(&mut it);
+        if it.format.is_empty() {
+            it.format = f.name().to_string();
+        }
+        let fields = Fields {
+            dir: rel_dir(root, p),
+            name: naming::stem(p),
+            format: it.format.clone(),
+            ..Default::default()
+        };
+        it.output = name_for(o, &fields, false);
+        items.push(it);
+    }
+    for (dir, files) in &tiffs {
+        let mut it = if files.len() >= 2 {
+            let mut it = base(vec![dir.clone()], format!("{}/", rel(root, dir)));
+            it.flags.format = Some(InputFormat::Tiff);
+            it
+        } else {
+            base(vec![files[0].clone()], rel(root, &files[0]))
+        };
+        probe(&mut it);
+        it.format = "tiff".into();
+        let p = &it.inputs[0];
+        let fields = Fields {
+            dir: rel_dir(root, p),
+            name: naming::stem(p),
+            format: "tiff".into(),
+            ..Default::default()
+        };
+        it.output = name_for(o, &fields, false);
+        items.push(it);
+    }
+    // DICOM: one grouping over the whole tree.
+    let (series, errors) = volbrick_dicom::scan_files(&dicom);
+    for e in errors {
+        use volbrick_source::SourceError as E;
+        let path = match &e {
+            E::Io { path, .. }
+            | E::BadField { path, .. }
+            | E::Malformed { path, .. }
+            | E::Unsupported { path, .. }
+            | E::Limit { path, .. }
+            | E::Corrupt { path, .. } => path.clone(),
+            _ => root.clone(),
+        };
+        let mut it = base(vec![path.clone()], rel(root, &path));
+        it.format = "dicom".into();
+        it.error = Some(e.to_string());
+        it.input_bytes = file_bytes(&it.inputs);
+        it.files = it.inputs.clone();
+        it.output = name_for(
+            o,
+            &Fields {
+                dir: rel_dir(root, &path),
+                name: naming::stem(&path),
+                format: "dicom".into(),
+                ..Default::default()
+            },
+            false,
+        );
+        items.push(it);
+    }
+    for s in series {
+        let localizer = s.slices <= 1 || s.image_type.to_ascii_uppercase().contains("LOCALIZER");
+        let dir = common_dir(&s.files);
+        if localizer && o.skip_localizers {
+            skipped.push(Skipped {
+                path: dir.clone(),
+                reason: format!(
+                    "series {}: a localizer ({} slice{}, ImageType {})",
+                    s.id,
+                    s.slices,
+                    if s.slices == 1 { "" } else { "s" },
+                    if s.image_type.is_empty() {
+                        "unset"
+                    } else {
+                        &s.image_type
+                    }
+                ),
+                status: "skipped-localizer",
+            });
+            continue;
+        }
+        let mut it = base(vec![dir.clone()], format!("dicom:{}", s.id));
+        it.format = "dicom".into();
+        it.series = Some(s.id.clone());
+        it.flags.series = Some(s.id.clone());
+        it.dims = Some(s.dims);
+        it.components = s.components;
+        it.input_bytes = file_bytes(&s.files);
+        it.est_bytes = it.input_bytes;
+        if let Some(r) = &s.split_reason {
+            it.warnings.push(format!("split series: {r}"));
+        }
+        if localizer {
+            it.warnings.push(format!(
+                "localizer: {} slice(s), ImageType {} (--skip-localizers leaves it out)",
+                s.slices, s.image_type
+            ));
+        }
+        it.files = s.files.clone();
+        let fields = Fields {
+            dir: rel(root, &dir),
+            name: dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            format: "dicom".into(),
+            modality: s.modality.clone(),
+            series_number: s.series_number.clone(),
+            description: s.description.clone(),
+            uid_hash: naming::uid_hash(&s.id),
+        };
+        it.output = name_for(o, &fields, true);
+        items.push(it);
+    }
+    // Files claimed by an item are not reported as unknown.
+    let claimed: HashSet<PathBuf> = items
+        .iter()
+        .flat_map(|i| i.files.iter().cloned())
+        .collect();
+    // A header another item reads as its data (rare) is not an item of its own.
+    let claimed_by_other: HashSet<String> = items
+        .iter()
+        .flat_map(|i| {
+            i.files
+                .iter()
+                .filter(|f| !i.inputs.contains(f))
+                .map(|f| rel(root, f))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    items.retain(|i| !claimed_by_other.contains(&i.key));
+    for (p, k) in other {
+        if claimed.contains(&p) {
+            continue;
+        }
+        let reason = match k {
+            Kind::Data => "data without a header that names it (raw files are batched through \
+                           --manifest with dims and type)"
+                .to_string(),
+            Kind::Container => "a volbrick container".to_string(),
+            _ => "not a format volbrick reads (no known extension or magic bytes)".to_string(),
+        };
+        skipped.push(Skipped {
+            path: p,
+            reason,
+            status: "skipped-unknown",
+        });
+    }
+    items.sort_by(|a, b| a.key.cmp(&b.key));
+    Ok(WorkList { items, skipped })
+}

@@ -1,0 +1,281 @@
+//! `batch-report.jsonl`: one JSON object per item, appended (and fsync'd) as each item ends, so
+//! that a kill loses nothing; and the merge of every shard's report (`batch-report`).
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// Name of the work list every run writes before it starts (all shards' items).
+pub const PLAN_NAME: &str = "batch-plan.jsonl";
+
+/// Item statuses.
+pub mod status {
+    /// Converted now.
+    pub const DONE: &str = "done";
+    /// The output exists and is complete (fingerprint matches).
+    pub const SKIPPED_COMPLETE: &str = "skipped-complete";
+    /// The conversion failed (or the input could not be opened).
+    pub const FAILED: &str = "failed";
+    /// Not a convertible input.
+    pub const SKIPPED_UNKNOWN: &str = "skipped-unknown";
+    /// A localizer left out by `--skip-localizers`.
+    pub const SKIPPED_LOCALIZER: &str = "skipped-localizer";
+    /// Another file is at the output name and `--on-exists skip` left it.
+    pub const SKIPPED_EXISTING: &str = "skipped-existing";
+}
+
+/// One line of the report.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct ReportLine {
+    /// The item's stable key (what sharding hashes).
+    #[serde(default)]
+    pub key: String,
+    /// The input, as found or given.
+    pub input: String,
+    /// The output, relative to OUT_DIR (or absolute).
+    #[serde(default)]
+    pub output: String,
+    /// `done`, `skipped-complete`, `failed`, `skipped-unknown`, `skipped-localizer`,
+    /// `skipped-existing`.
+    pub status: String,
+    /// The error, as `convert` prints it (null unless failed).
+    #[serde(default)]
+    pub error: Option<String>,
+    /// Warnings (split series, localizer, stale output replaced, memory serialisation).
+    #[serde(default)]
+    pub warnings: Vec<String>,
+    /// Wall-clock seconds of this item.
+    #[serde(default)]
+    pub seconds: f64,
+    /// Bytes of the input files.
+    #[serde(default)]
+    pub input_bytes: u64,
+    /// Bytes of the output file.
+    #[serde(default)]
+    pub output_bytes: u64,
+    /// Dimensions.
+    #[serde(default)]
+    pub dims: Option<[u64; 3]>,
+    /// Voxel type.
+    #[serde(default, rename = "type")]
+    pub voxel_type: Option<String>,
+    /// Pyramid levels of the output.
+    #[serde(default)]
+    pub levels: Option<u64>,
+    /// Reader.
+    #[serde(default)]
+    pub format: String,
+    /// DICOM series id (what `convert --series` accepts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub series: Option<String>,
+    /// The `convert` command line that makes the same output bytes (add `-o OUT
+    /// --fingerprint`).
+    #[serde(default)]
+    pub command: Vec<String>,
+    /// The shard that did it, `K/N`.
+    #[serde(default)]
+    pub shard: String,
+    /// Estimated peak memory of the item, bytes.
+    #[serde(default)]
+    pub memory_estimate: u64,
+    /// Unix time the item ended (orders lines of several runs).
+    #[serde(default)]
+    pub finished: f64,
+}
+
+impl ReportLine {
+    /// True for statuses that count as success.
+    pub fn ok(&self) -> bool {
+        matches!(
+            self.status.as_str(),
+            status::DONE
+                | status::SKIPPED_COMPLETE
+                | status::SKIPPED_UNKNOWN
+                | status::SKIPPED_LOCALIZER
+                | status::SKIPPED_EXISTING
+        )
+    }
+}
+
+/// An append-only report file.
+pub struct ReportWriter {
+    path: PathBuf,
+    file: Mutex<std::fs::File>,
+}
+
+impl ReportWriter {
+    /// Opens (creates) `path` for appending; a last line cut by a kill is ended first.
+    pub fn open(path: &Path) -> std::io::Result<ReportWriter> {
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .read(true)
+            .open(path)?;
+        let len = file.metadata()?.len();
+        if len > 0 {
+            use std::os::unix::fs::FileExt;
+            let mut last = [0u8; 1];
+            file.read_exact_at(&mut last, len - 1)?;
+            if last[0] != b'\n' {
+                file.write_all(b"\n")?;
+            }
+        }
+        Ok(ReportWriter {
+            path: path.to_path_buf(),
+            file: Mutex::new(file),
+        })
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Appends one line and makes it durable (fdatasync).
+    pub fn append(&self, line: &ReportLine) -> std::io::Result<()> {
+        let mut s = serde_json::to_string(line).map_err(std::io::Error::other)?;
+        s.push('\n');
+        let mut f = self
+            .file
+            .lock()
+            .map_err(|_| std::io::Error::other("report lock poisoned"))?;
+        f.write_all(s.as_bytes())?;
+        f.sync_data()
+    }
+}
+
+/// One planned item (a line of `batch-plan.jsonl`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct PlanLine {
+    /// Stable key.
+    pub key: String,
+    /// Input.
+    pub input: String,
+    /// Output.
+    pub output: String,
+    /// Shard index of N.
+    pub shard: u64,
+    /// Number of shards.
+    pub shards: u64,
+    /// Estimated bytes.
+    pub est_bytes: u64,
+}
+
+/// Writes the plan atomically (temp + rename); shards that run at once write the same bytes.
+pub fn write_plan(out_dir: &Path, plan: &[PlanLine]) -> std::io::Result<()> {
+    let target = out_dir.join(PLAN_NAME);
+    let tmp = crate::tempfiles::beside(&target, "tmp");
+    crate::tempfiles::register(&tmp);
+    let r = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        for p in plan {
+            let mut s = serde_json::to_string(p).map_err(std::io::Error::other)?;
+            s.push('\n');
+            f.write_all(s.as_bytes())?;
+        }
+        f.sync_all()?;
+        std::fs::rename(&tmp, &target)
+    })();
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    crate::tempfiles::unregister(&tmp);
+    r
+}
+
+/// The merged state of every report under OUT_DIR.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Merged {
+    /// Report files read.
+    pub reports: Vec<String>,
+    /// The last line of each item (by key; by input where a line has no key), by end time.
+    pub items: Vec<ReportLine>,
+    /// Planned items that have no line in any report.
+    pub missing: Vec<PlanLine>,
+    /// Items converted (`done`) in more than one line, with the count.
+    pub converted_more_than_once: BTreeMap<String, u64>,
+    /// Lines that could not be parsed (`file:line`).
+    pub unreadable_lines: Vec<String>,
+    /// Count of items per status.
+    pub counts: BTreeMap<String, u64>,
+}
+
+impl Merged {
+    /// True when every planned item ended well and nothing is missing.
+    pub fn ok(&self) -> bool {
+        self.missing.is_empty() && self.items.iter().all(ReportLine::ok)
+    }
+}
+
+fn item_key(l: &ReportLine) -> String {
+    if l.key.is_empty() {
+        format!("{}|{}", l.input, l.series.clone().unwrap_or_default())
+    } else {
+        l.key.clone()
+    }
+}
+
+/// Reads `batch-plan.jsonl` and every `batch-report*.jsonl` in `out_dir`.
+pub fn merge(out_dir: &Path) -> std::io::Result<Merged> {
+    let mut m = Merged::default();
+    let mut names: Vec<PathBuf> = std::fs::read_dir(out_dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .map(|n| n.to_string_lossy())
+                .is_some_and(|n| n.starts_with("batch-report") && n.ends_with(".jsonl"))
+        })
+        .collect();
+    names.sort();
+    let mut last: BTreeMap<String, ReportLine> = BTreeMap::new();
+    let mut done: BTreeMap<String, u64> = BTreeMap::new();
+    for p in &names {
+        m.reports.push(p.to_string_lossy().into_owned());
+        let text = std::fs::read_to_string(p)?;
+        for (i, line) in text.lines().enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            match serde_json::from_str::<ReportLine>(line) {
+                Ok(l) => {
+                    let k = item_key(&l);
+                    if l.status == status::DONE {
+                        *done.entry(k.clone()).or_default() += 1;
+                    }
+                    match last.get(&k) {
+                        Some(prev) if prev.finished > l.finished => {}
+                        _ => {
+                            last.insert(k, l);
+                        }
+                    }
+                }
+                Err(_) => m.unreadable_lines.push(format!("{}:{}", p.display(), i + 1)),
+            }
+        }
+    }
+    let plan_path = out_dir.join(PLAN_NAME);
+    if let Ok(text) = std::fs::read_to_string(&plan_path) {
+        for (i, line) in text.lines().enumerate() {
+            match serde_json::from_str::<PlanLine>(line) {
+                Ok(p) => {
+                    if !last.contains_key(&p.key) {
+                        m.missing.push(p);
+                    }
+                }
+                Err(_) => m
+                    .unreadable_lines
+                    .push(format!("{}:{}", plan_path.display(), i + 1)),
+            }
+        }
+    }
+    m.converted_more_than_once = done.into_iter().filter(|(_, n)| *n > 1).collect();
+    m.items = last.into_values().collect();
+    for l in &m.items {
+        *m.counts.entry(l.status.clone()).or_default() += 1;
+    }
+    if !m.missing.is_empty() {
+        m.counts.insert("missing".into(), m.missing.len() as u64);
+    }
+    Ok(m)
+}

@@ -1,0 +1,245 @@
+//! The options of `convert` that change what is written (input interpretation, pyramid,
+//! codec), as one clap argument group shared by `convert`, `batch` and `batch`'s manifest
+//! items, so that each is parsed and validated in one place.
+use crate::container::Codec;
+use crate::input::{InputFormat, InputOptions};
+use crate::pyramid::plan::Halving;
+use crate::pyramid::{BuildOptions, Filter};
+use clap::{Args, Parser};
+use volbrick_raw::RawOptions;
+use volbrick_source::endian::Endian;
+use volbrick_source::VoxelType;
+
+/// Parses `A,B,C` into three numbers.
+pub fn triple<T: std::str::FromStr>(s: &str) -> Result<[T; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("expected three comma-separated numbers, got `{s}`"));
+    }
+    let mut out = Vec::with_capacity(3);
+    for p in parts {
+        out.push(
+            p.parse::<T>()
+                .map_err(|_| format!("`{p}` is not a valid number"))?,
+        );
+    }
+    let mut it = out.into_iter();
+    match (it.next(), it.next(), it.next()) {
+        (Some(a), Some(b), Some(c)) => Ok([a, b, c]),
+        _ => Err(format!("expected three comma-separated numbers, got `{s}`")),
+    }
+}
+
+/// Content options of `convert` (every flag that changes the output's bytes).
+#[derive(Args, Debug, Clone, PartialEq)]
+pub struct ConvertFlags {
+    /// Force the input format instead of detecting it from content and extension.
+    #[arg(long, value_parser = clap::value_parser!(InputFormat))]
+    pub format: Option<InputFormat>,
+    /// Raw input: voxels along x,y,z.
+    #[arg(long, value_parser = triple::<u64>, value_name = "X,Y,Z")]
+    pub dims: Option<[u64; 3]>,
+    /// Raw input: voxel type (u8 i8 u16 i16 u32 i32 u64 i64 f32 f64).
+    #[arg(long = "type", value_name = "T")]
+    pub voxel_type: Option<String>,
+    /// Raw input: byte order of the file.
+    #[arg(long, default_value = "little", value_parser = ["little", "big"])]
+    pub endian: String,
+    /// Raw input: bytes to skip before the voxels.
+    #[arg(long, default_value_t = 0)]
+    pub header_bytes: u64,
+    /// Raw input: components per voxel (1–4, interleaved).
+    #[arg(long, default_value_t = 1)]
+    pub components: u32,
+    /// Override the spacing (any input).
+    #[arg(long, value_parser = triple::<f64>, value_name = "SX,SY,SZ")]
+    pub spacing: Option<[f64; 3]>,
+    /// Override the origin, LPS (any input).
+    #[arg(long, value_parser = triple::<f64>, value_name = "OX,OY,OZ", allow_hyphen_values = true)]
+    pub origin: Option<[f64; 3]>,
+    /// DICOM: the series id (`list-series`) to convert when the folder holds several series.
+    #[arg(long)]
+    pub series: Option<String>,
+    /// DICOM: keep patient-identifying attributes in the container's metadata (and, in
+    /// `batch`, allow them in output names).
+    #[arg(long)]
+    pub keep_phi: bool,
+    /// NRRD 4D input (a time axis): the time step to convert (NIfTI time series are refused).
+    #[arg(long)]
+    pub timestep: Option<u64>,
+    /// Brick core edge without ghosts (a power of two from 16 to 512).
+    #[arg(long, default_value_t = 64)]
+    pub brick_size: u32,
+    /// Downsampling filter: mean, nearest, min, max, mode (label maps).
+    #[arg(long, default_value = "mean")]
+    pub filter: Filter,
+    /// Which axes each level halves: auto (only the finer axes of anisotropic data) or all.
+    #[arg(long, default_value = "auto")]
+    pub halving: Halving,
+    /// Brick codec: none, zstd or zstd:LEVEL (bricks that do not shrink are stored raw).
+    #[arg(long, default_value = "zstd:3")]
+    pub codec: Codec,
+    /// With zstd, do not byte-shuffle multi-byte scalars first. Shuffling (the default) splits
+    /// each brick into byte planes, which zstd compresses faster and smaller; unshuffled files
+    /// stay readable by format 1.x readers.
+    #[arg(long)]
+    pub no_shuffle: bool,
+}
+
+/// [`ConvertFlags`] alone, for parsing a manifest item's options.
+#[derive(Parser, Debug)]
+#[command(name = "item", no_binary_name = true, args_override_self = true)]
+struct ItemParser {
+    #[command(flatten)]
+    flags: ConvertFlags,
+}
+
+impl Default for ConvertFlags {
+    fn default() -> Self {
+        ConvertFlags::parse_args::<&str>(&[]).unwrap_or_else(|_| unreachable!("defaults parse"))
+    }
+}
+
+/// What [`ConvertFlags::resolve`] gives: the validated options.
+#[derive(Debug, Clone)]
+pub struct ContentOptions {
+    /// How to open the input.
+    pub input: InputOptions,
+    /// Pyramid options.
+    pub build: BuildOptions,
+    /// Brick codec.
+    pub codec: Codec,
+    /// Byte-shuffle before zstd.
+    pub shuffle: bool,
+}
+
+impl ConvertFlags {
+    /// Parses flags (`--codec zstd:1 --dims 4,4,4 …`, no program name); later flags win over
+    /// earlier ones. The error is clap's message.
+    pub fn parse_args<S: AsRef<str>>(args: &[S]) -> Result<ConvertFlags, String> {
+        ItemParser::try_parse_from(args.iter().map(|s| s.as_ref().to_string()))
+            .map(|p| p.flags)
+            .map_err(|e| {
+                let s = e.to_string();
+                let first = s.lines().next().unwrap_or("").trim();
+                first.strip_prefix("error: ").unwrap_or(first).to_string()
+            })
+    }
+
+    /// Validates the flags that depend on each other and builds the library options.
+    pub fn resolve(&self) -> Result<ContentOptions, String> {
+        let raw = match (self.dims, &self.voxel_type) {
+            (Some(dims), Some(t)) => Some(RawOptions {
+                dims,
+                voxel_type: t.parse::<VoxelType>().map_err(|e| format!("--type: {e}"))?,
+                endian: if self.endian == "big" {
+                    Endian::Big
+                } else {
+                    Endian::Little
+                },
+                header_bytes: self.header_bytes,
+                components: self.components,
+            }),
+            (None, None) => None,
+            _ => return Err("raw input needs both --dims and --type".into()),
+        };
+        Ok(ContentOptions {
+            input: InputOptions {
+                format: self.format,
+                raw,
+                spacing: self.spacing,
+                origin: self.origin,
+                series: self.series.clone(),
+                keep_phi: self.keep_phi,
+                timestep: self.timestep,
+            },
+            build: BuildOptions {
+                brick_size: self.brick_size,
+                ghost: 2,
+                filter: self.filter,
+                halving: self.halving,
+            },
+            codec: self.codec,
+            shuffle: !self.no_shuffle,
+        })
+    }
+
+    /// The flags that differ from the defaults, in a fixed order: `convert INPUT <these>` is
+    /// the same conversion.
+    pub fn to_args(&self) -> Vec<String> {
+        let d = ConvertFlags::default();
+        let mut v: Vec<String> = Vec::new();
+        let mut push = |k: &str, val: String| {
+            v.push(k.to_string());
+            v.push(val);
+        };
+        let tri = |t: [f64; 3]| format!("{},{},{}", t[0], t[1], t[2]);
+        if let Some(f) = self.format {
+            push("--format", f.name().into());
+        }
+        if let Some(x) = self.dims {
+            push("--dims", format!("{},{},{}", x[0], x[1], x[2]));
+        }
+        if let Some(t) = &self.voxel_type {
+            push("--type", t.clone());
+        }
+        if self.endian != d.endian {
+            push("--endian", self.endian.clone());
+        }
+        if self.header_bytes != d.header_bytes {
+            push("--header-bytes", self.header_bytes.to_string());
+        }
+        if self.components != d.components {
+            push("--components", self.components.to_string());
+        }
+        if let Some(s) = self.spacing {
+            push("--spacing", tri(s));
+        }
+        if let Some(o) = self.origin {
+            push("--origin", tri(o));
+        }
+        if let Some(s) = &self.series {
+            push("--series", s.clone());
+        }
+        if let Some(t) = self.timestep {
+            push("--timestep", t.to_string());
+        }
+        if self.brick_size != d.brick_size {
+            push("--brick-size", self.brick_size.to_string());
+        }
+        if self.filter != d.filter {
+            push("--filter", self.filter.name().into());
+        }
+        if self.halving != d.halving {
+            push(
+                "--halving",
+                format!("{:?}", self.halving).to_ascii_lowercase(),
+            );
+        }
+        if self.codec != d.codec {
+            push("--codec", self.codec.name());
+        }
+        if self.keep_phi {
+            v.push("--keep-phi".into());
+        }
+        if self.no_shuffle {
+            v.push("--no-shuffle".into());
+        }
+        v
+    }
+
+    /// The long flag names of [`ConvertFlags`] (without `--`), for manifest column checks.
+    pub fn names() -> Vec<String> {
+        use clap::CommandFactory;
+        ItemParser::command()
+            .get_arguments()
+            .filter_map(|a| a.get_long().map(str::to_string))
+            .filter(|n| n != "help")
+            .collect()
+    }
+
+    /// True for the flags that take no value.
+    pub fn is_switch(name: &str) -> bool {
+        matches!(name, "keep-phi" | "no-shuffle")
+    }
+}
