@@ -165,6 +165,7 @@ pub struct PlanLine {
 /// Writes the plan atomically (temp + rename); shards that run at once write the same bytes.
 pub fn write_plan(out_dir: &Path, plan: &[PlanLine]) -> std::io::Result<()> {
     let target = out_dir.join(PLAN_NAME);
+    remove_dead_plan_temps(out_dir);
     let tmp = crate::tempfiles::beside(&target, "tmp");
     crate::tempfiles::register(&tmp);
     let r = (|| {
@@ -175,13 +176,41 @@ pub fn write_plan(out_dir: &Path, plan: &[PlanLine]) -> std::io::Result<()> {
             f.write_all(s.as_bytes())?;
         }
         f.sync_all()?;
-        std::fs::rename(&tmp, &target)
+        match std::fs::rename(&tmp, &target) {
+            // Another shard took our temporary file for a dead one's; its plan (the same
+            // work list) is in place.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound && target.exists() => Ok(()),
+            r => r,
+        }
     })();
     if r.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
     crate::tempfiles::unregister(&tmp);
     r
+}
+
+/// Removes `.batch-plan.jsonl.PID.tmp` files of processes that no longer run (a killed run).
+fn remove_dead_plan_temps(out_dir: &Path) {
+    let prefix = format!(".{PLAN_NAME}.");
+    let Ok(rd) = std::fs::read_dir(out_dir) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = n
+            .strip_prefix(&prefix)
+            .and_then(|r| r.strip_suffix(".tmp"))
+            .and_then(|p| p.parse::<i32>().ok())
+        else {
+            continue;
+        };
+        // SAFETY: kill with signal 0 only checks whether the process exists.
+        let alive = pid > 0 && unsafe { libc::kill(pid, 0) } == 0;
+        if !alive {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 /// The merged state of every report under OUT_DIR.
