@@ -209,6 +209,60 @@ mod tests {
         }
     }
 
+    fn item(key: &str, bytes: u64) -> Item {
+        Item {
+            key: key.into(),
+            inputs: vec![],
+            output: key.into(),
+            format: String::new(),
+            series: None,
+            flags: Default::default(),
+            dims: None,
+            voxel_type: None,
+            components: 1,
+            est_bytes: bytes,
+            input_bytes: bytes,
+            files: vec![],
+            warnings: vec![],
+            error: None,
+            origin: String::new(),
+        }
+    }
+
+    #[test]
+    fn partition_is_balanced_by_bytes_and_stable_under_additions() {
+        // 300 items of 1..=300 units: shard loads within the largest item of the mean.
+        let items: Vec<Item> = (1..=300u64)
+            .map(|i| item(&format!("d{}/f{i}.nrrd", i % 7), i * 1000))
+            .collect();
+        let n = 4;
+        let a = assign(&items, n);
+        let mut load = vec![0u64; n as usize];
+        for (it, &k) in items.iter().zip(&a) {
+            load[k as usize] += it.est_bytes;
+        }
+        let mean = load.iter().sum::<u64>() / n;
+        for l in &load {
+            assert!(l.abs_diff(mean) <= 300_000, "{load:?}");
+        }
+        // One more item elsewhere moves only a few of the others.
+        let mut more = items.clone();
+        more.push(item("new/extra.nrrd", 5000));
+        let b = assign(&more, n);
+        let moved = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+        assert!(moved <= 6, "{moved} items moved");
+        // A count-balanced round robin would move ~3/4 of the items after the new one; the
+        // partition does not depend on the order items are given in.
+        let mut rev = items.clone();
+        rev.reverse();
+        let c = assign(&rev, n);
+        let by_key: std::collections::HashMap<&str, u64> =
+            rev.iter().map(|i| i.key.as_str()).zip(c).collect();
+        for (it, k) in items.iter().zip(&a) {
+            assert_eq!(by_key[it.key.as_str()], *k);
+        }
+    }
+
     #[test]
     fn kubernetes_index_needs_a_count() {
         let e = env(&[("JOB_COMPLETION_INDEX", "2")]);
