@@ -23,20 +23,20 @@ nrrd() { # nrrd OUT NX NY NZ: a gen_ct volume with an attached NRRD header
   { printf 'NRRD0004\ntype: int16\ndimension: 3\nsizes: %s %s %s\nspacings: 0.8 0.8 1.5\nencoding: raw\nendian: little\n\n' "$nx" "$ny" "$nz"; cat "$out.raw"; } > "$out"
   rm -f "$out.raw"
 }
-if [ ! -f "$W/small/.done" ]; then
+if [ ! -f "$W/.small-done" ]; then
   rm -rf "$W/small"; mkdir -p "$W/small"
   nrrd "$W/small/proto.nrrd" 64 64 40
   for i in $(seq -w 1 "$SMALL"); do
     mkdir -p "$W/small/p$((10#$i % 20))"
     cp "$W/small/proto.nrrd" "$W/small/p$((10#$i % 20))/s$i.nrrd"
   done
-  rm "$W/small/proto.nrrd"; touch "$W/small/.done"
+  rm "$W/small/proto.nrrd"; touch "$W/.small-done"
 fi
-if [ ! -f "$W/large/.done" ]; then
+if [ ! -f "$W/.large-done" ]; then
   rm -rf "$W/large"; mkdir -p "$W/large"
   nrrd "$W/large/proto.nrrd" 512 512 512       # 256 MiB of voxels
   for i in $(seq 1 "$LARGE"); do cp "$W/large/proto.nrrd" "$W/large/v$i.nrrd"; done
-  rm "$W/large/proto.nrrd"; touch "$W/large/.done"
+  rm "$W/large/proto.nrrd"; touch "$W/.large-done"
 fi
 measure() { # measure LABEL CMD...: one line of wall s, CPU %, peak RSS MiB
   local label=$1; shift
@@ -73,14 +73,18 @@ for SET in small large; do
     echo "  speed-up loop/batch: $(echo "scale=2; $lw / $bw" | bc)"
   done
   # Same bytes as the loop's outputs except the fingerprint: sizes agree within the key's bytes.
-  echo "  outputs: loop $(du -sb "$W/out-loop" | cut -f1) B, batch $(find "$W/out-batch" -name '*.vbk' -print0 | du -cb --files0-from=- | tail -1 | cut -f1) B"
+  echo "  output bytes: loop $(find "$W/out-loop" -name '*.vbk' -printf '%s\n' | awk '{s+=$1} END {print s}'), batch $(find "$W/out-batch" -name '*.vbk' -printf '%s\n' | awk '{s+=$1} END {print s}') (each batch output holds its fingerprint)"
   echo "  max-memory default: $(awk '/MemTotal/ {printf "%.1f GiB", $2/2/1048576}' /proc/meminfo)"
 done
+# A budget that holds one large item at a time: peak RSS stays within it.
+SET=large; export SET; rm -rf "$W/out-batch"
+measure "batch --max-memory 300M" "$V" batch "$W/large" -o "$W/out-batch" --max-memory 300M
+grep -c "waited for memory" "$W/out-batch/batch-report.jsonl" | sed 's/^/  report lines with "waited for memory": /'
 echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
 
 # Discovery: DICOM_DIRS folders of the 10-slice fixture series, each with its own
 # SeriesInstanceUID (same length, last digits replaced), header scan only.
-if [ ! -f "$W/dicom/.done" ]; then
+if [ ! -f "$W/.dicom-done" ]; then
   rm -rf "$W/dicom"; mkdir -p "$W/dicom"
   python3 - "$W/dicom" "$DICOM_DIRS" fixtures/dicom/series/ct_shuffled <<'PY'
 import os, sys, glob
@@ -95,7 +99,7 @@ for i in range(n):
     for name, b in files:
         open(os.path.join(d, name), "wb").write(b.replace(uid, new))
 PY
-  touch "$W/dicom/.done"
+  touch "$W/.dicom-done"
 fi
 n=$(find "$W/dicom" -name '*.dcm' | wc -l)
 /usr/bin/time -v "$V" batch "$W/dicom" -o "$W/out-dicom" --dry-run --json 2> "$W/time.txt" > "$W/dicom-plan.jsonl"

@@ -62,12 +62,21 @@ fn mixed_tree(root: &Path) {
                 "dicom/series/ct_shuffled/{}",
                 p.file_name().unwrap().to_str().unwrap()
             ),
-            &root.join("dicom/split").join(part).join(p.file_name().unwrap()),
+            &root
+                .join("dicom/split")
+                .join(part)
+                .join(p.file_name().unwrap()),
         );
     }
     copy("nrrd/pynrrd_raw_i16.nrrd", &root.join("nrrd/attached.nrrd"));
-    copy("nrrd/pynrrd_detached.nhdr", &root.join("nrrd/pynrrd_detached.nhdr"));
-    copy("nrrd/pynrrd_detached.raw", &root.join("nrrd/pynrrd_detached.raw"));
+    copy(
+        "nrrd/pynrrd_detached.nhdr",
+        &root.join("nrrd/pynrrd_detached.nhdr"),
+    );
+    copy(
+        "nrrd/pynrrd_detached.raw",
+        &root.join("nrrd/pynrrd_detached.raw"),
+    );
     copy("metaimage/sitk_i16.mha", &root.join("mha/sitk_i16.mha"));
     copy("nifti/nib_i32.nii.gz", &root.join("nii/nib_i32.nii.gz"));
     for e in std::fs::read_dir(fx.join("tiff/slices")).unwrap() {
@@ -296,7 +305,11 @@ fn noise_nrrd(path: &Path, n: usize, seed: u64) {
 
 fn noise_tree(root: &Path, count: usize) {
     for i in 0..count {
-        noise_nrrd(&root.join(format!("d{}/v{i}.nrrd", i % 3)), 80, 1000 + i as u64);
+        noise_nrrd(
+            &root.join(format!("d{}/v{i}.nrrd", i % 3)),
+            80,
+            1000 + i as u64,
+        );
     }
 }
 
@@ -397,7 +410,9 @@ fn sigkill_then_rerun_completes_without_redoing_finished_items() {
     let mut done: BTreeMap<String, usize> = BTreeMap::new();
     for l in &lines {
         if l["status"] == "done" {
-            *done.entry(l["output"].as_str().unwrap().into()).or_default() += 1;
+            *done
+                .entry(l["output"].as_str().unwrap().into())
+                .or_default() += 1;
         }
     }
     assert!(done.values().all(|&n| n == 1), "{done:?}");
@@ -527,7 +542,9 @@ fn three_shards_equal_the_unsharded_run() {
     }
     assert_eq!(vbk_outputs(&sharded), vbk_outputs(&whole));
     for k in 0..3 {
-        assert!(sharded.join(format!("batch-report.{k}-of-3.jsonl")).exists());
+        assert!(sharded
+            .join(format!("batch-report.{k}-of-3.jsonl"))
+            .exists());
     }
     // No item twice, none missing; the merged report equals the unsharded one.
     let r = run(&["batch-report", s(&sharded), "--json"]);
@@ -537,7 +554,9 @@ fn three_shards_equal_the_unsharded_run() {
     let mut per_key: BTreeMap<String, usize> = BTreeMap::new();
     for k in 0..3 {
         for l in report_lines(&sharded.join(format!("batch-report.{k}-of-3.jsonl"))) {
-            *per_key.entry(l["key"].as_str().unwrap().into()).or_default() += 1;
+            *per_key
+                .entry(l["key"].as_str().unwrap().into())
+                .or_default() += 1;
         }
     }
     assert!(per_key.values().all(|&n| n == 1), "{per_key:?}");
@@ -610,19 +629,28 @@ fn bad_manifests_exit_2_naming_the_line() {
     copy("nrrd/pynrrd_raw_i16.nrrd", &d.join("a.nrrd"));
     std::fs::write(d.join("v.raw"), vec![0u8; 4 * 4 * 4 * 2]).unwrap();
     let e = manifest_err(d, "m1.csv", "input,codec\na.nrrd,zstd:1\n");
-    assert!(e.contains("line 1") && e.contains("missing column `output`"), "{e}");
+    assert!(
+        e.contains("line 1") && e.contains("missing column `output`"),
+        "{e}"
+    );
     let e = manifest_err(
         d,
         "m2.jsonl",
         "{\"input\":\"a.nrrd\",\"output\":\"a\"}\n{\"input\":\"a.nrrd\",\"output\":\"b\",\"colour\":\"red\"}\n",
     );
-    assert!(e.contains("line 2") && e.contains("unknown option `colour`"), "{e}");
+    assert!(
+        e.contains("line 2") && e.contains("unknown option `colour`"),
+        "{e}"
+    );
     let e = manifest_err(
         d,
         "m3.csv",
         "input,output,codec\na.nrrd,x,zstd:1\na.nrrd,y,none\na.nrrd,x.vbk,none\n",
     );
-    assert!(e.contains("line 4") && e.contains("duplicate output") && e.contains("line 2"), "{e}");
+    assert!(
+        e.contains("line 4") && e.contains("duplicate output") && e.contains("line 2"),
+        "{e}"
+    );
     let e = manifest_err(d, "m4.csv", "input,output,type\nv.raw,v,u16\n");
     assert!(e.contains("line 2") && e.contains("dims"), "{e}");
     let e = manifest_err(d, "m5.csv", "input,output\nv.raw,v\n");
@@ -636,7 +664,9 @@ fn manifest_items_equal_convert_with_their_options() {
     let t = tempfile::tempdir().unwrap();
     let d = t.path().join("in");
     copy("nrrd/pynrrd_raw_i16.nrrd", &d.join("a.nrrd"));
-    let vox: Vec<u8> = (0..20 * 18 * 7u32).flat_map(|i| ((i * 37) as u16).to_le_bytes()).collect();
+    let vox: Vec<u8> = (0..20 * 18 * 7u32)
+        .flat_map(|i| ((i * 37) as u16).to_le_bytes())
+        .collect();
     std::fs::write(d.join("v.raw"), vox).unwrap();
     let m = d.join("work.csv");
     std::fs::write(
@@ -645,7 +675,16 @@ fn manifest_items_equal_convert_with_their_options() {
     )
     .unwrap();
     let out = t.path().join("out");
-    let o = run(&["batch", "--manifest", s(&m), "-o", s(&out), "-q", "--filter", "max"]);
+    let o = run(&[
+        "batch",
+        "--manifest",
+        s(&m),
+        "-o",
+        s(&out),
+        "-q",
+        "--filter",
+        "max",
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     let lines = report_lines(&out.join("batch-report.jsonl"));
     assert_eq!(lines.len(), 2);
@@ -675,9 +714,20 @@ fn colliding_names_are_refused_before_any_work() {
     let o = run(&["batch", s(&root), "-o", s(&out)]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.contains("scan.nrrd") && e.contains("scan.mha") && e.contains("--name"), "{e}");
+    assert!(
+        e.contains("scan.nrrd") && e.contains("scan.mha") && e.contains("--name"),
+        "{e}"
+    );
     assert!(!out.exists());
-    let o = run(&["batch", s(&root), "-o", s(&out), "-q", "--name", "{dir}/{name}-{format}"]);
+    let o = run(&[
+        "batch",
+        s(&root),
+        "-o",
+        s(&out),
+        "-q",
+        "--name",
+        "{dir}/{name}-{format}",
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(
         files_under(&out)

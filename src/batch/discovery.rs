@@ -56,7 +56,9 @@ fn classify(p: &Path) -> Kind {
         Kind::Header(InputFormat::Nifti)
     } else if ends(&[".tif", ".tiff"]) {
         Kind::Tiff
-    } else if ends(&[".raw", ".img", ".zraw", ".raw.gz", ".raw.bz2", ".dat", ".bin"]) {
+    } else if ends(&[
+        ".raw", ".img", ".zraw", ".raw.gz", ".raw.bz2", ".dat", ".bin",
+    ]) {
         Kind::Data
     } else if ends(&[".vbk"]) {
         Kind::Container
@@ -160,9 +162,9 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
         .into_iter()
         .filter_entry(|e| {
             !(e.file_type().is_dir()
-                && out_canon.as_ref().is_some_and(|oc| {
-                    std::fs::canonicalize(e.path()).is_ok_and(|c| &c == oc)
-                }))
+                && out_canon
+                    .as_ref()
+                    .is_some_and(|oc| std::fs::canonicalize(e.path()).is_ok_and(|c| &c == oc)))
         });
     for entry in walker {
         let entry = entry.map_err(|e| {
@@ -332,10 +334,7 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
         items.push(it);
     }
     // Files claimed by an item are not reported as unknown.
-    let claimed: HashSet<PathBuf> = items
-        .iter()
-        .flat_map(|i| i.files.iter().cloned())
-        .collect();
+    let claimed: HashSet<PathBuf> = items.iter().flat_map(|i| i.files.iter().cloned()).collect();
     // A header another item reads as its data (rare) is not an item of its own.
     let claimed_by_other: HashSet<String> = items
         .iter()

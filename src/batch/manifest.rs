@@ -40,8 +40,11 @@ fn value_string(v: &serde_json::Value) -> Option<String> {
     }
 }
 
+/// One manifest line: its number and its (column, value) pairs.
+type Row = (usize, Vec<(String, String)>);
+
 /// Reads the rows: (line number, column → value), values trimmed, empty ones dropped.
-fn rows(path: &Path) -> Result<Vec<(usize, Vec<(String, String)>)>, BatchError> {
+fn rows(path: &Path) -> Result<Vec<Row>, BatchError> {
     let text = std::fs::read_to_string(path).map_err(|e| BatchError::io(path, e))?;
     let ext = path
         .extension()
@@ -119,12 +122,18 @@ fn looks_raw(p: &Path) -> bool {
         .file_name()
         .map(|n| n.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    [".raw", ".bin", ".dat", ".vol"].iter().any(|e| n.ends_with(e))
+    [".raw", ".bin", ".dat", ".vol"]
+        .iter()
+        .any(|e| n.ends_with(e))
 }
 
 /// Loads a manifest. Relative inputs are taken relative to `root` when given, else to the
 /// manifest's folder. `base` holds the batch-wide convert options.
-pub fn load(path: &Path, root: Option<&Path>, base: &ConvertFlags) -> Result<Vec<Item>, BatchError> {
+pub fn load(
+    path: &Path,
+    root: Option<&Path>,
+    base: &ConvertFlags,
+) -> Result<Vec<Item>, BatchError> {
     let names = ConvertFlags::names();
     let dir = root
         .map(Path::to_path_buf)
@@ -201,7 +210,11 @@ pub fn load(path: &Path, root: Option<&Path>, base: &ConvertFlags) -> Result<Vec
             .components()
             .any(|c| matches!(c, std::path::Component::ParentDir))
         {
-            return Err(err(path, n, format!("output {output} leaves OUT_DIR (`..`)")));
+            return Err(err(
+                path,
+                n,
+                format!("output {output} leaves OUT_DIR (`..`)"),
+            ));
         }
         if let Some(prev) = outputs.insert(out.clone(), n) {
             return Err(err(

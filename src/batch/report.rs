@@ -279,7 +279,9 @@ pub fn merge(out_dir: &Path) -> std::io::Result<Merged> {
                         }
                     }
                 }
-                Err(_) => m.unreadable_lines.push(format!("{}:{}", p.display(), i + 1)),
+                Err(_) => m
+                    .unreadable_lines
+                    .push(format!("{}:{}", p.display(), i + 1)),
             }
         }
     }

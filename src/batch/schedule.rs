@@ -6,8 +6,8 @@
 //! compute threads never exceeds the cores, whatever `--jobs` is.
 //!
 //! **Memory.** An item's peak is estimated by [`memory_estimate`] from its slice size and brick
-//! size (the builder keeps a ring of planes per level, about three brick rows of level-0 planes
-//! in all, plus fixed I/O buffers); docs/batch.md gives the measurements behind the constants.
+//! size (the builder keeps a ring of planes per level, about two brick spans of level-0 planes
+//! in all, plus the I/O buffers); docs/batch.md gives the measurements behind the constants.
 //! An item starts only while the estimates of the running items plus its own fit in
 //! `--max-memory`; an item larger than the budget runs alone, and the report says so.
 //!
@@ -99,14 +99,19 @@ pub struct Outcome {
     pub not_started: usize,
 }
 
-/// Fixed part of an item's peak memory: the 16 MiB read slab, the writer's 16 MiB chunks in
-/// flight, code and allocator overhead (measured, docs/batch.md).
-pub const BASE_MEMORY: u64 = 96 << 20;
-/// Level-0 planes per brick row the estimate counts: the builder holds about this many brick
-/// rows' worth of planes over all levels (measured, docs/batch.md).
-pub const RING_ROWS: u64 = 3;
+/// Fixed part of an item's peak memory: code, allocator and bookkeeping (measured,
+/// docs/batch.md).
+pub const BASE_MEMORY: u64 = 16 << 20;
+/// Buffers that grow with the volume up to one 16 MiB I/O request: the read slabs in flight
+/// and the writer's chunks, about eight in all (measured).
+pub const IO_BUFFERS: u64 = 8;
 
-/// Estimated peak resident memory of converting `item` (bytes).
+/// Estimated peak resident memory of converting `item` (bytes): `16 MiB + 8 × min(volume,
+/// 16 MiB) + slice × (2 × (brick + 4) + 32) + 3 × threads × (brick + 4)³ × voxel` (a brick
+/// raw, shuffled and encoded on each compute thread), where the
+/// middle term (the builder's rings of planes over all levels, and the statistics planes) is
+/// capped at the planes the volume has. Measured against `convert`'s peak RSS in
+/// docs/batch.md: 2–13 % above it for volumes of 100 MiB and more.
 pub fn memory_estimate(item: &Item, threads: usize) -> u64 {
     let [nx, ny, nz] = item.dims.unwrap_or([0, 0, 0]);
     let vb = item
@@ -117,14 +122,13 @@ pub fn memory_estimate(item: &Item, threads: usize) -> u64 {
         .unwrap_or(2)
         * item.components.max(1) as u64;
     let slice = nx.saturating_mul(ny).saturating_mul(vb);
-    let bs = item.flags.brick_size as u64;
-    let span = bs + 4;
-    let planes = (RING_ROWS * span).min(nz.max(1).saturating_mul(2));
-    let ring = slice.saturating_mul(planes);
-    // Bricks in flight: one per compute thread, raw and encoded.
-    let brick = span.pow(3).saturating_mul(vb).saturating_mul(2);
+    let volume = slice.saturating_mul(nz);
+    let span = item.flags.brick_size as u64 + 4;
+    let planes = (2 * span).min(2 * nz) + 32;
+    let brick = span.pow(3).saturating_mul(vb).saturating_mul(3);
     BASE_MEMORY
-        .saturating_add(ring)
+        .saturating_add(IO_BUFFERS.saturating_mul(volume.min(16 << 20)))
+        .saturating_add(slice.saturating_mul(planes))
         .saturating_add(brick.saturating_mul(threads.max(1) as u64))
 }
 
@@ -161,7 +165,7 @@ pub fn parse_size(s: &str) -> Result<u64, String> {
         u => return Err(format!("`{s}`: unknown unit `{u}` (K, M, G, T)")),
     };
     let b = v * mult as f64;
-    if !(b.is_finite() && b >= 1.0 && b < 1e19) {
+    if !(1.0..1e19).contains(&b) {
         return Err(format!("`{s}` is not a usable size"));
     }
     Ok(b as u64)
@@ -375,7 +379,13 @@ pub fn skipped_line(s: &Skipped, shard: Shard) -> ReportLine {
     }
 }
 
-fn run_one(item: &Item, memory: u64, waited: bool, o: &RunOptions, obs: &dyn Observer) -> ReportLine {
+fn run_one(
+    item: &Item,
+    memory: u64,
+    waited: bool,
+    o: &RunOptions,
+    obs: &dyn Observer,
+) -> ReportLine {
     let t0 = Instant::now();
     let mut line = base_line(item, o.shard, memory);
     if waited {

@@ -69,7 +69,11 @@ pub fn parse(s: &str) -> Result<Shard, BatchError> {
     let (k, n) = s
         .split_once('/')
         .ok_or_else(|| BatchError::Usage(format!("--shard `{s}`: expected K/N, e.g. 0/4")))?;
-    check(parse_u64("--shard", k)?, parse_u64("--shard", n)?, "--shard")
+    check(
+        parse_u64("--shard", k)?,
+        parse_u64("--shard", n)?,
+        "--shard",
+    )
 }
 
 /// Resolves the shard from `--shard`, `--shards` and the environment (`env` looks a variable
@@ -198,12 +202,13 @@ mod tests {
     fn slurm_array_with_gaps_is_refused() {
         // --array=1-21,101-121: 42 tasks, ids up to 121.
         for id in ["3", "110"] {
-            let e = env(&[
+            let vars = [
                 ("SLURM_ARRAY_TASK_ID", id),
                 ("SLURM_ARRAY_TASK_MIN", "1"),
                 ("SLURM_ARRAY_TASK_MAX", "121"),
                 ("SLURM_ARRAY_TASK_COUNT", "42"),
-            ]);
+            ];
+            let e = env(&vars);
             let m = resolve(None, None, &e).unwrap_err().to_string();
             assert!(m.contains("contiguous"), "{m}");
         }

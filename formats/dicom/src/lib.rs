@@ -228,7 +228,11 @@ fn info(g: &Group) -> SeriesInfo {
         dims: [h.columns as u64, h.rows as u64, slices],
         components: h.samples as u32,
         series_number: h.series_number.clone(),
-        image_type: h.public.get("dicom.image_type").cloned().unwrap_or_default(),
+        image_type: h
+            .public
+            .get("dicom.image_type")
+            .cloned()
+            .unwrap_or_default(),
         split_reason: g.split_reason.clone(),
         files: g.files.iter().map(|f| f.path.clone()).collect(),
     }
