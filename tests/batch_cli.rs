@@ -737,3 +737,120 @@ fn colliding_names_are_refused_before_any_work() {
         ["x/scan-metaimage.vbk", "x/scan-nrrd.vbk"]
     );
 }
+
+#[test]
+fn split_series_say_why_and_localizers_can_be_left_out() {
+    let t = tempfile::tempdir().unwrap();
+    let root = t.path().join("tree");
+    let fx = Path::new(FIX).join("fixtures/dicom/series");
+    for e in std::fs::read_dir(fx.join("split_uid")).unwrap() {
+        let n = e.unwrap().file_name();
+        copy(
+            &format!("dicom/series/split_uid/{}", n.to_str().unwrap()),
+            &root.join("split").join(&n),
+        );
+    }
+    // One slice of another series: a one-slice part, which counts as a localizer.
+    let one = std::fs::read_dir(fx.join("two_series/b"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .min()
+        .unwrap();
+    copy(
+        &format!("dicom/series/two_series/b/{}", one.to_str().unwrap()),
+        &root.join("scout").join(&one),
+    );
+    copy("nrrd/pynrrd_raw_i16.nrrd", &root.join("a.nrrd"));
+    let out = t.path().join("out");
+    let o = run(&["batch", s(&root), "-o", s(&out), "-q", "--spacing", "1,1,2"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let lines = report_lines(&out.join("batch-report.jsonl"));
+    let parts: Vec<&Value> = lines
+        .iter()
+        .filter(|l| {
+            l["series"]
+                .as_str()
+                .is_some_and(|s| s.starts_with("1.2.826.0.1.3680043.8.498.1740"))
+        })
+        .collect();
+    assert_eq!(parts.len(), 2);
+    for p in &parts {
+        let w = p["warnings"].to_string();
+        assert!(w.contains("split series") && w.contains("of 2"), "{w}");
+    }
+    let second = parts
+        .iter()
+        .find(|p| p["series"].as_str().unwrap().ends_with("#2"))
+        .unwrap();
+    assert!(second["warnings"]
+        .to_string()
+        .contains("orientation differs"));
+    let scout = lines
+        .iter()
+        .find(|l| l["input"].as_str().unwrap().ends_with("scout"))
+        .unwrap();
+    assert_eq!(scout["status"], "done");
+    assert!(scout["warnings"].to_string().contains("localizer"));
+    let a = lines.iter().find(|l| l["key"] == "a.nrrd").unwrap();
+    assert!(
+        a["warnings"].to_string().contains("spacing overridden"),
+        "{a}"
+    );
+    assert!(a["error"].is_null());
+    // --skip-localizers leaves the one-slice part out, with the reason.
+    let out2 = t.path().join("out2");
+    let o = run(&["batch", s(&root), "-o", s(&out2), "-q", "--skip-localizers"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let lines = report_lines(&out2.join("batch-report.jsonl"));
+    let l = lines
+        .iter()
+        .find(|l| l["input"].as_str().unwrap().ends_with("scout"))
+        .unwrap();
+    assert_eq!(l["status"], "skipped-localizer");
+    assert!(l["warnings"].to_string().contains("1 slice"));
+    assert_eq!(vbk_outputs(&out2).len(), 3);
+}
+
+#[test]
+fn verify_existing_reconverts_an_output_with_a_bad_brick() {
+    let t = tempfile::tempdir().unwrap();
+    let root = t.path().join("tree");
+    noise_nrrd(&root.join("n.nrrd"), 40, 7);
+    let out = t.path().join("out");
+    let o = run(&["batch", s(&root), "-o", s(&out), "-q", "--codec", "none"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let vbk = out.join("n.vbk");
+    let good = std::fs::read(&vbk).unwrap();
+    // Flip a byte inside the first brick's payload (offset from inspect --bricks).
+    let i = run(&["inspect", s(&vbk), "--json", "--bricks"]);
+    let v: Value = serde_json::from_slice(&i.stdout).unwrap();
+    let b = &v["levels"][0]["brick_list"][0];
+    let off = b["offset"].as_u64().unwrap() as usize + 10;
+    let mut bad = good.clone();
+    bad[off] ^= 0xff;
+    std::fs::write(&vbk, &bad).unwrap();
+    // Without --verify-existing only the header/index/metadata checksums are checked.
+    let o = run(&["batch", s(&root), "-o", s(&out), "-q", "--codec", "none"]);
+    assert!(o.status.success());
+    assert_eq!(
+        report_lines(&out.join("batch-report.jsonl"))
+            .last()
+            .unwrap()["status"],
+        "skipped-complete"
+    );
+    let o = run(&[
+        "batch",
+        s(&root),
+        "-o",
+        s(&out),
+        "-q",
+        "--codec",
+        "none",
+        "--verify-existing",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let last = report_lines(&out.join("batch-report.jsonl")).pop().unwrap();
+    assert_eq!(last["status"], "done");
+    assert!(last["warnings"].to_string().contains("--verify-existing"));
+    assert_eq!(std::fs::read(&vbk).unwrap(), good);
+}

@@ -115,6 +115,26 @@ pub(crate) fn probe(item: &mut Item) {
     match open_input(&item.inputs, &content.input) {
         Ok(src) => {
             let h = src.header();
+            if content.input.spacing.is_some() || content.input.origin.is_some() {
+                let mut plain = content.input.clone();
+                plain.spacing = None;
+                plain.origin = None;
+                if let Ok(orig) = open_input(&item.inputs, &plain) {
+                    let o = orig.header();
+                    if o.spacing != h.spacing {
+                        item.warnings.push(format!(
+                            "spacing overridden: the header says {:?}, --spacing gives {:?}",
+                            o.spacing, h.spacing
+                        ));
+                    }
+                    if o.origin != h.origin {
+                        item.warnings.push(format!(
+                            "origin overridden: the header says {:?}, --origin gives {:?}",
+                            o.origin, h.origin
+                        ));
+                    }
+                }
+            }
             item.format = src.format_name().to_string();
             item.dims = Some(h.dims);
             item.voxel_type = Some(h.voxel_type.to_string());

@@ -60,8 +60,8 @@ pub struct SeriesInfo {
     pub series_number: String,
     /// ImageType (may be empty; contains `LOCALIZER` for scouts).
     pub image_type: String,
-    /// Why this part was split from the largest part of the same SeriesInstanceUID (`None`
-    /// for the largest part and for series that are not split).
+    /// Why this SeriesInstanceUID was split into parts, said for each part (`None` for series
+    /// that are not split).
     pub split_reason: Option<String>,
     /// The files in slice order (by position along the slice normal; by path where positions
     /// are missing).
@@ -182,7 +182,13 @@ fn group(headers: Vec<FileHeader>) -> Vec<Group> {
             } else {
                 format!("{uid}#{}", k + 1)
             };
-            let split_reason = (k > 0).then(|| {
+            let split_reason = (n > 1).then(|| {
+                if k == 0 {
+                    return format!(
+                        "part 1 of {n} of SeriesInstanceUID {uid}: the largest part; the \
+                         others differ in orientation or rows/columns"
+                    );
+                }
                 let mut why = Vec::new();
                 if key.0 != main_key.0 {
                     why.push("orientation differs");
