@@ -20,6 +20,8 @@ pub enum InputFormat {
     Nifti,
     /// Multi-page TIFF or a folder of TIFF slices.
     Tiff,
+    /// OME-Zarr (NGFF 0.4/0.5, level 0) or a plain 3D Zarr array (a directory).
+    Zarr,
 }
 
 impl InputFormat {
@@ -32,6 +34,7 @@ impl InputFormat {
             InputFormat::Dicom => "dicom",
             InputFormat::Nifti => "nifti",
             InputFormat::Tiff => "tiff",
+            InputFormat::Zarr => "zarr",
         }
     }
 }
@@ -46,8 +49,9 @@ impl std::str::FromStr for InputFormat {
             "dicom" => Ok(InputFormat::Dicom),
             "nifti" => Ok(InputFormat::Nifti),
             "tiff" => Ok(InputFormat::Tiff),
+            "zarr" | "ome-zarr" => Ok(InputFormat::Zarr),
             other => Err(format!(
-                "unknown format `{other}` (expected raw, nrrd, metaimage, dicom, nifti or tiff)"
+                "unknown format `{other}` (expected raw, nrrd, metaimage, dicom, nifti, tiff or zarr)"
             )),
         }
     }
@@ -155,6 +159,7 @@ pub fn open_input(
                 timestep: opts.timestep,
             },
         )?),
+        InputFormat::Zarr => Box::new(volbrick_zarr::open(first)?),
         InputFormat::MetaImage => Box::new(volbrick_metaimage::open(
             first,
             &volbrick_metaimage::MetaImageOptions::default(),
@@ -188,6 +193,9 @@ fn has_ext(p: &Path, exts: &[&str]) -> bool {
 /// recognised by its magic bytes first, then by its extension.
 pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
     if path.is_dir() {
+        if volbrick_zarr::looks_like_zarr(path) {
+            return Ok(InputFormat::Zarr);
+        }
         if volbrick_dicom::looks_like_dicom(path) {
             return Ok(InputFormat::Dicom);
         }
@@ -196,7 +204,7 @@ pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
         }
         return Err(SourceError::malformed(
             path,
-            "the directory holds neither DICOM files nor TIFF slices",
+            "the directory holds neither DICOM files, TIFF slices nor a Zarr store",
         ));
     }
     let mut head = Vec::with_capacity(4096);

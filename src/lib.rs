@@ -16,5 +16,6 @@ pub mod pyramid;
 pub mod regress;
 pub mod render;
 pub mod tempfiles;
+pub mod zarr_export;
 
 pub use volbrick_source as source;

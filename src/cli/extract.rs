@@ -13,9 +13,17 @@ pub struct ExtractArgs {
     /// Voxel box X0,Y0,Z0:X1,Y1,Z1 of that level (X1 exclusive); default the whole level.
     #[arg(long, value_parser = parse_region)]
     pub region: Option<([u64; 3], [u64; 3])>,
-    /// Output: .raw (voxels only), .nrrd, .nhdr (+ .raw), .mha or .mhd (+ .raw).
+    /// Output: .raw (voxels only), .nrrd, .nhdr (+ .raw), .mha or .mhd (+ .raw) for one level;
+    /// a directory ending .ome.zarr (or .zarr) for every level as an OME-NGFF multiscale image.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Output format: `ome-zarr` writes every level as OME-NGFF whatever the output's name
+    /// (default: from the output's extension).
+    #[arg(long, value_parser = ["ome-zarr"])]
+    pub format: Option<String>,
+    /// OME-NGFF version of an OME-Zarr output: 0.4 (Zarr v2) or 0.5 (Zarr v3). Default 0.4.
+    #[arg(long, default_value = "0.4")]
+    pub ngff: volbrick::zarr_export::NgffVersion,
     /// Overwrite outputs that exist.
     #[arg(long)]
     pub force: bool,
@@ -30,6 +38,11 @@ fn parse_region(s: &str) -> Result<([u64; 3], [u64; 3]), String> {
 
 /// Runs `extract`.
 pub fn run(a: &ExtractArgs) -> anyhow::Result<i32> {
+    let name = a.output.to_string_lossy().to_ascii_lowercase();
+    let name = name.trim_end_matches('/');
+    if a.format.is_some() || name.ends_with(".zarr") {
+        return run_zarr(a);
+    }
     let h = volbrick::extract::extract(&a.file, a.level, a.region, &a.output, a.force).map_err(
         |e| match e {
             volbrick::extract::ExtractError::Container(c) => anyhow::anyhow!(c.with_file(&a.file)),
@@ -45,5 +58,34 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<i32> {
         h.voxel_type,
         a.level
     );
+    Ok(0)
+}
+
+fn run_zarr(a: &ExtractArgs) -> anyhow::Result<i32> {
+    if a.region.is_some() || a.level != 0 {
+        eprintln!("volbrick: error: an OME-Zarr output holds every level: --level and --region do not apply");
+        return Ok(2);
+    }
+    let s = volbrick::zarr_export::export(&a.file, &a.output, a.ngff, a.force).map_err(
+        |e| match e {
+            volbrick::extract::ExtractError::Container(c) => anyhow::anyhow!(c.with_file(&a.file)),
+            other => anyhow::anyhow!(other.to_string()),
+        },
+    )?;
+    let v = match a.ngff {
+        volbrick::zarr_export::NgffVersion::V04 => "OME-NGFF 0.4, Zarr v2",
+        volbrick::zarr_export::NgffVersion::V05 => "OME-NGFF 0.5, Zarr v3",
+    };
+    eprintln!(
+        "wrote {} ({v}: {} levels, {} chunks)",
+        a.output.display(),
+        s.levels,
+        s.chunks
+    );
+    if s.direction_lost {
+        eprintln!(
+            "note: the volume's direction matrix is not the identity; NGFF cannot express it, so NGFF readers lose it (it is kept in the `volbrick` group attribute, see docs/zarr.md)"
+        );
+    }
     Ok(0)
 }
