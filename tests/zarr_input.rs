@@ -28,8 +28,7 @@ fn convert(name: &str, dir: &Path) -> (Vec<u16>, serde_json::Value) {
         .chunks_exact(2)
         .map(|c| u16::from_le_bytes([c[0], c[1]]))
         .collect();
-    let j: serde_json::Value =
-        serde_json::from_str(&ok(&["inspect", s(&vbk), "--json"])).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&ok(&["inspect", s(&vbk), "--json"])).unwrap();
     (v, j)
 }
 
@@ -39,10 +38,16 @@ fn check(v: &[u16], hole: Option<([usize; 3], [usize; 3])>) {
         for y in 0..DIMS[1] {
             for x in 0..DIMS[0] {
                 let inside = hole.is_some_and(|(a, b)| {
-                    (a[0]..b[0]).contains(&x) && (a[1]..b[1]).contains(&y) && (a[2]..b[2]).contains(&z)
+                    (a[0]..b[0]).contains(&x)
+                        && (a[1]..b[1]).contains(&y)
+                        && (a[2]..b[2]).contains(&z)
                 });
                 let want = if inside { 0 } else { formula(x, y, z) };
-                assert_eq!(v[(z * DIMS[1] + y) * DIMS[0] + x], want, "voxel {x},{y},{z}");
+                assert_eq!(
+                    v[(z * DIMS[1] + y) * DIMS[0] + x],
+                    want,
+                    "voxel {x},{y},{z}"
+                );
             }
         }
     }
@@ -50,7 +55,11 @@ fn check(v: &[u16], hole: Option<([usize; 3], [usize; 3])>) {
 
 fn check_geometry(j: &serde_json::Value) {
     let f = |k: &str| -> Vec<f64> {
-        j[k].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+        j[k].as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
     };
     assert_eq!(f("dims"), vec![20.0, 17.0, 13.0]);
     // NGFF scale/translation are (z, y, x); volbrick's are (x, y, z).
@@ -91,10 +100,20 @@ fn fails(name: &str, needles: &[&str]) {
 
 #[test]
 fn broken_metadata_and_undefined_missing_chunks_fail_naming_the_file() {
-    fails("bad_zarray.ome.zarr", &["bad_zarray.ome.zarr/0/.zarray", "shape"]);
-    fails("bad_zarr_json.ome.zarr", &["bad_zarr_json.ome.zarr/0/zarr.json", "JSON"]);
+    fails(
+        "bad_zarray.ome.zarr",
+        &["bad_zarray.ome.zarr/0/.zarray", "shape"],
+    );
+    fails(
+        "bad_zarr_json.ome.zarr",
+        &["bad_zarr_json.ome.zarr/0/zarr.json", "JSON"],
+    );
     fails(
         "missing_chunk.ome.zarr",
-        &["missing_chunk.ome.zarr/0/1.1.1", "missing", "fill_value: null"],
+        &[
+            "missing_chunk.ome.zarr/0/1.1.1",
+            "missing",
+            "fill_value: null",
+        ],
     );
 }

@@ -82,12 +82,15 @@ struct Multiscale {
     version: &'static str,
 }
 
+/// A dataset's (scale, translation), each optional, in array axis order.
+type Transforms = (Option<Vec<f64>>, Option<Vec<f64>>);
+
 fn transforms(
     file: &Path,
     field: &str,
     v: Option<&Value>,
     n: usize,
-) -> Result<(Option<Vec<f64>>, Option<Vec<f64>>), SourceError> {
+) -> Result<Transforms, SourceError> {
     let (mut s, mut t) = (None, None);
     let Some(v) = v else { return Ok((s, t)) };
     let list = v
