@@ -119,6 +119,34 @@ pub fn peak_rss() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// Refuses a pyramid whose geometry cannot be used at some level (a singular or non-finite
+/// direction × spacing, [`volbrick_source::geometry::check`]), naming the input file, the field
+/// and the level, before anything is written.
+pub fn check_level_geometry(
+    input: &Path,
+    header: &Header,
+    levels: &[pyramid::plan::LevelPlan],
+) -> Result<(), SourceError> {
+    for (k, l) in levels.iter().enumerate() {
+        volbrick_source::geometry::check(&header.direction, l.spacing).map_err(|m| {
+            let field = if m.starts_with("spacing") {
+                "spacing"
+            } else {
+                "direction"
+            };
+            SourceError::field(input, field, format!("pyramid level {k}: {m}"))
+        })?;
+        if l.origin.iter().any(|v| !v.is_finite()) {
+            return Err(SourceError::field(
+                input,
+                "origin",
+                format!("pyramid level {k}: origin {:?} is not finite", l.origin),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Runs a conversion. `progress(done, total)` is called with level-0 slices.
 pub fn convert(
     opts: &ConvertOptions,
@@ -137,6 +165,7 @@ pub fn convert(
         )
     });
     let levels = pyramid::plan_for(&header, &opts.build);
+    check_level_geometry(&opts.inputs[0], &header, &levels)?;
     let mut writer =
         ContainerWriter::create(&opts.output, &header, &levels, &opts.build, opts.writer)?;
     let nz = header.dims[2];
@@ -189,6 +218,6 @@ pub fn progress_line(last: &std::sync::atomic::AtomicU64, done: u64, total: u64)
     }
     let decile = done * 10 / total;
     if last.swap(decile, std::sync::atomic::Ordering::Relaxed) != decile {
-        eprintln!("converting: {}% ({done}/{total} slices)", decile * 10);
+        errln!("converting: {}% ({done}/{total} slices)", decile * 10);
     }
 }

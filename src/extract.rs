@@ -182,27 +182,31 @@ pub fn metaimage_header(h: &Header, data_file: &str) -> String {
 struct Atomic {
     tmp: PathBuf,
     target: PathBuf,
+    force: bool,
     done: bool,
 }
 
 impl Atomic {
     fn new(target: &Path, force: bool) -> Result<(Atomic, BufWriter<File>), ExtractError> {
-        if target.exists() && !force {
-            return Err(ExtractError::Usage(format!(
-                "{} exists (use --force to overwrite)",
-                target.display()
-            )));
-        }
+        let err = |source: std::io::Error| {
+            if source.kind() == std::io::ErrorKind::AlreadyExists {
+                ExtractError::Usage(format!("{} {source}", target.display()))
+            } else {
+                ExtractError::Io {
+                    path: target.to_path_buf(),
+                    source,
+                }
+            }
+        };
+        crate::tempfiles::check_target(target, force).map_err(err)?;
+        crate::tempfiles::remove_stale(target);
         let tmp = crate::tempfiles::beside(target, "tmp");
-        let f = File::create(&tmp).map_err(|e| ExtractError::Io {
-            path: tmp.clone(),
-            source: e,
-        })?;
-        crate::tempfiles::register(&tmp);
+        let f = crate::tempfiles::create(&tmp, 0).map_err(err)?;
         Ok((
             Atomic {
                 tmp,
                 target: target.to_path_buf(),
+                force,
                 done: false,
             },
             BufWriter::with_capacity(1 << 20, f),
@@ -217,12 +221,18 @@ impl Atomic {
             path: self.tmp.clone(),
             source: e,
         })?;
-        std::fs::rename(&self.tmp, &self.target).map_err(|e| ExtractError::Io {
-            path: self.target.clone(),
-            source: e,
+        drop(f);
+        crate::tempfiles::publish(&self.tmp, &self.target, self.force, true).map_err(|source| {
+            if source.kind() == std::io::ErrorKind::AlreadyExists {
+                ExtractError::Usage(format!("{} {source}", self.target.display()))
+            } else {
+                ExtractError::Io {
+                    path: self.target.clone(),
+                    source,
+                }
+            }
         })?;
         self.done = true;
-        crate::tempfiles::unregister(&self.tmp);
         Ok(())
     }
 }
@@ -230,26 +240,39 @@ impl Atomic {
 impl Drop for Atomic {
     fn drop(&mut self) {
         if !self.done {
-            let _ = std::fs::remove_file(&self.tmp);
-            crate::tempfiles::unregister(&self.tmp);
+            crate::tempfiles::discard(&self.tmp);
         }
     }
 }
 
+/// What [`extract`] wrote.
+#[derive(Debug, Clone)]
+pub struct Extracted {
+    /// The header of the written volume.
+    pub header: Header,
+    /// With `skip_corrupt`: the bricks (grid positions in the level, what failed) whose
+    /// checksum or decoding failed and that were written as zeros.
+    pub corrupt_bricks: Vec<([u32; 3], String)>,
+}
+
 /// Writes level `level` (or `region` = (start, end-exclusive) of it) of `container` to `out`.
+/// A corrupt brick is an error naming it, or with `skip_corrupt` is written as zeros and listed
+/// in the result.
 pub fn extract(
     container: &Path,
     level: usize,
     region: Option<([u64; 3], [u64; 3])>,
     out: &Path,
     force: bool,
-) -> Result<Header, ExtractError> {
+    skip_corrupt: bool,
+) -> Result<Extracted, ExtractError> {
     let fmt = OutFormat::from_path(out)?;
     let reader = Arc::new(ContainerReader::open(container)?);
-    let mut src = match region {
+    let src = match region {
         Some((a, b)) => RegionSource::region(reader, level, a, b)?,
         None => RegionSource::level(reader, level)?,
     };
+    let mut src = src.skip_corrupt(skip_corrupt);
     let h = src.header().clone();
     let data_name = out.with_extension("raw");
     let data_file_name = data_name
@@ -276,7 +299,14 @@ pub fn extract(
     } else {
         out.to_path_buf()
     };
+    // Both outputs are claimed before any work, so an existing header stops a detached extract
+    // before its voxels are written.
     let (vat, mut w) = Atomic::new(&voxel_target, force)?;
+    let header_out = if detached {
+        Some(Atomic::new(out, force)?)
+    } else {
+        None
+    };
     if !detached {
         if let Some(t) = &header_text {
             w.write_all(t.as_bytes()).map_err(io(&voxel_target))?;
@@ -293,8 +323,7 @@ pub fn extract(
         w.write_all(&buf).map_err(io(&voxel_target))?;
         z = z1;
     }
-    if detached {
-        let (hat, mut hw) = Atomic::new(out, force)?;
+    if let Some((hat, mut hw)) = header_out {
         hw.write_all(header_text.unwrap_or_default().as_bytes())
             .map_err(io(out))?;
         vat.commit(w)?;
@@ -302,5 +331,8 @@ pub fn extract(
     } else {
         vat.commit(w)?;
     }
-    Ok(h)
+    Ok(Extracted {
+        header: h,
+        corrupt_bricks: src.corrupt_bricks().to_vec(),
+    })
 }

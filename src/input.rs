@@ -114,6 +114,13 @@ pub fn open_input(
         None if opts.raw.is_some() => InputFormat::Raw,
         None => detect(first)?,
     };
+    if opts.timestep.is_some() && format != InputFormat::Nrrd {
+        return Err(SourceError::Usage(format!(
+            "{}: --timestep only applies to 4D NRRD input, not to {} input",
+            first.display(),
+            format.name()
+        )));
+    }
     if inputs.len() > 1 && format != InputFormat::Tiff {
         return Err(SourceError::InvalidOption(format!(
             "{} input takes one file or directory; several inputs are only accepted as TIFF slices",
@@ -123,7 +130,7 @@ pub fn open_input(
     let src: Box<dyn VolumeSource> = match format {
         InputFormat::Raw => {
             let raw = opts.raw.as_ref().ok_or_else(|| {
-                SourceError::InvalidOption(format!(
+                SourceError::Usage(format!(
                     "{}: raw input needs --dims X,Y,Z and --type T",
                     first.display()
                 ))
@@ -161,7 +168,7 @@ pub fn open_input(
         )?),
     };
     if opts.raw.is_some() && format != InputFormat::Raw {
-        return Err(SourceError::InvalidOption(
+        return Err(SourceError::Usage(
             "--dims/--type only apply to raw input".into(),
         ));
     }
@@ -236,8 +243,16 @@ pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
     if volbrick_dicom::looks_like_dicom(path) || has_ext(path, &[".dcm"]) {
         return Ok(InputFormat::Dicom);
     }
-    Err(SourceError::InvalidOption(format!(
-        "{}: cannot tell the format from its content or extension; give --format, or --dims and --type for raw data",
-        path.display()
-    )))
+    if has_ext(path, &[".raw"]) {
+        // raw voxels say nothing about themselves: the flags that describe them are missing
+        return Err(SourceError::Usage(format!(
+            "{}: raw input needs --dims X,Y,Z and --type T",
+            path.display()
+        )));
+    }
+    Err(SourceError::malformed(
+        path,
+        "cannot tell the format from its content or extension; give --format, or --dims and \
+         --type for raw data",
+    ))
 }

@@ -5,6 +5,19 @@
 //! `VolumeSource` for any level, feeding `inspect`, `verify`, `extract` and the renderer.
 #![deny(missing_docs)]
 
+/// `println!` that never panics: a closed stdout drops the text (see [`term::say`]).
+#[allow(unused_macros)]
+macro_rules! outln {
+    () => { $crate::term::say(format_args!("")) };
+    ($($t:tt)*) => { $crate::term::say(format_args!($($t)*)) };
+}
+
+/// `eprintln!` that never panics: a closed stderr drops the text (see [`term::say_err`]).
+#[allow(unused_macros)]
+macro_rules! errln {
+    ($($t:tt)*) => { $crate::term::say_err(format_args!($($t)*)) };
+}
+
 pub mod batch;
 pub mod compare;
 pub mod container;
@@ -16,5 +29,6 @@ pub mod pyramid;
 pub mod regress;
 pub mod render;
 pub mod tempfiles;
+pub mod term;
 
 pub use volbrick_source as source;

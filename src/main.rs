@@ -6,31 +6,50 @@ mod cli;
 use clap::Parser;
 
 fn main() {
-    // A closed stdout (`volbrick inspect x.vbk --json | head`) ends the process quietly, as it
-    // does for other Unix tools, instead of a panic on the failed print.
-    // SAFETY: resetting a signal disposition to its default at start-up, before any threads.
-    #[cfg(unix)]
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
     keep_freed_memory();
     let args = cli::Cli::parse();
-    // Ctrl-C / SIGTERM: remove temporary outputs, then exit 130 (nothing is left under the
-    // output name either way, since outputs only appear by rename).
+    sigpipe(args.command.writes_files());
+    // Ctrl-C / SIGTERM / SIGHUP: remove temporary outputs, then exit 130 (nothing is left under
+    // the output name either way, since outputs only appear by rename).
     let _ = ctrlc::set_handler(|| {
         volbrick::tempfiles::remove_all();
-        eprintln!("volbrick: interrupted; temporary files removed");
+        cli::say_err(format_args!(
+            "volbrick: interrupted; temporary files removed"
+        ));
         std::process::exit(130);
     });
     let code = match cli::run(args) {
         Ok(code) => code,
         Err(e) => {
             // Library errors already carry their cause in the message; print it once.
-            eprintln!("volbrick: error: {e}");
+            cli::say_err(format_args!("volbrick: error: {e}"));
             1
         }
     };
     std::process::exit(code);
+}
+
+/// What a closed pipe does. Read-only commands (`inspect x.vbk --json | head`) end quietly as
+/// other Unix tools do (SIGPIPE's default). Commands that write files ignore SIGPIPE: a pipe
+/// reader that went away (`convert … --progress 2>&1 | head -c 20`) must not kill them between
+/// the temporary file and its rename, so they finish, publish their output and exit with its
+/// status; their messages to the closed pipe are dropped ([`cli::say`]).
+fn sigpipe(writes_files: bool) {
+    #[cfg(unix)]
+    {
+        let disposition = if writes_files {
+            libc::SIG_IGN
+        } else {
+            libc::SIG_DFL
+        };
+        // SAFETY: setting a signal disposition to SIG_IGN or SIG_DFL (no handler function) at
+        // start-up, before any threads are started.
+        unsafe {
+            libc::signal(libc::SIGPIPE, disposition);
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = writes_files;
 }
 
 /// Keeps freed blocks in the process for reuse instead of returning them to the kernel: the

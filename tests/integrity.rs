@@ -162,7 +162,7 @@ fn bad_raw_input_exits_1_and_leaves_nothing() {
     let inp = dir.path().join("v.raw");
     std::fs::write(&inp, vec![0u8; 1000]).unwrap();
     let out = dir.path().join("o.vbk");
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 3] = [
         (
             &["--dims", "10,10,6", "--type", "u16"],
             "expected 1200 bytes",
@@ -171,10 +171,6 @@ fn bad_raw_input_exits_1_and_leaves_nothing() {
         (
             &["--dims", "4294967296,4294967296,4294967296", "--type", "u8"],
             "limit",
-        ),
-        (
-            &["--dims", "10,10,10", "--type", "u12"],
-            "unknown voxel type",
         ),
     ];
     for (flags, msg) in cases {
@@ -187,10 +183,7 @@ fn bad_raw_input_exits_1_and_leaves_nothing() {
             err.contains(msg),
             "{flags:?}: message should mention `{msg}`: {err}"
         );
-        assert!(
-            err.contains("v.raw") || msg == "unknown voxel type",
-            "{flags:?}: names the file: {err}"
-        );
+        assert!(err.contains("v.raw"), "{flags:?}: names the file: {err}");
         assert!(!out.exists(), "{flags:?}: output left behind");
         let leftovers: Vec<_> = std::fs::read_dir(dir.path())
             .unwrap()
@@ -226,7 +219,20 @@ fn bad_raw_input_exits_1_and_leaves_nothing() {
         "--type",
         "u8",
     ]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
+    // an unknown voxel type is a usage error found while parsing, too
+    let o = volbrick(&[
+        "convert",
+        s(&inp),
+        "-o",
+        s(&out),
+        "--dims",
+        "10,10,10",
+        "--type",
+        "u12",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown voxel type"));
 }
 
 #[test]
@@ -267,16 +273,33 @@ fn existing_output_needs_force() {
 }
 
 /// Flipping any single byte never makes the reader panic or allocate wildly: it either reports
-/// a problem or (for bytes that are only padding) reads the same voxels.
+/// a problem (opening fails, or `verify` finds it) or (for bytes that are only padding) every
+/// level reads the original voxels. Both outcomes are counted and must occur.
 #[test]
 fn random_byte_flips_never_panic() {
-    use volbrick::container::ContainerReader;
+    use std::sync::Arc;
+    use volbrick::container::{ContainerReader, RegionSource};
+    use volbrick::source::VolumeSource;
+    fn voxels(path: &std::path::Path) -> Option<Vec<Vec<u8>>> {
+        let r = Arc::new(ContainerReader::open(path).ok()?);
+        (0..r.header().levels.len())
+            .map(|l| {
+                let mut src = RegionSource::level(r.clone(), l).ok()?;
+                let h = src.header().clone();
+                let mut buf = vec![0u8; h.total_bytes() as usize];
+                src.read_slab(0..h.dims[2], &mut buf).ok()?;
+                Some(buf)
+            })
+            .collect()
+    }
     let dir = tempfile::tempdir().unwrap();
     let good = make(dir.path(), "zstd:3", "0", "good.vbk");
+    let want = voxels(&good).expect("the good container reads");
     let bytes = std::fs::read(&good).unwrap();
     let mut x = 0x2545F4914F6CDD1Du64;
     let bad = dir.path().join("flip.vbk");
-    for _ in 0..300 {
+    let (mut reported, mut unchanged) = (0, 0);
+    for i in 0..300 {
         x ^= x << 13;
         x ^= x >> 7;
         x ^= x << 17;
@@ -284,11 +307,25 @@ fn random_byte_flips_never_panic() {
         let at = (x % b.len() as u64) as usize;
         b[at] ^= 1 << (x >> 61);
         std::fs::write(&bad, &b).unwrap();
-        if let Ok(r) = ContainerReader::open_lenient(&bad) {
-            let rep = r.verify();
-            let _ = rep.ok();
+        let problem = match ContainerReader::open_lenient(&bad) {
+            Err(_) => true,
+            Ok(r) => !r.verify().ok(),
+        };
+        if problem {
+            reported += 1;
+        } else {
+            assert!(
+                voxels(&bad).as_ref() == Some(&want),
+                "flip {i} at byte {at} passes verify but the voxels read differ"
+            );
+            unchanged += 1;
         }
     }
+    assert_eq!(reported + unchanged, 300);
+    assert!(
+        reported > 0 && unchanged > 0,
+        "{reported} reported, {unchanged} unchanged"
+    );
 }
 
 /// The same conversion run by a copy of the binary under another name gives the same bytes

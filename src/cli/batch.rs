@@ -69,8 +69,9 @@ pub struct BatchArgs {
     /// Leave out DICOM localizer parts (one slice, or ImageType LOCALIZER).
     #[arg(long)]
     pub skip_localizers: bool,
-    /// Compute threads shared by all items (0 = all cores); outputs are identical for any value.
-    #[arg(long, default_value_t = 0)]
+    /// Compute threads shared by all items (0 = all cores; at most 8 per core, and at least 64
+    /// are always allowed); outputs are identical for any value.
+    #[arg(long, default_value_t = 0, value_parser = super::parse_threads)]
     pub threads: usize,
     /// No progress and no summary.
     #[arg(short, long)]
@@ -102,7 +103,7 @@ pub struct BatchReportArgs {
 fn usage(e: BatchError) -> anyhow::Result<i32> {
     match e {
         BatchError::Usage(m) => {
-            eprintln!("volbrick batch: {m}");
+            errln!("volbrick batch: {m}");
             Ok(2)
         }
         other => Err(other.into()),
@@ -152,7 +153,7 @@ impl Ui {
             Some(m) => {
                 let _ = m.println(s);
             }
-            None => eprintln!("{s}"),
+            None => errln!("{s}"),
         }
     }
 }
@@ -261,7 +262,7 @@ fn jobs(s: &str) -> Result<usize, String> {
 /// Runs `batch`.
 pub fn run(a: &BatchArgs) -> anyhow::Result<i32> {
     if let Err(e) = a.flags.resolve() {
-        eprintln!("volbrick batch: {e}");
+        errln!("volbrick batch: {e}");
         return Ok(2);
     }
     let jobs_n = match jobs(&a.jobs) {
@@ -342,12 +343,12 @@ pub fn run(a: &BatchArgs) -> anyhow::Result<i32> {
     if !a.quiet {
         summary(&outcome.lines);
         if outcome.not_started > 0 {
-            println!(
+            outln!(
                 "  {} items not started (--fail-fast after a failure)",
                 outcome.not_started
             );
         }
-        println!(
+        outln!(
             "  report: {}",
             a.out_dir.join(shard.report_name()).display()
         );
@@ -382,10 +383,10 @@ fn print_work_list(
                 "warnings": it.warnings,
                 "command": it.command(),
             });
-            println!("{v}");
+            outln!("{v}");
         }
         for s in plan.my_skipped() {
-            println!(
+            outln!(
                 "{}",
                 serde_json::json!({"input": s.path.to_string_lossy(), "status": s.status,
                     "reason": s.reason})
@@ -393,12 +394,17 @@ fn print_work_list(
         }
         return Ok(());
     }
-    println!(
+    outln!(
         "{:<40} {:<40} {:<9} {:<14} {:<5} {:>10}",
-        "input", "output", "format", "dims", "type", "bytes"
+        "input",
+        "output",
+        "format",
+        "dims",
+        "type",
+        "bytes"
     );
     for it in mine {
-        println!(
+        outln!(
             "{:<40} {:<40} {:<9} {:<14} {:<5} {:>10}{}",
             it.input_label(),
             it.output.display(),
@@ -414,14 +420,14 @@ fn print_work_list(
                 .unwrap_or_default()
         );
         if let Some(s) = &it.series {
-            println!("    series {s}");
+            outln!("    series {s}");
         }
         for w in &it.warnings {
-            println!("    warning: {w}");
+            outln!("    warning: {w}");
         }
     }
     for s in plan.my_skipped() {
-        println!("{:<40} {}: {}", s.path.display(), s.status, s.reason);
+        outln!("{:<40} {}: {}", s.path.display(), s.status, s.reason);
     }
     Ok(())
 }
@@ -435,12 +441,16 @@ fn summary(lines: &[ReportLine]) {
         e.2 += l.output_bytes;
         e.3 += l.seconds;
     }
-    println!(
+    outln!(
         "  {:<18} {:>6} {:>12} {:>12} {:>9}",
-        "status", "items", "input", "output", "seconds"
+        "status",
+        "items",
+        "input",
+        "output",
+        "seconds"
     );
     for (s, (n, i, o, t)) in &by {
-        println!(
+        outln!(
             "  {:<18} {:>6} {:>12} {:>12} {:>9.2}",
             s,
             n,
@@ -450,7 +460,7 @@ fn summary(lines: &[ReportLine]) {
         );
     }
     for l in lines.iter().filter(|l| l.status == report::status::FAILED) {
-        println!(
+        outln!(
             "  failed: {}: {}",
             l.input,
             l.error.as_deref().unwrap_or("")
@@ -481,27 +491,30 @@ pub fn run_report(a: &BatchReportArgs) -> anyhow::Result<i32> {
             "converted_more_than_once": m.converted_more_than_once,
             "unreadable_lines": m.unreadable_lines,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        println!(
+        outln!(
             "{} reports, {} items",
             m.reports.len(),
             m.items.len() + m.missing.len()
         );
         summary(&m.items);
         for p in &m.missing {
-            println!(
+            outln!(
                 "  missing: {} → {} (shard {}/{}: no report line)",
-                p.input, p.output, p.shard, p.shards
+                p.input,
+                p.output,
+                p.shard,
+                p.shards
             );
         }
         for (k, n) in &m.converted_more_than_once {
-            println!("  converted {n} times: {k}");
+            outln!("  converted {n} times: {k}");
         }
         for l in &m.unreadable_lines {
-            println!("  unreadable line: {l}");
+            outln!("  unreadable line: {l}");
         }
-        println!("  {}", if m.ok() { "OK" } else { "NOT COMPLETE" });
+        outln!("  {}", if m.ok() { "OK" } else { "NOT COMPLETE" });
     }
     Ok(if m.ok() { 0 } else { 1 })
 }

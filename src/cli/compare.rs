@@ -138,7 +138,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<i32> {
     let outcome = match compute(args) {
         Ok(o) => o,
         Err(e) => {
-            eprintln!("volbrick compare: error: {e:#}");
+            errln!("volbrick compare: error: {e:#}");
             return Ok(2);
         }
     };
@@ -153,7 +153,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<i32> {
             Outcome::Compared(c) => text_report(&mut out, c)?,
         }
         if let Some(p) = &diff_written {
-            eprintln!("diff image written to {}", p.display());
+            errln!("diff image written to {}", p.display());
         }
     }
     Ok(if outcome.pass() { 0 } else { 1 })

@@ -1,5 +1,5 @@
 //! `volbrick convert`.
-use super::{bytes, set_threads};
+use super::{bytes, parse_threads, set_threads};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -23,8 +23,9 @@ pub struct ConvertArgs {
     /// Overwrite the output if it exists.
     #[arg(long)]
     pub force: bool,
-    /// Worker threads (0 = all cores); the output is identical for any value.
-    #[arg(long, default_value_t = 0)]
+    /// Worker threads (0 = all cores; at most 8 per core, and at least 64 are always allowed);
+    /// the output is identical for any value.
+    #[arg(long, default_value_t = 0, value_parser = parse_threads)]
     pub threads: usize,
     /// No progress bar and no summary.
     #[arg(short, long)]
@@ -97,10 +98,21 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    let r = report?;
+    let r = match report {
+        Ok(r) => r,
+        // options that contradict the input (raw input without --dims, --timestep on a 3D
+        // format) are usage errors
+        Err(volbrick::convert::ConvertError::Source(
+            e @ volbrick::source::SourceError::Usage(_),
+        )) => {
+            super::say_err(format_args!("volbrick: error: {e}"));
+            return Ok(2);
+        }
+        Err(e) => return Err(e.into()),
+    };
     if !a.quiet {
         let h = &r.header;
-        println!(
+        outln!(
             "{} → {}: {} {}×{}×{} {}{} ({} reader)",
             a.inputs[0].display(),
             a.output.display(),
@@ -116,11 +128,11 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
             },
             r.format
         );
-        println!("  level  dims              stored       raw          ratio  constant bricks");
+        outln!("  level  dims              stored       raw          ratio  constant bricks");
         for (l, p) in r.build.levels.iter().enumerate() {
             let st = r.write.stored_per_level[l];
             let raw = r.write.raw_per_level[l];
-            println!(
+            outln!(
                 "  {:<5}  {:<16}  {:<11}  {:<11}  {:>5.2}  {}",
                 l,
                 format!("{}×{}×{}", p.dims[0], p.dims[1], p.dims[2]),
@@ -135,7 +147,7 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
             );
         }
         let mbs = r.input_bytes as f64 / 1e6 / r.seconds.max(1e-9);
-        println!(
+        outln!(
             "  output {} in {:.2} s ({:.0} MB/s of input), compression {:.2}×, peak memory {}",
             bytes(r.write.file_len),
             r.seconds,
@@ -144,9 +156,10 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
             r.peak_rss.map(bytes).unwrap_or_else(|| "unknown".into())
         );
         if r.build.nan_count > 0 || r.build.inf_count > 0 {
-            println!(
+            outln!(
                 "  note: {} NaN and {} infinite voxels (component 0)",
-                r.build.nan_count, r.build.inf_count
+                r.build.nan_count,
+                r.build.inf_count
             );
         }
     }

@@ -19,6 +19,10 @@ pub struct ExtractArgs {
     /// Overwrite outputs that exist.
     #[arg(long)]
     pub force: bool,
+    /// Extract a container with corrupt bricks anyway: each brick whose checksum fails is
+    /// written as zeros and named on stderr. Without it a corrupt brick is an error naming it.
+    #[arg(long)]
+    pub skip_corrupt: bool,
 }
 
 fn parse_region(s: &str) -> Result<([u64; 3], [u64; 3]), String> {
@@ -30,13 +34,20 @@ fn parse_region(s: &str) -> Result<([u64; 3], [u64; 3]), String> {
 
 /// Runs `extract`.
 pub fn run(a: &ExtractArgs) -> anyhow::Result<i32> {
-    let h = volbrick::extract::extract(&a.file, a.level, a.region, &a.output, a.force).map_err(
-        |e| match e {
-            volbrick::extract::ExtractError::Container(c) => anyhow::anyhow!(c.with_file(&a.file)),
-            other => anyhow::anyhow!(other.to_string()),
-        },
-    )?;
-    eprintln!(
+    let x = volbrick::extract::extract(
+        &a.file,
+        a.level,
+        a.region,
+        &a.output,
+        a.force,
+        a.skip_corrupt,
+    )
+    .map_err(|e| match e {
+        volbrick::extract::ExtractError::Container(c) => anyhow::anyhow!(c.with_file(&a.file)),
+        other => anyhow::anyhow!(other.to_string()),
+    })?;
+    let h = &x.header;
+    errln!(
         "wrote {} ({}×{}×{} {} voxels of level {})",
         a.output.display(),
         h.dims[0],
@@ -45,5 +56,21 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<i32> {
         h.voxel_type,
         a.level
     );
+    if !x.corrupt_bricks.is_empty() {
+        errln!(
+            "--skip-corrupt: {} corrupt brick(s) of {} written as zeros:",
+            x.corrupt_bricks.len(),
+            a.file.display()
+        );
+        for (g, m) in &x.corrupt_bricks {
+            errln!(
+                "  level {} brick [{},{},{}]: {m}",
+                a.level,
+                g[0],
+                g[1],
+                g[2]
+            );
+        }
+    }
     Ok(0)
 }

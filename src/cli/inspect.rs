@@ -152,7 +152,7 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
 
 /// Exit code and message of a picture error (usage errors exit 2).
 fn report(e: InspectError) -> i32 {
-    eprintln!("volbrick inspect: {e}");
+    errln!("volbrick inspect: {e}");
     match e {
         InspectError::Usage(_) => 2,
         _ => 1,
@@ -165,7 +165,7 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
     let named: Vec<&PathBuf> = outs.iter().filter_map(|o| o.as_ref()).collect();
     for (i, p) in named.iter().enumerate() {
         if named[..i].contains(p) {
-            eprintln!("volbrick inspect: {} is named for two outputs", p.display());
+            errln!("volbrick inspect: {} is named for two outputs", p.display());
             return Some(2);
         }
     }
@@ -187,14 +187,14 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
             return Some(report(e.into()));
         }
         for (g, why) in &m.corrupt {
-            eprintln!(
+            errln!(
                 "volbrick inspect: {}: level {} brick {g:?} is corrupt: {why}",
                 a.file.display(),
                 opts.level
             );
         }
         for (g, why) in &m.background_corrupt {
-            eprintln!(
+            errln!(
                 "volbrick inspect: {}: level {} brick {g:?} (read for the background) is corrupt: {why}",
                 a.file.display(),
                 m.source_level
@@ -223,7 +223,7 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
             return Some(report(e.into()));
         }
         for (l, g, why) in &page.corrupt {
-            eprintln!(
+            errln!(
                 "volbrick inspect: {}: level {l} brick {g:?} is corrupt: {why}",
                 a.file.display()
             );
@@ -231,7 +231,7 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
         corrupt += page.corrupt.len();
     }
     if corrupt > 0 {
-        eprintln!(
+        errln!(
             "volbrick inspect: {}: {corrupt} corrupt brick(s) drawn as corrupt; the pictures were written",
             a.file.display()
         );
@@ -244,13 +244,13 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
 pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
     let pictures_asked = a.map.is_some() || a.histogram.is_some() || a.html.is_some();
     if !pictures_asked && (a.level.is_some() || a.slice.is_some() || a.verify || a.force) {
-        eprintln!(
+        errln!(
             "volbrick inspect: --level, --slice, --verify and --force go with --map, --histogram or --html"
         );
         return Ok(2);
     }
     if a.map.is_none() && (a.level.is_some() || a.slice.is_some()) {
-        eprintln!("volbrick inspect: --level and --slice go with --map");
+        errln!("volbrick inspect: --level and --slice go with --map");
         return Ok(2);
     }
     let r = ContainerReader::open(&a.file).map_err(|e| anyhow::anyhow!(e.with_file(&a.file)))?;
@@ -264,7 +264,7 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
     }
     let j = inspect_json(&r, a.bricks);
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        outln!("{}", serde_json::to_string_pretty(&j)?);
         return Ok(0);
     }
     let h = r.header();
@@ -274,16 +274,17 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
             .collect::<Vec<_>>()
             .join(", ")
     };
-    println!(
+    outln!(
         "file         {} ({})",
         a.file.display(),
         bytes(r.file_len())
     );
-    println!(
+    outln!(
         "format       volbrick container {}.{}",
-        h.format_major, h.format_minor
+        h.format_major,
+        h.format_minor
     );
-    println!(
+    outln!(
         "volume       {} × {} × {}  {}{}",
         h.dims[0],
         h.dims[1],
@@ -295,16 +296,16 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
             String::new()
         }
     );
-    println!("spacing      {}", f3(&h.spacing));
-    println!("origin       {} (LPS)", f3(&h.origin));
-    println!(
+    outln!("spacing      {}", f3(&h.spacing));
+    outln!("origin       {} (LPS)", f3(&h.origin));
+    outln!(
         "direction    [{}] [{}] [{}]",
         f3(&h.direction[0..3]),
         f3(&h.direction[3..6]),
         f3(&h.direction[6..9])
     );
-    println!("value range  {} .. {}", h.value_range[0], h.value_range[1]);
-    println!(
+    outln!("value range  {} .. {}", h.value_range[0], h.value_range[1]);
+    outln!(
         "bricks       {}³ core + {} ghost, codec {}{}, filter {}, halving {}",
         h.brick_size,
         h.ghost,
@@ -313,8 +314,8 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
         h.filter,
         h.halving
     );
-    println!();
-    println!(
+    outln!();
+    outln!(
         "level  dims              grid        bricks  constant  stored       raw          ratio"
     );
     for (l, lv) in h.levels.iter().enumerate() {
@@ -322,7 +323,7 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
         let stored: u64 = es.iter().map(|e| e.stored_len).sum();
         let raw: u64 = es.iter().map(|e| e.raw_len).sum();
         let constant = es.iter().filter(|e| e.flags & FLAG_CONSTANT != 0).count();
-        println!(
+        outln!(
             "{:<5}  {:<16}  {:<10}  {:>6}  {:>8}  {:<11}  {:<11}  {:>5.2}",
             l,
             format!("{}×{}×{}", lv.dims[0], lv.dims[1], lv.dims[2]),
@@ -344,7 +345,7 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
             let g = lv.brick_grid;
             for (i, e) in es.iter().enumerate() {
                 let gi = i as u32;
-                println!(
+                outln!(
                     "    [{},{},{}] offset {} stored {} raw {} {} min {:?} max {:?} {}",
                     gi % g[0],
                     (gi / g[0]) % g[1],

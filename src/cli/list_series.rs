@@ -30,19 +30,22 @@ pub fn run(a: &ListSeriesArgs) -> anyhow::Result<i32> {
                 })
             })
             .collect();
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(0);
     }
     if series.is_empty() {
-        println!("{}: no DICOM series found", a.dir.display());
+        outln!("{}: no DICOM series found", a.dir.display());
         return Ok(0);
     }
-    println!(
+    outln!(
         "{:<66} {:<8} {:>6}  {:<14} description",
-        "series (use with --series)", "modality", "slices", "dims"
+        "series (use with --series)",
+        "modality",
+        "slices",
+        "dims"
     );
     for s in &series {
-        println!(
+        outln!(
             "{:<66} {:<8} {:>6}  {:<14} {}",
             s.id,
             s.modality,

@@ -1,4 +1,16 @@
 //! Argument definitions and dispatch.
+
+/// `println!` that never panics: a closed stdout (`| head`) drops the text (see [`say`]).
+macro_rules! outln {
+    () => { $crate::cli::say(format_args!("")) };
+    ($($t:tt)*) => { $crate::cli::say(format_args!($($t)*)) };
+}
+
+/// `eprintln!` that never panics: a closed stderr drops the text (see [`say_err`]).
+macro_rules! errln {
+    ($($t:tt)*) => { $crate::cli::say_err(format_args!($($t)*)) };
+}
+
 pub mod batch;
 pub mod compare;
 pub mod convert;
@@ -52,6 +64,22 @@ pub enum Command {
     Regress(regress::RegressArgs),
 }
 
+impl Command {
+    /// Whether the command writes files (and so must not die of SIGPIPE mid-way).
+    pub fn writes_files(&self) -> bool {
+        match self {
+            Command::Convert(_)
+            | Command::Extract(_)
+            | Command::Render(_)
+            | Command::Compare(_)
+            | Command::Batch(_)
+            | Command::Regress(_) => true,
+            Command::Inspect(a) => a.map.is_some() || a.histogram.is_some() || a.html.is_some(),
+            _ => false,
+        }
+    }
+}
+
 /// Runs a parsed command; returns the exit code.
 pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
@@ -71,6 +99,8 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
 pub use volbrick::convert::flags::triple;
 
 pub use volbrick::convert::progress_line;
+
+pub use volbrick::term::{parse_threads, say, say_err};
 
 /// Sets the rayon pool size (`--threads`); 0 means all cores.
 pub fn set_threads(n: usize) {

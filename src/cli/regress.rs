@@ -57,7 +57,7 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
     let env_bless = std::env::var("VOLBRICK_BLESS").is_ok_and(|v| truthy(&v));
     let in_ci = std::env::var("CI").is_ok_and(|v| truthy(&v));
     if env_bless && !a.bless && in_ci {
-        eprintln!(
+        errln!(
             "volbrick regress: VOLBRICK_BLESS is set but CI=true: goldens are never blessed \
              silently in CI; pass --bless explicitly"
         );
@@ -66,7 +66,7 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
     let suite = match Suite::load(&a.suite) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("volbrick regress: {e}");
+            errln!("volbrick regress: {e}");
             return Ok(2);
         }
     };
@@ -85,13 +85,13 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
     let show = !a.quiet && (a.progress || std::io::stderr().is_terminal());
     let progress = |c: &volbrick::regress::CaseResult, done: usize, total: usize| {
         if show {
-            eprintln!("[{done}/{total}] {} {}", c.name, c.status.name());
+            errln!("[{done}/{total}] {} {}", c.name, c.status.name());
         }
     };
     let result = match volbrick::regress::run_with_progress(&suite, &opts, &progress) {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("volbrick regress: {e}");
+            errln!("volbrick regress: {e}");
             return Ok(2);
         }
     };
@@ -104,7 +104,7 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
     for (path, make) in outputs {
         if let Some(p) = path {
             if let Err(e) = report::write_atomic(p, make(&result).as_bytes()) {
-                eprintln!("volbrick regress: report not written: {e}");
+                errln!("volbrick regress: report not written: {e}");
                 return Ok(2);
             }
         }
@@ -113,12 +113,12 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
     for line in text.lines() {
         let failing = !line.starts_with(|c: char| c.is_ascii_lowercase());
         if !a.quiet || failing || line == text.lines().last().unwrap_or("") {
-            println!("{line}");
+            outln!("{line}");
         }
     }
     for c in &result.cases {
         for p in &c.blessed {
-            println!("blessed {}: wrote {}", c.name, p.display());
+            outln!("blessed {}: wrote {}", c.name, p.display());
         }
     }
     Ok(result.exit_code())

@@ -5,36 +5,42 @@ pub use volbrick::render::args::RenderArgs;
 /// Runs `render`; returns the exit code.
 pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
     if let Err(msg) = a.validate() {
-        eprintln!("volbrick render: {msg}");
+        errln!("volbrick render: {msg}");
         return Ok(2);
     }
     let scene = match a.scene() {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("volbrick render: {e}");
+            errln!("volbrick render: {e}");
             return Ok(1);
         }
     };
     if a.print_scene {
-        println!("{}", serde_json::to_string_pretty(&scene)?);
+        outln!("{}", serde_json::to_string_pretty(&scene)?);
     }
-    let frames = scene.frames.unwrap_or(1).max(1);
-    let outs: Vec<_> = (0..frames).map(|i| a.frame_path(i, frames)).collect();
-    if !a.force {
-        if let Some(p) = outs.iter().find(|p| p.exists()) {
-            eprintln!(
-                "volbrick render: {} exists (use --force to overwrite)",
-                p.display()
-            );
+    let frames = scene.frames.unwrap_or(1);
+    if !(1..=volbrick::render::MAX_FRAMES).contains(&frames) {
+        errln!(
+            "volbrick render: scene frames {frames} must be 1 to {}",
+            volbrick::render::MAX_FRAMES
+        );
+        return Ok(1);
+    }
+    // Checked before any work (and again, without a race, by the no-replace publish of each
+    // frame); frames are checked one at a time, never listed up front.
+    for i in 0..frames {
+        let p = a.frame_path(i, frames);
+        if let Err(e) = volbrick::tempfiles::check_target(&p, a.force) {
+            errln!("volbrick render: {} {e}", p.display());
             return Ok(1);
         }
     }
-    // anything but a container is converted to a temporary one first (removed on return,
-    // and by the interrupt handler)
+    // anything but a container is converted to a temporary one first (in a private folder,
+    // removed on return, and by the interrupt handler)
     let prepared = match a.prepare_input() {
         Ok(p) => p,
         Err(msg) => {
-            eprintln!("volbrick render: {msg}");
+            errln!("volbrick render: {msg}");
             return Ok(1);
         }
     };
@@ -43,9 +49,10 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
         &a.input,
         &scene,
         a.threads,
+        a.skip_corrupt,
         |i, film, stats| {
-            let out = &outs[i as usize];
-            film.write(out, a.depth)?;
+            let out = &a.frame_path(i, frames);
+            film.write(out, a.depth, a.force)?;
             if a.stats {
                 for (name, st) in stats {
                     let panel = if name.is_empty() {
@@ -53,7 +60,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
                     } else {
                         format!(" panel={name}")
                     };
-                    eprintln!(
+                    errln!(
                         "stats frame={i}{panel} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={} rays={}",
                         st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
                         st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8, st.rays
@@ -61,17 +68,28 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
                 }
             }
             if !a.quiet && frames > 1 {
-                eprintln!("wrote {}", out.display());
+                errln!("wrote {}", out.display());
             }
             Ok(())
         },
     );
-    match result {
-        Ok(()) => Ok(0),
+    let skipped = match result {
+        Ok(s) => s,
         Err(volbrick::render::RenderError::Input(msg)) => {
-            eprintln!("volbrick render: {msg}");
-            Ok(1)
+            errln!("volbrick render: {msg}");
+            return Ok(1);
         }
-        Err(e) => Err(e.into()),
+        Err(e) => return Err(e.into()),
+    };
+    if !skipped.is_empty() {
+        errln!(
+            "volbrick render: --skip-corrupt: rendered without {} corrupt brick(s) of {}:",
+            skipped.len(),
+            a.input.display()
+        );
+        for (level, g, m) in &skipped {
+            errln!("  level {level} brick [{},{},{}]: {m}", g[0], g[1], g[2]);
+        }
     }
+    Ok(0)
 }

@@ -8,8 +8,8 @@ use volbrick::container::ContainerReader;
 pub struct VerifyArgs {
     /// The container to check.
     pub file: PathBuf,
-    /// Worker threads (0 = all cores).
-    #[arg(long, default_value_t = 0)]
+    /// Worker threads (0 = all cores; at most 8 per core, and at least 64 are always allowed).
+    #[arg(long, default_value_t = 0, value_parser = super::parse_threads)]
     pub threads: usize,
 }
 
@@ -19,16 +19,16 @@ pub fn run(a: &VerifyArgs) -> anyhow::Result<i32> {
     let r = match ContainerReader::open_lenient(&a.file) {
         Ok(r) => r,
         Err(e) => {
-            println!("{}", e.with_file(&a.file));
+            outln!("{}", e.with_file(&a.file));
             return Ok(1);
         }
     };
     let rep = r.verify();
     for p in &rep.problems {
-        println!("{}: {p}", a.file.display());
+        outln!("{}: {p}", a.file.display());
     }
     for (l, g, m) in &rep.bad_bricks {
-        println!(
+        outln!(
             "{}: level {l} brick [{},{},{}]: {m}",
             a.file.display(),
             g[0],
@@ -37,7 +37,7 @@ pub fn run(a: &VerifyArgs) -> anyhow::Result<i32> {
         );
     }
     if rep.ok() {
-        println!(
+        outln!(
             "{}: OK ({} bricks in {} levels, header, index and metadata checksums match)",
             a.file.display(),
             rep.bricks_checked,
@@ -45,7 +45,7 @@ pub fn run(a: &VerifyArgs) -> anyhow::Result<i32> {
         );
         Ok(0)
     } else {
-        println!(
+        outln!(
             "{}: FAILED ({} bad bricks of {}, {} structural problems)",
             a.file.display(),
             rep.bad_bricks.len(),

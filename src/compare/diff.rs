@@ -83,9 +83,18 @@ pub fn write_png_atomic(
         path: path.to_path_buf(),
         source,
     };
-    if !force && path.exists() {
-        return Err(CompareError::Exists(path.to_path_buf()));
-    }
+    let published = |e: std::io::Error| {
+        if e.kind() == std::io::ErrorKind::AlreadyExists {
+            CompareError::Exists(path.to_path_buf())
+        } else {
+            CompareError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            }
+        }
+    };
+    crate::tempfiles::check_target(path, force).map_err(published)?;
+    crate::tempfiles::remove_stale(path);
     let (w, h) = match (u32::try_from(width), u32::try_from(height)) {
         (Ok(w), Ok(h)) => (w, h),
         _ => {
@@ -103,11 +112,7 @@ pub fn write_png_atomic(
     }
     let tmp = crate::tempfiles::beside(path, "tmp");
     let result = (|| {
-        let file = std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)
-            .map_err(io)?;
+        let file = crate::tempfiles::create(&tmp, 0).map_err(io)?;
         let mut out = std::io::BufWriter::new(file);
         image::codecs::png::PngEncoder::new(&mut out)
             .write_image(rgb, w, h, image::ExtendedColorType::Rgb8)
@@ -119,13 +124,10 @@ pub fn write_png_atomic(
         let file = out.into_inner().map_err(|e| io(e.into_error()))?;
         file.sync_all().map_err(io)?;
         drop(file);
-        if !force && path.exists() {
-            return Err(CompareError::Exists(path.to_path_buf()));
-        }
-        std::fs::rename(&tmp, path).map_err(io)
+        crate::tempfiles::publish(&tmp, path, force, false).map_err(published)
     })();
     if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+        crate::tempfiles::discard(&tmp);
     }
     result
 }

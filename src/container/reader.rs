@@ -88,7 +88,18 @@ impl ContainerReader {
             source: e,
         };
         let file = std::fs::File::open(path).map_err(ioe)?;
-        let len = file.metadata().map_err(ioe)?.len();
+        let meta = file.metadata().map_err(ioe)?;
+        if !meta.is_file() {
+            return Err(ioe(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                if meta.is_dir() {
+                    "is a directory, not a container"
+                } else {
+                    "is not a regular file, so not a container"
+                },
+            )));
+        }
+        let len = meta.len();
         if len < format::SUPERBLOCK_LEN as u64 {
             if len >= 8 {
                 let mut m = [0u8; 8];
@@ -264,6 +275,15 @@ impl ContainerReader {
             problems: self.problems.clone(),
             ..Default::default()
         };
+        for (l, lv) in self.header.levels.iter().enumerate() {
+            if let Err(m) = volbrick_source::geometry::check(&self.header.direction, lv.spacing) {
+                rep.problems.push(format!("level {l}: {m}"));
+            }
+            if lv.origin.iter().any(|v| !v.is_finite()) {
+                rep.problems
+                    .push(format!("level {l}: origin {:?} is not finite", lv.origin));
+            }
+        }
         for (l, lv) in self.header.levels.iter().enumerate() {
             let g = lv.brick_grid;
             let n = lv.brick_count() as usize;
@@ -560,6 +580,8 @@ pub struct RegionSource {
     start: [u64; 3],
     header: Header,
     row: Option<(u32, Vec<Option<Vec<u8>>>)>,
+    skip_corrupt: bool,
+    skipped: Vec<([u32; 3], String)>,
 }
 
 impl RegionSource {
@@ -614,7 +636,22 @@ impl RegionSource {
             start,
             header,
             row: None,
+            skip_corrupt: false,
+            skipped: Vec::new(),
         })
+    }
+
+    /// With `on`, a brick whose checksum or decoding fails reads as zeros and is recorded
+    /// ([`RegionSource::corrupt_bricks`]) instead of failing the read.
+    pub fn skip_corrupt(mut self, on: bool) -> RegionSource {
+        self.skip_corrupt = on;
+        self
+    }
+
+    /// The corrupt bricks read as zeros so far (grid positions in this level, what failed), in
+    /// the order they were met.
+    pub fn corrupt_bricks(&self) -> &[([u32; 3], String)] {
+        &self.skipped
     }
 }
 
@@ -645,7 +682,9 @@ impl VolumeSource for RegionSource {
             if self.row.as_ref().map(|r| r.0) != Some(k) {
                 let level = self.level;
                 let reader = &self.reader;
-                let bricks: Result<Vec<Option<Vec<u8>>>, ContainerError> = (0..grid[0] as usize
+                let skip = self.skip_corrupt;
+                type Read = Option<(Vec<u8>, Option<([u32; 3], String)>)>;
+                let bricks: Result<Vec<Read>, ContainerError> = (0..grid[0] as usize
                     * grid[1] as usize)
                     .into_par_iter()
                     .map(|idx| {
@@ -654,13 +693,30 @@ impl VolumeSource for RegionSource {
                         if i < i0 || i > i1 || j < j0 || j > j1 {
                             return Ok(None);
                         }
-                        reader.read_brick(level, [i, j, k]).map(Some)
+                        match reader.read_brick(level, [i, j, k]) {
+                            Ok(b) => Ok(Some((b, None))),
+                            Err(ContainerError::BadBrick { message, .. }) if skip => {
+                                let d = brick_dims(reader.header(), level, [i, j, k]);
+                                let zeros = vec![0u8; (d[0] * d[1] * d[2]) as usize * vb];
+                                Ok(Some((zeros, Some(([i, j, k], message)))))
+                            }
+                            Err(e) => Err(e),
+                        }
                     })
                     .collect();
                 let bricks = bricks.map_err(|e| SourceError::Corrupt {
                     path: path.clone(),
                     message: e.to_string(),
                 })?;
+                let bricks = bricks
+                    .into_iter()
+                    .map(|b| {
+                        b.map(|(data, bad)| {
+                            self.skipped.extend(bad);
+                            data
+                        })
+                    })
+                    .collect();
                 self.row = Some((k, bricks));
             }
             let (_, bricks) = self.row.as_ref().unwrap();

@@ -207,6 +207,18 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> ContainerError + '_ {
     }
 }
 
+/// Maps a [`crate::tempfiles`] error about `target` to a container error.
+fn publish_error(target: &Path, e: std::io::Error) -> ContainerError {
+    if e.kind() == std::io::ErrorKind::AlreadyExists {
+        ContainerError::Exists(target.to_path_buf())
+    } else {
+        ContainerError::Io {
+            path: target.to_path_buf(),
+            source: e,
+        }
+    }
+}
+
 impl ContainerWriter {
     /// Creates the temporary file beside `target`. Fails if `target` exists and `force` is off.
     pub fn create(
@@ -216,19 +228,10 @@ impl ContainerWriter {
         build: &BuildOptions,
         opts: WriterOptions,
     ) -> Result<ContainerWriter, ContainerError> {
-        if target.exists() && !opts.force {
-            return Err(ContainerError::Exists(target.to_path_buf()));
-        }
+        crate::tempfiles::check_target(target, opts.force).map_err(|e| publish_error(target, e))?;
+        crate::tempfiles::remove_stale(target);
         let tmp = crate::tempfiles::beside(target, "tmp-vbk");
-        let open = |direct: bool| {
-            use std::os::unix::fs::OpenOptionsExt;
-            std::fs::OpenOptions::new()
-                .write(true)
-                .create(true)
-                .truncate(true)
-                .custom_flags(if direct { O_DIRECT } else { 0 })
-                .open(&tmp)
-        };
+        let open = |direct: bool| crate::tempfiles::create(&tmp, if direct { O_DIRECT } else { 0 });
         // A file system without O_DIRECT refuses it at open with EINVAL: go on buffered.
         let want = opts.direct_io && O_DIRECT != 0;
         let (file, direct) = match open(want) {
@@ -239,7 +242,6 @@ impl ContainerWriter {
             path: target.to_path_buf(),
             source: std::io::Error::new(e.kind(), format!("cannot create the output: {e}")),
         })?;
-        crate::tempfiles::register(&tmp);
         let grids: Vec<[u32; 3]> = levels
             .iter()
             .map(|l| brick_grid(l.dims, build.brick_size))
@@ -595,14 +597,11 @@ impl ContainerWriter {
             self.file().sync_all().map_err(io(&self.tmp))?;
         }
         drop(self.file.take());
-        std::fs::rename(&self.tmp, &self.target).map_err(io(&self.target))?;
-        crate::tempfiles::unregister(&self.tmp);
-        if self.opts.fsync {
-            if let Some(dir) = self.target.parent().filter(|p| !p.as_os_str().is_empty()) {
-                if let Ok(d) = File::open(dir) {
-                    let _ = d.sync_all();
-                }
-            }
+        let published =
+            crate::tempfiles::publish(&self.tmp, &self.target, self.opts.force, self.opts.fsync);
+        if let Err(e) = published {
+            crate::tempfiles::discard(&self.tmp);
+            return Err(publish_error(&self.target, e));
         }
         self.stats.fsync_seconds = t.elapsed().as_secs_f64();
         Ok(std::mem::take(&mut self.stats))

@@ -30,17 +30,39 @@ pub fn triple<T: std::str::FromStr>(s: &str) -> Result<[T; 3], String> {
     }
 }
 
+/// `--type`: one of the voxel type names, checked while parsing (a usage error, exit 2,
+/// otherwise); kept as the name the user gave.
+fn parse_voxel_type(s: &str) -> Result<String, String> {
+    s.parse::<VoxelType>().map_err(|e| e.to_string())?;
+    Ok(s.to_string())
+}
+
+/// `--brick-size`: a power of two from 16 to 512 (a usage error, exit 2, otherwise).
+fn parse_brick_size(s: &str) -> Result<u32, String> {
+    let n: u32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a whole number"))?;
+    if (16..=512).contains(&n) && n.is_power_of_two() {
+        Ok(n)
+    } else {
+        Err(format!("{n} is not a power of two from 16 to 512"))
+    }
+}
+
 /// Content options of `convert` (every flag that changes the output's bytes).
 #[derive(Args, Debug, Clone, PartialEq)]
 pub struct ConvertFlags {
     /// Force the input format instead of detecting it from content and extension.
     #[arg(long, value_parser = clap::value_parser!(InputFormat))]
     pub format: Option<InputFormat>,
-    /// Raw input: voxels along x,y,z.
-    #[arg(long, value_parser = triple::<u64>, value_name = "X,Y,Z")]
+    /// Raw input: voxels along x,y,z (needs --type; required with --format raw).
+    #[arg(long, value_parser = triple::<u64>, value_name = "X,Y,Z", requires = "voxel_type",
+          required_if_eq("format", "raw"))]
     pub dims: Option<[u64; 3]>,
-    /// Raw input: voxel type (u8 i8 u16 i16 u32 i32 u64 i64 f32 f64).
-    #[arg(long = "type", value_name = "T")]
+    /// Raw input: voxel type (u8 i8 u16 i16 u32 i32 u64 i64 f32 f64; needs --dims).
+    #[arg(long = "type", value_name = "T", value_parser = parse_voxel_type, requires = "dims",
+          required_if_eq("format", "raw"))]
     pub voxel_type: Option<String>,
     /// Raw input: byte order of the file.
     #[arg(long, default_value = "little", value_parser = ["little", "big"])]
@@ -64,11 +86,12 @@ pub struct ConvertFlags {
     /// `batch`, allow them in output names).
     #[arg(long)]
     pub keep_phi: bool,
-    /// NRRD 4D input (a time axis): the time step to convert (NIfTI time series are refused).
+    /// 4D NRRD input (a time axis): the time step to convert (a usage error for any other
+    /// input; NIfTI time series are refused).
     #[arg(long)]
     pub timestep: Option<u64>,
     /// Brick core edge without ghosts (a power of two from 16 to 512).
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = parse_brick_size)]
     pub brick_size: u32,
     /// Downsampling filter: mean, nearest, min, max, mode (label maps).
     #[arg(long, default_value = "mean")]

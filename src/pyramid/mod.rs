@@ -414,8 +414,17 @@ fn build_typed<T: Scalar>(
                 // Read straight into typed voxels: the source delivers little-endian bytes,
                 // which on a little-endian host already are the values.
                 let len = (z1 - z) as usize * plane_len;
-                let mut buf: Vec<T> = back_rx.try_recv().unwrap_or_default();
-                buf.resize(len, T::zeroed());
+                // A fresh buffer comes zeroed from the allocator (untouched pages of a large
+                // one are not resident), so memory grows as the source fills it: a tiny
+                // compressed file that claims a huge slab fails after a few pages, not after
+                // the whole claim was written with zeros.
+                let mut buf: Vec<T> = match back_rx.try_recv() {
+                    Ok(mut b) => {
+                        b.resize(len, T::zeroed());
+                        b
+                    }
+                    Err(_) => bytemuck::zeroed_vec(len),
+                };
                 let r = src
                     .read_slab(z..z1, bytemuck::cast_slice_mut(&mut buf))
                     .map(|_| {

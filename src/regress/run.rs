@@ -339,10 +339,17 @@ fn run_case(
     };
     let mut films: Vec<Film> = Vec::new();
     for _ in 0..opts.repeat {
-        let r = render_frames(prepared.path(), &args.input, &scene, threads, |_, f, _| {
-            films.push(f);
-            Ok(())
-        });
+        let r = render_frames(
+            prepared.path(),
+            &args.input,
+            &scene,
+            threads,
+            args.skip_corrupt,
+            |_, f, _| {
+                films.push(f);
+                Ok(())
+            },
+        );
         if let Err(e) = r {
             return error_result(c, format!("render: {e}"), t0.elapsed().as_secs_f64());
         }
@@ -350,7 +357,7 @@ fn run_case(
     let Some(film) = films.first() else {
         return error_result(c, "render: no frame".into(), t0.elapsed().as_secs_f64());
     };
-    if let Err(e) = film.write(&new_path, args.depth) {
+    if let Err(e) = film.write(&new_path, args.depth, true) {
         return error_result(c, e.to_string(), t0.elapsed().as_secs_f64());
     }
     let mut res = CaseResult {

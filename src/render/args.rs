@@ -5,7 +5,7 @@ use crate::container::{Codec, ContainerReader, WriterOptions};
 use crate::convert::{convert, ConvertOptions};
 use crate::input::{InputFormat, InputOptions};
 use crate::pyramid::BuildOptions;
-use crate::render::container::ContainerSource;
+use crate::render::container::{ContainerSource, SkippedBrick};
 use crate::render::film::Film;
 use crate::render::scene::{
     ClipPlane, Layout, LightDesc, Lod, Mode, Projection, Scene, SliceOrientation,
@@ -32,7 +32,8 @@ pub struct RenderArgs {
     /// Mode: dvr | tf2d | iso | clearview | mip | slice [default: dvr].
     #[arg(long)]
     pub mode: Option<Mode>,
-    /// Image size WxH [default: 512x512; slice: the plane's voxel dims].
+    /// Image size WxH, each side 1 to 16384 and at most 2^26 pixels (8192x8192; the film holds
+    /// 24 bytes per pixel) [default: 512x512; slice: the plane's voxel dims].
     #[arg(long, value_parser = parse_size)]
     pub size: Option<[u32; 2]>,
     /// perspective | orthographic [default: perspective].
@@ -89,8 +90,8 @@ pub struct RenderArgs {
     /// Slice orientation: axial | coronal | sagittal | arbitrary [default: axial].
     #[arg(long, value_parser = parse_orientation)]
     pub slice: Option<SliceOrientation>,
-    /// Slice voxel index along the normal axis [default: middle].
-    #[arg(long)]
+    /// Slice voxel index along the normal axis, 0 to the axis size − 1 [default: middle].
+    #[arg(long, allow_hyphen_values = true)]
     pub slice_index: Option<f64>,
     /// Arbitrary slice point X,Y,Z (world) [default: volume centre].
     #[arg(long, value_parser = parse3, allow_hyphen_values = true)]
@@ -145,19 +146,26 @@ pub struct RenderArgs {
     /// for checking that, and for timing the scalar path).
     #[arg(long)]
     pub no_simd: bool,
-    /// Turntable frames (azimuth advances 360°/N) [default: 1].
-    #[arg(long)]
+    /// Turntable frames (azimuth advances 360°/N), 1 to 100000, rendered and written one at a
+    /// time [default: 1].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=crate::render::MAX_FRAMES as i64))]
     pub frames: Option<u32>,
     /// Brick cache cap in MiB [default: 1024]. A frame whose bricks do not fit is rendered in
     /// passes over groups of tiles: the same image, more brick reads.
     #[arg(long)]
     pub cache_mb: Option<u64>,
-    /// Add a Z (depth) channel to EXR output.
+    /// Add a Z (depth) channel to EXR output (PNG has none: an error with a .png output).
     #[arg(long)]
     pub depth: bool,
-    /// Worker threads (0 = all cores); images are identical for any count.
-    #[arg(long, default_value_t = 0)]
+    /// Worker threads (0 = all cores; at most 8 per core, and at least 64 are always allowed);
+    /// images are identical for any count.
+    #[arg(long, default_value_t = 0, value_parser = crate::term::parse_threads)]
     pub threads: usize,
+    /// Render a container with corrupt bricks anyway: each brick whose checksum fails is left
+    /// out (transparent, as NaN voxels are) and named on stderr. Without it a corrupt brick is
+    /// an error naming it.
+    #[arg(long)]
+    pub skip_corrupt: bool,
     /// Print per-frame statistics (bricks touched, read, decoded, cache hits, bytes read) to stderr.
     #[arg(long)]
     pub stats: bool,
@@ -176,7 +184,7 @@ pub struct RenderArgs {
     /// Input that is a DICOM folder with several series: the SeriesInstanceUID to render.
     #[arg(long)]
     pub series: Option<String>,
-    /// Input that is a 4D NRRD/NIfTI: the time step to render.
+    /// Input that is a 4D NRRD: the time step to render.
     #[arg(long)]
     pub timestep: Option<u64>,
 }
@@ -189,10 +197,11 @@ fn parse_size(s: &str) -> Result<[u32; 2], String> {
         v.trim()
             .parse::<u32>()
             .ok()
-            .filter(|&n| (1..=16384).contains(&n))
-            .ok_or_else(|| format!("size `{s}`: each side must be 1..16384"))
+            .ok_or_else(|| format!("size `{s}`: each side must be a whole number"))
     };
-    Ok([p(w)?, p(h)?])
+    let (w, h) = (p(w)?, p(h)?);
+    crate::render::film::check_size(w, h)?;
+    Ok([w, h])
 }
 
 fn nums(s: &str, n: usize) -> Result<Vec<f64>, String> {
@@ -390,21 +399,27 @@ impl RenderArgs {
         RenderCommand::try_parse_from(argv).map(|c| c.args)
     }
 
-    /// Checks what can be checked before any file is read: the output ends in .png or .exr.
+    /// Checks what can be checked before any file is read: the output ends in .png or .exr,
+    /// and `--depth` (a Z channel) goes with EXR only.
     pub fn validate(&self) -> Result<(), String> {
         let ext = self
             .output
             .extension()
             .and_then(|e| e.to_str())
             .map(|e| e.to_ascii_lowercase());
-        if matches!(ext.as_deref(), Some("png") | Some("exr")) {
-            Ok(())
-        } else {
-            Err(format!(
+        if !matches!(ext.as_deref(), Some("png") | Some("exr")) {
+            return Err(format!(
                 "output {} must end in .png or .exr",
                 self.output.display()
-            ))
+            ));
         }
+        if self.depth && ext.as_deref() == Some("png") {
+            return Err(format!(
+                "--depth adds a Z channel to EXR output; PNG has none ({})",
+                self.output.display()
+            ));
+        }
+        Ok(())
     }
 
     /// The scene: the `--scene` file (or the defaults) with every flag applied on top.
@@ -421,12 +436,12 @@ impl RenderArgs {
         if is_container(&self.input) {
             Ok(Prepared {
                 path: self.input.clone(),
-                scratch: false,
+                scratch: None,
             })
         } else {
-            temporary_container(self).map(|path| Prepared {
+            temporary_container(self).map(|(dir, path)| Prepared {
                 path,
-                scratch: true,
+                scratch: Some(dir),
             })
         }
     }
@@ -437,12 +452,15 @@ impl RenderArgs {
     }
 }
 
-/// A container ready to render: the input itself, or a temporary conversion removed when this
-/// drops (and by the interrupt handler, which knows it from [`crate::tempfiles::register`]).
+/// A container ready to render: the input itself, or a temporary conversion in a private
+/// folder (random name, mode 0700, created by `tempfile` so a name planted in the shared
+/// temporary folder is never reused), removed with its contents when this drops (and by the
+/// interrupt handler, which knows it from [`crate::tempfiles::register`]).
 #[derive(Debug)]
 pub struct Prepared {
     path: PathBuf,
-    scratch: bool,
+    /// The scratch folder holding `path`, when it is a temporary conversion.
+    scratch: Option<PathBuf>,
 }
 
 impl Prepared {
@@ -454,30 +472,38 @@ impl Prepared {
 
 impl Drop for Prepared {
     fn drop(&mut self) {
-        if self.scratch {
-            crate::tempfiles::unregister(&self.path);
-            let _ = std::fs::remove_file(&self.path);
+        if let Some(dir) = &self.scratch {
+            crate::tempfiles::unregister(dir);
+            let _ = std::fs::remove_dir_all(dir);
         }
     }
 }
 
 /// Renders every frame of `scene` from the container at `container` with `threads` workers
-/// (0 = all cores), handing each film and its per-panel statistics to `each`. `input` names
-/// the file in error messages.
+/// (0 = all cores), one at a time, handing each film and its per-panel statistics to `each`.
+/// `input` names the file in error messages. With `skip_corrupt`, bricks whose checksum fails
+/// are left out (transparent) instead of failing the frame; the ones left out are returned.
 pub fn render_frames(
     container: &Path,
     input: &Path,
     scene: &Scene,
     threads: usize,
+    skip_corrupt: bool,
     mut each: impl FnMut(u32, Film, Vec<(&'static str, FrameStats)>) -> Result<(), RenderError>,
-) -> Result<(), RenderError> {
+) -> Result<Vec<SkippedBrick>, RenderError> {
     let reader =
         ContainerReader::open(container).map_err(|e| RenderError::Input(e.with_file(input)))?;
-    let src = ContainerSource::new(reader)?;
+    let src = ContainerSource::new(reader)?.skip_corrupt(skip_corrupt);
     let cap = scene.cache_mb.unwrap_or(1024).saturating_mul(1 << 20);
     let mut r = Renderer::new(&src, threads, cap)?;
     let [w, h] = scene.size.unwrap_or([512, 512]);
-    let frames = scene.frames.unwrap_or(1).max(1);
+    let frames = scene.frames.unwrap_or(1);
+    if !(1..=crate::render::MAX_FRAMES).contains(&frames) {
+        return Err(RenderError::Scene(format!(
+            "frames {frames} must be 1 to {}",
+            crate::render::MAX_FRAMES
+        )));
+    }
     let panels = crate::render::layout::panels(&r, scene, w, h)?;
     for i in 0..frames {
         let (film, stats) = match &panels {
@@ -492,7 +518,7 @@ pub fn render_frames(
         };
         each(i, film, stats)?;
     }
-    Ok(())
+    Ok(src.corrupt_bricks())
 }
 
 /// Whether `p` is a file that starts with the container magic (anything else goes through
@@ -508,9 +534,10 @@ pub fn is_container(p: &Path) -> bool {
 
 /// Converts `a.input` with `convert`'s defaults ([`BuildOptions::default`]: bricks of 64, mean
 /// filter, automatic halving)
-/// but without compression into `volbrick-render-PID-N.vbk` in the system temporary folder, and
-/// returns its path. Errors name the input and say how to convert it by hand.
-fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
+/// but without compression into `scan.vbk` in a fresh private folder
+/// `volbrick-render-PID-RANDOM` in the system temporary folder, and returns the folder and the
+/// container's path. Errors name the input and say how to convert it by hand.
+fn temporary_container(a: &RenderArgs) -> Result<(PathBuf, PathBuf), String> {
     let input = a.input.display();
     if !a.input.exists() {
         return Err(format!("{input}: no such file or folder"));
@@ -522,13 +549,25 @@ fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
              X,Y,Z --type T -o X.vbk` and render that"
         ));
     }
-    // N: one process (a regress suite) may convert several inputs at once
-    static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let n = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let path = std::env::temp_dir().join(format!("volbrick-render-{}-{n}.vbk", std::process::id()));
-    crate::tempfiles::register(&path);
+    // `volbrick-render-PID-RANDOM`: the random part makes the name unpredictable (and distinct
+    // for the several inputs one regress suite converts at once), the PID lets a later render
+    // remove what a killed one left
+    let tmp = std::env::temp_dir();
+    crate::tempfiles::remove_stale_scratch(&tmp, "volbrick-render-");
+    let dir = tempfile::Builder::new()
+        .prefix(&format!("volbrick-render-{}-", std::process::id()))
+        .tempdir_in(&tmp)
+        .map_err(|e| {
+            format!(
+                "{input}: cannot make a temporary folder in {}: {e}",
+                tmp.display()
+            )
+        })?
+        .keep();
+    crate::tempfiles::register(&dir);
+    let path = dir.join("scan.vbk");
     if !a.quiet {
-        eprintln!(
+        errln!(
             "volbrick render: {input} is not a container; converting it to a temporary one \
              (`volbrick convert {input} -o X.vbk` keeps it for later renders)"
         );
@@ -561,9 +600,10 @@ fn temporary_container(a: &RenderArgs) -> Result<PathBuf, String> {
         }
     };
     match convert(&opts, &progress) {
-        Ok(_) => Ok(path),
+        Ok(_) => Ok((dir, path)),
         Err(e) => {
-            crate::tempfiles::unregister(&path);
+            crate::tempfiles::unregister(&dir);
+            let _ = std::fs::remove_dir_all(&dir);
             Err(format!(
                 "{input}: not a container, and converting it failed: {e}"
             ))

@@ -126,6 +126,9 @@ unsafe fn pair<T: Gather>(v: &[T], idx: __m256i, mask: __m256i) -> (__m256, __m2
 /// `l·(1 − t) + h·t` with `g` = 1 − t (the scalar lerp's operations); with `CHECK` (f32
 /// voxels) a lane with t = 0 gives `l` itself, so a NaN or ±Inf `h` of weight 0 stays out, as
 /// in the scalar lerp.
+///
+/// # Safety
+/// AVX2 must be available (only reached from [`march8`] and its callers, which require it).
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn lerp<const CHECK: bool>(l: __m256, h: __m256, g: __m256, t: __m256) -> __m256 {
@@ -173,6 +176,10 @@ struct Batch {
 
 /// Trilinear interpolation of each lane's stencil at `idx` (the lane order of operations of
 /// [`super::volume::trilinear`]).
+///
+/// # Safety
+/// AVX2 must be available, and every masked lane's stencil lies inside the brick slice it
+/// reads (what [`sample8`] establishes before any gather).
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn trilinear8<T: Gather>(
@@ -199,6 +206,9 @@ unsafe fn trilinear8<T: Gather>(
 
 /// The seven lerps of a trilinear stencil (corners low/high in x for the four (y, z) rows, in the
 /// order [`trilinear8`] gathers them): x, then y, then z, as the scalar code.
+///
+/// # Safety
+/// AVX2 must be available (only reached from [`march8`] and its callers, which require it).
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn lerp3<const CHECK: bool>(c: [__m256; 8], fx: __m256, fy: __m256, fz: __m256) -> __m256 {
@@ -222,6 +232,10 @@ unsafe fn lerp3<const CHECK: bool>(c: [__m256; 8], fx: __m256, fy: __m256, fz: _
 ///
 /// The common case (all eight qualify) is decided by a predicted branch, so the next batch
 /// does not wait for this one's gathers.
+///
+/// # Safety
+/// AVX2 must be available and `view_ok(ctx.view)` must hold (as for [`march8`]); every brick of
+/// the level holds `T`.
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn sample8<T: Gather>(
@@ -349,6 +363,9 @@ unsafe fn sample8<T: Gather>(
 
 /// Table entry and fraction of four values: x = (v − lo)·inv clamped to [0, last] (x ≤ 0 gives
 /// entry 0 and x ≥ last entry `last`, each with fraction 0, as the scalar lookup's branches).
+///
+/// # Safety
+/// AVX2 must be available (only reached from [`march8`] and its callers, which require it).
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn table_pos(v: __m128, lo: __m256d, inv: __m256d, lastf: __m256d) -> (__m128i, __m128) {
@@ -360,6 +377,9 @@ unsafe fn table_pos(v: __m128, lo: __m256d, inv: __m256d, lastf: __m256d) -> (__
 
 /// Table entries (i, min(i + 1, last)) and fraction of eight values ([`TfLut::lookup`] per lane,
 /// for integer voxels).
+///
+/// # Safety
+/// AVX2 must be available (only reached from [`march8`] and its callers, which require it).
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn table_pos8(lut: &TfLut, v: &[f32; 8]) -> ([i32; 8], [i32; 8], [f32; 8]) {
@@ -389,6 +409,10 @@ unsafe fn table_pos8(lut: &TfLut, v: &[f32; 8]) -> ([i32; 8], [i32; 8], [f32; 8]
 /// Index-space central differences at each lane's stencil (as [`super::volume::LevelView::gradient_at`]
 /// before its world transform): per axis the trilinear value one voxel up minus one down, in
 /// f64, halved; a non-finite difference gives 0 (integer voxels never do).
+///
+/// # Safety
+/// AVX2 must be available, and every masked lane's stencil lies inside the brick slice it
+/// reads (what [`sample8`] establishes before any gather).
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn central_diff8<T: Gather>(c: &Cur<T>, b: &Batch) -> [[f64; 8]; 3] {
@@ -443,6 +467,9 @@ unsafe fn central_diff8<T: Gather>(c: &Cur<T>, b: &Batch) -> [[f64; 8]; 3] {
 /// [`RayShading::shade`] of eight samples (TF colours `e`, index-space gradients `gi`, turned
 /// into world gradients by `m` as [`mat_vec`] does) for a whole-number exponent `ex`: the same
 /// f64 operations in the same order per lane, in two vectors of four.
+///
+/// # Safety
+/// AVX2 must be available (only reached from [`march8`] and its callers, which require it).
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn shade8(

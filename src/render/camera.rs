@@ -1,6 +1,6 @@
 //! Cameras: pinhole perspective and orthographic, built from the scene's orbit or look-at.
 
-use super::geometry::{add, cross, dot, normalize, scale, sub, V3};
+use super::geometry::{add, cross, dot, length, normalize, scale, sub, V3};
 use super::scene::Projection;
 
 /// A camera producing world-space rays for continuous pixel coordinates.
@@ -41,7 +41,14 @@ impl Camera {
         width: u32,
         height: u32,
     ) -> Result<Camera, String> {
-        let fwd = normalize(sub(target, eye)).ok_or("camera eye equals its look-at point")?;
+        let view = sub(target, eye);
+        if !length(view).is_finite() {
+            return Err(format!(
+                "camera eye {eye:?} is too far from its look-at point {target:?}: their distance \
+                 is not a finite number"
+            ));
+        }
+        let fwd = normalize(view).ok_or("camera eye equals its look-at point")?;
         let right = normalize(cross(fwd, up))
             .or_else(|| normalize(cross(fwd, [0.0, 1.0, 0.0])))
             .or_else(|| normalize(cross(fwd, [1.0, 0.0, 0.0])))
@@ -60,7 +67,7 @@ impl Camera {
             half_height: 0.5 * ortho_height,
             width,
             height,
-            focus_distance: crate::render::geometry::length(sub(target, eye)),
+            focus_distance: length(sub(target, eye)),
         })
     }
 

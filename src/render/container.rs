@@ -4,14 +4,19 @@ use super::source::{
     BrickMeta, BrickSource, Histogram1D, Histogram2D, LevelInfo, VolumeInfo, Voxels,
 };
 use super::RenderError;
-use crate::container::{ContainerReader, FLAG_HAS_NAN};
-use std::sync::Arc;
+use crate::container::{ContainerError, ContainerReader, FLAG_HAS_NAN};
+use std::sync::{Arc, Mutex};
 use volbrick_source::VoxelType;
+
+/// A corrupt brick left out of a render: level, grid position, what failed.
+pub type SkippedBrick = (usize, [u32; 3], String);
 
 /// A container opened for rendering: component 0 of every brick, converted to f32.
 pub struct ContainerSource {
     reader: ContainerReader,
     info: VolumeInfo,
+    skip_corrupt: bool,
+    skipped: Mutex<Vec<SkippedBrick>>,
 }
 
 impl ContainerSource {
@@ -59,7 +64,51 @@ impl ContainerSource {
                 counts: h.histogram2d.counts.clone(),
             }),
         };
-        Ok(ContainerSource { reader, info })
+        Ok(ContainerSource {
+            reader,
+            info,
+            skip_corrupt: false,
+            skipped: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// With `on`, a brick whose checksum or decoding fails is rendered as NaN voxels
+    /// (transparent in every mode; all bricks are then held as f32) and recorded ([`ContainerSource::corrupt_bricks`]) instead of
+    /// failing the frame.
+    pub fn skip_corrupt(mut self, on: bool) -> ContainerSource {
+        self.skip_corrupt = on;
+        self
+    }
+
+    /// The corrupt bricks left out so far, sorted by level and grid position.
+    pub fn corrupt_bricks(&self) -> Vec<SkippedBrick> {
+        let mut v = self.skipped.lock().map(|v| v.clone()).unwrap_or_default();
+        v.sort_by(|a, b| (a.0, a.1[2], a.1[1], a.1[0]).cmp(&(b.0, b.1[2], b.1[1], b.1[0])));
+        v.dedup_by(|a, b| a.0 == b.0 && a.1 == b.1);
+        v
+    }
+
+    /// The stored bytes of a brick, or `None` when it is corrupt and skipping is on.
+    fn bytes(&self, level: usize, grid: [u32; 3]) -> Result<Option<Vec<u8>>, RenderError> {
+        match self.reader.read_brick(level, grid) {
+            Ok(b) => Ok(Some(b)),
+            Err(ContainerError::BadBrick { message, .. }) if self.skip_corrupt => {
+                if let Ok(mut v) = self.skipped.lock() {
+                    v.push((level, grid, message));
+                }
+                Ok(None)
+            }
+            Err(e) => Err(RenderError::Read(format!(
+                "{}: level {level} brick {grid:?}: {e}",
+                self.reader.path().display()
+            ))),
+        }
+    }
+
+    /// A brick of NaN voxels with the dims of `(level, grid)` (ghosts included).
+    fn nan_brick(&self, level: usize, grid: [u32; 3]) -> Vec<f32> {
+        let d = crate::container::reader::brick_dims(self.reader.header(), level, grid);
+        vec![f32::NAN; (d[0] * d[1] * d[2]) as usize]
     }
 
     /// The underlying reader.
@@ -89,12 +138,9 @@ impl BrickSource for ContainerSource {
     }
     fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<f32>, RenderError> {
         let h = self.reader.header();
-        let bytes = self.reader.read_brick(level, grid).map_err(|e| {
-            RenderError::Read(format!(
-                "{}: level {level} brick {grid:?}: {e}",
-                self.reader.path().display()
-            ))
-        })?;
+        let Some(bytes) = self.bytes(level, grid)? else {
+            return Ok(self.nan_brick(level, grid));
+        };
         let t = h.voxel_type;
         let sz = t.size();
         let stride = sz * h.components as usize;
@@ -123,7 +169,9 @@ impl BrickSource for ContainerSource {
     }
     fn read_voxels(&self, level: usize, grid: [u32; 3]) -> Result<Voxels, RenderError> {
         let h = self.reader.header();
-        if h.components != 1 {
+        // Every brick of a level holds the same voxel type (the integrators pick one path per
+        // type), so with skipping on every brick is f32: a skipped one is NaN, transparent.
+        if h.components != 1 || self.skip_corrupt {
             return Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)));
         }
         let native = matches!(
@@ -133,12 +181,9 @@ impl BrickSource for ContainerSource {
         if !native {
             return Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)));
         }
-        let bytes = self.reader.read_brick(level, grid).map_err(|e| {
-            RenderError::Read(format!(
-                "{}: level {level} brick {grid:?}: {e}",
-                self.reader.path().display()
-            ))
-        })?;
+        let Some(bytes) = self.bytes(level, grid)? else {
+            return Ok(Voxels::F32(Arc::new(self.nan_brick(level, grid))));
+        };
         Ok(match h.voxel_type {
             VoxelType::U8 => Voxels::U8(Arc::new(bytes)),
             VoxelType::U16 => Voxels::U16(Arc::new(le_words(&bytes, u16::from_le_bytes))),
@@ -147,6 +192,9 @@ impl BrickSource for ContainerSource {
     }
     fn resident_voxel_bytes(&self) -> u64 {
         let h = self.reader.header();
+        if self.skip_corrupt {
+            return 4;
+        }
         match (h.voxel_type, h.components) {
             (VoxelType::U8, 1) => 1,
             (VoxelType::U16 | VoxelType::I16, 1) => 2,

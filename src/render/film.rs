@@ -5,6 +5,31 @@ use super::RenderError;
 use std::io::Write;
 use std::path::Path;
 
+/// Most pixels of one film: 2^26 (8192 × 8192). A film holds 24 bytes per pixel (RGBA, depth
+/// and value as f32), so this caps it at 1.5 GiB, plus the 4 bytes per pixel of a PNG.
+pub const MAX_FILM_PIXELS: u64 = 1 << 26;
+/// Longest side of a film.
+pub const MAX_FILM_SIDE: u32 = 16384;
+
+/// Checks an image size against [`MAX_FILM_SIDE`] and [`MAX_FILM_PIXELS`]; the error names the
+/// limit.
+pub fn check_size(w: u32, h: u32) -> Result<(), String> {
+    if w == 0 || h == 0 || w > MAX_FILM_SIDE || h > MAX_FILM_SIDE {
+        return Err(format!(
+            "image size {w}x{h}: each side must be 1 to {MAX_FILM_SIDE}"
+        ));
+    }
+    let px = w as u64 * h as u64;
+    if px > MAX_FILM_PIXELS {
+        return Err(format!(
+            "image size {w}x{h} is {px} pixels, over the film limit of {MAX_FILM_PIXELS} pixels \
+             (8192x8192, {} MiB of film at 24 bytes per pixel)",
+            (MAX_FILM_PIXELS * 24) >> 20
+        ));
+    }
+    Ok(())
+}
+
 /// A rendered image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Film {
@@ -58,32 +83,36 @@ impl Film {
         }
     }
 
-    /// Writes PNG or EXR by the extension of `path` (through a temporary file renamed into place,
-    /// so nothing partial is left). `depth` adds a Z channel to EXR.
-    pub fn write(&self, path: &Path, depth: bool) -> Result<(), RenderError> {
+    /// Writes PNG or EXR by the extension of `path` (through a temporary file published by
+    /// [`crate::tempfiles::publish`], so nothing partial is left and, without `force`, an output
+    /// that appeared meanwhile is not replaced). `depth` adds a Z channel to EXR.
+    pub fn write(&self, path: &Path, depth: bool, force: bool) -> Result<(), RenderError> {
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
             .map(|e| e.to_ascii_lowercase())
             .unwrap_or_default();
+        if ext != "png" && ext != "exr" {
+            return Err(RenderError::Output(format!(
+                "{}: output must end in .png or .exr",
+                path.display()
+            )));
+        }
+        let out_err = |e: std::io::Error| RenderError::Output(format!("{}: {e}", path.display()));
+        crate::tempfiles::check_target(path, force).map_err(out_err)?;
+        crate::tempfiles::remove_stale(path);
         let tmp = crate::tempfiles::beside(path, "tmp");
-        let res = match ext.as_str() {
-            "png" => self.write_png(&tmp),
-            "exr" => self.write_exr(&tmp, depth),
-            _ => {
-                return Err(RenderError::Output(format!(
-                    "{}: output must end in .png or .exr",
-                    path.display()
-                )))
-            }
+        let file = crate::tempfiles::create(&tmp, 0).map_err(out_err)?;
+        let res = if ext == "png" {
+            self.write_png(file, &tmp)
+        } else {
+            self.write_exr(file, &tmp, depth)
         };
-        match res.and_then(|_| {
-            std::fs::rename(&tmp, path)
-                .map_err(|e| RenderError::Output(format!("{}: {e}", path.display())))
-        }) {
+        match res.and_then(|_| crate::tempfiles::publish(&tmp, path, force, false).map_err(out_err))
+        {
             Ok(()) => Ok(()),
             Err(e) => {
-                let _ = std::fs::remove_file(&tmp);
+                crate::tempfiles::discard(&tmp);
                 Err(e)
             }
         }
@@ -107,10 +136,9 @@ impl Film {
         out
     }
 
-    fn write_png(&self, tmp: &Path) -> Result<(), RenderError> {
+    fn write_png(&self, f: std::fs::File, tmp: &Path) -> Result<(), RenderError> {
         use image::ImageEncoder;
         let err = |e: String| RenderError::Output(format!("{}: {e}", tmp.display()));
-        let f = std::fs::File::create(tmp).map_err(|e| err(e.to_string()))?;
         let mut w = std::io::BufWriter::new(f);
         image::codecs::png::PngEncoder::new(&mut w)
             .write_image(
@@ -124,7 +152,7 @@ impl Film {
         Ok(())
     }
 
-    fn write_exr(&self, tmp: &Path, depth: bool) -> Result<(), RenderError> {
+    fn write_exr(&self, f: std::fs::File, tmp: &Path, depth: bool) -> Result<(), RenderError> {
         use exr::prelude::*;
         let ch = |name: &str, k: usize| {
             AnyChannel::new(
@@ -149,7 +177,7 @@ impl Film {
         );
         Image::from_layer(layer)
             .write()
-            .to_file(tmp)
+            .to_buffered(std::io::BufWriter::new(f))
             .map_err(|e| RenderError::Output(format!("{}: {e}", tmp.display())))
     }
 }

@@ -55,29 +55,9 @@ pub fn transpose(m: &[f64; 9]) -> [f64; 9] {
     [m[0], m[3], m[6], m[1], m[4], m[7], m[2], m[5], m[8]]
 }
 
-/// Inverse of a row-major 3×3 matrix, `None` when (nearly) singular.
-pub fn invert(m: &[f64; 9]) -> Option<[f64; 9]> {
-    let c00 = m[4] * m[8] - m[5] * m[7];
-    let c01 = m[5] * m[6] - m[3] * m[8];
-    let c02 = m[3] * m[7] - m[4] * m[6];
-    let det = m[0] * c00 + m[1] * c01 + m[2] * c02;
-    let scale_ = m.iter().fold(0.0f64, |a, &x| a.max(x.abs()));
-    if !det.is_finite() || det.abs() <= 1e-12 * scale_.powi(3) || scale_ == 0.0 {
-        return None;
-    }
-    let inv_det = 1.0 / det;
-    Some([
-        c00 * inv_det,
-        (m[2] * m[7] - m[1] * m[8]) * inv_det,
-        (m[1] * m[5] - m[2] * m[4]) * inv_det,
-        c01 * inv_det,
-        (m[0] * m[8] - m[2] * m[6]) * inv_det,
-        (m[2] * m[3] - m[0] * m[5]) * inv_det,
-        c02 * inv_det,
-        (m[1] * m[6] - m[0] * m[7]) * inv_det,
-        (m[0] * m[4] - m[1] * m[3]) * inv_det,
-    ])
-}
+/// Inverse of a row-major 3×3 matrix, `None` when (nearly) singular: the one test every
+/// reader, `convert` and `verify` apply too ([`volbrick_source::geometry::invert`]).
+pub use volbrick_source::geometry::invert;
 
 /// The affine map between world (LPS, mm) and continuous voxel indices of one level:
 /// `world = origin + D · (spacing ⊙ index)`.
@@ -100,12 +80,7 @@ pub struct LevelGeom {
 impl LevelGeom {
     /// Builds the mapping; `None` when direction·spacing is singular.
     pub fn new(dims: [u64; 3], origin: V3, spacing: V3, direction: &[f64; 9]) -> Option<LevelGeom> {
-        let mut m = *direction;
-        for r in 0..3 {
-            for c in 0..3 {
-                m[r * 3 + c] *= spacing[c];
-            }
-        }
+        let m = volbrick_source::geometry::index_to_world(direction, spacing);
         let inv = invert(&m)?;
         Some(LevelGeom {
             dims,

@@ -174,6 +174,10 @@ pub struct FramePlan {
     pub size: [u32; 2],
 }
 
+/// Most turntable frames one render writes (`--frames`, `frames`): a bound on a user-set count;
+/// frames are rendered and written one at a time, so memory does not grow with it.
+pub const MAX_FRAMES: u32 = 100_000;
+
 /// The renderer: a source, a thread pool and a brick cache kept across frames.
 pub struct Renderer<'a> {
     source: &'a dyn BrickSource,
@@ -318,6 +322,14 @@ impl<'a> Renderer<'a> {
         let ortho_h = cam.ortho_height.unwrap_or(2.1 * radius);
         let lod_sel = scene.lod.unwrap_or_default();
         let nlev = info.levels.len();
+        if let Lod::Level(n) = lod_sel {
+            if n >= nlev {
+                return Err(serr(format!(
+                    "lod {n} does not exist: the pyramid has {nlev} levels (0 to {})",
+                    nlev - 1
+                )));
+            }
+        }
         // slice plane and default size
         let mut size = scene.size;
         let mut slice_plane = None;
@@ -373,6 +385,14 @@ impl<'a> Renderer<'a> {
                         _ => (1, 2, 0, true),
                     };
                     let idx = scene.slice.index.unwrap_or(((n[c] - 1.0) / 2.0).floor());
+                    if !(0.0..=n[c] - 1.0).contains(&idx) {
+                        return Err(serr(format!(
+                            "slice.index {idx} is outside the volume: level {slice_level} has {} \
+                             voxels along the slice normal (0 to {})",
+                            n[c],
+                            n[c] - 1.0
+                        )));
+                    }
                     let dflt = [g.dims[a].min(8192) as u32, g.dims[b].min(8192) as u32];
                     let [w, hgt] = size.unwrap_or(dflt);
                     // pixel centre i ↦ index (i + 0.5)·n/W − 0.5
@@ -399,11 +419,7 @@ impl<'a> Renderer<'a> {
             slice_plane = Some(plane);
         }
         let [w, h] = size.unwrap_or([512, 512]);
-        if w == 0 || h == 0 || w > 16384 || h > 16384 {
-            return Err(serr(format!(
-                "image size {w}x{h} must be 1..16384 per side"
-            )));
-        }
+        film::check_size(w, h).map_err(serr)?;
         let camera =
             Camera::look_at(eye, target, up, projection, fov, ortho_h, w, h).map_err(serr)?;
 
@@ -998,6 +1014,14 @@ fn validate(sc: &Scene) -> Result<(), RenderError> {
         }
     }
     finite("slice.index", &opt(sc.slice.index))?;
+    if let Some(n) = sc.frames {
+        if !(1..=MAX_FRAMES).contains(&n) {
+            return bad(format!("frames {n} must be 1 to {MAX_FRAMES}"));
+        }
+    }
+    if let Some([w, h]) = sc.size {
+        film::check_size(w, h).map_err(RenderError::Scene)?;
+    }
     finite("slice.point", &opt3(sc.slice.point))?;
     finite("slice.normal", &opt3(sc.slice.normal))?;
     finite("lod_bias", &opt(sc.lod_bias))?;

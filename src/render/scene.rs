@@ -6,6 +6,9 @@ use super::RenderError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Largest scene file [`Scene::load`] reads: 1 MiB.
+pub const MAX_SCENE_BYTES: u64 = 1 << 20;
+
 /// How the image is laid out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -314,18 +317,34 @@ pub struct Scene {
 
 impl Scene {
     /// Reads a scene from `.json` or `.toml` (by extension; other names are tried as JSON).
+    /// Reads at most [`MAX_SCENE_BYTES`] (a larger file, or an endless one such as
+    /// `/dev/zero`, is an error naming the limit); a UTF-8 byte-order mark is skipped.
     pub fn load(path: &Path) -> Result<Scene, RenderError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| RenderError::Scene(format!("{}: {e}", path.display())))?;
+        use std::io::Read;
+        let err = |m: String| RenderError::Scene(format!("{}: {m}", path.display()));
+        let f = std::fs::File::open(path).map_err(|e| err(e.to_string()))?;
+        if f.metadata().map(|m| m.is_dir()).unwrap_or(false) {
+            return Err(err("is a directory, not a scene file".into()));
+        }
+        let mut bytes = Vec::new();
+        f.take(MAX_SCENE_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|e| err(e.to_string()))?;
+        if bytes.len() as u64 > MAX_SCENE_BYTES {
+            return Err(err(format!(
+                "larger than the scene file limit of {MAX_SCENE_BYTES} bytes (1 MiB)"
+            )));
+        }
+        let body = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
+        let text = std::str::from_utf8(body).map_err(|e| err(format!("not UTF-8 text: {e}")))?;
         let is_toml = path
             .extension()
             .and_then(|e| e.to_str())
             .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
         if is_toml {
-            toml::from_str(&text)
-                .map_err(|e| RenderError::Scene(format!("{}: {e}", path.display())))
+            toml::from_str(text).map_err(|e| RenderError::Scene(format!("{}: {e}", path.display())))
         } else {
-            serde_json::from_str(&text)
+            serde_json::from_str(text)
                 .map_err(|e| RenderError::Scene(format!("{}: {e}", path.display())))
         }
     }

@@ -757,13 +757,13 @@ fn png_and_exr_outputs() {
         value: vec![f32::NAN; 2],
     };
     let p = dir.path().join("a.png");
-    film.write(&p, false).unwrap();
+    film.write(&p, false, false).unwrap();
     let img = image::open(&p).unwrap().to_rgba8();
     // 0.25/0.5 = 0.5 linear → sRGB 0.7354 → 188
     assert_eq!(img.get_pixel(0, 0).0, [188, 255, 0, 128]);
     assert_eq!(img.get_pixel(1, 0).0, [255, 255, 255, 255]);
     let e = dir.path().join("a.exr");
-    film.write(&e, true).unwrap();
+    film.write(&e, true, false).unwrap();
     use exr::prelude::*;
     let im = read_all_flat_layers_from_file(&e).unwrap();
     let ch = &im.layer_data[0].channel_data.list;
@@ -773,7 +773,7 @@ fn png_and_exr_outputs() {
     let z: Vec<f32> = ch[4].sample_data.values_as_f32().collect();
     assert_eq!(r, [0.25, 1.0]);
     assert_eq!(z[0], 3.5);
-    assert!(film.write(&dir.path().join("a.jpg"), false).is_err());
+    assert!(film.write(&dir.path().join("a.jpg"), false, false).is_err());
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
 }
 

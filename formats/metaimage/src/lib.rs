@@ -337,11 +337,11 @@ pub fn open(path: &Path, _opts: &MetaImageOptions) -> Result<MetaImageSource, So
     };
     if let Some(s) = spacing {
         for (i, v) in s.iter().enumerate() {
-            if *v <= 0.0 {
+            if !(v.is_finite() && *v > 0.0) {
                 return Err(SourceError::field(
                     path,
                     "ElementSpacing",
-                    format!("spacing {v} along axis {i} is not positive"),
+                    format!("spacing {v} along axis {i} is not a finite positive number"),
                 ));
             }
             header.spacing[i] = *v;
@@ -362,6 +362,8 @@ pub fn open(path: &Path, _opts: &MetaImageOptions) -> Result<MetaImageSource, So
             }
         }
         header.direction = d;
+        volbrick_source::geometry::check(&header.direction, header.spacing)
+            .map_err(|m| SourceError::field(path, k, m))?;
     }
     for key in [
         "AnatomicalOrientation",

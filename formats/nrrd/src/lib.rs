@@ -14,7 +14,7 @@
 //! direction, the direction column is the vector divided by its norm; `right-anterior-superior`
 //! flips the x and y of origin and directions, `left-anterior-superior` flips y (the `-time`
 //! variants are converted the same way), every other space is taken as it is. Without space
-//! directions, `spacings` gives the spacing (1 where missing or not positive) and `axis mins`
+//! directions, `spacings` gives the spacing (1 where missing; 0, negative or NaN is an error) and `axis mins`
 //! the origin (cell-centred by default, as ITK computes it).
 //!
 //! Uncompressed single-file payloads are read through
@@ -748,7 +748,14 @@ impl Parsed {
                 for (j, cj) in c.iter_mut().enumerate() {
                     *cj = v.get(j).copied().unwrap_or(0.0) * flip[j];
                 }
-                let norm = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+                // scaled so that huge components do not overflow the squares
+                let big = c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let norm = if big > 0.0 && big.is_finite() {
+                    let u = c.map(|v| v / big);
+                    big * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt()
+                } else {
+                    big
+                };
                 if !(norm.is_finite() && norm > 0.0) {
                     return Err(SourceError::field(
                         path,
@@ -778,13 +785,22 @@ impl Parsed {
                     header.direction[r * 3 + c] = *v;
                 }
             }
+            volbrick_source::geometry::check(&header.direction, header.spacing)
+                .map_err(|m| SourceError::field(path, "space directions", m))?;
         } else {
             header.direction = IDENTITY_DIRECTION;
             for (k, &a) in spatial.iter().enumerate() {
                 if let Some(s) = spacings.as_ref().map(|v| v[a]) {
-                    if s.is_finite() && s > 0.0 {
-                        header.spacing[k] = s;
+                    // MetaImage and raw refuse these too: a spacing that is not a finite
+                    // positive number is an error, never silently 1.
+                    if !(s.is_finite() && s > 0.0) {
+                        return Err(SourceError::field(
+                            path,
+                            "spacings",
+                            format!("spacing {s} of axis {a}; it must be a finite positive number"),
+                        ));
                     }
+                    header.spacing[k] = s;
                 }
             }
         }

@@ -70,6 +70,10 @@ pub enum SourceError {
     /// Options given by the user are inconsistent with the input.
     #[error("{0}")]
     InvalidOption(String),
+    /// Flags that do not apply to this kind of input, or that it needs and lacks (raw input
+    /// without `--dims`/`--type`, `--timestep` on a 3D format): a usage error, exit 2 at the CLI.
+    #[error("{0}")]
+    Usage(String),
 }
 
 impl SourceError {

@@ -97,15 +97,6 @@ impl Header {
             ));
         }
         limits::check_volume(path, self.dims, self.voxel_bytes())?;
-        for (i, &s) in self.spacing.iter().enumerate() {
-            if !(s.is_finite() && s > 0.0) {
-                return Err(SourceError::field(
-                    path,
-                    "spacing",
-                    format!("spacing along axis {i} is {s}; it must be finite and positive"),
-                ));
-            }
-        }
         if self.origin.iter().any(|v| !v.is_finite()) {
             return Err(SourceError::field(
                 path,
@@ -113,11 +104,27 @@ impl Header {
                 format!("origin {:?} is not finite", self.origin),
             ));
         }
-        if self.direction.iter().any(|v| !v.is_finite()) {
+        let field = |m: String| {
+            let f = if m.starts_with("spacing") {
+                "spacing"
+            } else {
+                "direction"
+            };
+            SourceError::field(path, f, m)
+        };
+        crate::geometry::check(&self.direction, self.spacing).map_err(field)?;
+        // Coarser levels multiply the spacing by up to 2 per level on each axis: the spacing of
+        // the coarsest level possible must stay finite too (1e308 overflows at level 1).
+        let levels = 64 - self.dims.iter().max().copied().unwrap_or(1).leading_zeros();
+        let coarsest = self.spacing.map(|s| s * 2f64.powi(levels as i32));
+        if coarsest.iter().any(|s| !s.is_finite()) {
             return Err(SourceError::field(
                 path,
-                "direction",
-                format!("direction {:?} is not finite", self.direction),
+                "spacing",
+                format!(
+                    "spacing {:?} overflows to infinity in the coarser pyramid levels (×2^{levels})",
+                    self.spacing
+                ),
             ));
         }
         Ok(())

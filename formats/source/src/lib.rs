@@ -19,6 +19,7 @@ pub mod aligned;
 pub mod conformance;
 pub mod endian;
 mod error;
+pub mod geometry;
 mod header;
 pub mod limits;
 mod voxel;

@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# Runs every fuzz target of tests/fuzz one after the other (libFuzzer through cargo-fuzz, nightly
+# toolchain), each for SECONDS (default 600), with seed corpora copied from fixtures/ at run time
+# into $CORPUS (default /tmp/volbrick-fuzz-corpus; nothing is committed). Logs go to $LOGS
+# (default /tmp/volbrick-fuzz-logs); the last lines of each log give executions and coverage
+# (cov/ft). A crash input lands in tests/fuzz/artifacts/TARGET/.
+#
+#   bench/fuzz_all.sh [SECONDS] [TARGET...]
+#
+# Needs: rustup's nightly toolchain and `cargo install --locked cargo-fuzz`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+secs=${1:-600}
+shift || true
+targets=("$@")
+if [ ${#targets[@]} -eq 0 ]; then
+  targets=(nrrd_header metaimage_header nifti_header dicom_file tiff_file container scene_file compare_image)
+fi
+corpus=${CORPUS:-/tmp/volbrick-fuzz-corpus}
+logs=${LOGS:-/tmp/volbrick-fuzz-logs}
+command -v cargo-fuzz >/dev/null || { echo "cargo-fuzz missing: cargo install --locked cargo-fuzz" >&2; exit 1; }
+rustup run nightly rustc --version >/dev/null || { echo "the nightly toolchain is missing: rustup toolchain install nightly" >&2; exit 1; }
+mkdir -p "$logs"
+
+seed() { # seed TARGET FILES...
+  local t=$1; shift
+  mkdir -p "$corpus/$t"
+  for f in "$@"; do [ -f "$f" ] && cp -f "$f" "$corpus/$t/$(echo "$f" | tr '/' '_')"; done
+}
+seed nrrd_header fixtures/nrrd/*.nrrd fixtures/sample/*.nrrd fixtures/bad/*.nrrd
+seed metaimage_header fixtures/metaimage/*.mha fixtures/bad/*.mha
+seed nifti_header fixtures/nifti/*.nii fixtures/nifti/*.nii.gz fixtures/bad/*.nii
+seed dicom_file $(find fixtures/dicom -type f -size -200k ! -name '*.py' ! -name '*.json' | head -200)
+seed tiff_file fixtures/tiff/*.tif fixtures/bad/*.tif
+seed scene_file $(find fixtures docs examples -name '*.json' -size -64k -o -name '*.toml' -size -64k | head -100)
+seed compare_image fixtures/compare/*.png fixtures/compare/*.exr
+# containers: written by the release binary from small fixtures (several codecs)
+mkdir -p "$corpus/container"
+if [ ! -x target/release/volbrick ]; then cargo build --release --locked; fi
+for codec in none zstd:3; do
+  for f in fixtures/nrrd/pynrrd_gzip_i16.nrrd fixtures/metaimage/sitk_u16.mha; do
+    out="$corpus/container/$(basename "$f").${codec/:/}.vbk"
+    [ -f "$out" ] || target/release/volbrick convert "$f" -o "$out" --brick-size 16 --codec "$codec" -q --no-fsync
+  done
+done
+
+for t in "${targets[@]}"; do
+  echo "== $t: ${secs}s" >&2
+  nice -n 19 cargo +nightly fuzz run --fuzz-dir tests/fuzz -O "$t" "$corpus/$t" -- \
+    -max_total_time="$secs" -rss_limit_mb=2048 -max_len=1048576 -print_final_stats=1 \
+    >"$logs/$t.log" 2>&1 || echo "$t: libFuzzer exited with $? (see $logs/$t.log)" >&2
+  grep -E '^#[0-9]+.*(DONE|pulse|NEW)' "$logs/$t.log" | tail -1 >&2 || true
+  grep -E 'stat::number_of_executed_units|stat::peak_rss' "$logs/$t.log" >&2 || true
+done
