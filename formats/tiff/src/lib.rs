@@ -156,7 +156,43 @@ fn limits() -> Limits {
     l
 }
 
+/// Runs `f`, turning a panic inside the `tiff` crate (it indexes some malformed tag arrays
+/// without checking, found by fuzzing) into an error naming the file instead of a crash.
+fn guarded<T>(
+    path: &Path,
+    place: &str,
+    f: impl FnOnce() -> Result<T, SourceError>,
+) -> Result<T, SourceError> {
+    thread_local! {
+        static GUARDED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+    static QUIET_HOOK: std::sync::Once = std::sync::Once::new();
+    // A caught decoder panic is reported as an error, so the default hook must not print it
+    // (panics elsewhere are printed as before).
+    QUIET_HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !GUARDED.with(|g| g.get()) {
+                previous(info);
+            }
+        }));
+    });
+    let was = GUARDED.with(|g| g.replace(true));
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    GUARDED.with(|g| g.set(was));
+    r.unwrap_or_else(|_| {
+        Err(SourceError::malformed(
+            path,
+            format!("{place}: malformed TIFF structure (the decoder gave up)"),
+        ))
+    })
+}
+
 fn decoder(path: &Path) -> Result<Dec, SourceError> {
+    guarded(path, "the header or first page", || decoder_inner(path))
+}
+
+fn decoder_inner(path: &Path) -> Result<Dec, SourceError> {
     let f = File::open(path).map_err(|e| SourceError::io(path, e))?;
     let len = f.metadata().map_err(|e| SourceError::io(path, e))?.len();
     if len == 0 {
@@ -188,6 +224,10 @@ fn tiff_err(path: &Path, place: &str, e: TiffError) -> SourceError {
 }
 
 fn inspect(dec: &mut Dec, path: &Path, place: &str) -> Result<PageInfo, SourceError> {
+    guarded(path, place, || inspect_inner(dec, path, place))
+}
+
+fn inspect_inner(dec: &mut Dec, path: &Path, place: &str) -> Result<PageInfo, SourceError> {
     let err = |e| tiff_err(path, place, e);
     let (width, height) = dec.dimensions().map_err(err)?;
     let color = dec.colortype().map_err(err)?;
@@ -548,11 +588,13 @@ fn decode_page(
     ifd: usize,
     out: &mut [u8],
 ) -> Result<(), SourceError> {
-    dec.seek_to_image(ifd)
-        .map_err(|e| tiff_err(path, place, e))?;
-    dec.read_image_bytes(out)
-        .map_err(|e| tiff_err(path, place, e))?;
-    Ok(())
+    guarded(path, place, || {
+        dec.seek_to_image(ifd)
+            .map_err(|e| tiff_err(path, place, e))?;
+        dec.read_image_bytes(out)
+            .map_err(|e| tiff_err(path, place, e))?;
+        Ok(())
+    })
 }
 
 impl VolumeSource for TiffSource {
