@@ -143,9 +143,17 @@ impl ConvertFlags {
         ItemParser::try_parse_from(args.iter().map(|s| s.as_ref().to_string()))
             .map(|p| p.flags)
             .map_err(|e| {
+                // clap's first line, with the indented lines that continue it (the names of
+                // missing required flags), up to the usage block
                 let s = e.to_string();
-                let first = s.lines().next().unwrap_or("").trim();
-                first.strip_prefix("error: ").unwrap_or(first).to_string()
+                let mut lines = s.lines();
+                let first = lines.next().unwrap_or("").trim();
+                let mut msg = first.strip_prefix("error: ").unwrap_or(first).to_string();
+                for l in lines.take_while(|l| l.starts_with(char::is_whitespace)) {
+                    msg.push(' ');
+                    msg.push_str(l.trim());
+                }
+                msg
             })
     }
 
