@@ -27,6 +27,10 @@ pub struct ExtractArgs {
     /// Overwrite outputs that exist.
     #[arg(long)]
     pub force: bool,
+    /// Extract a container with corrupt bricks anyway: each brick whose checksum fails is
+    /// written as zeros and named on stderr. Without it a corrupt brick is an error naming it.
+    #[arg(long)]
+    pub skip_corrupt: bool,
 }
 
 fn parse_region(s: &str) -> Result<([u64; 3], [u64; 3]), String> {
@@ -43,13 +47,20 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<i32> {
     if a.format.is_some() || name.ends_with(".zarr") {
         return run_zarr(a);
     }
-    let h = volbrick::extract::extract(&a.file, a.level, a.region, &a.output, a.force).map_err(
-        |e| match e {
-            volbrick::extract::ExtractError::Container(c) => anyhow::anyhow!(c.with_file(&a.file)),
-            other => anyhow::anyhow!(other.to_string()),
-        },
-    )?;
-    eprintln!(
+    let x = volbrick::extract::extract(
+        &a.file,
+        a.level,
+        a.region,
+        &a.output,
+        a.force,
+        a.skip_corrupt,
+    )
+    .map_err(|e| match e {
+        volbrick::extract::ExtractError::Container(c) => anyhow::anyhow!(c.with_file(&a.file)),
+        other => anyhow::anyhow!(other.to_string()),
+    })?;
+    let h = &x.header;
+    errln!(
         "wrote {} ({}×{}×{} {} voxels of level {})",
         a.output.display(),
         h.dims[0],
@@ -58,12 +69,28 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<i32> {
         h.voxel_type,
         a.level
     );
+    if !x.corrupt_bricks.is_empty() {
+        errln!(
+            "--skip-corrupt: {} corrupt brick(s) of {} written as zeros:",
+            x.corrupt_bricks.len(),
+            a.file.display()
+        );
+        for (g, m) in &x.corrupt_bricks {
+            errln!(
+                "  level {} brick [{},{},{}]: {m}",
+                a.level,
+                g[0],
+                g[1],
+                g[2]
+            );
+        }
+    }
     Ok(0)
 }
 
 fn run_zarr(a: &ExtractArgs) -> anyhow::Result<i32> {
     if a.region.is_some() || a.level != 0 {
-        eprintln!("volbrick: error: an OME-Zarr output holds every level: --level and --region do not apply");
+        errln!("volbrick: error: an OME-Zarr output holds every level: --level and --region do not apply");
         return Ok(2);
     }
     let s = volbrick::zarr_export::export(&a.file, &a.output, a.ngff, a.force).map_err(
@@ -76,14 +103,14 @@ fn run_zarr(a: &ExtractArgs) -> anyhow::Result<i32> {
         volbrick::zarr_export::NgffVersion::V04 => "OME-NGFF 0.4, Zarr v2",
         volbrick::zarr_export::NgffVersion::V05 => "OME-NGFF 0.5, Zarr v3",
     };
-    eprintln!(
+    errln!(
         "wrote {} ({v}: {} levels, {} chunks)",
         a.output.display(),
         s.levels,
         s.chunks
     );
     if s.direction_lost {
-        eprintln!(
+        errln!(
             "note: the volume's direction matrix is not the identity; NGFF cannot express it, so NGFF readers lose it (it is kept in the `volbrick` group attribute, see docs/zarr.md)"
         );
     }
