@@ -854,3 +854,158 @@ fn verify_existing_reconverts_an_output_with_a_bad_brick() {
     assert!(last["warnings"].to_string().contains("--verify-existing"));
     assert_eq!(std::fs::read(&vbk).unwrap(), good);
 }
+
+/// An attached gzip NRRD whose header claims `n`³ u16 but whose data is not a gzip stream:
+/// its header opens (so discovery knows its size and starts it first, largest first), and
+/// `convert` fails on the data.
+fn broken_gzip_nrrd(path: &Path, n: usize) {
+    let mut data = format!(
+        "NRRD0004\ntype: uint16\ndimension: 3\nsizes: {n} {n} {n}\nencoding: gzip\nendian: little\n\n"
+    )
+    .into_bytes();
+    data.extend_from_slice(b"this is not a gzip stream");
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(path, data).unwrap();
+}
+
+fn statuses(lines: &[Value]) -> BTreeMap<String, String> {
+    lines
+        .iter()
+        .map(|l| {
+            (
+                l["input"].as_str().unwrap().to_string(),
+                l["status"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn fail_fast_stops_starting_items_after_a_failure() {
+    let t = tempfile::tempdir().unwrap();
+    let root = t.path().join("in");
+    noise_tree(&root, 5);
+    // Larger than every other item, so it starts first; its name sorts last, so it is the
+    // size and not the key that puts it first.
+    let broken = root.join("zz/broken.nrrd");
+    broken_gzip_nrrd(&broken, 160);
+    // What `convert` says about it (the report must carry the same message).
+    let conv = run(&["convert", s(&broken), "-o", s(&t.path().join("alone.vbk"))]);
+    assert_eq!(conv.status.code(), Some(1), "{}", text(&conv));
+    let conv_err = String::from_utf8_lossy(&conv.stderr).trim().to_string();
+
+    // --jobs 1: deterministic. The broken item runs, fails, and nothing else starts.
+    let out = t.path().join("out1");
+    let o = run(&[
+        "batch",
+        s(&root),
+        "-o",
+        s(&out),
+        "--jobs",
+        "1",
+        "--fail-fast",
+        "--no-fsync",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let lines = report_lines(&out.join("batch-report.jsonl"));
+    assert_eq!(lines.len(), 6, "{lines:?}");
+    // The first line written is the failure; every other item is `not-started`, after it.
+    assert_eq!(lines[0]["input"].as_str().unwrap(), s(&broken));
+    assert_eq!(lines[0]["status"], "failed");
+    let err = lines[0]["error"].as_str().unwrap();
+    assert!(
+        conv_err.contains(err),
+        "report error {err:?} is not what convert printed: {conv_err:?}"
+    );
+    for l in &lines[1..] {
+        assert_eq!(l["status"], "not-started", "{l}");
+        assert_eq!(l["output_bytes"], 0);
+        assert!(
+            l["warnings"][0]
+                .as_str()
+                .unwrap()
+                .contains(&format!("after {} failed", s(&broken))),
+            "{l}"
+        );
+    }
+    assert!(vbk_outputs(&out).is_empty(), "{:?}", files_under(&out));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("not-started") && stdout.contains("5 items not started"));
+    // batch-report counts them and is not OK; the plan has no missing item.
+    let r = run(&["batch-report", s(&out), "--json"]);
+    assert_eq!(r.status.code(), Some(1), "{}", text(&r));
+    let m: Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(m["counts"]["not-started"], 5, "{m}");
+    assert_eq!(m["counts"]["failed"], 1, "{m}");
+    assert!(m["missing"].as_array().unwrap().is_empty(), "{m}");
+
+    // Without --fail-fast the same tree converts everything else.
+    let all = t.path().join("all");
+    let o = run(&[
+        "batch",
+        s(&root),
+        "-o",
+        s(&all),
+        "--jobs",
+        "1",
+        "--no-fsync",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let st = statuses(&report_lines(&all.join("batch-report.jsonl")));
+    assert_eq!(st.values().filter(|v| *v == "done").count(), 5, "{st:?}");
+    assert_eq!(st[s(&broken)], "failed");
+
+    // A rerun without --fail-fast does the not-started items; the failure stays failed.
+    let o = run(&[
+        "batch",
+        s(&root),
+        "-o",
+        s(&out),
+        "--jobs",
+        "1",
+        "--no-fsync",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let r = run(&["batch-report", s(&out), "--json"]);
+    let m: Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(m["counts"]["done"], 5, "{m}");
+    assert_eq!(m["counts"]["failed"], 1, "{m}");
+    assert!(m["counts"].get("not-started").is_none(), "{m}");
+
+    // --jobs 2: the failure stops the queue; items already running may finish, but every
+    // item is accounted for and none starts after the failure was recorded.
+    let out2 = t.path().join("out2");
+    let o = run(&[
+        "batch",
+        s(&root),
+        "-o",
+        s(&out2),
+        "--jobs",
+        "2",
+        "--fail-fast",
+        "--no-fsync",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let lines = report_lines(&out2.join("batch-report.jsonl"));
+    assert_eq!(lines.len(), 6, "{lines:?}");
+    let failed: Vec<&Value> = lines.iter().filter(|l| l["status"] == "failed").collect();
+    assert_eq!(failed.len(), 1);
+    let t_fail = failed[0]["finished"].as_f64().unwrap();
+    let mut not_started = 0;
+    for l in &lines {
+        match l["status"].as_str().unwrap() {
+            "failed" => {}
+            "done" => {
+                let start = l["finished"].as_f64().unwrap() - l["seconds"].as_f64().unwrap();
+                assert!(
+                    start <= t_fail + 0.05,
+                    "{l} started after the failure at {t_fail}"
+                );
+            }
+            "not-started" => not_started += 1,
+            other => panic!("unexpected status {other}: {l}"),
+        }
+    }
+    // At most one other item was in flight beside the broken one.
+    assert!(not_started >= 4, "{lines:?}");
+}

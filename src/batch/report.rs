@@ -23,6 +23,8 @@ pub mod status {
     pub const SKIPPED_LOCALIZER: &str = "skipped-localizer";
     /// Another file is at the output name and `--on-exists skip` left it.
     pub const SKIPPED_EXISTING: &str = "skipped-existing";
+    /// Not started: `--fail-fast` stopped the batch after another item failed.
+    pub const NOT_STARTED: &str = "not-started";
 }
 
 /// One line of the report.
@@ -37,7 +39,7 @@ pub struct ReportLine {
     #[serde(default)]
     pub output: String,
     /// `done`, `skipped-complete`, `failed`, `skipped-unknown`, `skipped-localizer`,
-    /// `skipped-existing`.
+    /// `skipped-existing`, `not-started`.
     pub status: String,
     /// The error, as `convert` prints it (null unless failed).
     #[serde(default)]

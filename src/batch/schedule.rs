@@ -95,7 +95,7 @@ pub struct Outcome {
     pub lines: Vec<ReportLine>,
     /// Items that failed.
     pub failed: usize,
-    /// Items not started because of `--fail-fast`.
+    /// Items not started because of `--fail-fast` (each has a `not-started` line).
     pub not_started: usize,
 }
 
@@ -483,6 +483,8 @@ struct Queue {
     running: usize,
     stop: bool,
     noted: bool,
+    /// The item whose failure stopped the batch (`--fail-fast`).
+    stopped_by: Option<String>,
 }
 
 /// Runs `items` (this shard's) and reports `skipped` files, appending to `report`.
@@ -522,6 +524,7 @@ pub fn run(
         running: 0,
         stop: false,
         noted: false,
+        stopped_by: None,
     });
     let cv = Condvar::new();
     let io_error: Mutex<Option<std::io::Error>> = Mutex::new(None);
@@ -578,6 +581,13 @@ pub fn run(
                 };
                 let line = run_one(&item, mem, waited, o, obs);
                 let failed = line.status == status::FAILED;
+                // Stop before the line is recorded, so no item starts after the failure.
+                if failed && o.fail_fast {
+                    if let Ok(mut g) = q.lock() {
+                        g.stop = true;
+                        g.stopped_by.get_or_insert_with(|| item.input_label());
+                    }
+                }
                 if let Err(e) = record(Some(&item), line) {
                     if let Ok(mut slot) = io_error.lock() {
                         slot.get_or_insert(e);
@@ -589,9 +599,6 @@ pub fn run(
                 if let Ok(mut g) = q.lock() {
                     g.used = g.used.saturating_sub(mem);
                     g.running -= 1;
-                    if failed && o.fail_fast {
-                        g.stop = true;
-                    }
                 }
                 cv.notify_all();
             });
@@ -600,7 +607,23 @@ pub fn run(
     if let Some(e) = io_error.into_inner().ok().flatten() {
         return Err(e);
     }
+    // Items `--fail-fast` left: each gets a `not-started` line naming the failure, so the
+    // report accounts for every item (a later run does them).
+    let (left, stopped_by) = q
+        .into_inner()
+        .map(|g| (g.waiting, g.stopped_by))
+        .unwrap_or_default();
+    for (item, mem, _) in &left {
+        let mut line = base_line(item, o.shard, *mem);
+        line.status = status::NOT_STARTED.into();
+        line.warnings.push(format!(
+            "not started: --fail-fast stopped the batch after {} failed",
+            stopped_by.as_deref().unwrap_or("an item")
+        ));
+        line.finished = now();
+        record(Some(item), line)?;
+    }
     let mut outcome = out.into_inner().unwrap_or_default();
-    outcome.not_started = q.into_inner().map(|g| g.waiting.len()).unwrap_or(0);
+    outcome.not_started = left.len();
     Ok(outcome)
 }

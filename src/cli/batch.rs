@@ -220,7 +220,8 @@ impl Observer for Ui {
             let what = match &line.error {
                 Some(e) => format!(": {e}"),
                 None if line.status == report::status::SKIPPED_UNKNOWN
-                    || line.status == report::status::SKIPPED_LOCALIZER =>
+                    || line.status == report::status::SKIPPED_LOCALIZER
+                    || line.status == report::status::NOT_STARTED =>
                 {
                     format!(": {}", line.warnings.join("; "))
                 }
@@ -232,7 +233,7 @@ impl Observer for Ui {
                 String::new()
             };
             self.println(&format!("{pos}{} {}{what}", line.status, line.input));
-            if item.is_some() {
+            if item.is_some() && line.status != report::status::NOT_STARTED {
                 for w in &line.warnings {
                     self.println(&format!("    warning: {w}"));
                 }
