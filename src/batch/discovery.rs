@@ -42,6 +42,9 @@ enum Kind {
     Other,
 }
 
+/// DICOM files whose full headers are held at once (then reduced to path and sort keys).
+const DICOM_BATCH: usize = 1024;
+
 fn classify(p: &Path) -> Kind {
     let n = p
         .file_name()
@@ -174,7 +177,11 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
     let out_canon = std::fs::canonicalize(&o.out_dir).ok();
     let mut headers: Vec<(PathBuf, InputFormat)> = Vec::new();
     let mut tiffs: BTreeMap<PathBuf, Vec<PathBuf>> = BTreeMap::new();
-    let mut dicom: Vec<PathBuf> = Vec::new();
+    // DICOM headers are read in batches of DICOM_BATCH files and reduced at once to what
+    // groups and sorts them (volbrick_dicom::SeriesScanner); broken files become items.
+    let mut scanner = volbrick_dicom::SeriesScanner::default();
+    let mut dicom: Vec<PathBuf> = Vec::with_capacity(DICOM_BATCH);
+    let mut dicom_errors = Vec::new();
     let mut other: Vec<(PathBuf, Kind)> = Vec::new();
     let walker = walkdir::WalkDir::new(root)
         .follow_links(false)
@@ -208,6 +215,10 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
             k => {
                 if volbrick_dicom::sniff_file(&p) {
                     dicom.push(p);
+                    if dicom.len() == DICOM_BATCH {
+                        dicom_errors.extend(scanner.add(&dicom));
+                        dicom.clear();
+                    }
                 } else {
                     other.push((p, k));
                 }
@@ -270,8 +281,10 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
         items.push(it);
     }
     // DICOM: one grouping over the whole tree.
-    let (series, errors) = volbrick_dicom::scan_files(&dicom);
-    for e in errors {
+    dicom_errors.extend(scanner.add(&dicom));
+    drop(dicom);
+    let series = scanner.finish();
+    for e in dicom_errors {
         use volbrick_source::SourceError as E;
         let path = match &e {
             E::Io { path, .. }
@@ -305,7 +318,7 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
         if localizer && o.skip_localizers {
             skipped.push(Skipped {
                 path: dir.clone(),
-                reason: format!(
+                reason: std::borrow::Cow::Owned(format!(
                     "series {}: a localizer ({} slice{}, ImageType {})",
                     s.id,
                     s.slices,
@@ -315,7 +328,7 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
                     } else {
                         &s.image_type
                     }
-                ),
+                )),
                 status: "skipped-localizer",
             });
             continue;
@@ -337,7 +350,6 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
                 s.slices, s.image_type
             ));
         }
-        it.files = s.files.clone();
         let fields = Fields {
             dir: rel(root, &dir),
             name: dir
@@ -351,10 +363,16 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
             uid_hash: naming::uid_hash(&s.id),
         };
         it.output = name_for(o, &fields, true);
+        it.files = s.files;
         items.push(it);
     }
-    // Files claimed by an item are not reported as unknown.
-    let claimed: HashSet<PathBuf> = items.iter().flat_map(|i| i.files.iter().cloned()).collect();
+    // Files claimed by an item are not reported as unknown. DICOM items claim only DICOM
+    // files, which are never among `other`, so only the other items' files are looked at.
+    let claimed: HashSet<&Path> = items
+        .iter()
+        .filter(|i| i.format != "dicom")
+        .flat_map(|i| i.files.iter().map(PathBuf::as_path))
+        .collect();
     // A header another item reads as its data (rare) is not an item of its own.
     let claimed_by_other: HashSet<String> = items
         .iter()
@@ -366,18 +384,21 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
                 .collect::<Vec<_>>()
         })
         .collect();
+    let other: Vec<(PathBuf, Kind)> = other
+        .into_iter()
+        .filter(|(p, _)| !claimed.contains(p.as_path()))
+        .collect();
     items.retain(|i| !claimed_by_other.contains(&i.key));
     for (p, k) in other {
-        if claimed.contains(&p) {
-            continue;
-        }
         let reason = match k {
-            Kind::Data => "data without a header that names it (raw files are batched through \
+            Kind::Data => {
+                "data without a header that names it (raw files are batched through \
                            --manifest with dims and type)"
-                .to_string(),
-            Kind::Container => "a volbrick container".to_string(),
-            _ => "not a format volbrick reads (no known extension or magic bytes)".to_string(),
-        };
+            }
+            Kind::Container => "a volbrick container",
+            _ => "not a format volbrick reads (no known extension or magic bytes)",
+        }
+        .into();
         skipped.push(Skipped {
             path: p,
             reason,

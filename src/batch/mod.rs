@@ -80,8 +80,9 @@ impl Item {
 pub struct Skipped {
     /// The file.
     pub path: PathBuf,
-    /// Why (`not a format volbrick reads`, `localizer`, …).
-    pub reason: String,
+    /// Why (`not a format volbrick reads`, `localizer`, …); the fixed reasons are shared, not
+    /// copied per file.
+    pub reason: std::borrow::Cow<'static, str>,
     /// Report status (`skipped-unknown`, or `skipped-localizer`).
     pub status: &'static str,
 }
@@ -176,14 +177,14 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// This shard's items.
-    pub fn mine(&self) -> Vec<Item> {
+    /// This shard's items (borrowed: a DICOM item holds a path per file).
+    pub fn mine(&self) -> Vec<&Item> {
         self.work
             .items
             .iter()
             .zip(&self.shard_of)
             .filter(|(_, &s)| s == self.shard.k)
-            .map(|(i, _)| i.clone())
+            .map(|(i, _)| i)
             .collect()
     }
 

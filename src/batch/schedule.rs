@@ -371,7 +371,7 @@ pub fn skipped_line(s: &Skipped, shard: Shard) -> ReportLine {
         key: format!("skipped:{}", s.path.display()),
         input: s.path.to_string_lossy().into_owned(),
         status: s.status.to_string(),
-        warnings: vec![s.reason.clone()],
+        warnings: vec![s.reason.to_string()],
         input_bytes: std::fs::metadata(&s.path).map(|m| m.len()).unwrap_or(0),
         shard: shard.label(),
         finished: now(),
@@ -477,8 +477,8 @@ fn run_one(
     finish(line)
 }
 
-struct Queue {
-    waiting: Vec<(Item, u64, bool)>,
+struct Queue<'a> {
+    waiting: Vec<(&'a Item, u64, bool)>,
     used: u64,
     running: usize,
     stop: bool,
@@ -489,7 +489,7 @@ struct Queue {
 
 /// Runs `items` (this shard's) and reports `skipped` files, appending to `report`.
 pub fn run(
-    items: Vec<Item>,
+    items: Vec<&Item>,
     skipped: &[Skipped],
     o: &RunOptions,
     report: &ReportWriter,
@@ -509,10 +509,10 @@ pub fn run(
     for s in skipped {
         record(None, skipped_line(s, o.shard))?;
     }
-    let mut waiting: Vec<(Item, u64, bool)> = items
+    let mut waiting: Vec<(&Item, u64, bool)> = items
         .into_iter()
         .map(|it| {
-            let m = memory_estimate(&it, o.threads);
+            let m = memory_estimate(it, o.threads);
             (it, m, false)
         })
         .collect();
@@ -579,7 +579,7 @@ pub fn run(
                         };
                     }
                 };
-                let line = run_one(&item, mem, waited, o, obs);
+                let line = run_one(item, mem, waited, o, obs);
                 let failed = line.status == status::FAILED;
                 // Stop before the line is recorded, so no item starts after the failure.
                 if failed && o.fail_fast {
@@ -588,7 +588,7 @@ pub fn run(
                         g.stopped_by.get_or_insert_with(|| item.input_label());
                     }
                 }
-                if let Err(e) = record(Some(&item), line) {
+                if let Err(e) = record(Some(item), line) {
                     if let Ok(mut slot) = io_error.lock() {
                         slot.get_or_insert(e);
                     }

@@ -362,7 +362,7 @@ pub fn run(a: &BatchArgs) -> anyhow::Result<i32> {
 
 fn print_work_list(
     plan: &batch::Plan,
-    mine: &[Item],
+    mine: &[&Item],
     threads: usize,
     json: bool,
 ) -> anyhow::Result<()> {

@@ -47,6 +47,26 @@ fn axes(h: &FileHeader, o: [f64; 6]) -> Result<(V3, V3, V3), SourceError> {
     Ok((r, c, n))
 }
 
+/// The unit slice normal of an orientation, `None` where [`axes`] refuses it.
+pub fn normal(o: [f64; 6]) -> Option<V3> {
+    let r = [o[0], o[1], o[2]];
+    let c = [o[3], o[4], o[5]];
+    let (nr, nc) = (norm(r), norm(c));
+    if !(0.5..=1.5).contains(&nr)
+        || !(0.5..=1.5).contains(&nc)
+        || (dot(r, c) / (nr * nc)).abs() > 1e-3
+    {
+        return None;
+    }
+    let n = cross(scale(r, 1.0 / nr), scale(c, 1.0 / nc));
+    Some(scale(n, 1.0 / norm(n)))
+}
+
+/// Projection of a position on a normal (the slice order key).
+pub fn along(p: V3, n: V3) -> f64 {
+    dot(p, n)
+}
+
 /// Sorts the files of one group for listing: by position along the normal where every file has
 /// a position and an orientation, else by path.
 pub fn sort_files(files: &mut [FileHeader]) {

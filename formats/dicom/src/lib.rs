@@ -151,6 +151,28 @@ fn orientation_key(h: &FileHeader) -> Vec<i64> {
 /// Orientation (rounded), Rows, Columns: what splits one SeriesInstanceUID into parts.
 type PartKey = (Vec<i64>, u32, u32);
 
+/// Why part `k` (from 0) of `n` of a split SeriesInstanceUID is a part of its own.
+fn split_reason(uid: &str, n: usize, k: usize, key: &PartKey, main_key: &PartKey) -> String {
+    if k == 0 {
+        return format!(
+            "part 1 of {n} of SeriesInstanceUID {uid}: the largest part; the others differ in \
+             orientation or rows/columns"
+        );
+    }
+    let mut why = Vec::new();
+    if key.0 != main_key.0 {
+        why.push("orientation differs");
+    }
+    if (key.1, key.2) != (main_key.1, main_key.2) {
+        why.push("rows/columns differ");
+    }
+    format!(
+        "part {} of {n} of SeriesInstanceUID {uid}: {} from the largest part",
+        k + 1,
+        why.join(" and ")
+    )
+}
+
 /// Groups by SeriesInstanceUID, then by orientation and Rows/Columns; sorts each group.
 fn group(headers: Vec<FileHeader>) -> Vec<Group> {
     let mut by_uid: BTreeMap<String, Vec<FileHeader>> = BTreeMap::new();
@@ -182,26 +204,7 @@ fn group(headers: Vec<FileHeader>) -> Vec<Group> {
             } else {
                 format!("{uid}#{}", k + 1)
             };
-            let split_reason = (n > 1).then(|| {
-                if k == 0 {
-                    return format!(
-                        "part 1 of {n} of SeriesInstanceUID {uid}: the largest part; the \
-                         others differ in orientation or rows/columns"
-                    );
-                }
-                let mut why = Vec::new();
-                if key.0 != main_key.0 {
-                    why.push("orientation differs");
-                }
-                if (key.1, key.2) != (main_key.1, main_key.2) {
-                    why.push("rows/columns differ");
-                }
-                format!(
-                    "part {} of {n} of SeriesInstanceUID {uid}: {} from the largest part",
-                    k + 1,
-                    why.join(" and ")
-                )
-            });
+            let split_reason = (n > 1).then(|| split_reason(&uid, n, k, &key, &main_key));
             out.push(Group {
                 id,
                 files,
@@ -256,19 +259,204 @@ pub fn scan(dir: &Path) -> Result<Vec<SeriesInfo>, SourceError> {
 /// are not DICOM are left out, and each DICOM file whose header cannot be read is returned with
 /// its error. For `batch`, which must report a broken file and go on with the rest.
 pub fn scan_files(files: &[PathBuf]) -> (Vec<SeriesInfo>, Vec<SourceError>) {
-    let results: Vec<Result<Option<FileHeader>, SourceError>> =
-        files.par_iter().map(|f| file::read_header(f)).collect();
-    let mut headers = Vec::new();
-    let mut errors = Vec::new();
-    for r in results {
-        match r {
-            Ok(Some(h)) => headers.push(h),
-            Ok(None) => {}
-            Err(e) => errors.push(e),
+    let mut s = SeriesScanner::default();
+    let errors = s.add(files);
+    (s.finish(), errors)
+}
+
+/// What a [`SeriesScanner`] keeps of one file: its path and the slice order keys. Everything
+/// else of its header is kept once per distinct value in [`Facts`].
+struct Slim {
+    path: PathBuf,
+    position: Option<[f64; 3]>,
+    /// 64-bit hash of SOPInstanceUID (`None` where it is empty), to count copies once.
+    sop: Option<u64>,
+    /// Index into the scanner's facts.
+    facts: u32,
+}
+
+/// The series-level attributes of a file, interned: files of one series share one entry.
+#[derive(Debug, Clone, PartialEq)]
+struct Facts {
+    series_uid: String,
+    description: String,
+    series_number: String,
+    modality: String,
+    image_type: String,
+    rows: u32,
+    columns: u32,
+    samples: u16,
+    frames: u32,
+    orientation: Option<[f64; 6]>,
+}
+
+impl Facts {
+    fn of(h: &FileHeader) -> Facts {
+        Facts {
+            series_uid: h.series_uid.clone(),
+            description: h.description.clone(),
+            series_number: h.series_number.clone(),
+            modality: h.modality.clone(),
+            image_type: h
+                .public
+                .get("dicom.image_type")
+                .cloned()
+                .unwrap_or_default(),
+            rows: h.rows,
+            columns: h.columns,
+            samples: h.samples,
+            frames: h.frames,
+            orientation: h.orientation,
         }
     }
-    let series = group(headers).iter().map(info).collect();
-    (series, errors)
+}
+
+/// Groups DICOM files into series as they are fed in batches, keeping per file only its path,
+/// its position and a hash of its SOPInstanceUID (about 60 bytes plus the path), and the
+/// other attributes once per distinct value (once per series, normally). Each batch's headers
+/// are read in parallel and dropped before the next batch. [`SeriesScanner::finish`] gives
+/// exactly what [`scan_files`] over all the files at once would.
+#[derive(Default)]
+pub struct SeriesScanner {
+    facts: Vec<Facts>,
+    /// Facts index by (SeriesInstanceUID, facts) lookup: uid → indices with that uid.
+    by_uid: BTreeMap<String, Vec<u32>>,
+    files: Vec<Slim>,
+}
+
+impl SeriesScanner {
+    /// Reads the headers of `files` (in parallel) and adds the DICOM images among them; files
+    /// that are not DICOM are left out, and the errors of broken DICOM files are returned.
+    pub fn add(&mut self, files: &[PathBuf]) -> Vec<SourceError> {
+        let results: Vec<Result<Option<(Slim, Facts)>, SourceError>> = files
+            .par_iter()
+            .map(|f| {
+                file::read_header(f).map(|o| {
+                    o.map(|h| {
+                        let sop = (!h.sop_instance_uid.is_empty()).then(|| {
+                            use std::hash::{Hash, Hasher};
+                            let mut s = std::collections::hash_map::DefaultHasher::new();
+                            h.sop_instance_uid.hash(&mut s);
+                            s.finish()
+                        });
+                        let facts = Facts::of(&h);
+                        (
+                            Slim {
+                                path: h.path,
+                                position: h.position,
+                                sop,
+                                facts: 0,
+                            },
+                            facts,
+                        )
+                    })
+                })
+            })
+            .collect();
+        let mut errors = Vec::new();
+        for r in results {
+            match r {
+                Ok(Some((mut slim, facts))) => {
+                    slim.facts = self.intern(facts);
+                    self.files.push(slim);
+                }
+                Ok(None) => {}
+                Err(e) => errors.push(e),
+            }
+        }
+        errors
+    }
+
+    fn intern(&mut self, f: Facts) -> u32 {
+        let ids = self.by_uid.entry(f.series_uid.clone()).or_default();
+        if let Some(&i) = ids.iter().find(|&&i| self.facts[i as usize] == f) {
+            return i;
+        }
+        let i = self.facts.len() as u32;
+        ids.push(i);
+        self.facts.push(f);
+        i
+    }
+
+    /// The series found, grouped and sorted like [`scan`].
+    pub fn finish(self) -> Vec<SeriesInfo> {
+        let SeriesScanner { facts, files, .. } = self;
+        let mut by_uid: BTreeMap<&str, Vec<Slim>> = BTreeMap::new();
+        for f in files {
+            let uid = facts[f.facts as usize].series_uid.as_str();
+            by_uid.entry(uid).or_default().push(f);
+        }
+        let mut out = Vec::new();
+        for (uid, fs) in by_uid {
+            let mut parts: Vec<(PartKey, Vec<Slim>)> = Vec::new();
+            for f in fs {
+                let x = &facts[f.facts as usize];
+                let key = (
+                    x.orientation
+                        .map(|o| o.iter().map(|v| (v * 1e4).round() as i64).collect())
+                        .unwrap_or_default(),
+                    x.rows,
+                    x.columns,
+                );
+                match parts.iter_mut().find(|(k, _)| *k == key) {
+                    Some((_, v)) => v.push(f),
+                    None => parts.push((key, vec![f])),
+                }
+            }
+            parts.sort_by(|a, b| {
+                b.1.len()
+                    .cmp(&a.1.len())
+                    .then_with(|| a.1[0].path.cmp(&b.1[0].path))
+            });
+            let n = parts.len();
+            let main_key = parts[0].0.clone();
+            for (k, (key, mut fs)) in parts.into_iter().enumerate() {
+                // The same order as geometry::sort_files.
+                let normal = facts[fs[0].facts as usize]
+                    .orientation
+                    .and_then(geometry::normal);
+                match normal {
+                    Some(nv) if fs.iter().all(|f| f.position.is_some()) => fs.sort_by(|a, b| {
+                        let da = geometry::along(a.position.unwrap_or_default(), nv);
+                        let db = geometry::along(b.position.unwrap_or_default(), nv);
+                        da.total_cmp(&db).then_with(|| a.path.cmp(&b.path))
+                    }),
+                    _ => fs.sort_by(|a, b| a.path.cmp(&b.path)),
+                }
+                let id = if n == 1 || k == 0 {
+                    uid.to_string()
+                } else {
+                    format!("{uid}#{}", k + 1)
+                };
+                let split_reason = (n > 1).then(|| split_reason(uid, n, k, &key, &main_key));
+                let h = &facts[fs[0].facts as usize];
+                let mut seen = std::collections::HashSet::new();
+                let distinct = fs
+                    .iter()
+                    .filter(|f| f.sop.is_none_or(|s| seen.insert(s)))
+                    .count() as u64;
+                let slices = if fs.len() == 1 {
+                    h.frames as u64
+                } else {
+                    distinct
+                };
+                out.push(SeriesInfo {
+                    id,
+                    uid: h.series_uid.clone(),
+                    description: h.description.clone(),
+                    modality: h.modality.clone(),
+                    slices,
+                    dims: [h.columns as u64, h.rows as u64, slices],
+                    components: h.samples as u32,
+                    series_number: h.series_number.clone(),
+                    image_type: h.image_type.clone(),
+                    split_reason,
+                    files: fs.into_iter().map(|f| f.path).collect(),
+                });
+            }
+        }
+        out
+    }
 }
 
 /// True if `path` starts like a DICOM file (reads at most 132 bytes).
