@@ -436,3 +436,42 @@ fn content_detection() {
     assert!(!looks_like_dicom(&bad("dicom-nodicom/readme.txt")));
     assert!(!looks_like_dicom(&root().join("dicom/cases.json")));
 }
+
+/// Every file under `dir`, sorted by path.
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn series_scanner_in_small_batches_equals_scan_from_full_headers() {
+    // `scan` groups and sorts the full parsed headers; the scanner keeps only path, position
+    // and a SOPInstanceUID hash per file, fed 3 files at a time. Both must list the same
+    // series, parts, split reasons, slice counts and file order.
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(root().join("dicom/series"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    dirs.sort();
+    dirs.push(root().join("dicom/series"));
+    for dir in dirs {
+        let want = scan(&dir).unwrap();
+        let mut s = volbrick_dicom::SeriesScanner::default();
+        for chunk in files_under(&dir).chunks(3) {
+            assert!(s.add(chunk).is_empty(), "{}", dir.display());
+        }
+        assert_eq!(s.finish(), want, "{}", dir.display());
+    }
+}
