@@ -95,7 +95,7 @@ pub struct Outcome {
     pub lines: Vec<ReportLine>,
     /// Items that failed.
     pub failed: usize,
-    /// Items not started because of `--fail-fast`.
+    /// Items not started because of `--fail-fast` (each has a `not-started` line).
     pub not_started: usize,
 }
 
@@ -371,7 +371,7 @@ pub fn skipped_line(s: &Skipped, shard: Shard) -> ReportLine {
         key: format!("skipped:{}", s.path.display()),
         input: s.path.to_string_lossy().into_owned(),
         status: s.status.to_string(),
-        warnings: vec![s.reason.clone()],
+        warnings: vec![s.reason.to_string()],
         input_bytes: std::fs::metadata(&s.path).map(|m| m.len()).unwrap_or(0),
         shard: shard.label(),
         finished: now(),
@@ -477,17 +477,19 @@ fn run_one(
     finish(line)
 }
 
-struct Queue {
-    waiting: Vec<(Item, u64, bool)>,
+struct Queue<'a> {
+    waiting: Vec<(&'a Item, u64, bool)>,
     used: u64,
     running: usize,
     stop: bool,
     noted: bool,
+    /// The item whose failure stopped the batch (`--fail-fast`).
+    stopped_by: Option<String>,
 }
 
 /// Runs `items` (this shard's) and reports `skipped` files, appending to `report`.
 pub fn run(
-    items: Vec<Item>,
+    items: Vec<&Item>,
     skipped: &[Skipped],
     o: &RunOptions,
     report: &ReportWriter,
@@ -507,10 +509,10 @@ pub fn run(
     for s in skipped {
         record(None, skipped_line(s, o.shard))?;
     }
-    let mut waiting: Vec<(Item, u64, bool)> = items
+    let mut waiting: Vec<(&Item, u64, bool)> = items
         .into_iter()
         .map(|it| {
-            let m = memory_estimate(&it, o.threads);
+            let m = memory_estimate(it, o.threads);
             (it, m, false)
         })
         .collect();
@@ -522,6 +524,7 @@ pub fn run(
         running: 0,
         stop: false,
         noted: false,
+        stopped_by: None,
     });
     let cv = Condvar::new();
     let io_error: Mutex<Option<std::io::Error>> = Mutex::new(None);
@@ -576,9 +579,16 @@ pub fn run(
                         };
                     }
                 };
-                let line = run_one(&item, mem, waited, o, obs);
+                let line = run_one(item, mem, waited, o, obs);
                 let failed = line.status == status::FAILED;
-                if let Err(e) = record(Some(&item), line) {
+                // Stop before the line is recorded, so no item starts after the failure.
+                if failed && o.fail_fast {
+                    if let Ok(mut g) = q.lock() {
+                        g.stop = true;
+                        g.stopped_by.get_or_insert_with(|| item.input_label());
+                    }
+                }
+                if let Err(e) = record(Some(item), line) {
                     if let Ok(mut slot) = io_error.lock() {
                         slot.get_or_insert(e);
                     }
@@ -589,9 +599,6 @@ pub fn run(
                 if let Ok(mut g) = q.lock() {
                     g.used = g.used.saturating_sub(mem);
                     g.running -= 1;
-                    if failed && o.fail_fast {
-                        g.stop = true;
-                    }
                 }
                 cv.notify_all();
             });
@@ -600,7 +607,23 @@ pub fn run(
     if let Some(e) = io_error.into_inner().ok().flatten() {
         return Err(e);
     }
+    // Items `--fail-fast` left: each gets a `not-started` line naming the failure, so the
+    // report accounts for every item (a later run does them).
+    let (left, stopped_by) = q
+        .into_inner()
+        .map(|g| (g.waiting, g.stopped_by))
+        .unwrap_or_default();
+    for (item, mem, _) in &left {
+        let mut line = base_line(item, o.shard, *mem);
+        line.status = status::NOT_STARTED.into();
+        line.warnings.push(format!(
+            "not started: --fail-fast stopped the batch after {} failed",
+            stopped_by.as_deref().unwrap_or("an item")
+        ));
+        line.finished = now();
+        record(Some(item), line)?;
+    }
     let mut outcome = out.into_inner().unwrap_or_default();
-    outcome.not_started = q.into_inner().map(|g| g.waiting.len()).unwrap_or(0);
+    outcome.not_started = left.len();
     Ok(outcome)
 }

@@ -221,7 +221,8 @@ impl Observer for Ui {
             let what = match &line.error {
                 Some(e) => format!(": {e}"),
                 None if line.status == report::status::SKIPPED_UNKNOWN
-                    || line.status == report::status::SKIPPED_LOCALIZER =>
+                    || line.status == report::status::SKIPPED_LOCALIZER
+                    || line.status == report::status::NOT_STARTED =>
                 {
                     format!(": {}", line.warnings.join("; "))
                 }
@@ -233,7 +234,7 @@ impl Observer for Ui {
                 String::new()
             };
             self.println(&format!("{pos}{} {}{what}", line.status, line.input));
-            if item.is_some() {
+            if item.is_some() && line.status != report::status::NOT_STARTED {
                 for w in &line.warnings {
                     self.println(&format!("    warning: {w}"));
                 }
@@ -362,7 +363,7 @@ pub fn run(a: &BatchArgs) -> anyhow::Result<i32> {
 
 fn print_work_list(
     plan: &batch::Plan,
-    mine: &[Item],
+    mine: &[&Item],
     threads: usize,
     json: bool,
 ) -> anyhow::Result<()> {
