@@ -111,16 +111,7 @@ pub fn set_threads(n: usize) {
     }
 }
 
-/// Human-readable bytes.
+/// Human-readable bytes (B, KiB, MiB, GiB).
 pub fn bytes(n: u64) -> String {
-    let f = n as f64;
-    if f >= (1u64 << 30) as f64 {
-        format!("{:.2} GiB", f / (1u64 << 30) as f64)
-    } else if f >= (1u64 << 20) as f64 {
-        format!("{:.1} MiB", f / (1u64 << 20) as f64)
-    } else if f >= 1024.0 {
-        format!("{:.1} KiB", f / 1024.0)
-    } else {
-        format!("{n} B")
-    }
+    volbrick::inspect::raster::fmt_bytes(n)
 }
