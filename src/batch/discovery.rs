@@ -227,23 +227,7 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
     }
     let mut items: Vec<Item> = Vec::new();
     let mut skipped: Vec<Skipped> = Vec::new();
-    let base = |inputs: Vec<PathBuf>, key: String| Item {
-        key,
-        inputs,
-        output: PathBuf::new(),
-        format: String::new(),
-        series: None,
-        flags: o.flags.clone(),
-        dims: None,
-        voxel_type: None,
-        components: 1,
-        est_bytes: 0,
-        input_bytes: 0,
-        files: Vec::new(),
-        warnings: Vec::new(),
-        error: None,
-        origin: String::new(),
-    };
+    let base = |inputs: Vec<PathBuf>, key: String| Item::new(key, inputs, o.flags.clone());
     // Header formats and TIFF.
     for (p, f) in &headers {
         let mut it = base(vec![p.clone()], rel(root, p));

@@ -226,23 +226,11 @@ pub fn load(
                 ),
             ));
         }
-        let mut it = Item {
-            key: out.to_string_lossy().into_owned(),
-            inputs: vec![input_path],
-            output: out,
-            format: String::new(),
-            series: flags.series.clone(),
-            flags,
-            dims: None,
-            voxel_type: None,
-            components: 1,
-            est_bytes: 0,
-            input_bytes: 0,
-            files: Vec::new(),
-            warnings: Vec::new(),
-            error: None,
-            origin: format!("{}: line {n}", path.display()),
-        };
+        let series = flags.series.clone();
+        let mut it = Item::new(out.to_string_lossy().into_owned(), vec![input_path], flags);
+        it.output = out;
+        it.series = series;
+        it.origin = format!("{}: line {n}", path.display());
         super::discovery::probe(&mut it);
         items.push(it);
     }

@@ -57,6 +57,27 @@ pub struct Item {
 }
 
 impl Item {
+    /// An item not yet probed: no output name, format or header facts.
+    pub fn new(key: String, inputs: Vec<PathBuf>, flags: ConvertFlags) -> Item {
+        Item {
+            key,
+            inputs,
+            output: PathBuf::new(),
+            format: String::new(),
+            series: None,
+            flags,
+            dims: None,
+            voxel_type: None,
+            components: 1,
+            est_bytes: 0,
+            input_bytes: 0,
+            files: Vec::new(),
+            warnings: Vec::new(),
+            error: None,
+            origin: String::new(),
+        }
+    }
+
     /// The `convert` command line that makes the same output
     /// (`volbrick convert INPUT... [options]`, without `-o`).
     pub fn command(&self) -> Vec<String> {

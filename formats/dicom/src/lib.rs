@@ -142,14 +142,38 @@ struct Group {
     split_reason: Option<String>,
 }
 
-fn orientation_key(h: &FileHeader) -> Vec<i64> {
-    h.orientation
-        .map(|o| o.iter().map(|v| (v * 1e4).round() as i64).collect())
-        .unwrap_or_default()
-}
-
 /// Orientation (rounded), Rows, Columns: what splits one SeriesInstanceUID into parts.
 type PartKey = (Vec<i64>, u32, u32);
+
+fn part_key(orientation: Option<[f64; 6]>, rows: u32, columns: u32) -> PartKey {
+    let o = orientation
+        .map(|o| o.iter().map(|v| (v * 1e4).round() as i64).collect())
+        .unwrap_or_default();
+    (o, rows, columns)
+}
+
+/// Groups the files of one SeriesInstanceUID by [`PartKey`], largest part first (ties by the
+/// first file's path), so the `#k` suffixes of the parts are stable.
+fn split_parts<T>(
+    files: Vec<T>,
+    key: impl Fn(&T) -> PartKey,
+    path: impl Fn(&T) -> &Path,
+) -> Vec<(PartKey, Vec<T>)> {
+    let mut parts: Vec<(PartKey, Vec<T>)> = Vec::new();
+    for f in files {
+        let k = key(&f);
+        match parts.iter_mut().find(|(pk, _)| *pk == k) {
+            Some((_, v)) => v.push(f),
+            None => parts.push((k, vec![f])),
+        }
+    }
+    parts.sort_by(|a, b| {
+        b.1.len()
+            .cmp(&a.1.len())
+            .then_with(|| path(&a.1[0]).cmp(path(&b.1[0])))
+    });
+    parts
+}
 
 /// Why part `k` (from 0) of `n` of a split SeriesInstanceUID is a part of its own.
 fn split_reason(uid: &str, n: usize, k: usize, key: &PartKey, main_key: &PartKey) -> String {
@@ -181,20 +205,11 @@ fn group(headers: Vec<FileHeader>) -> Vec<Group> {
     }
     let mut out = Vec::new();
     for (uid, hs) in by_uid {
-        let mut parts: Vec<(PartKey, Vec<FileHeader>)> = Vec::new();
-        for h in hs {
-            let key = (orientation_key(&h), h.rows, h.columns);
-            match parts.iter_mut().find(|(k, _)| *k == key) {
-                Some((_, v)) => v.push(h),
-                None => parts.push((key, vec![h])),
-            }
-        }
-        // Largest part first, so the `#k` suffixes are stable.
-        parts.sort_by(|a, b| {
-            b.1.len()
-                .cmp(&a.1.len())
-                .then_with(|| a.1[0].path.cmp(&b.1[0].path))
-        });
+        let parts = split_parts(
+            hs,
+            |h| part_key(h.orientation, h.rows, h.columns),
+            |h| &h.path,
+        );
         let n = parts.len();
         let main_key = parts[0].0.clone();
         for (k, (key, mut files)) in parts.into_iter().enumerate() {
@@ -388,26 +403,14 @@ impl SeriesScanner {
         }
         let mut out = Vec::new();
         for (uid, fs) in by_uid {
-            let mut parts: Vec<(PartKey, Vec<Slim>)> = Vec::new();
-            for f in fs {
-                let x = &facts[f.facts as usize];
-                let key = (
-                    x.orientation
-                        .map(|o| o.iter().map(|v| (v * 1e4).round() as i64).collect())
-                        .unwrap_or_default(),
-                    x.rows,
-                    x.columns,
-                );
-                match parts.iter_mut().find(|(k, _)| *k == key) {
-                    Some((_, v)) => v.push(f),
-                    None => parts.push((key, vec![f])),
-                }
-            }
-            parts.sort_by(|a, b| {
-                b.1.len()
-                    .cmp(&a.1.len())
-                    .then_with(|| a.1[0].path.cmp(&b.1[0].path))
-            });
+            let parts = split_parts(
+                fs,
+                |f| {
+                    let x = &facts[f.facts as usize];
+                    part_key(x.orientation, x.rows, x.columns)
+                },
+                |f| &f.path,
+            );
             let n = parts.len();
             let main_key = parts[0].0.clone();
             for (k, (key, mut fs)) in parts.into_iter().enumerate() {
