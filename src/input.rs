@@ -24,36 +24,173 @@ pub enum InputFormat {
     Zarr,
 }
 
+/// Opens the inputs of one format with the user's options.
+pub type OpenFn = fn(&[PathBuf], &InputOptions) -> Result<Box<dyn VolumeSource>, SourceError>;
+
+/// One reader in the format table: its names, how it is recognised and how it is opened. A new
+/// reader is one crate plus one entry in [`FORMATS`].
+pub struct Format {
+    /// Which format this entry is.
+    pub id: InputFormat,
+    /// The `--format` spelling (also the name in messages).
+    pub name: &'static str,
+    /// Further `--format` spellings.
+    pub aliases: &'static [&'static str],
+    /// Lower-case file name endings of a file that stands for a whole volume (batch discovery
+    /// treats these as inputs of their own).
+    pub extensions: &'static [&'static str],
+    /// Further endings this reader opens when named directly (e.g. the `.img` of a NIfTI pair).
+    pub also_opens: &'static [&'static str],
+    /// Recognises a file from its first 4 KiB (and its path, for readers that look further).
+    pub sniff: Option<fn(&Path, &[u8]) -> bool>,
+    /// Recognises a directory as one input of this format.
+    pub sniff_dir: Option<fn(&Path) -> bool>,
+    /// Opens the inputs (one path, or several TIFF slices).
+    pub open: OpenFn,
+}
+
+/// Every reader. Detection tries each entry in this order: directories by `sniff_dir`, files by
+/// content (`sniff`) first and by name (`extensions`, `also_opens`) second.
+pub const FORMATS: &[Format] = &[
+    Format {
+        id: InputFormat::Zarr,
+        name: "zarr",
+        aliases: &["ome-zarr"],
+        extensions: &[],
+        also_opens: &[],
+        sniff: None,
+        sniff_dir: Some(volbrick_zarr::looks_like_zarr),
+        open: |p, _| Ok(Box::new(volbrick_zarr::open(&p[0])?)),
+    },
+    Format {
+        id: InputFormat::Nrrd,
+        name: "nrrd",
+        aliases: &[],
+        extensions: &[".nrrd", ".nhdr"],
+        also_opens: &[],
+        sniff: Some(|_, head| volbrick_nrrd::sniff(head)),
+        sniff_dir: None,
+        open: |p, o| {
+            let opts = volbrick_nrrd::NrrdOptions {
+                timestep: o.timestep,
+            };
+            Ok(Box::new(volbrick_nrrd::open(&p[0], &opts)?))
+        },
+    },
+    Format {
+        id: InputFormat::Dicom,
+        name: "dicom",
+        aliases: &[],
+        // one file is usually a slice: batch discovery groups DICOM files into series by content
+        extensions: &[],
+        also_opens: &[".dcm"],
+        sniff: Some(|path, head| {
+            (head.len() >= 132 && &head[128..132] == b"DICM")
+                || volbrick_dicom::looks_like_dicom(path)
+        }),
+        sniff_dir: Some(volbrick_dicom::looks_like_dicom),
+        open: |p, o| {
+            let opts = volbrick_dicom::DicomOptions {
+                series: o.series.clone(),
+                keep_phi: o.keep_phi,
+            };
+            Ok(Box::new(volbrick_dicom::open(&p[0], &opts)?))
+        },
+    },
+    Format {
+        id: InputFormat::Tiff,
+        name: "tiff",
+        aliases: &[],
+        extensions: &[".tif", ".tiff"],
+        also_opens: &[],
+        sniff: Some(|_, head| volbrick_tiff::sniff(head)),
+        sniff_dir: Some(|dir| volbrick_tiff::list_slices(dir).is_ok_and(|v| !v.is_empty())),
+        open: |p, _| {
+            let o = volbrick_tiff::TiffOptions::default();
+            Ok(if p.len() > 1 {
+                Box::new(volbrick_tiff::open_slices(p, &o)?)
+            } else {
+                Box::new(volbrick_tiff::open(&p[0], &o)?)
+            })
+        },
+    },
+    Format {
+        id: InputFormat::Nifti,
+        name: "nifti",
+        aliases: &[],
+        extensions: &[".nii", ".nii.gz", ".hdr"],
+        also_opens: &[".img", ".img.gz"],
+        sniff: Some(|_, head| volbrick_nifti::sniff(head)),
+        sniff_dir: None,
+        open: |p, _| {
+            let o = volbrick_nifti::NiftiOptions::default();
+            Ok(Box::new(volbrick_nifti::open(&p[0], &o)?))
+        },
+    },
+    Format {
+        id: InputFormat::MetaImage,
+        name: "metaimage",
+        aliases: &["mha", "mhd"],
+        extensions: &[".mha", ".mhd"],
+        also_opens: &[],
+        sniff: Some(|_, head| volbrick_metaimage::sniff(head)),
+        sniff_dir: None,
+        open: |p, _| {
+            let o = volbrick_metaimage::MetaImageOptions::default();
+            Ok(Box::new(volbrick_metaimage::open(&p[0], &o)?))
+        },
+    },
+    Format {
+        id: InputFormat::Raw,
+        name: "raw",
+        aliases: &[],
+        extensions: &[],
+        also_opens: &[],
+        sniff: None,
+        sniff_dir: None,
+        open: |p, o| {
+            let raw = o.raw.as_ref().ok_or_else(|| raw_needs_flags(&p[0]))?;
+            Ok(Box::new(RawSource::open(&p[0], raw)?))
+        },
+    },
+];
+
+fn raw_needs_flags(path: &Path) -> SourceError {
+    SourceError::Usage(format!(
+        "{}: raw input needs --dims X,Y,Z and --type T",
+        path.display()
+    ))
+}
+
 impl InputFormat {
+    /// This format's entry in [`FORMATS`].
+    pub fn entry(self) -> &'static Format {
+        FORMATS
+            .iter()
+            .find(|f| f.id == self)
+            .expect("every InputFormat has an entry in FORMATS")
+    }
+
     /// The `--format` spelling.
     pub fn name(self) -> &'static str {
-        match self {
-            InputFormat::Raw => "raw",
-            InputFormat::Nrrd => "nrrd",
-            InputFormat::MetaImage => "metaimage",
-            InputFormat::Dicom => "dicom",
-            InputFormat::Nifti => "nifti",
-            InputFormat::Tiff => "tiff",
-            InputFormat::Zarr => "zarr",
-        }
+        self.entry().name
     }
 }
 
 impl std::str::FromStr for InputFormat {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "raw" => Ok(InputFormat::Raw),
-            "nrrd" => Ok(InputFormat::Nrrd),
-            "metaimage" | "mha" | "mhd" => Ok(InputFormat::MetaImage),
-            "dicom" => Ok(InputFormat::Dicom),
-            "nifti" => Ok(InputFormat::Nifti),
-            "tiff" => Ok(InputFormat::Tiff),
-            "zarr" | "ome-zarr" => Ok(InputFormat::Zarr),
-            other => Err(format!(
-                "unknown format `{other}` (expected raw, nrrd, metaimage, dicom, nifti, tiff or zarr)"
-            )),
-        }
+        FORMATS
+            .iter()
+            .find(|f| f.name == s || f.aliases.contains(&s))
+            .map(|f| f.id)
+            .ok_or_else(|| {
+                let names: Vec<&str> = FORMATS.iter().map(|f| f.name).collect();
+                format!(
+                    "unknown format `{s}` (expected one of {})",
+                    names.join(", ")
+                )
+            })
     }
 }
 
@@ -131,47 +268,7 @@ pub fn open_input(
             format.name()
         )));
     }
-    let src: Box<dyn VolumeSource> = match format {
-        InputFormat::Raw => {
-            let raw = opts.raw.as_ref().ok_or_else(|| {
-                SourceError::Usage(format!(
-                    "{}: raw input needs --dims X,Y,Z and --type T",
-                    first.display()
-                ))
-            })?;
-            Box::new(RawSource::open(first, raw)?)
-        }
-        InputFormat::Nifti => Box::new(volbrick_nifti::open(
-            first,
-            &volbrick_nifti::NiftiOptions::default(),
-        )?),
-        InputFormat::Tiff => {
-            let o = volbrick_tiff::TiffOptions::default();
-            if inputs.len() > 1 {
-                Box::new(volbrick_tiff::open_slices(inputs, &o)?)
-            } else {
-                Box::new(volbrick_tiff::open(first, &o)?)
-            }
-        }
-        InputFormat::Dicom => Box::new(volbrick_dicom::open(
-            first,
-            &volbrick_dicom::DicomOptions {
-                series: opts.series.clone(),
-                keep_phi: opts.keep_phi,
-            },
-        )?),
-        InputFormat::Nrrd => Box::new(volbrick_nrrd::open(
-            first,
-            &volbrick_nrrd::NrrdOptions {
-                timestep: opts.timestep,
-            },
-        )?),
-        InputFormat::Zarr => Box::new(volbrick_zarr::open(first)?),
-        InputFormat::MetaImage => Box::new(volbrick_metaimage::open(
-            first,
-            &volbrick_metaimage::MetaImageOptions::default(),
-        )?),
-    };
+    let src = (format.entry().open)(inputs, opts)?;
     if opts.raw.is_some() && format != InputFormat::Raw {
         return Err(SourceError::Usage(
             "--dims/--type only apply to raw input".into(),
@@ -188,31 +285,29 @@ pub fn open_input(
     Ok(Box::new(Overridden { inner: src, header }))
 }
 
-fn has_ext(p: &Path, exts: &[&str]) -> bool {
+/// True if the lower-cased file name of `p` ends with one of `endings`.
+pub fn has_ending(p: &Path, endings: &[&str]) -> bool {
     let name = p
         .file_name()
         .map(|n| n.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    exts.iter().any(|e| name.ends_with(e))
+    endings.iter().any(|e| name.ends_with(e))
 }
 
-/// Guesses the format of `path`: a directory is a DICOM series or a TIFF stack; a file is
-/// recognised by its magic bytes first, then by its extension.
+/// Guesses the format of `path` from [`FORMATS`]: a directory by each reader's directory check,
+/// a file by its first bytes first and by its name second.
 pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
     if path.is_dir() {
-        if volbrick_zarr::looks_like_zarr(path) {
-            return Ok(InputFormat::Zarr);
-        }
-        if volbrick_dicom::looks_like_dicom(path) {
-            return Ok(InputFormat::Dicom);
-        }
-        if volbrick_tiff::list_slices(path).is_ok_and(|v| !v.is_empty()) {
-            return Ok(InputFormat::Tiff);
-        }
-        return Err(SourceError::malformed(
-            path,
-            "the directory holds neither DICOM files, TIFF slices nor a Zarr store",
-        ));
+        return FORMATS
+            .iter()
+            .find(|f| f.sniff_dir.is_some_and(|s| s(path)))
+            .map(|f| f.id)
+            .ok_or_else(|| {
+                SourceError::malformed(
+                    path,
+                    "the directory holds neither DICOM files, TIFF slices nor a Zarr store",
+                )
+            });
     }
     let mut head = Vec::with_capacity(4096);
     std::fs::File::open(path)
@@ -221,42 +316,20 @@ pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
     if head.is_empty() {
         return Err(SourceError::malformed(path, "the file is empty"));
     }
-    if volbrick_nrrd::sniff(&head) {
-        return Ok(InputFormat::Nrrd);
+    let by_content = FORMATS
+        .iter()
+        .find(|f| f.sniff.is_some_and(|s| s(path, &head)));
+    let by_name = || {
+        FORMATS
+            .iter()
+            .find(|f| has_ending(path, f.extensions) || has_ending(path, f.also_opens))
+    };
+    if let Some(f) = by_content.or_else(by_name) {
+        return Ok(f.id);
     }
-    if volbrick_tiff::sniff(&head) {
-        return Ok(InputFormat::Tiff);
-    }
-    if volbrick_nifti::sniff(&head) {
-        return Ok(InputFormat::Nifti);
-    }
-    if head.len() >= 132 && &head[128..132] == b"DICM" {
-        return Ok(InputFormat::Dicom);
-    }
-    if volbrick_metaimage::sniff(&head) {
-        return Ok(InputFormat::MetaImage);
-    }
-    if has_ext(path, &[".nrrd", ".nhdr"]) {
-        return Ok(InputFormat::Nrrd);
-    }
-    if has_ext(path, &[".mha", ".mhd"]) {
-        return Ok(InputFormat::MetaImage);
-    }
-    if volbrick_nifti::has_nifti_extension(path) {
-        return Ok(InputFormat::Nifti);
-    }
-    if volbrick_tiff::has_tiff_extension(path) {
-        return Ok(InputFormat::Tiff);
-    }
-    if volbrick_dicom::looks_like_dicom(path) || has_ext(path, &[".dcm"]) {
-        return Ok(InputFormat::Dicom);
-    }
-    if has_ext(path, &[".raw"]) {
+    if has_ending(path, &[".raw"]) {
         // raw voxels say nothing about themselves: the flags that describe them are missing
-        return Err(SourceError::Usage(format!(
-            "{}: raw input needs --dims X,Y,Z and --type T",
-            path.display()
-        )));
+        return Err(raw_needs_flags(path));
     }
     Err(SourceError::malformed(
         path,

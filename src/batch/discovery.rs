@@ -14,7 +14,7 @@
 use super::naming::{self, Fields};
 use super::{BatchError, Item, Skipped, WorkList};
 use crate::convert::flags::ConvertFlags;
-use crate::input::{open_input, InputFormat};
+use crate::input::{open_input, InputFormat, FORMATS};
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 
@@ -51,13 +51,12 @@ fn classify(p: &Path) -> Kind {
         .map(|n| n.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
     let ends = |e: &[&str]| e.iter().any(|x| n.ends_with(x));
-    if ends(&[".nrrd", ".nhdr"]) {
-        Kind::Header(InputFormat::Nrrd)
-    } else if ends(&[".mha", ".mhd"]) {
-        Kind::Header(InputFormat::MetaImage)
-    } else if ends(&[".nii", ".nii.gz", ".hdr"]) {
-        Kind::Header(InputFormat::Nifti)
-    } else if ends(&[".tif", ".tiff"]) {
+    if let Some(f) = FORMATS
+        .iter()
+        .find(|f| f.id != InputFormat::Tiff && ends(f.extensions))
+    {
+        Kind::Header(f.id)
+    } else if ends(InputFormat::Tiff.entry().extensions) {
         Kind::Tiff
     } else if ends(&[
         ".raw", ".img", ".zraw", ".raw.gz", ".raw.bz2", ".dat", ".bin",

@@ -502,11 +502,6 @@ impl DicomSource {
     pub fn series(&self) -> &SeriesInfo {
         &self.series
     }
-
-    /// Mutable access to the header (for geometry overrides after opening).
-    pub fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
 }
 
 /// Opens one series under a folder (recursively), or one file.

@@ -21,7 +21,6 @@
 #![deny(missing_docs)]
 
 use std::io::{BufRead, BufReader, Read};
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 use volbrick_payload::{
     open_payload, parse_sizes, pattern_files, short, Codec, DataFile, Payload, PayloadSource,
@@ -29,14 +28,11 @@ use volbrick_payload::{
 };
 use volbrick_source::endian::Endian;
 use volbrick_source::limits::{MAX_COMPONENTS, MAX_DIM, MAX_TEXT_HEADER_BYTES};
-use volbrick_source::{Header, SourceError, VolumeSource, VoxelType};
+use volbrick_source::{Header, SourceError, VoxelType};
 
 /// Options for opening a MetaImage file (none yet; kept for symmetry with the other readers).
 #[derive(Debug, Clone, Default)]
 pub struct MetaImageOptions {}
-
-/// File name extensions of MetaImage files (data after the header, separate data), lower case.
-pub const EXTENSIONS: &[&str] = &["mha", "mhd"];
 
 /// True if `first_bytes` look like a MetaImage text header: `Key = Value` lines whose keys
 /// include at least two of `ObjectType`, `NDims`, `DimSize` (case-insensitive).
@@ -67,40 +63,6 @@ pub fn sniff(first_bytes: &[u8]) -> bool {
         }
     }
     hits >= 2
-}
-
-/// An open MetaImage volume.
-#[derive(Debug)]
-pub struct MetaImageSource {
-    inner: PayloadSource,
-    files: Vec<PathBuf>,
-}
-
-impl MetaImageSource {
-    /// Mutable access to the header (for geometry overrides after opening).
-    pub fn header_mut(&mut self) -> &mut Header {
-        self.inner.header_mut()
-    }
-
-    /// True if slabs can be read in any order (uncompressed binary payloads).
-    pub fn is_random_access(&self) -> bool {
-        self.inner.is_random_access()
-    }
-}
-
-impl VolumeSource for MetaImageSource {
-    fn header(&self) -> &Header {
-        self.inner.header()
-    }
-    fn read_slab(&mut self, z: Range<u64>, buf: &mut [u8]) -> Result<(), SourceError> {
-        self.inner.read_slab(z, buf)
-    }
-    fn format_name(&self) -> &'static str {
-        "metaimage"
-    }
-    fn input_files(&self) -> Vec<PathBuf> {
-        self.files.clone()
-    }
 }
 
 /// Maps a MetaImage element type (`MET_USHORT`, `MET_FLOAT_ARRAY`, …) to a voxel type.
@@ -255,7 +217,7 @@ fn boolean(path: &Path, key: &str, v: &str) -> Result<bool, SourceError> {
 
 /// Opens a MetaImage file (`.mha` or `.mhd`), validating the whole header before anything sized
 /// by the file is allocated.
-pub fn open(path: &Path, _opts: &MetaImageOptions) -> Result<MetaImageSource, SourceError> {
+pub fn open(path: &Path, _opts: &MetaImageOptions) -> Result<PayloadSource, SourceError> {
     let f = read_fields(path)?;
     if let Some(ot) = f.get("ObjectType") {
         if !ot.eq_ignore_ascii_case("Image") {
@@ -539,11 +501,7 @@ pub fn open(path: &Path, _opts: &MetaImageOptions) -> Result<MetaImageSource, So
         skip_field: "HeaderSize",
         line_field: "HeaderSize",
     };
-    let mut files = vec![path.to_path_buf()];
-    files.extend(payload.files.iter().map(|f| f.path.clone()));
-    files.dedup();
-    let inner = open_payload(header, payload, Selection::All, "metaimage")?;
-    Ok(MetaImageSource { inner, files })
+    open_payload(header, payload, Selection::All, "metaimage")
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use volbrick_metaimage::{open, MetaImageOptions};
-use volbrick_source::conformance::{check_geometry, check_source};
+use volbrick_source::conformance::{check_reference, Reference};
 use volbrick_source::{SourceError, VolumeSource};
 
 fn dir() -> PathBuf {
@@ -47,38 +47,20 @@ fn every_fixture_matches_its_reference() {
     assert!(refs.len() >= 40, "only {} fixtures", refs.len());
     for (name, r) in &refs {
         let path = dir().join(r["file"].as_str().unwrap());
-        let src = open(&path, &opts()).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let h = src.header();
-        let dims: Vec<u64> = r["dims"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_u64().unwrap())
-            .collect();
-        assert_eq!(h.dims.to_vec(), dims, "{name}: dims");
-        assert_eq!(
-            h.voxel_type.name(),
-            r["voxel_type"].as_str().unwrap(),
-            "{name}: type"
-        );
-        assert_eq!(
-            h.components as u64,
-            r["components"].as_u64().unwrap(),
-            "{name}: components"
-        );
-        check_geometry(
-            name,
-            h,
-            nums(&r["spacing"]),
-            nums(&r["origin"]),
-            nums(&r["direction"]),
-            1e-9,
-        );
-        let expected = std::fs::read(dir().join(r["raw"].as_str().unwrap())).unwrap();
-        check_source(
+        let reference = Reference {
+            dims: nums(&r["dims"]).map(|v| v as u64),
+            components: r["components"].as_u64().unwrap() as u32,
+            voxel_type: r["voxel_type"].as_str().unwrap().parse().unwrap(),
+            spacing: nums(&r["spacing"]),
+            origin: nums(&r["origin"]),
+            direction: nums(&r["direction"]),
+            tol: 1e-9,
+            voxels: std::fs::read(dir().join(r["raw"].as_str().unwrap())).unwrap(),
+        };
+        check_reference(
             name,
             || Box::new(open(&path, &opts()).unwrap_or_else(|e| panic!("{name}: {e}"))),
-            &expected,
+            &reference,
         );
     }
 }

@@ -71,18 +71,6 @@ pub fn sniff(first_bytes: &[u8]) -> bool {
     false
 }
 
-/// True if the file name has a NIfTI extension (`.nii`, `.nii.gz`, `.hdr`, `.img`, `.img.gz`,
-/// any case).
-pub fn has_nifti_extension(path: &Path) -> bool {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
-    [".nii", ".nii.gz", ".hdr", ".img", ".img.gz"]
-        .iter()
-        .any(|e| name.ends_with(e))
-}
-
 /// Opens a NIfTI-1 file. `path` may be a `.nii`/`.nii.gz`, or either half of a `.hdr`/`.img`
 /// pair. The header is validated completely before anything sized by the file is allocated.
 pub fn open(path: &Path, opts: &NiftiOptions) -> Result<NiftiSource, SourceError> {
@@ -367,11 +355,6 @@ impl std::fmt::Debug for NiftiSource {
 }
 
 impl NiftiSource {
-    /// Mutable access to the header (for geometry overrides after opening).
-    pub fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
     /// The file the voxels are read from.
     pub fn data_path(&self) -> &Path {
         &self.data_path

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use volbrick_nifti::{open, sniff, NiftiOptions};
-use volbrick_source::conformance::{check_geometry, check_source};
+use volbrick_source::conformance::{check_reference, Reference};
 use volbrick_source::{SourceError, VolumeSource, VoxelType};
 
 fn root() -> PathBuf {
@@ -51,64 +51,40 @@ fn every_fixture_matches_simpleitk() {
     for f in fixtures {
         let name = f["file"].as_str().unwrap();
         let path = root().join("nifti").join(name);
-        let src = open(&path, &NiftiOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let h = src.header().clone();
-        let dims: Vec<u64> = f["dims"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_u64().unwrap())
-            .collect();
-        assert_eq!(h.dims.to_vec(), dims, "{name}: dims");
-        assert_eq!(
-            h.components as u64,
-            f["components"].as_u64().unwrap(),
-            "{name}: components"
-        );
         let sitk_type: VoxelType = f["sitk_type"].as_str().unwrap().parse().unwrap();
         let expected_type: VoxelType = f["expected_type"].as_str().unwrap().parse().unwrap();
-        assert_eq!(h.voxel_type, expected_type, "{name}: voxel type");
-        let sp = f64s(&f["spacing"]);
-        let or = f64s(&f["origin"]);
-        let di = f64s(&f["direction"]);
-        check_geometry(
-            name,
-            &h,
-            sp.try_into().unwrap(),
-            or.try_into().unwrap(),
-            di.try_into().unwrap(),
-            1e-6,
-        );
-        let reference =
+        let sitk =
             std::fs::read(root().join("nifti").join(f["reference"].as_str().unwrap())).unwrap();
-        // Byte-equal where the type is the same; where whole-number scaling gave an integer
-        // type (SimpleITK: f32) compare values, then run the conformance suite on the
-        // reference converted to our type.
-        let expected = if sitk_type == expected_type {
-            reference.clone()
+        // Where whole-number scaling gave an integer type (SimpleITK: f32), the reference values
+        // are converted (exactly) to our type.
+        let voxels = if sitk_type == expected_type {
+            sitk
         } else {
-            convert(&reference, sitk_type, expected_type)
+            convert(&sitk, sitk_type, expected_type)
         };
-        let mut src = src;
-        let mut all = vec![0u8; h.total_bytes() as usize];
-        src.read_slab(0..h.dims[2], &mut all).unwrap();
-        if sitk_type == expected_type {
-            assert!(all == reference, "{name}: voxels differ from SimpleITK's");
-        } else {
-            let ours: Vec<f64> = all
-                .chunks_exact(expected_type.size())
-                .map(|c| expected_type.read_f64_le(c))
-                .collect();
-            let theirs: Vec<f64> = reference
-                .chunks_exact(sitk_type.size())
-                .map(|c| sitk_type.read_f64_le(c))
-                .collect();
-            assert_eq!(ours, theirs, "{name}: values differ from SimpleITK's");
-        }
-        check_source(
+        let reference = Reference {
+            dims: f64s(&f["dims"])
+                .iter()
+                .map(|&v| v as u64)
+                .collect::<Vec<_>>()
+                .try_into()
+                .unwrap(),
+            components: f["components"].as_u64().unwrap() as u32,
+            voxel_type: expected_type,
+            spacing: f64s(&f["spacing"]).try_into().unwrap(),
+            origin: f64s(&f["origin"]).try_into().unwrap(),
+            direction: f64s(&f["direction"]).try_into().unwrap(),
+            tol: 1e-6,
+            voxels,
+        };
+        check_reference(
             name,
-            || Box::new(open(&path, &NiftiOptions::default()).unwrap()),
-            &expected,
+            || {
+                Box::new(
+                    open(&path, &NiftiOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}")),
+                )
+            },
+            &reference,
         );
     }
 }

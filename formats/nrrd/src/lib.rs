@@ -25,7 +25,6 @@
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Read};
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 use volbrick_payload::{
     open_payload, parse_sizes, pattern_files, short, Codec, DataFile, Payload, PayloadSource,
@@ -33,7 +32,7 @@ use volbrick_payload::{
 };
 use volbrick_source::endian::Endian;
 use volbrick_source::limits::{MAX_COMPONENTS, MAX_DIM, MAX_TEXT_HEADER_BYTES};
-use volbrick_source::{Header, SourceError, VolumeSource, VoxelType, IDENTITY_DIRECTION};
+use volbrick_source::{Header, SourceError, VoxelType, IDENTITY_DIRECTION};
 
 /// Options for opening an NRRD file.
 #[derive(Debug, Clone, Default)]
@@ -43,61 +42,19 @@ pub struct NrrdOptions {
     pub timestep: Option<u64>,
 }
 
-/// File name extensions of NRRD files (attached and detached header), lower case.
-pub const EXTENSIONS: &[&str] = &["nrrd", "nhdr"];
-
 /// True if `first_bytes` (the first few bytes of a file) start with the NRRD magic `NRRD000`
 /// (or the early `NRRD00.01`).
 pub fn sniff(first_bytes: &[u8]) -> bool {
     first_bytes.starts_with(b"NRRD000") || first_bytes.starts_with(b"NRRD00.01")
 }
 
-/// An open NRRD volume.
-#[derive(Debug)]
-pub struct NrrdSource {
-    inner: PayloadSource,
-    files: Vec<PathBuf>,
-}
-
-impl NrrdSource {
-    /// Mutable access to the header (for geometry overrides after opening).
-    pub fn header_mut(&mut self) -> &mut Header {
-        self.inner.header_mut()
-    }
-
-    /// True if slabs can be read in any order (raw payloads); compressed, text and hex payloads
-    /// are forward-only.
-    pub fn is_random_access(&self) -> bool {
-        self.inner.is_random_access()
-    }
-}
-
-impl VolumeSource for NrrdSource {
-    fn header(&self) -> &Header {
-        self.inner.header()
-    }
-    fn read_slab(&mut self, z: Range<u64>, buf: &mut [u8]) -> Result<(), SourceError> {
-        self.inner.read_slab(z, buf)
-    }
-    fn format_name(&self) -> &'static str {
-        "nrrd"
-    }
-    fn input_files(&self) -> Vec<PathBuf> {
-        self.files.clone()
-    }
-}
-
 /// Opens an NRRD file (`.nrrd` with attached data or `.nhdr` with detached data), validating
 /// the whole header before anything sized by the file is allocated.
-pub fn open(path: &Path, opts: &NrrdOptions) -> Result<NrrdSource, SourceError> {
+pub fn open(path: &Path, opts: &NrrdOptions) -> Result<PayloadSource, SourceError> {
     let raw = read_header(path)?;
     let parsed = Parsed::from_raw(path, &raw)?;
     let (header, payload, selection) = parsed.build(path, &raw, opts)?;
-    let mut files = vec![path.to_path_buf()];
-    files.extend(payload.files.iter().map(|f| f.path.clone()));
-    files.dedup();
-    let inner = open_payload(header, payload, selection, "nrrd")?;
-    Ok(NrrdSource { inner, files })
+    open_payload(header, payload, selection, "nrrd")
 }
 
 /// The header lines of a file and where its attached data start.

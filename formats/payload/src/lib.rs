@@ -169,9 +169,17 @@ pub enum Selection {
     },
 }
 
-/// A volume decoded from a [`Payload`]: one of the three strategies in the crate docs.
+/// A volume decoded from a [`Payload`] (one of the three strategies in the crate docs): what the
+/// NRRD and MetaImage readers return.
 #[derive(Debug)]
-pub enum PayloadSource {
+pub struct PayloadSource {
+    reader: Reader,
+    /// The header file, then the data files (each once).
+    files: Vec<PathBuf>,
+}
+
+#[derive(Debug)]
+enum Reader {
     /// Uncompressed, one file: the shared raw reader.
     Raw(RawSource),
     /// Uncompressed, several files.
@@ -181,44 +189,46 @@ pub enum PayloadSource {
 }
 
 impl PayloadSource {
-    /// Mutable access to the header (geometry overrides after opening).
-    pub fn header_mut(&mut self) -> &mut Header {
-        match self {
-            PayloadSource::Raw(s) => s.header_mut(),
-            PayloadSource::Multi(s) => s.header_mut(),
-            PayloadSource::Stream(s) => s.header_mut(),
-        }
+    fn new(reader: Reader, header_path: &Path, data: &[DataFile]) -> Self {
+        let mut files = vec![header_path.to_path_buf()];
+        files.extend(data.iter().map(|f| f.path.clone()));
+        files.dedup();
+        PayloadSource { reader, files }
     }
 
     /// True if slabs may be read in any order (uncompressed payloads).
     pub fn is_random_access(&self) -> bool {
-        !matches!(self, PayloadSource::Stream(_))
+        !matches!(self.reader, Reader::Stream(_))
     }
 }
 
 impl VolumeSource for PayloadSource {
     fn header(&self) -> &Header {
-        match self {
-            PayloadSource::Raw(s) => s.header(),
-            PayloadSource::Multi(s) => s.header(),
-            PayloadSource::Stream(s) => s.header(),
+        match &self.reader {
+            Reader::Raw(s) => s.header(),
+            Reader::Multi(s) => s.header(),
+            Reader::Stream(s) => s.header(),
         }
     }
 
     fn read_slab(&mut self, z: Range<u64>, buf: &mut [u8]) -> Result<(), SourceError> {
-        match self {
-            PayloadSource::Raw(s) => s.read_slab(z, buf),
-            PayloadSource::Multi(s) => s.read_slab(z, buf),
-            PayloadSource::Stream(s) => s.read_slab(z, buf),
+        match &mut self.reader {
+            Reader::Raw(s) => s.read_slab(z, buf),
+            Reader::Multi(s) => s.read_slab(z, buf),
+            Reader::Stream(s) => s.read_slab(z, buf),
         }
     }
 
     fn format_name(&self) -> &'static str {
-        match self {
-            PayloadSource::Raw(s) => s.format_name(),
-            PayloadSource::Multi(s) => s.format_name(),
-            PayloadSource::Stream(s) => s.format_name(),
+        match &self.reader {
+            Reader::Raw(s) => s.format_name(),
+            Reader::Multi(s) => s.format_name(),
+            Reader::Stream(s) => s.format_name(),
         }
+    }
+
+    fn input_files(&self) -> Vec<PathBuf> {
+        self.files.clone()
     }
 }
 
@@ -321,13 +331,8 @@ pub fn open_payload(
             let off = offsets[0].checked_add(base).ok_or_else(|| {
                 SourceError::field(&hp, payload.skip_field, "data offset overflows")
             })?;
-            return Ok(PayloadSource::Raw(RawSource::from_header(
-                &payload.files[0].path,
-                header,
-                off,
-                endian,
-                name,
-            )?));
+            let raw = RawSource::from_header(&payload.files[0].path, header, off, endian, name)?;
+            return Ok(PayloadSource::new(Reader::Raw(raw), &hp, &payload.files));
         }
         let files = payload
             .files
@@ -335,22 +340,20 @@ pub fn open_payload(
             .zip(offsets)
             .map(|(f, o)| (f.path.clone(), o))
             .collect();
-        return Ok(PayloadSource::Multi(MultiRawSource::new(
-            header,
-            files,
-            payload.bytes_per_file,
-            base,
-            endian,
-            name,
-        )));
+        let multi = MultiRawSource::new(header, files, payload.bytes_per_file, base, endian, name);
+        return Ok(PayloadSource::new(
+            Reader::Multi(multi),
+            &hp,
+            &payload.files,
+        ));
     }
     // Streamed: check that every file exists now, so a missing one fails at open.
     for f in &payload.files {
         std::fs::metadata(&f.path).map_err(|e| payload.missing_file(&f.path, e))?;
     }
-    Ok(PayloadSource::Stream(StreamSource::new(
-        header, payload, selection, name,
-    )))
+    let data = payload.files.clone();
+    let stream = StreamSource::new(header, payload, selection, name);
+    Ok(PayloadSource::new(Reader::Stream(stream), &hp, &data))
 }
 
 /// Byte offset of the data in a raw data file, after its line and byte skip; checks the file is

@@ -41,11 +41,6 @@ impl MultiRawSource {
         }
     }
 
-    /// Mutable access to the header (geometry overrides after opening).
-    pub fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
     /// The data files and their data offsets, in order.
     pub fn files(&self) -> &[(PathBuf, u64)] {
         &self.files

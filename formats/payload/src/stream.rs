@@ -149,11 +149,6 @@ impl StreamSource {
         }
     }
 
-    /// Mutable access to the header (geometry overrides after opening).
-    pub fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
     fn current_path(&self) -> &Path {
         let i = self.next_file.saturating_sub(1);
         &self.payload.files[i.min(self.payload.files.len() - 1)].path

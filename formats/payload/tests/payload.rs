@@ -2,9 +2,10 @@
 use flate2::write::GzEncoder;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use volbrick_payload::{open_payload, Codec, DataFile, Payload, PayloadSource, Selection, Skip};
+use volbrick_payload::{open_payload, Codec, DataFile, Payload, Selection, Skip};
 use volbrick_source::conformance::check_source;
 use volbrick_source::endian::Endian;
+use volbrick_source::VolumeSource;
 use volbrick_source::{Header, VoxelType};
 
 const DIMS: [u64; 3] = [5, 4, 6];
@@ -94,7 +95,9 @@ fn multi_file_raw_with_per_file_offsets_conforms() {
             "t",
         )
         .unwrap();
-        assert!(matches!(s, PayloadSource::Multi(_)));
+        // read in any order, and every data file is named after the header
+        assert!(s.is_random_access());
+        assert_eq!(s.input_files().len(), 4);
         Box::new(s) as Box<dyn volbrick_source::VolumeSource>
     };
     check_source("multi-raw", open, &le(&v));

@@ -106,11 +106,6 @@ impl RawSource {
         })
     }
 
-    /// Mutable access to the header (for geometry overrides after opening).
-    pub fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
     /// The file being read.
     pub fn path(&self) -> &Path {
         self.reader.path()

@@ -3,7 +3,7 @@
 //!
 //! The functions panic with a descriptive message on the first violation, so they are meant for
 //! tests only.
-use crate::{Header, VolumeSource};
+use crate::{Header, VolumeSource, VoxelType};
 
 /// Runs the call-order and content checks on a source.
 ///
@@ -113,4 +113,45 @@ pub fn check_geometry(
         h.direction,
         direction
     );
+}
+
+/// What a reference tool (SimpleITK, pydicom, nibabel, ...) recorded about one fixture.
+#[derive(Debug, Clone)]
+pub struct Reference {
+    /// Voxels per axis.
+    pub dims: [u64; 3],
+    /// Components per voxel.
+    pub components: u32,
+    /// The voxel type the reader must report.
+    pub voxel_type: VoxelType,
+    /// Spacing, origin and direction the reader must report, each within `tol`.
+    pub spacing: [f64; 3],
+    /// See `spacing`.
+    pub origin: [f64; 3],
+    /// See `spacing`.
+    pub direction: [f64; 9],
+    /// Absolute tolerance for the geometry.
+    pub tol: f64,
+    /// The whole volume in `voxel_type`, little-endian, x fastest.
+    pub voxels: Vec<u8>,
+}
+
+/// Checks a reader against a [`Reference`]: dims, components, type and geometry of the header,
+/// every voxel byte of one whole read, then [`check_source`]'s call-order checks.
+pub fn check_reference<F>(label: &str, open: F, r: &Reference)
+where
+    F: Fn() -> Box<dyn VolumeSource>,
+{
+    let mut src = open();
+    let h = src.header().clone();
+    assert_eq!(h.dims, r.dims, "{label}: dims");
+    assert_eq!(h.components, r.components, "{label}: components");
+    assert_eq!(h.voxel_type, r.voxel_type, "{label}: voxel type");
+    check_geometry(label, &h, r.spacing, r.origin, r.direction, r.tol);
+    let mut all = vec![0u8; r.voxels.len()];
+    assert_eq!(h.total_bytes(), all.len() as u64, "{label}: bytes");
+    src.read_slab(0..h.dims[2], &mut all)
+        .unwrap_or_else(|e| panic!("{label}: whole read: {e}"));
+    assert!(all == r.voxels, "{label}: voxels differ from the reference");
+    check_source(label, open, &r.voxels);
 }

@@ -3,8 +3,8 @@
 //! bad-input folder.
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use volbrick_source::conformance::{check_geometry, check_source};
-use volbrick_source::{VolumeSource, VoxelType};
+use volbrick_source::conformance::{check_geometry, check_reference, Reference};
+use volbrick_source::VolumeSource;
 use volbrick_tiff::{list_slices, open, sniff, TiffOptions};
 
 fn root() -> PathBuf {
@@ -31,38 +31,32 @@ fn every_fixture_matches_the_reference() {
     for f in fixtures {
         let name = f["file"].as_str().unwrap();
         let path = root().join("tiff").join(name);
-        let src = open(&path, &TiffOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let h = src.header().clone();
-        let dims: Vec<u64> = f["dims"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_u64().unwrap())
-            .collect();
-        assert_eq!(h.dims.to_vec(), dims, "{name}: dims");
-        assert_eq!(
-            h.components as u64,
-            f["components"].as_u64().unwrap(),
-            "{name}: components"
-        );
-        let t: VoxelType = f["type"].as_str().unwrap().parse().unwrap();
-        assert_eq!(h.voxel_type, t, "{name}: voxel type");
+        let num = |k: &str| -> Vec<f64> {
+            f[k].as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let dims: Vec<u64> = num("dims").iter().map(|&v| v as u64).collect();
         // `expected_spacing` equals SimpleITK's spacing except for ImageJ-calibrated files.
-        let dir: Vec<f64> = f["direction"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap())
-            .collect();
-        check_geometry(
-            name,
-            &h,
-            f64s(&f["expected_spacing"]),
-            f64s(&f["origin"]),
-            dir.try_into().unwrap(),
-            1e-6,
-        );
+        let reference = Reference {
+            dims: dims.try_into().unwrap(),
+            components: f["components"].as_u64().unwrap() as u32,
+            voxel_type: f["type"].as_str().unwrap().parse().unwrap(),
+            spacing: f64s(&f["expected_spacing"]),
+            origin: f64s(&f["origin"]),
+            direction: num("direction").try_into().unwrap(),
+            tol: 1e-6,
+            voxels: std::fs::read(root().join("tiff").join(f["reference"].as_str().unwrap()))
+                .unwrap(),
+        };
+        let open = || -> Box<dyn VolumeSource> {
+            Box::new(open(&path, &TiffOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}")))
+        };
+        check_reference(name, open, &reference);
         if f["reader"] == "SimpleITK" && !name.starts_with("ij_") {
+            let h = open().header().clone();
             check_geometry(
                 name,
                 &h,
@@ -72,17 +66,6 @@ fn every_fixture_matches_the_reference() {
                 1e-6,
             );
         }
-        let reference =
-            std::fs::read(root().join("tiff").join(f["reference"].as_str().unwrap())).unwrap();
-        let mut src = src;
-        let mut all = vec![0u8; h.total_bytes() as usize];
-        src.read_slab(0..h.dims[2], &mut all).unwrap();
-        assert!(all == reference, "{name}: voxels differ from the reference");
-        check_source(
-            name,
-            || Box::new(open(&path, &TiffOptions::default()).unwrap()),
-            &reference,
-        );
     }
 }
 
