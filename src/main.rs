@@ -21,9 +21,8 @@ fn main() {
     let code = match cli::run(args) {
         Ok(code) => code,
         Err(e) => {
-            // Library errors already carry their cause in the message; print it once.
-            cli::say_err(format_args!("volbrick: error: {e}"));
-            1
+            cli::say_err(format_args!("{}", cli::error_line(&e)));
+            cli::exit_code(&e)
         }
     };
     std::process::exit(code);

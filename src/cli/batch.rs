@@ -102,10 +102,7 @@ pub struct BatchReportArgs {
 
 fn usage(e: BatchError) -> anyhow::Result<i32> {
     match e {
-        BatchError::Usage(m) => {
-            errln!("volbrick batch: {m}");
-            Ok(2)
-        }
+        BatchError::Usage(m) => Err(super::usage(format!("volbrick batch: {m}"))),
         other => Err(other.into()),
     }
 }
@@ -263,8 +260,7 @@ fn jobs(s: &str) -> Result<usize, String> {
 /// Runs `batch`.
 pub fn run(a: &BatchArgs) -> anyhow::Result<i32> {
     if let Err(e) = a.flags.resolve() {
-        errln!("volbrick batch: {e}");
-        return Ok(2);
+        return Err(super::usage(format!("volbrick batch: {e}")));
     }
     let jobs_n = match jobs(&a.jobs) {
         Ok(n) => n,

@@ -131,15 +131,12 @@ impl CompareArgs {
     }
 }
 
-/// Runs `compare` and returns the exit code: 0 pass, 1 outside tolerance, 2 error. Errors are
-/// printed to stderr here and returned as `Ok(2)`, so the caller may simply exit with the value;
-/// `Err` comes back only when stdout cannot be written.
+/// Runs `compare`: `Ok` 0 pass, 1 outside tolerance; an error exits 2 ([`super::cannot_run`]).
 pub fn run(args: &CompareArgs) -> anyhow::Result<i32> {
     let outcome = match compute(args) {
         Ok(o) => o,
         Err(e) => {
-            errln!("volbrick compare: error: {e:#}");
-            return Ok(2);
+            return Err(super::cannot_run(format!("volbrick compare: error: {e:#}")));
         }
     };
     let (outcome, diff_written) = outcome;

@@ -98,18 +98,7 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    let r = match report {
-        Ok(r) => r,
-        // options that contradict the input (raw input without --dims, --timestep on a 3D
-        // format) are usage errors
-        Err(volbrick::convert::ConvertError::Source(
-            e @ volbrick::source::SourceError::Usage(_),
-        )) => {
-            super::say_err(format_args!("volbrick: error: {e}"));
-            return Ok(2);
-        }
-        Err(e) => return Err(e.into()),
-    };
+    let r = report?;
     if !a.quiet {
         let h = &r.header;
         outln!(

@@ -90,8 +90,7 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<i32> {
 
 fn run_zarr(a: &ExtractArgs) -> anyhow::Result<i32> {
     if a.region.is_some() || a.level != 0 {
-        errln!("volbrick: error: an OME-Zarr output holds every level: --level and --region do not apply");
-        return Ok(2);
+        return Err(super::usage("volbrick: error: an OME-Zarr output holds every level: --level and --region do not apply"));
     }
     let s = volbrick::zarr_export::export(&a.file, &a.output, a.ngff, a.force).map_err(
         |e| match e {

@@ -244,14 +244,12 @@ fn pictures(a: &InspectArgs, r: &ContainerReader) -> Option<i32> {
 pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
     let pictures_asked = a.map.is_some() || a.histogram.is_some() || a.html.is_some();
     if !pictures_asked && (a.level.is_some() || a.slice.is_some() || a.verify || a.force) {
-        errln!(
-            "volbrick inspect: --level, --slice, --verify and --force go with --map, --histogram or --html"
-        );
-        return Ok(2);
+        return Err(super::usage("volbrick inspect: --level, --slice, --verify and --force go with --map, --histogram or --html"));
     }
     if a.map.is_none() && (a.level.is_some() || a.slice.is_some()) {
-        errln!("volbrick inspect: --level and --slice go with --map");
-        return Ok(2);
+        return Err(super::usage(
+            "volbrick inspect: --level and --slice go with --map",
+        ));
     }
     let r = ContainerReader::open(&a.file).map_err(|e| anyhow::anyhow!(e.with_file(&a.file)))?;
     if pictures_asked {

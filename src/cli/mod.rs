@@ -80,7 +80,81 @@ impl Command {
     }
 }
 
-/// Runs a parsed command; returns the exit code.
+/// How a command failed, with the message to print as is: the one place where failures become
+/// exit codes (docs/cli-contract.md). Commands return their outcome's code (`Ok`) or an error;
+/// [`exit_code`] maps the error.
+#[derive(Debug)]
+pub struct Failure {
+    code: i32,
+    message: String,
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for Failure {}
+
+/// The command line is wrong (exit 2).
+pub fn usage(message: impl Into<String>) -> anyhow::Error {
+    Failure {
+        code: 2,
+        message: message.into(),
+    }
+    .into()
+}
+
+/// The input or the work failed (exit 1).
+pub fn failed(message: impl Into<String>) -> anyhow::Error {
+    Failure {
+        code: 1,
+        message: message.into(),
+    }
+    .into()
+}
+
+/// `compare` and `regress` could not run at all (exit 2: their exit 1 means "outside
+/// tolerance" / "a case failed").
+pub fn cannot_run(message: impl Into<String>) -> anyhow::Error {
+    Failure {
+        code: 2,
+        message: message.into(),
+    }
+    .into()
+}
+
+/// The exit code for an error a command returned: a [`Failure`]'s own; 2 for a usage error a
+/// library found (options that contradict the input: raw input without `--dims`, `--timestep`
+/// on a 3D format); 1 for everything else.
+pub fn exit_code(e: &anyhow::Error) -> i32 {
+    use volbrick::convert::ConvertError;
+    use volbrick::source::SourceError;
+    if let Some(f) = e.downcast_ref::<Failure>() {
+        return f.code;
+    }
+    let usage = matches!(
+        e.downcast_ref::<ConvertError>(),
+        Some(ConvertError::Source(SourceError::Usage(_)))
+    ) || matches!(e.downcast_ref::<SourceError>(), Some(SourceError::Usage(_)));
+    if usage {
+        2
+    } else {
+        1
+    }
+}
+
+/// The line printed for an error a command returned.
+pub fn error_line(e: &anyhow::Error) -> String {
+    match e.downcast_ref::<Failure>() {
+        Some(f) => f.message.clone(),
+        // library errors already carry their cause in the message; print it once
+        None => format!("volbrick: error: {e}"),
+    }
+}
+
+/// Runs a parsed command; returns the exit code of its outcome.
 pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Convert(a) => convert::run(&a),

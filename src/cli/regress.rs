@@ -57,17 +57,15 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
     let env_bless = std::env::var("VOLBRICK_BLESS").is_ok_and(|v| truthy(&v));
     let in_ci = std::env::var("CI").is_ok_and(|v| truthy(&v));
     if env_bless && !a.bless && in_ci {
-        errln!(
+        return Err(super::usage(
             "volbrick regress: VOLBRICK_BLESS is set but CI=true: goldens are never blessed \
-             silently in CI; pass --bless explicitly"
-        );
-        return Ok(2);
+             silently in CI; pass --bless explicitly",
+        ));
     }
     let suite = match Suite::load(&a.suite) {
         Ok(s) => s,
         Err(e) => {
-            errln!("volbrick regress: {e}");
-            return Ok(2);
+            return Err(super::cannot_run(format!("volbrick regress: {e}")));
         }
     };
     let opts = RunOptions {
@@ -91,8 +89,7 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
     let result = match volbrick::regress::run_with_progress(&suite, &opts, &progress) {
         Ok(r) => r,
         Err(e) => {
-            errln!("volbrick regress: {e}");
-            return Ok(2);
+            return Err(super::cannot_run(format!("volbrick regress: {e}")));
         }
     };
     type Make = fn(&volbrick::regress::SuiteResult) -> String;
@@ -104,8 +101,9 @@ pub fn run(a: &RegressArgs) -> anyhow::Result<i32> {
     for (path, make) in outputs {
         if let Some(p) = path {
             if let Err(e) = report::write_atomic(p, make(&result).as_bytes()) {
-                errln!("volbrick regress: report not written: {e}");
-                return Ok(2);
+                return Err(super::cannot_run(format!(
+                    "volbrick regress: report not written: {e}"
+                )));
             }
         }
     }

@@ -5,14 +5,12 @@ pub use volbrick::render::args::RenderArgs;
 /// Runs `render`; returns the exit code.
 pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
     if let Err(msg) = a.validate() {
-        errln!("volbrick render: {msg}");
-        return Ok(2);
+        return Err(super::usage(format!("volbrick render: {msg}")));
     }
     let scene = match a.scene() {
         Ok(s) => s,
         Err(e) => {
-            errln!("volbrick render: {e}");
-            return Ok(1);
+            return Err(super::failed(format!("volbrick render: {e}")));
         }
     };
     if a.print_scene {
@@ -20,19 +18,20 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
     }
     let frames = scene.frames.unwrap_or(1);
     if !(1..=volbrick::render::MAX_FRAMES).contains(&frames) {
-        errln!(
+        return Err(super::failed(format!(
             "volbrick render: scene frames {frames} must be 1 to {}",
             volbrick::render::MAX_FRAMES
-        );
-        return Ok(1);
+        )));
     }
     // Checked before any work (and again, without a race, by the no-replace publish of each
     // frame); frames are checked one at a time, never listed up front.
     for i in 0..frames {
         let p = a.frame_path(i, frames);
         if let Err(e) = volbrick::tempfiles::check_target(&p, a.force) {
-            errln!("volbrick render: {} {e}", p.display());
-            return Ok(1);
+            return Err(super::failed(format!(
+                "volbrick render: {} {e}",
+                p.display()
+            )));
         }
     }
     // anything but a container is converted to a temporary one first (in a private folder,
@@ -40,8 +39,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
     let prepared = match a.prepare_input() {
         Ok(p) => p,
         Err(msg) => {
-            errln!("volbrick render: {msg}");
-            return Ok(1);
+            return Err(super::failed(format!("volbrick render: {msg}")));
         }
     };
     let result = volbrick::render::args::render_frames(
@@ -76,8 +74,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
     let skipped = match result {
         Ok(s) => s,
         Err(volbrick::render::RenderError::Input(msg)) => {
-            errln!("volbrick render: {msg}");
-            return Ok(1);
+            return Err(super::failed(format!("volbrick render: {msg}")));
         }
         Err(e) => return Err(e.into()),
     };
