@@ -126,14 +126,17 @@ run_both render-four .png render "$(vbk sample)" --layout four --size 160x160 -o
 run_both render-lod1 .png render "$(vbk sample)" --lod 1 "${r[@]}" -o %OUT%
 run_both render-shaded .png render "$(vbk sample)" --mode dvr --shading on --sampling-rate 2 "${r[@]}" -o %OUT%
 run_both render-persp .png render "$(vbk sample)" --projection perspective --azimuth 40 --elevation 25 "${r[@]}" -o %OUT%
-run_both render-clip .png render "$(vbk raw-f32)" --clip 1,0,0,0 --mode dvr "${r[@]}" -o %OUT%
+run_both render-clip .png render "$(vbk raw-f32)" --clip 20,20,15,1,0.3,0 --mode dvr "${r[@]}" -o %OUT%
 run_both render-noskip .png render "$(vbk sample)" --no-skip --no-jitter "${r[@]}" -o %OUT%
 run_both render-scan .png render "$fx/sample/ct_phantom.nrrd" "${r[@]}" -o %OUT%
-run_both render-frames .png render "$(vbk sample)" --frames 3 "${r[@]}" -o %OUT%
-for i in 0 1 2; do
-  f=$(ls "$work/old" | grep "^render-frames.*$i.*\.png$" | head -1 || true)
-  [ -n "$f" ] && { cmp -s "$work/old/$f" "$work/new/$f" && same=$((same + 1)) \
-    || { echo "DIFFERS  $f"; fail=$((fail + 1)); }; }
+run_both render-frames "" render "$(vbk sample)" --frames 3 "${r[@]}" -o "%OUT%.png"
+for i in 0 1 2; do # frame files are NAME_000I.png
+  f=render-frames_000$i.png
+  if cmp -s "$work/old/$f" "$work/new/$f"; then
+    echo "same     $f"; same=$((same + 1))
+  else
+    echo "DIFFERS  $f"; fail=$((fail + 1))
+  fi
 done
 # A 16-brick container of the sample, rendered (brick seams, skipping grid).
 run_both sample16 .vbk convert "$fx/sample/ct_phantom.nrrd" --brick-size 16 -o %OUT% --quiet
