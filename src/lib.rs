@@ -30,6 +30,7 @@ pub mod regress;
 pub mod render;
 pub mod tempfiles;
 pub mod term;
+pub mod tradeoff;
 pub mod zarr_export;
 
 pub use volbrick_source as source;

@@ -19,6 +19,7 @@ pub mod inspect;
 pub mod list_series;
 pub mod regress;
 pub mod render;
+pub mod tradeoff;
 pub mod verify;
 
 use clap::{Parser, Subcommand};
@@ -62,6 +63,10 @@ pub enum Command {
     /// goldens, write JUnit / Markdown / HTML reports; exit 0 all pass, 1 a case failed, 2 the
     /// suite cannot run.
     Regress(regress::RegressArgs),
+    /// Measure time against error for your own scene: render every combination of the knobs
+    /// (sampling rate, LoD, early termination, skipping, size, codec), compare each with a
+    /// converged reference, print the table (or --json) and plot it (--plot).
+    Tradeoff(tradeoff::TradeoffArgs),
 }
 
 impl Command {
@@ -73,7 +78,8 @@ impl Command {
             | Command::Render(_)
             | Command::Compare(_)
             | Command::Batch(_)
-            | Command::Regress(_) => true,
+            | Command::Regress(_)
+            | Command::Tradeoff(_) => true,
             Command::Inspect(a) => a.map.is_some() || a.histogram.is_some() || a.html.is_some(),
             _ => false,
         }
@@ -165,6 +171,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Command::Compare(a) => compare::run(&a),
         Command::Render(a) => render::run(&a),
         Command::Regress(a) => regress::run(&a),
+        Command::Tradeoff(a) => tradeoff::run(&a),
         Command::Batch(a) => batch::run(&a),
         Command::BatchReport(a) => batch::run_report(&a),
     }
