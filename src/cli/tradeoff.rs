@@ -143,6 +143,10 @@ pub fn run(a: &TradeoffArgs) -> anyhow::Result<i32> {
         .clone()
         .or_else(|| scratch.as_ref().map(|d| d.path().to_path_buf()))
         .expect("a work folder");
+    if let Some(d) = &scratch {
+        // removed on return, and by the interrupt handler
+        volbrick::tempfiles::register(d.path());
+    }
     let opts = tradeoff::Options {
         input: a.input.clone(),
         scene,

@@ -387,7 +387,7 @@ fn convert(
         .arg(&opts.input)
         .arg("-o")
         .arg(&out)
-        .args(["--force", "--quiet"]);
+        .args(["--force", "--quiet", "--no-fsync"]);
     if let Some(c) = codec {
         cmd.args(["--codec", c]);
     }
