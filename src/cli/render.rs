@@ -42,6 +42,29 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
             return Err(super::failed(format!("volbrick render: {msg}")));
         }
     };
+    // --max-error / --budget: probe renders choose the level and sampling rate
+    let goal = match (scene.max_error, scene.budget) {
+        (Some(e), _) => format!("max_error={e}"),
+        (_, Some(n)) => format!("budget={n}"),
+        _ => String::new(),
+    };
+    let (scene, choice) =
+        volbrick::tradeoff::target::resolve_file(prepared.path(), &scene, a.threads)
+            .map_err(|e| super::failed(format!("volbrick render: {e}")))?;
+    if let Some(c) = &choice {
+        if a.stats {
+            errln!("{}", c.stats_line(&goal));
+        }
+        if !c.met {
+            errln!(
+                "volbrick render: {goal}: no setting is predicted to meet it; rendering the most \
+                 accurate one (level {}, sampling rate {}, predicted RMSE {:.3e})",
+                c.level,
+                c.rate,
+                c.predicted
+            );
+        }
+    }
     let result = volbrick::render::args::render_frames(
         prepared.path(),
         &a.input,

@@ -337,6 +337,10 @@ fn run_case(
         Ok(p) => p,
         Err(msg) => return error_result(c, msg.clone(), t0.elapsed().as_secs_f64()),
     };
+    let scene = match crate::tradeoff::target::resolve_file(prepared.path(), &scene, threads) {
+        Ok((s, _)) => s,
+        Err(e) => return error_result(c, format!("render: {e}"), t0.elapsed().as_secs_f64()),
+    };
     let mut films: Vec<Film> = Vec::new();
     for _ in 0..opts.repeat {
         let r = render_frames(

@@ -132,6 +132,14 @@ pub struct RenderArgs {
     /// Transmittance below which a ray stops [default: 0.001].
     #[arg(long)]
     pub early_termination: Option<f64>,
+    /// Pick the cheapest LoD and sampling rate predicted to keep the RMSE against the converged
+    /// image at or below E (linear RGBA, the units of `tradeoff`); calibrated by probe renders.
+    #[arg(long, value_name = "E")]
+    pub max_error: Option<f64>,
+    /// Pick the most accurate LoD and sampling rate that fit N work units (pixels × sampling
+    /// rate × level diagonal in voxels; deterministic, never wall-clock).
+    #[arg(long, value_name = "N")]
+    pub budget: Option<f64>,
     /// Render every brick in view, even those that cannot contribute.
     #[arg(long)]
     pub no_skip: bool,
@@ -333,6 +341,8 @@ pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
     }
     set!(a.isovalue, s.isovalue);
     set!(a.window, s.window);
+    set!(a.max_error, s.max_error);
+    set!(a.budget, s.budget);
     set!(a.slice, s.slice.orientation);
     set!(a.slice_index, s.slice.index);
     set!(a.slice_point, s.slice.point);

@@ -313,6 +313,12 @@ pub struct Scene {
     pub layout: Option<Layout>,
     /// Turntable frames (default 1).
     pub frames: Option<u32>,
+    /// Render at the cheapest level and sampling rate predicted to keep the RMSE against the
+    /// converged image at or below this (docs/render.md, "Rendering to a target").
+    pub max_error: Option<f64>,
+    /// Render at the most accurate level and sampling rate whose work (pixels × rate × level
+    /// diagonal in voxels) fits this many units.
+    pub budget: Option<f64>,
 }
 
 impl Scene {

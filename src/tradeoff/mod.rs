@@ -6,6 +6,7 @@
 //! reference: a given image, or a converged render of the same scene (level 0, the sampling
 //! rate doubled until the next doubling changes the default image's RMSE by less than 1 %).
 pub mod plot;
+pub mod target;
 
 use crate::compare::{self, Check, Metric, Outcome};
 use crate::container::{Codec, ContainerReader};

@@ -1,0 +1,263 @@
+//! `render --max-error E` and `render --budget N`: settings chosen from an error model
+//! calibrated by a few cheap probe renders (docs/render.md, "Rendering to a target").
+//!
+//! The model, per level `L` of the pyramid and sampling rate `r` (samples per voxel of that
+//! level): `RMSE(L, r) ≈ a_L + b_L / r`, against the converged image (level 0, a high rate), in
+//! the units `tradeoff` and `compare` use (linear premultiplied RGBA). `b_L / r` is the
+//! first-order sampling error of a ray integral; `a_L` is what the level's smoothing costs and
+//! no rate can buy back. Probes: the scene at half the image size, a probe reference at level 0
+//! and rate 8 (×the scene's rate), and each of the three finest levels at rates 1/2, 1 and 2,
+//! fitted by least squares (`a_L`, `b_L` ≥ 0). About 4 frames of work in all.
+//!
+//! The cost model is deterministic work units, never wall-clock time: `pixels × r × d_L`, with
+//! `d_L` the level's diagonal in voxels (the most samples one ray can take there). Candidates
+//! are the levels the probes fitted and rates 2^(k/2) from 1/2 to 16.
+use crate::render::container::ContainerSource;
+use crate::render::film::Film;
+use crate::render::scene::{Layout, Lod, Mode, Scene};
+use crate::render::source::BrickSource;
+use crate::render::{RenderError, Renderer};
+
+/// Largest `--budget` accepted (work units).
+pub const MAX_BUDGET: f64 = 1e18;
+
+/// One level's fitted error curve.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LevelFit {
+    /// The level.
+    pub level: usize,
+    /// Error no rate removes.
+    pub a: f64,
+    /// First-order coefficient: error at rate 1 minus `a`.
+    pub b: f64,
+    /// Diagonal of the level in voxels.
+    pub diagonal: f64,
+}
+
+/// The settings chosen and what the model predicts for them.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Choice {
+    /// Level chosen.
+    pub level: usize,
+    /// Sampling rate chosen.
+    pub rate: f64,
+    /// Predicted RMSE against the converged image.
+    pub predicted: f64,
+    /// Work units of the chosen settings.
+    pub work: f64,
+    /// False when no candidate met `--max-error`: the most accurate one was taken.
+    pub met: bool,
+    /// The fitted model.
+    pub fits: Vec<LevelFit>,
+}
+
+impl Choice {
+    /// The `--stats` line.
+    pub fn stats_line(&self, goal: &str) -> String {
+        let fits: Vec<String> = self
+            .fits
+            .iter()
+            .map(|f| format!("L{}:a={:.3e},b={:.3e}", f.level, f.a, f.b))
+            .collect();
+        format!(
+            "target {goal} level={} sampling_rate={} predicted_rmse={:.4e} work={:.4e} met={} model={}",
+            self.level,
+            self.rate,
+            self.predicted,
+            self.work,
+            self.met as u8,
+            fits.join(";")
+        )
+    }
+}
+
+/// Root mean square difference of two films' linear premultiplied RGBA.
+pub fn film_rmse(a: &Film, b: &Film) -> f64 {
+    let mut sum = 0.0;
+    for (p, q) in a.rgba.iter().zip(&b.rgba) {
+        for c in 0..4 {
+            let d = p[c] as f64 - q[c] as f64;
+            sum += if d.is_nan() { 1.0 } else { d * d };
+        }
+    }
+    (sum / (a.rgba.len() * 4).max(1) as f64).sqrt()
+}
+
+/// Rates each level is probed at (× the base rate 1).
+const PROBE_RATES: [f64; 3] = [0.5, 1.0, 2.0];
+
+/// Candidate rates 2^(k/2) from 1/2 to 16: never below the lowest probe (the first-order model
+/// does not hold where thin features start to be missed; a coarser level is the cheaper
+/// choice there).
+fn candidates_rates() -> impl Iterator<Item = f64> {
+    (-2..=8).map(|k| 2f64.powf(k as f64 / 2.0))
+}
+
+/// What the scene asks for, checked: `Some((max_error, budget))` when a target is set.
+/// `(max_error, budget)`, exactly one set.
+type Goal = (Option<f64>, Option<f64>);
+
+fn goal(scene: &Scene) -> Result<Option<Goal>, RenderError> {
+    let (e, n) = (scene.max_error, scene.budget);
+    if e.is_none() && n.is_none() {
+        return Ok(None);
+    }
+    let bad = |m: String| Err(RenderError::Scene(m));
+    if e.is_some() && n.is_some() {
+        return bad("max_error and budget: give one target, not both".into());
+    }
+    if let Some(e) = e {
+        if !(e.is_finite() && e > 0.0) {
+            return bad(format!("max_error {e} must be a positive finite RMSE"));
+        }
+    }
+    if let Some(n) = n {
+        if !(n.is_finite() && (1.0..=MAX_BUDGET).contains(&n)) {
+            return bad(format!("budget {n} must be 1 to {MAX_BUDGET:e} work units"));
+        }
+    }
+    if scene.sampling_rate.is_some() || scene.lod.is_some() || scene.lod_bias.is_some() {
+        return bad(
+            "max_error/budget choose sampling_rate and lod themselves: leave those out".into(),
+        );
+    }
+    if scene.mode == Some(Mode::Slice) {
+        return bad("max_error/budget: slice has no sampling rate or level to choose".into());
+    }
+    if scene.layout == Some(Layout::Four) {
+        return bad("max_error/budget apply to one view, not layout four".into());
+    }
+    Ok(Some((e, n)))
+}
+
+/// Calibrates the model on `src` and returns the scene with `lod` and `sampling_rate` set, and
+/// the choice; the scene unchanged and `None` when it sets no target.
+pub fn resolve(
+    src: &dyn BrickSource,
+    scene: &Scene,
+    threads: usize,
+) -> Result<(Scene, Option<Choice>), RenderError> {
+    let Some((max_error, budget)) = goal(scene)? else {
+        return Ok((scene.clone(), None));
+    };
+    let info = src.info();
+    let cap = scene.cache_mb.unwrap_or(1024).saturating_mul(1 << 20);
+    let mut r = Renderer::new(src, threads, cap)?;
+    let [w, h] = scene.size.unwrap_or([512, 512]);
+    let mut probe = scene.clone();
+    probe.max_error = None;
+    probe.budget = None;
+    probe.frames = None;
+    probe.size = Some([(w / 2).max(32.min(w)), (h / 2).max(32.min(h))]);
+    let base = 1.0;
+    let render = |r: &mut Renderer, level: usize, rate: f64| -> Result<Film, RenderError> {
+        let mut s = probe.clone();
+        s.lod = Some(Lod::Level(level));
+        s.sampling_rate = Some(rate);
+        Ok(r.render(&s, 0, 1)?.0)
+    };
+    let reference = render(&mut r, 0, 8.0 * base)?;
+    let mut fits = Vec::new();
+    for level in 0..info.levels.len().min(3) {
+        // least squares of e = a + b·x, x = 1/rate, over the probe rates; a, b ≥ 0
+        let mut pts = Vec::new();
+        for rate in PROBE_RATES {
+            let e = film_rmse(&render(&mut r, level, rate * base)?, &reference);
+            pts.push((1.0 / rate, e));
+        }
+        let n = pts.len() as f64;
+        let (sx, se) = pts.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
+        let (sxx, sxe) = pts
+            .iter()
+            .fold((0.0, 0.0), |(a, b), p| (a + p.0 * p.0, b + p.0 * p.1));
+        let mut b = (n * sxe - sx * se) / (n * sxx - sx * sx);
+        let mut a = (se - b * sx) / n;
+        if b.is_nan() || b < 0.0 {
+            b = 0.0;
+            a = se / n;
+        } else if a < 0.0 {
+            a = 0.0;
+            b = sxe / sxx;
+        }
+        let d = info.levels[level].dims.map(|x| x as f64);
+        fits.push(LevelFit {
+            level,
+            a,
+            b,
+            diagonal: (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
+        });
+    }
+    let pixels = w as f64 * h as f64;
+    let mut all: Vec<(f64, f64, usize, f64)> = Vec::new(); // (work, predicted, level, rate)
+    for f in &fits {
+        for rate in candidates_rates() {
+            all.push((pixels * rate * f.diagonal, f.a + f.b / rate, f.level, rate));
+        }
+    }
+    let pick = match (max_error, budget) {
+        (Some(e), _) => {
+            let met = all
+                .iter()
+                .filter(|c| c.1 <= e)
+                .min_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+            match met {
+                Some(&c) => (c, true),
+                None => (
+                    *all.iter()
+                        .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.total_cmp(&y.0)))
+                        .expect("candidates"),
+                    false,
+                ),
+            }
+        }
+        (None, Some(n)) => {
+            let fit = all
+                .iter()
+                .filter(|c| c.0 <= n)
+                .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.total_cmp(&y.0)));
+            match fit {
+                Some(&c) => (c, true),
+                None => {
+                    let least = all.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
+                    return Err(RenderError::Scene(format!(
+                        "budget {n} work units is below the cheapest setting's {least:.0} \
+                         (pixels × rate × level diagonal; docs/render.md)"
+                    )));
+                }
+            }
+        }
+        (None, None) => unreachable!("goal() returned a target"),
+    };
+    let ((work, predicted, level, rate), met) = pick;
+    let mut out = scene.clone();
+    out.max_error = None;
+    out.budget = None;
+    out.lod = Some(Lod::Level(level));
+    out.sampling_rate = Some(rate);
+    Ok((
+        out,
+        Some(Choice {
+            level,
+            rate,
+            predicted,
+            work,
+            met,
+            fits,
+        }),
+    ))
+}
+
+/// [`resolve`] on a container file.
+pub fn resolve_file(
+    container: &std::path::Path,
+    scene: &Scene,
+    threads: usize,
+) -> Result<(Scene, Option<Choice>), RenderError> {
+    if scene.max_error.is_none() && scene.budget.is_none() {
+        return Ok((scene.clone(), None));
+    }
+    let reader = crate::container::ContainerReader::open(container)
+        .map_err(|e| RenderError::Input(e.with_file(container)))?;
+    let src = ContainerSource::new(reader)?;
+    resolve(&src, scene, threads)
+}
