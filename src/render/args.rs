@@ -72,6 +72,16 @@ pub struct RenderArgs {
     /// Transfer function control point VALUE:R,G,B:OPACITY (repeatable; replaces the preset).
     #[arg(long = "tf-point", value_parser = parse_tf_point, allow_hyphen_values = true)]
     pub tf_point: Vec<ControlPoint>,
+    /// Transfer function from a file: ParaView's exported colour map JSON (.json, with opacity
+    /// `Points`) or a 3D Slicer volume property (.vp). Replaces --tf and --tf-point.
+    #[arg(long, value_name = "FILE")]
+    pub tf_file: Option<PathBuf>,
+    /// How transfer function colours are read: `linear` (light, composited as given) or
+    /// `display` (sRGB-encoded as picked on screen; decoded first, so an opaque colour shows in
+    /// the PNG as its own 8-bit value, as in ParaView/VTK) [default: display with --tf-file,
+    /// linear otherwise].
+    #[arg(long, value_name = "linear|display", value_parser = ["linear", "display"])]
+    pub tf_colors: Option<String>,
     /// Reference distance Δ0 of TF opacities, world units [default: level-0 smallest spacing].
     #[arg(long)]
     pub opacity_unit: Option<f64>,
@@ -432,13 +442,43 @@ impl RenderArgs {
         Ok(())
     }
 
-    /// The scene: the `--scene` file (or the defaults) with every flag applied on top.
+    /// The scene: the `--scene` file (or the defaults) with every flag applied on top, and the
+    /// `--tf-file` points (colours decoded per `--tf-colors`).
     pub fn scene(&self) -> Result<Scene, RenderError> {
         let base = match &self.scene {
             Some(p) => Scene::load(p)?,
             None => Scene::default(),
         };
-        Ok(apply_flags(self, base))
+        let mut s = apply_flags(self, base);
+        let mut display = self.tf_colors.as_deref() == Some("display");
+        if let Some(p) = &self.tf_file {
+            if !self.tf_point.is_empty() || self.tf.is_some() {
+                return Err(RenderError::Scene(
+                    "--tf-file replaces --tf and --tf-point: give one of them".into(),
+                ));
+            }
+            let f = super::tf_file::load(p)
+                .map_err(|e| RenderError::Scene(format!("--tf-file {e}")))?;
+            for n in &f.notes {
+                errln!("volbrick render: --tf-file {}: {n}", p.display());
+            }
+            s.tf.preset = None;
+            s.tf.points = Some(f.points);
+            if s.tf.opacity_unit.is_none() {
+                s.tf.opacity_unit = f.opacity_unit;
+            }
+            display = self.tf_colors.as_deref() != Some("linear");
+        }
+        if display {
+            if let Some(points) = &mut s.tf.points {
+                for p in points {
+                    for c in &mut p.color {
+                        *c = f64::from(crate::compare::raster::srgb_to_linear(*c as f32));
+                    }
+                }
+            }
+        }
+        Ok(s)
     }
 
     /// The container to render: the input itself, or a temporary conversion of it.

@@ -29,6 +29,7 @@ pub mod layout;
 pub mod scene;
 pub mod source;
 pub mod tf;
+pub mod tf_file;
 pub mod volume;
 
 use camera::Camera;
