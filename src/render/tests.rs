@@ -1,5 +1,6 @@
 //! Analytic scenes with closed-form answers.
 
+use super::film::Film;
 use super::scene::*;
 use super::source::{BrickSource, MemoryVolume};
 use super::tf::ControlPoint;

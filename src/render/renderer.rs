@@ -1,0 +1,209 @@
+//! The renderer: one source, a thread pool and a brick cache kept across frames; per frame it
+//! resolves the plan ([`super::plan`]), culls bricks ([`super::cull`]), makes them resident
+//! ([`super::cache`]) and renders the tiles ([`super::tiles`]) pass by pass.
+
+use super::cache::BrickCache;
+use super::film::Film;
+use super::geometry::LevelGeom;
+use super::integrator::{FrameCtx, Integrator};
+use super::plan::slice_level_of;
+use super::plan::FramePlan;
+use super::scene::Scene;
+use super::source::BrickSource;
+use super::stats::FrameStats;
+use super::tiles::{render_tiles, TILE};
+use super::volume::LevelView;
+use super::RenderError;
+
+/// The renderer: a source, a thread pool and a brick cache kept across frames.
+pub struct Renderer<'a> {
+    pub(super) source: &'a dyn BrickSource,
+    pub(super) pool: rayon::ThreadPool,
+    pub(super) cache: BrickCache,
+    pub(super) frame_no: u64,
+    /// Pass counter across all frames (orders uses for the paging policy).
+    pub(super) use_seq: u64,
+    pub(super) geoms: Vec<LevelGeom>,
+}
+
+impl<'a> Renderer<'a> {
+    /// A renderer over `source` using `threads` worker threads (0 = all cores) and a cache of
+    /// `cache_bytes`.
+    pub fn new(
+        source: &'a dyn BrickSource,
+        threads: usize,
+        cache_bytes: u64,
+    ) -> Result<Renderer<'a>, RenderError> {
+        let info = source.info();
+        if info.levels.is_empty() {
+            return Err(RenderError::Invalid("volume has no levels".into()));
+        }
+        if info.ghost < 1 || info.brick_size == 0 {
+            return Err(RenderError::Invalid(format!(
+                "renderer needs ghost ≥ 1 and brick_size > 0 (ghost {}, brick_size {})",
+                info.ghost, info.brick_size
+            )));
+        }
+        let mut geoms = Vec::new();
+        for (i, l) in info.levels.iter().enumerate() {
+            if l.dims.contains(&0) {
+                return Err(RenderError::Invalid(format!(
+                    "level {i} has a zero dimension"
+                )));
+            }
+            for a in 0..3 {
+                let want = l.dims[a].div_ceil(info.brick_size as u64);
+                if want != l.brick_grid[a] as u64 {
+                    return Err(RenderError::Invalid(format!(
+                        "level {i}: brick_grid {:?} does not match dims {:?}",
+                        l.brick_grid, l.dims
+                    )));
+                }
+            }
+            geoms.push(
+                LevelGeom::new(l.dims, l.origin, l.spacing, &info.direction).ok_or_else(|| {
+                    RenderError::Invalid(format!("level {i}: direction·spacing is singular"))
+                })?,
+            );
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| RenderError::Invalid(format!("thread pool: {e}")))?;
+        Ok(Renderer {
+            source,
+            pool,
+            cache: BrickCache::new(cache_bytes),
+            frame_no: 0,
+            use_seq: 0,
+            geoms,
+        })
+    }
+
+    /// Bytes held by the brick cache.
+    pub fn cache_bytes(&self) -> u64 {
+        self.cache.used()
+    }
+
+    /// Geometry of `level` (clamped to the coarsest level).
+    pub fn level_geometry(&self, level: usize) -> &LevelGeom {
+        &self.geoms[level.min(self.geoms.len() - 1)]
+    }
+
+    /// Geometry of the level `scene`'s slice samples (its `slice.index` counts voxels of it).
+    pub fn slice_geometry(&self, scene: &Scene) -> &LevelGeom {
+        &self.geoms[slice_level_of(scene.lod.unwrap_or_default(), self.geoms.len())]
+    }
+
+    /// Renders frame `index` of `frames` (turntable: azimuth advances 360°/frames per frame).
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        index: u32,
+        frames: u32,
+    ) -> Result<(Film, FrameStats), RenderError> {
+        let start = std::time::Instant::now();
+        let turn = if frames > 1 {
+            index as f64 / frames as f64
+        } else {
+            0.0
+        };
+        let mut plan = self.plan(scene, turn)?;
+        let mut st = FrameStats {
+            level: plan.level,
+            ..Default::default()
+        };
+        plan.integrator.prepare(plan.ratio);
+        let level = plan.level;
+        let needed = self.needed(&plan, level, &mut st)?;
+        // Over the cap the frame is paged (`tile_groups`) at the level the footprint chose: the
+        // cap costs time, never accuracy.
+        let paged = self.working_set_bytes(level, &needed) > self.cache.cap;
+        self.frame_no += 1;
+        let [w, h] = plan.size;
+        let groups = if paged {
+            self.tile_groups(&plan, level, &needed)?
+        } else {
+            vec![((0..w.div_ceil(TILE) * h.div_ceil(TILE)).collect(), needed)]
+        };
+        st.passes = groups.len() as u64;
+        let mut film = Film::empty(w, h);
+        let mut load_time = start.elapsed();
+        for (tiles, bricks) in &groups {
+            let t = std::time::Instant::now();
+            let view = self.pass_view(&plan, level, bricks, &mut st)?;
+            load_time += t.elapsed();
+            let ctx = FrameCtx {
+                view: &view,
+                camera: &plan.camera,
+                clips: &plan.clips,
+                step: plan.step,
+                ratio: plan.ratio,
+                epsilon: plan.epsilon,
+                skip: plan.skip,
+                batch: plan.simd && batch_ok(&view) && plan.integrator.batch_eligible(&view),
+            };
+            st.simd |= ctx.batch;
+            st.rays += render_tiles(
+                &self.pool,
+                &plan.integrator,
+                &ctx,
+                plan.jitter,
+                tiles,
+                &mut film,
+            );
+        }
+        st.touched = groups
+            .iter()
+            .flat_map(|g| g.1.iter())
+            .collect::<std::collections::HashSet<_>>()
+            .len() as u64;
+        st.load_millis = load_time.as_millis() as u64;
+        film.composite_background(plan.background);
+        st.cache_bytes = self.cache.used;
+        st.millis = start.elapsed().as_millis() as u64;
+        Ok((film, st))
+    }
+
+    /// Loads one pass's bricks and builds its level view (with the empty-cell tables when
+    /// skipping).
+    fn pass_view(
+        &mut self,
+        plan: &FramePlan,
+        level: usize,
+        needed: &[[u32; 3]],
+        st: &mut FrameStats,
+    ) -> Result<LevelView, RenderError> {
+        let mut view = self.load(level, needed, st)?;
+        if plan.skip && !matches!(plan.integrator, Integrator::Slice { .. }) {
+            let integ = &plan.integrator;
+            view.build_occupancy(Some(&|mn, mx| integ.brick_may_contribute(mn, mx)));
+        }
+        Ok(view)
+    }
+}
+
+/// Whether this CPU runs the 8-wide path ([`super::batch`]).
+pub(crate) fn batch_ok_on_this_cpu() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        super::batch::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether the 8-wide path ([`super::batch`]) runs on this CPU for `view`.
+fn batch_ok(view: &LevelView) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        batch_ok_on_this_cpu() && super::batch::view_ok(view)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = view;
+        false
+    }
+}
