@@ -1,8 +1,7 @@
 //! Which bricks a frame needs: those inside the view frustum and clip planes (or meeting the
 //! slice plane) that can contribute under the transfer function / isovalue.
 
-use super::geometry::{cross, dot, sub, LevelGeom, V3};
-use super::integrator::Integrator;
+use super::geometry::{LevelGeom, V3};
 use super::plan::FramePlan;
 use super::stats::FrameStats;
 use super::{RenderError, Renderer};
@@ -38,23 +37,7 @@ impl Renderer<'_> {
             for j in 0..grid[1] as i64 {
                 for i in 0..grid[0] as i64 {
                     let corners = lookup_box_corners(g, b, [i as u32, j as u32, k as u32]);
-                    let culled = match &plan.integrator {
-                        Integrator::Slice { plane, .. } => {
-                            let nrm = cross(plane.du, plane.dv);
-                            let s: Vec<f64> = corners
-                                .iter()
-                                .map(|&c| dot(sub(c, plane.origin), nrm))
-                                .collect();
-                            s.iter().all(|&x| x > 0.0) || s.iter().all(|&x| x < 0.0)
-                        }
-                        _ => {
-                            plan.camera.all_outside(&corners)
-                                || plan
-                                    .clips
-                                    .iter()
-                                    .any(|&(n, off)| corners.iter().all(|&c| dot(n, c) > off))
-                        }
-                    };
+                    let culled = plan.integrator.culls(&plan.camera, &plan.clips, &corners);
                     if culled {
                         st.culled += 1;
                         continue;
@@ -81,7 +64,7 @@ impl Renderer<'_> {
                                 }
                             }
                         }
-                        if !plan.integrator.brick_may_contribute(mn, mx) {
+                        if !plan.integrator.may_contribute(mn, mx) {
                             st.skipped_empty += 1;
                             continue;
                         }

@@ -146,6 +146,18 @@ pub fn ray_box(o: V3, d: V3, lo: V3, hi: V3) -> (f64, f64) {
     (t0, t1)
 }
 
+/// `ceil(x)` as an integer without a libm call (x clamped to ±1e18 first, far beyond any ray).
+#[inline(always)]
+pub fn ceil_i64(x: f64) -> i64 {
+    let x = x.clamp(-1e18, 1e18);
+    let i = x as i64;
+    if (i as f64) < x {
+        i + 1
+    } else {
+        i
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

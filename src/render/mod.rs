@@ -1,16 +1,19 @@
-//! The offline CPU renderer behind `volbrick render`.
+//! The offline CPU renderer behind `volbrick render`, along pbrt's lines.
 //!
-//! Roles as in pbrt: a [`camera::Camera`] makes rays, a deterministic per-pixel sampler gives
-//! each pixel its ray-start jitter, an [`integrator::Integrator`] (one enum variant per mode)
-//! decides what happens along a ray, and the [`film::Film`] collects pixels and writes PNG/EXR.
-//! Tiling and rayon parallelism live once in [`Renderer::render`]. Every pixel is computed
-//! independently with no reduction across threads, so images are bit-identical for any thread
-//! count.
+//! Per frame: [`plan`] resolves the scene into a [`FramePlan`] (camera, level of detail,
+//! [`plan::Integrator`], sampling), [`cull`] picks the bricks the frame needs (inside the view
+//! frustum and clip planes, or meeting the slice plane, and able to contribute under the
+//! transfer function / isovalue), [`cache`] makes them resident under a byte cap (paging the
+//! frame into passes over groups of tiles when they do not fit), and [`tiles`] renders the
+//! 16×16 tiles in parallel with rayon, dispatching once per pass on the mode, the voxel type
+//! ([`voxel`]) and the sample kernel. The [`film::Film`] collects the pixels and writes PNG/EXR.
 //!
-//! Per frame the renderer picks one level (LoD from the screen-space footprint), decides which
-//! bricks the frame needs (inside the view frustum and clip planes, and able to contribute under
-//! the transfer function / isovalue), loads the missing ones through a byte-capped cache, then
-//! renders from the resident bricks only.
+//! Along a ray: the [`camera::Camera`] makes it, the [`sampler`] gives its jitter, the marcher
+//! ([`march`]) walks it through the resident bricks in batches of up to eight samples, the
+//! kernel ([`kernel`]: scalar or AVX2, the same bits) computes their values and gradients, and
+//! the mode's fold ([`integrators`], one file per mode) turns them into the pixel. `slice`
+//! casts no rays ([`slice`]). Every pixel is computed independently with no reduction across
+//! threads, so images are bit-identical for any thread count.
 //!
 //! Voxel values are component 0 converted to f32. NaN voxels are transparent: a sample whose
 //! trilinear stencil has a NaN with non-zero weight is skipped by every mode.
@@ -18,8 +21,6 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod args;
-#[cfg(target_arch = "x86_64")]
-pub mod batch;
 pub mod cache;
 pub mod camera;
 pub mod container;
@@ -27,26 +28,31 @@ pub mod cull;
 pub mod error;
 pub mod film;
 pub mod geometry;
-pub mod integrator;
+pub mod integrators;
+pub mod kernel;
 pub mod layout;
+pub mod march;
 pub mod plan;
 pub mod renderer;
 pub mod sampler;
 pub mod scene;
+pub mod shading;
+pub mod slice;
 pub mod source;
 pub mod stats;
 pub mod tf;
 pub mod tf_file;
 pub mod tiles;
 pub mod volume;
+pub mod voxel;
 
 #[cfg(test)]
 use cache::evict_rank;
 pub use cache::BrickCache;
 pub use error::RenderError;
-pub use plan::{FramePlan, MAX_FRAMES};
 #[cfg(test)]
-pub(crate) use renderer::batch_ok_on_this_cpu;
+pub(crate) use kernel::simd_available as batch_ok_on_this_cpu;
+pub use plan::{FramePlan, MAX_FRAMES};
 pub use renderer::Renderer;
 pub use sampler::pixel_jitter;
 #[cfg(test)]

@@ -3,10 +3,15 @@
 
 use super::camera::Camera;
 use super::film;
-use super::geometry::{add, cross, dot, length, normalize, scale, sub, V3};
-use super::integrator::{Integrator, Light, Shading, SlicePlane};
-use super::scene::{Lod, Mode, Projection, Scene, SliceOrientation};
-use super::tf;
+use super::geometry::{add, dot, length, normalize, scale, sub, V3};
+use super::integrators::{
+    clearview::ClearView, dvr::Dvr, iso::Iso, mip::Mip, tf2d::Tf2d, RayIntegrator,
+};
+use super::scene::{Lod, Mode, Projection, Scene};
+use super::shading::{Light, Shading};
+use super::slice::{self, Slice};
+use super::tf::{self, TfLut};
+use super::volume::LevelView;
 use super::{RenderError, Renderer};
 
 /// Everything resolved for one frame.
@@ -35,6 +40,84 @@ pub struct FramePlan {
     pub background: [f64; 4],
     /// Image size.
     pub size: [u32; 2],
+}
+
+/// The frame's mode: a ray integrator ([`super::integrators`], one file each) or the slice
+/// ([`super::slice`], no rays). A new ray mode is its file plus one variant here and its line
+/// in [`for_each_mode!`].
+#[derive(Debug, Clone)]
+pub enum Integrator {
+    /// Emission–absorption with a 1D TF.
+    Dvr(Dvr),
+    /// Emission–absorption with a 2D TF.
+    Tf2d(Tf2d),
+    /// First hit of an isovalue.
+    Iso(Iso),
+    /// Context + focus isosurfaces.
+    ClearView(ClearView),
+    /// Maximum intensity projection.
+    Mip(Mip),
+    /// A slice sampled on a plane.
+    Slice(Slice),
+}
+
+/// `for_each_mode!(integrator, i => ray_expr, s => slice_expr)`: `ray_expr` with `i` bound to
+/// the ray integrator (a different type in each arm), or `slice_expr` with `s` the slice.
+macro_rules! for_each_mode {
+    ($integ:expr, $i:ident => $ray:expr, $s:ident => $slice:expr) => {
+        match $integ {
+            $crate::render::plan::Integrator::Dvr($i) => $ray,
+            $crate::render::plan::Integrator::Tf2d($i) => $ray,
+            $crate::render::plan::Integrator::Iso($i) => $ray,
+            $crate::render::plan::Integrator::ClearView($i) => $ray,
+            $crate::render::plan::Integrator::Mip($i) => $ray,
+            $crate::render::plan::Integrator::Slice($s) => $slice,
+        }
+    };
+}
+pub(crate) use for_each_mode;
+
+/// [`RayIntegrator::EMPTY_WITHOUT_SAMPLES`] of `I`.
+fn empty_without_samples<I: RayIntegrator>(_: &I) -> bool {
+    I::EMPTY_WITHOUT_SAMPLES
+}
+
+impl Integrator {
+    /// Whether a brick with core-neighbourhood value range `[min, max]` can change a pixel.
+    pub fn may_contribute(&self, min: f64, max: f64) -> bool {
+        if min > max {
+            return false; // all NaN: transparent under every mode
+        }
+        for_each_mode!(self, i => i.may_contribute(min, max), _s => true)
+    }
+
+    /// Whether the 8-wide kernel may sample this mode on `view`.
+    pub fn simd_eligible(&self, view: &LevelView) -> bool {
+        for_each_mode!(self, i => i.simd_eligible(view), _s => false)
+    }
+
+    /// Whether the mode casts rays (every mode but `slice`).
+    pub fn casts_rays(&self) -> bool {
+        for_each_mode!(self, _i => true, _s => false)
+    }
+
+    /// Whether a ray without samples gives the empty pixel (`slice`: no rays, so no).
+    pub fn empty_without_samples(&self) -> bool {
+        for_each_mode!(self, i => empty_without_samples(i), _s => false)
+    }
+
+    /// Whether a brick whose lookup box has world corners `corners` is culled: outside the view
+    /// frustum or a clip plane (`camera`, `clips`), or, for a slice, off its plane.
+    pub fn culls(&self, camera: &Camera, clips: &[(V3, f64)], corners: &[V3; 8]) -> bool {
+        for_each_mode!(
+            self,
+            _i => camera.all_outside(corners)
+                || clips
+                    .iter()
+                    .any(|&(n, off)| corners.iter().all(|&c| dot(n, c) > off)),
+            s => s.culls(corners)
+        )
+    }
 }
 
 /// Most turntable frames one render writes (`--frames`, `frames`): a bound on a user-set count;
@@ -107,86 +190,9 @@ impl Renderer<'_> {
         let mut slice_plane = None;
         let mut slice_level = 0usize;
         if mode == Mode::Slice {
-            slice_level = slice_level_of(lod_sel, nlev);
-            let g = &self.geoms[slice_level];
-            let n: V3 = std::array::from_fn(|a| g.dims[a] as f64);
-            let ori = scene.slice.orientation.unwrap_or_default();
-            let (plane, dflt) = match ori {
-                SliceOrientation::Arbitrary => {
-                    let p = scene.slice.point.unwrap_or(centre);
-                    let nn = normalize(scene.slice.normal.unwrap_or([0.0, 0.0, 1.0]))
-                        .ok_or_else(|| serr("slice normal is zero".into()))?;
-                    let u = normalize(cross(nn, [0.0, 0.0, 1.0]))
-                        .or_else(|| normalize(cross([0.0, 1.0, 0.0], nn)))
-                        .ok_or_else(|| serr("slice normal".into()))?;
-                    let u = if dot(u, [1.0, 0.0, 0.0]) < 0.0 {
-                        scale(u, -1.0)
-                    } else {
-                        u
-                    };
-                    let v = cross(nn, u);
-                    let v = if dot(v, [0.0, 0.0, 1.0]) > 0.0 {
-                        scale(v, -1.0)
-                    } else {
-                        v
-                    };
-                    let corners = g.box_corners([-0.5; 3], std::array::from_fn(|a| n[a] - 0.5));
-                    let hu = corners
-                        .iter()
-                        .map(|&c| dot(sub(c, p), u).abs())
-                        .fold(0.0, f64::max);
-                    let hv = corners
-                        .iter()
-                        .map(|&c| dot(sub(c, p), v).abs())
-                        .fold(0.0, f64::max);
-                    let h = g.min_spacing();
-                    let dw = ((2.0 * hu / h).ceil() as u32).clamp(1, 4096);
-                    let dh = ((2.0 * hv / h).ceil() as u32).clamp(1, 4096);
-                    let [w, hgt] = size.unwrap_or([dw, dh]);
-                    let du = scale(u, 2.0 * hu / w as f64);
-                    let dv = scale(v, 2.0 * hv / hgt as f64);
-                    let o = add(p, add(scale(u, -hu), scale(v, -hv)));
-                    let o = add(o, add(scale(du, 0.5), scale(dv, 0.5)));
-                    (SlicePlane { origin: o, du, dv }, [dw, dh])
-                }
-                _ => {
-                    // (image-right axis, image-down axis, normal axis, flip down axis)
-                    let (a, b, c, flip) = match ori {
-                        SliceOrientation::Axial => (0, 1, 2, false),
-                        SliceOrientation::Coronal => (0, 2, 1, true),
-                        _ => (1, 2, 0, true),
-                    };
-                    let idx = scene.slice.index.unwrap_or(((n[c] - 1.0) / 2.0).floor());
-                    if !(0.0..=n[c] - 1.0).contains(&idx) {
-                        return Err(serr(format!(
-                            "slice.index {idx} is outside the volume: level {slice_level} has {} \
-                             voxels along the slice normal (0 to {})",
-                            n[c],
-                            n[c] - 1.0
-                        )));
-                    }
-                    let dflt = [g.dims[a].min(8192) as u32, g.dims[b].min(8192) as u32];
-                    let [w, hgt] = size.unwrap_or(dflt);
-                    // pixel centre i ↦ index (i + 0.5)·n/W − 0.5
-                    let mut p0 = [0.0; 3];
-                    p0[c] = idx;
-                    p0[a] = 0.5 * n[a] / w as f64 - 0.5;
-                    let mut pu = [0.0; 3];
-                    pu[a] = n[a] / w as f64;
-                    let mut pv = [0.0; 3];
-                    if flip {
-                        p0[b] = n[b] - 0.5 - 0.5 * n[b] / hgt as f64;
-                        pv[b] = -n[b] / hgt as f64;
-                    } else {
-                        p0[b] = 0.5 * n[b] / hgt as f64 - 0.5;
-                        pv[b] = n[b] / hgt as f64;
-                    }
-                    let o = g.world(p0);
-                    let du = sub(g.world(add(p0, pu)), o);
-                    let dv = sub(g.world(add(p0, pv)), o);
-                    (SlicePlane { origin: o, du, dv }, dflt)
-                }
-            };
+            slice_level = slice::level_of(lod_sel, nlev);
+            let (plane, dflt) =
+                slice::plane(scene, &self.geoms[slice_level], slice_level, centre, size)?;
             size = Some(size.unwrap_or(dflt));
             slice_plane = Some(plane);
         }
@@ -255,61 +261,22 @@ impl Renderer<'_> {
             None => [vlo, vhi],
         };
         let iso_default = tf::default_isovalue(info);
-        let integrator = match mode {
-            Mode::Dvr => {
-                let t = match (&scene.tf.points, &scene.tf.preset) {
-                    (Some(p), _) => tf::Tf1d::new(p.clone()).map_err(serr)?,
-                    (None, Some(name)) => tf::Tf1d::preset(name, info).map_err(serr)?,
-                    (None, None) => tf::default_tf(info),
-                };
-                Integrator::Dvr {
-                    tf: t,
-                    shading: shade_opt,
-                    lut: None,
-                }
+        // the parts that can fail, in the order they are reported
+        let tf1d = match mode {
+            Mode::Dvr => Some(match (&scene.tf.points, &scene.tf.preset) {
+                (Some(p), _) => tf::Tf1d::new(p.clone()).map_err(serr)?,
+                (None, Some(name)) => tf::Tf1d::preset(name, info).map_err(serr)?,
+                (None, None) => tf::default_tf(info),
+            }),
+            _ => None,
+        };
+        let nearest = match scene.slice.interpolation.as_deref() {
+            None | Some("linear") => false,
+            Some("nearest") => true,
+            Some(o) if mode == Mode::Slice => {
+                return Err(serr(format!("slice interpolation `{o}` (nearest|linear)")))
             }
-            Mode::Tf2d => Integrator::Tf2d {
-                tf: match &scene.tf2d {
-                    Some(wg) => tf::Tf2d {
-                        widgets: wg.clone(),
-                    },
-                    None => tf::Tf2d::from_histogram(info),
-                },
-                shading: shade_opt,
-            },
-            Mode::Iso => Integrator::Iso {
-                iso: scene.isovalue.unwrap_or(iso_default),
-                color: scene.iso_color.unwrap_or([0.85, 0.85, 0.8]),
-                shading,
-            },
-            Mode::Clearview => {
-                let cv = &scene.clearview;
-                let (dc, df) = tf::default_clearview_isos(info);
-                let ctx_iso = cv.context_iso.unwrap_or(dc);
-                let foc_iso = cv.focus_iso.unwrap_or(df);
-                Integrator::ClearView {
-                    context_iso: ctx_iso,
-                    focus_iso: foc_iso,
-                    focus_point: cv.focus_point.unwrap_or(centre),
-                    lens_radius: cv.lens_radius.unwrap_or(0.5 * radius),
-                    curvature_weight: cv.curvature_weight.unwrap_or(0.3),
-                    context_color: cv.context_color.unwrap_or([0.9, 0.7, 0.6]),
-                    focus_color: cv.focus_color.unwrap_or([0.95, 0.95, 0.85]),
-                    shading,
-                }
-            }
-            Mode::Mip => Integrator::Mip { window },
-            Mode::Slice => Integrator::Slice {
-                plane: slice_plane.ok_or_else(|| serr("slice plane".into()))?,
-                window,
-                nearest: match scene.slice.interpolation.as_deref() {
-                    None | Some("linear") => false,
-                    Some("nearest") => true,
-                    Some(o) => {
-                        return Err(serr(format!("slice interpolation `{o}` (nearest|linear)")))
-                    }
-                },
-            },
+            Some(_) => false,
         };
         let clips = scene
             .clip_planes
@@ -329,6 +296,51 @@ impl Renderer<'_> {
         if d0.is_nan() || d0 <= 0.0 {
             return Err(serr("tf.opacity_unit must be > 0".into()));
         }
+        let ratio = step / d0;
+        let integrator = match mode {
+            Mode::Dvr => {
+                let tf = tf1d.ok_or_else(|| serr("dvr transfer function".into()))?;
+                Integrator::Dvr(Dvr {
+                    lut: TfLut::new(&tf, ratio),
+                    tf,
+                    shading: shade_opt,
+                })
+            }
+            Mode::Tf2d => Integrator::Tf2d(Tf2d {
+                tf: match &scene.tf2d {
+                    Some(wg) => tf::Tf2d {
+                        widgets: wg.clone(),
+                    },
+                    None => tf::Tf2d::from_histogram(info),
+                },
+                shading: shade_opt,
+            }),
+            Mode::Iso => Integrator::Iso(Iso {
+                iso: scene.isovalue.unwrap_or(iso_default),
+                color: scene.iso_color.unwrap_or([0.85, 0.85, 0.8]),
+                shading,
+            }),
+            Mode::Clearview => {
+                let cv = &scene.clearview;
+                let (dc, df) = tf::default_clearview_isos(info);
+                Integrator::ClearView(ClearView {
+                    context_iso: cv.context_iso.unwrap_or(dc),
+                    focus_iso: cv.focus_iso.unwrap_or(df),
+                    focus_point: cv.focus_point.unwrap_or(centre),
+                    lens_radius: cv.lens_radius.unwrap_or(0.5 * radius),
+                    curvature_weight: cv.curvature_weight.unwrap_or(0.3),
+                    context_color: cv.context_color.unwrap_or([0.9, 0.7, 0.6]),
+                    focus_color: cv.focus_color.unwrap_or([0.95, 0.95, 0.85]),
+                    shading,
+                })
+            }
+            Mode::Mip => Integrator::Mip(Mip { window }),
+            Mode::Slice => Integrator::Slice(Slice {
+                plane: slice_plane.ok_or_else(|| serr("slice plane".into()))?,
+                window,
+                nearest,
+            }),
+        };
         let epsilon = scene.early_termination.unwrap_or(1e-3);
         let background = scene.background.unwrap_or([0.0, 0.0, 0.0, 1.0]);
         Ok(FramePlan {
@@ -337,7 +349,7 @@ impl Renderer<'_> {
             level,
             clips,
             step,
-            ratio: step / d0,
+            ratio,
             epsilon,
             skip: scene.empty_space_skipping.unwrap_or(true),
             jitter: scene.jitter.unwrap_or(true),
@@ -345,15 +357,6 @@ impl Renderer<'_> {
             background,
             size: [w, h],
         })
-    }
-}
-
-/// The level a slice samples: a fixed `lod` (clamped to the `levels` of the pyramid), else
-/// level 0.
-pub(super) fn slice_level_of(lod: Lod, levels: usize) -> usize {
-    match lod {
-        Lod::Level(n) => n.min(levels - 1),
-        Lod::Auto => 0,
     }
 }
 

@@ -5,13 +5,14 @@
 use super::cache::BrickCache;
 use super::film::Film;
 use super::geometry::LevelGeom;
-use super::integrator::{FrameCtx, Integrator};
-use super::plan::slice_level_of;
+use super::integrators::FrameCtx;
+use super::kernel::simd_ok;
 use super::plan::FramePlan;
 use super::scene::Scene;
+use super::slice;
 use super::source::BrickSource;
 use super::stats::FrameStats;
-use super::tiles::{render_tiles, TILE};
+use super::tiles::{render_pass, TILE};
 use super::volume::LevelView;
 use super::RenderError;
 
@@ -92,7 +93,7 @@ impl<'a> Renderer<'a> {
 
     /// Geometry of the level `scene`'s slice samples (its `slice.index` counts voxels of it).
     pub fn slice_geometry(&self, scene: &Scene) -> &LevelGeom {
-        &self.geoms[slice_level_of(scene.lod.unwrap_or_default(), self.geoms.len())]
+        &self.geoms[slice::level_of(scene.lod.unwrap_or_default(), self.geoms.len())]
     }
 
     /// Renders frame `index` of `frames` (turntable: azimuth advances 360°/frames per frame).
@@ -108,12 +109,11 @@ impl<'a> Renderer<'a> {
         } else {
             0.0
         };
-        let mut plan = self.plan(scene, turn)?;
+        let plan = self.plan(scene, turn)?;
         let mut st = FrameStats {
             level: plan.level,
             ..Default::default()
         };
-        plan.integrator.prepare(plan.ratio);
         let level = plan.level;
         let needed = self.needed(&plan, level, &mut st)?;
         // Over the cap the frame is paged (`tile_groups`) at the level the footprint chose: the
@@ -141,10 +141,10 @@ impl<'a> Renderer<'a> {
                 ratio: plan.ratio,
                 epsilon: plan.epsilon,
                 skip: plan.skip,
-                batch: plan.simd && batch_ok(&view) && plan.integrator.batch_eligible(&view),
+                batch: plan.simd && simd_ok(&view) && plan.integrator.simd_eligible(&view),
             };
             st.simd |= ctx.batch;
-            st.rays += render_tiles(
+            st.rays += render_pass(
                 &self.pool,
                 &plan.integrator,
                 &ctx,
@@ -175,35 +175,10 @@ impl<'a> Renderer<'a> {
         st: &mut FrameStats,
     ) -> Result<LevelView, RenderError> {
         let mut view = self.load(level, needed, st)?;
-        if plan.skip && !matches!(plan.integrator, Integrator::Slice { .. }) {
+        if plan.skip && plan.integrator.casts_rays() {
             let integ = &plan.integrator;
-            view.build_occupancy(Some(&|mn, mx| integ.brick_may_contribute(mn, mx)));
+            view.build_occupancy(Some(&|mn, mx| integ.may_contribute(mn, mx)));
         }
         Ok(view)
-    }
-}
-
-/// Whether this CPU runs the 8-wide path ([`super::batch`]).
-pub(crate) fn batch_ok_on_this_cpu() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        super::batch::available()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
-/// Whether the 8-wide path ([`super::batch`]) runs on this CPU for `view`.
-fn batch_ok(view: &LevelView) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        batch_ok_on_this_cpu() && super::batch::view_ok(view)
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = view;
-        false
     }
 }

@@ -3,8 +3,11 @@
 
 use super::film::Film;
 use super::geometry::V3;
-use super::integrator::{FrameCtx, Integrator, PixelOut};
+use super::integrators::{trace, FrameCtx, PixelOut, RayIntegrator};
+use super::kernel::scalar::Scalar;
+use super::plan::{for_each_mode, Integrator};
 use super::sampler::pixel_jitter;
+use super::voxel::{with_voxel_type, Voxel};
 use rayon::prelude::*;
 
 /// Edge of the square pixel tiles a frame is rendered (and paged) in.
@@ -29,12 +32,8 @@ fn sampled_screen_rect(integ: &Integrator, ctx: &FrameCtx) -> Option<[f64; 4]> {
     if !ctx.skip {
         return None; // no empty-space skipping: every ray is traced (the reference it is tested against)
     }
-    match integ {
-        Integrator::Dvr { .. }
-        | Integrator::Tf2d { .. }
-        | Integrator::Iso { .. }
-        | Integrator::ClearView { .. } => {}
-        Integrator::Mip { .. } | Integrator::Slice { .. } => return None,
+    if !integ.empty_without_samples() {
+        return None;
     }
     let Some((lo, hi)) = ctx.view.occ_box else {
         return Some(empty);
@@ -58,13 +57,13 @@ fn sampled_screen_rect(integ: &Integrator, ctx: &FrameCtx) -> Option<[f64; 4]> {
 /// ([`sampled_screen_rect`]) are not traced: they keep the empty pixel `film` starts with
 /// (every tile belongs to one pass), which is what their rays would give. Returns the number
 /// of pixels traced.
-pub(super) fn render_tiles(
+fn render_tiles(
     pool: &rayon::ThreadPool,
-    integ: &Integrator,
-    ctx: &FrameCtx,
+    rect: Option<[f64; 4]>,
     jitter: bool,
     tiles: &[u32],
     film: &mut Film,
+    pixel: impl Fn(f64, f64, f64) -> PixelOut + Sync,
 ) -> u64 {
     let (w, h) = (film.width, film.height);
     let tx = w.div_ceil(TILE);
@@ -72,7 +71,6 @@ pub(super) fn render_tiles(
         let (x0, y0) = ((t % tx) * TILE, (t / tx) * TILE);
         (x0, y0, (x0 + TILE).min(w), (y0 + TILE).min(h))
     };
-    let rect = sampled_screen_rect(integ, ctx);
     // None: a tile left untraced (the film already holds the empty pixel there)
     let px: Vec<Option<Vec<PixelOut>>> = pool.install(|| {
         tiles
@@ -94,7 +92,7 @@ pub(super) fn render_tiles(
                 for y in y0..y1 {
                     for x in x0..x1 {
                         let u = if jitter { pixel_jitter(x, y) } else { 0.5 };
-                        out.push(integ.li(ctx, x as f64 + 0.5, y as f64 + 0.5, u));
+                        out.push(pixel(x as f64 + 0.5, y as f64 + 0.5, u));
                     }
                 }
                 Some(out)
@@ -119,4 +117,57 @@ pub(super) fn render_tiles(
         }
     }
     rays
+}
+
+/// Renders the listed tiles of one pass under `integ` into `film` (see [`render_tiles`]),
+/// dispatching once on the mode, the voxel type and the kernel.
+pub(super) fn render_pass(
+    pool: &rayon::ThreadPool,
+    integ: &Integrator,
+    ctx: &FrameCtx,
+    jitter: bool,
+    tiles: &[u32],
+    film: &mut Film,
+) -> u64 {
+    let rect = sampled_screen_rect(integ, ctx);
+    render_tiles(pool, rect, jitter, tiles, film, pixel_fn(integ, ctx))
+}
+
+/// The frame's per-pixel function: dispatches once on the mode, the voxel type and the kernel.
+fn pixel_fn<'a>(
+    integ: &'a Integrator,
+    ctx: &'a FrameCtx<'a>,
+) -> Box<dyn Fn(f64, f64, f64) -> PixelOut + Sync + 'a> {
+    for_each_mode!(integ, i => ray_pixel_fn(i, ctx), s => Box::new(move |x, y, _| s.pixel(ctx, x, y)))
+}
+
+/// [`pixel_fn`] of a ray integrator: the voxel type every brick of the level holds (f32 when
+/// none is resident: such rays take no sample).
+fn ray_pixel_fn<'a, I: RayIntegrator>(
+    integ: &'a I,
+    ctx: &'a FrameCtx<'a>,
+) -> Box<dyn Fn(f64, f64, f64) -> PixelOut + Sync + 'a> {
+    match ctx.view.voxel_kind() {
+        Some(v) => with_voxel_type!(v, T, _v => typed_pixel_fn::<T, I>(integ, ctx)),
+        None => typed_pixel_fn::<f32, I>(integ, ctx),
+    }
+}
+
+/// [`pixel_fn`] for voxel type `T`: the 8-wide kernel when the frame uses it, else the scalar
+/// one.
+fn typed_pixel_fn<'a, T: Voxel, I: RayIntegrator>(
+    integ: &'a I,
+    ctx: &'a FrameCtx<'a>,
+) -> Box<dyn Fn(f64, f64, f64) -> PixelOut + Sync + 'a> {
+    #[cfg(target_arch = "x86_64")]
+    if ctx.batch {
+        if let Some(k) = super::kernel::avx2::Avx2::new(ctx.view) {
+            return Box::new(move |x, y, u| {
+                // SAFETY: `k` exists only on a CPU with AVX2
+                unsafe { super::integrators::trace_avx2::<T, I>(&k, integ, ctx, x, y, u) }
+            });
+        }
+    }
+    let k = Scalar::new(ctx.view);
+    Box::new(move |x, y, u| trace::<T, _, I>(&k, integ, ctx, x, y, u))
 }

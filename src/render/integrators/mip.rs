@@ -1,0 +1,86 @@
+//! `mip`: maximum intensity projection through a window.
+
+use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator};
+use crate::render::kernel::{Batch, Cur, Kernel, Ray};
+use crate::render::volume::LevelView;
+use crate::render::voxel::Voxel;
+
+/// Maximum intensity projection with a window `[lo, hi]`.
+#[derive(Debug, Clone)]
+pub struct Mip {
+    /// Window.
+    pub window: [f64; 2],
+}
+
+/// One ray of [`Mip`]: the largest value so far and where it first occurred.
+pub struct MipRay {
+    best: f32,
+    bt: f64,
+}
+
+impl RayIntegrator for Mip {
+    type State<'s> = MipRay;
+    /// A ray through the level box gives opaque black even without samples.
+    const EMPTY_WITHOUT_SAMPLES: bool = false;
+
+    fn may_contribute(&self, _min: f64, max: f64) -> bool {
+        max > self.window[0]
+    }
+
+    fn simd_eligible(&self, view: &LevelView) -> bool {
+        view.voxel_kind().is_some()
+    }
+
+    #[inline(always)]
+    fn start(&self, _ctx: &FrameCtx, _ray: &PixelRay) -> MipRay {
+        MipRay {
+            best: f32::NEG_INFINITY,
+            bt: f64::INFINITY,
+        }
+    }
+
+    #[inline(always)]
+    fn fold<T: Voxel, K: Kernel<T>>(
+        &self,
+        st: &mut MipRay,
+        _ctx: &FrameCtx,
+        kern: &K,
+        b: &Batch<K::Stencil>,
+        _c: &Cur<T>,
+        _r: &Ray,
+    ) -> bool {
+        // the batch maximum over its kept lanes; when it beats the running maximum, its first
+        // lane is where a one-by-one scan with `v > best` ends up
+        let (mx, j) = kern.kept_max(b);
+        if mx > st.best {
+            st.best = mx;
+            st.bt = b.t[j];
+        }
+        true
+    }
+
+    #[inline(always)]
+    fn finish(&self, st: MipRay, _ctx: &FrameCtx, ray: &PixelRay) -> PixelOut {
+        let (t0, t1) = ray.iv;
+        if t0.is_nan() || t1.is_nan() || t0 > t1 {
+            return PixelOut::EMPTY;
+        }
+        let window = self.window;
+        let w = (window[1] - window[0]).max(f64::MIN_POSITIVE);
+        let gval = if st.best.is_finite() {
+            ((st.best as f64 - window[0]) / w).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let g = gval as f32;
+        PixelOut {
+            rgba: [g, g, g, 1.0],
+            depth: if gval > 0.0 {
+                st.bt as f32
+            } else {
+                f32::INFINITY
+            },
+            value: if gval > 0.0 { st.best } else { f32::NAN },
+        }
+    }
+}

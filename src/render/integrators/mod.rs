@@ -1,0 +1,242 @@
+//! Integrators: what happens along one ray. Each mode is one file implementing
+//! [`RayIntegrator`], which is only its fold over the sample batches the marcher
+//! ([`super::march`]) yields, plus what it makes of the result; the ray set-up and the choice
+//! of kernel are shared ([`trace`]). Slices cast no rays ([`super::slice`]).
+
+pub mod clearview;
+pub mod dvr;
+pub mod iso;
+pub mod mip;
+pub mod tf2d;
+
+use super::camera::Camera;
+use super::geometry::{dot, ray_box, V3};
+use super::kernel::{Batch, Cur, Kernel, Ray};
+use super::march::march;
+use super::scene::Projection;
+use super::volume::LevelView;
+use super::voxel::Voxel;
+
+/// Result for one pixel: premultiplied linear RGBA, depth (world distance from the eye, +inf
+/// when nothing was hit) and the scalar the mode measured (mip maximum, slice value; NaN else).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PixelOut {
+    /// Premultiplied RGBA.
+    pub rgba: [f32; 4],
+    /// Depth.
+    pub depth: f32,
+    /// Measured scalar.
+    pub value: f32,
+}
+
+impl PixelOut {
+    /// Nothing hit.
+    pub const EMPTY: PixelOut = PixelOut {
+        rgba: [0.0; 4],
+        depth: f32::INFINITY,
+        value: f32::NAN,
+    };
+}
+
+/// Per-frame constants every ray needs.
+pub struct FrameCtx<'a> {
+    /// The level rendered.
+    pub view: &'a LevelView,
+    /// Camera.
+    pub camera: &'a Camera,
+    /// Clip planes (normal, offset): removed where `n·x > offset`.
+    pub clips: &'a [(V3, f64)],
+    /// Step along the ray (world).
+    pub step: f64,
+    /// Δ/Δ0 for opacity correction.
+    pub ratio: f64,
+    /// Early-termination threshold on transmittance.
+    pub epsilon: f64,
+    /// Skip non-resident bricks by jumping (true) or by sampling them as empty (false).
+    pub skip: bool,
+    /// Sample with the 8-wide kernel ([`super::kernel`]; the same values to the bit): set only
+    /// when the CPU has AVX2, the level suits it and [`RayIntegrator::simd_eligible`] holds.
+    pub batch: bool,
+}
+
+/// Ray parameter interval inside the level box and all clip half-spaces.
+pub(crate) fn ray_interval(ctx: &FrameCtx, o: V3, d: V3) -> (f64, f64) {
+    let g = &ctx.view.geom;
+    let oi = g.index(o);
+    let di = g.index_dir(d);
+    let hi: V3 = std::array::from_fn(|a| g.dims[a] as f64 - 0.5);
+    let (mut t0, mut t1) = ray_box(oi, di, [-0.5; 3], hi);
+    for &(n, off) in ctx.clips {
+        let dn = dot(n, d);
+        let on = dot(n, o) - off;
+        if dn.abs() < 1e-300 {
+            if on > 0.0 {
+                return (1.0, 0.0);
+            }
+        } else {
+            let t = -on / dn;
+            if dn > 0.0 {
+                t1 = t1.min(t);
+            } else {
+                t0 = t0.max(t);
+            }
+        }
+    }
+    if ctx.camera.projection == Projection::Perspective {
+        t0 = t0.max(0.0);
+    }
+    (t0, t1)
+}
+
+/// Front-to-back accumulation state of one ray.
+#[derive(Debug, Clone, Copy)]
+pub struct Accum {
+    /// Premultiplied colour so far.
+    pub c: [f64; 3],
+    /// Transmittance left.
+    pub t: f64,
+    /// Where the transmittance first fell below ½ (+inf until then).
+    pub depth: f64,
+}
+
+impl Accum {
+    /// Composites a sample of colour `col` and opacity `alpha` at ray parameter `t` behind what
+    /// is there.
+    pub fn add(&mut self, col: V3, alpha: f64, t: f64) {
+        if alpha <= 0.0 {
+            return;
+        }
+        let w = self.t * alpha;
+        for k in 0..3 {
+            self.c[k] += w * col[k];
+        }
+        self.t *= 1.0 - alpha;
+        if self.depth.is_infinite() && self.t < 0.5 {
+            self.depth = t;
+        }
+    }
+    /// The pixel this accumulation gives.
+    pub fn out(&self) -> PixelOut {
+        PixelOut {
+            rgba: [
+                self.c[0] as f32,
+                self.c[1] as f32,
+                self.c[2] as f32,
+                (1.0 - self.t) as f32,
+            ],
+            depth: self.depth as f32,
+            value: f32::NAN,
+        }
+    }
+}
+
+/// One ray of a pixel: world origin and direction, the same in index space, the pixel's jitter
+/// and the ray's interval inside the level box and clip half-spaces ([`ray_interval`]).
+#[derive(Debug, Clone, Copy)]
+pub struct PixelRay {
+    /// World origin.
+    pub o: V3,
+    /// World direction.
+    pub d: V3,
+    /// Index-space origin.
+    pub oi: V3,
+    /// Index-space direction.
+    pub di: V3,
+    /// Jitter in [0, 1).
+    pub u: f64,
+    /// Ray parameter interval.
+    pub iv: (f64, f64),
+}
+
+/// A mode that integrates along rays: its fold over the marcher's sample batches.
+pub trait RayIntegrator: Sync {
+    /// What the fold carries along one ray.
+    type State<'s>
+    where
+        Self: 's;
+    /// Whether a ray that takes no sample gives [`PixelOut::EMPTY`] (so tiles whose rays all
+    /// miss the sampled cells need not be traced).
+    const EMPTY_WITHOUT_SAMPLES: bool = true;
+    /// Whether a brick with core-neighbourhood value range `[min, max]` can change a pixel.
+    fn may_contribute(&self, min: f64, max: f64) -> bool;
+    /// Whether the 8-wide kernel may run this mode on `view` (the image is the same either
+    /// way; this keeps `FrameStats::simd` as documented).
+    fn simd_eligible(&self, view: &LevelView) -> bool;
+    /// The state at the start of `ray`.
+    fn start(&self, ctx: &FrameCtx, ray: &PixelRay) -> Self::State<'_>;
+    /// Folds one batch (`c`: the brick it was read from, `r`: the marched ray) into `st`;
+    /// false stops the ray.
+    #[allow(clippy::too_many_arguments)]
+    fn fold<T: Voxel, K: Kernel<T>>(
+        &self,
+        st: &mut Self::State<'_>,
+        ctx: &FrameCtx,
+        kern: &K,
+        b: &Batch<K::Stencil>,
+        c: &Cur<T>,
+        r: &Ray,
+    ) -> bool;
+    /// The pixel from the final state.
+    fn finish(&self, st: Self::State<'_>, ctx: &FrameCtx, ray: &PixelRay) -> PixelOut;
+}
+
+/// Radiance of pixel centre (px, py) with jitter `u` under `integ`, sampled by `kern`: the ray,
+/// its interval, one march with the mode's fold, and the mode's result.
+#[inline(always)]
+pub fn trace<T: Voxel, K: Kernel<T>, I: RayIntegrator>(
+    kern: &K,
+    integ: &I,
+    ctx: &FrameCtx,
+    px: f64,
+    py: f64,
+    u: f64,
+) -> PixelOut {
+    let (o, d) = ctx.camera.ray(px, py);
+    // the ray's interval, once for the whole pixel
+    let iv = ray_interval(ctx, o, d);
+    let g = &ctx.view.geom;
+    let ray = PixelRay {
+        o,
+        d,
+        oi: g.index(o),
+        di: g.index_dir(d),
+        u,
+        iv,
+    };
+    let mut st = integ.start(ctx, &ray);
+    if !(iv.0.is_nan() || iv.1.is_nan() || iv.0 > iv.1) {
+        march::<T, K>(kern, ray.oi, ray.di, u, ctx.step, iv, |b, c, r| {
+            integ.fold(&mut st, ctx, kern, b, c, r)
+        });
+    }
+    integ.finish(st, ctx, &ray)
+}
+
+/// [`trace`] with the 8-wide kernel, compiled for AVX2 (the kernel, marcher and fold inlined
+/// into one function per mode and voxel type).
+///
+/// # Safety
+/// Safe to call whenever `kern` exists (it is made only on a CPU with AVX2).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub unsafe fn trace_avx2<T: Voxel, I: RayIntegrator>(
+    kern: &super::kernel::avx2::Avx2,
+    integ: &I,
+    ctx: &FrameCtx,
+    px: f64,
+    py: f64,
+    u: f64,
+) -> PixelOut {
+    trace::<T, _, I>(kern, integ, ctx, px, py, u)
+}
+
+/// An empty front-to-back accumulation.
+impl Default for Accum {
+    fn default() -> Accum {
+        Accum {
+            c: [0.0; 3],
+            t: 1.0,
+            depth: f64::INFINITY,
+        }
+    }
+}

@@ -1,0 +1,694 @@
+//! The 8-wide sample kernel (x86_64 with AVX2, detected at run time): the sample positions,
+//! the brick and occupancy tests, the trilinear reads (by gathers), the 1D TF table position,
+//! the central differences, Blinn-Phong, and the mip / first-hit lane reductions, eight lanes
+//! at a time.
+//!
+//! Every lane performs the IEEE operations of the scalar kernel ([`super::scalar`]) in the same
+//! order, without fused multiply-adds, so the images are the same to the bit; tests render many
+//! scenes both ways. The common case (eight samples in the brick) is decided by a predicted
+//! branch, so the next batch's reads do not wait for this one's.
+
+use super::{lookup_gradients, Batch, Cur, Kernel, Ray};
+use crate::render::shading::RayShading;
+use crate::render::tf::TfLut;
+use crate::render::volume::LevelView;
+use crate::render::voxel::{PairKind, Voxel};
+use std::arch::x86_64::*;
+
+/// Whether this CPU runs the 8-wide kernel.
+pub fn available() -> bool {
+    is_x86_feature_detected!("avx2")
+}
+
+/// The 8-wide kernel over one level view: exists only on a CPU with AVX2 and for a view it can
+/// sample (power-of-two bricks and cells, a ghost layer, every index within `i32`), which is
+/// what makes its gathers sound.
+#[derive(Clone, Copy)]
+pub struct Avx2<'v> {
+    view: &'v LevelView,
+}
+
+impl<'v> Avx2<'v> {
+    /// The 8-wide kernel for `view`, when this CPU and the view allow it.
+    pub fn new(view: &'v LevelView) -> Option<Avx2<'v>> {
+        let ok = view.shift.is_some()
+            && view.cell_shift.is_some()
+            && view.ghost >= 1
+            && view.geom.dims.iter().all(|&n| n < (1 << 30))
+            && view.occ.len() < (1 << 30)
+            && view
+                .bricks
+                .iter()
+                .flatten()
+                .all(|b| b.voxels.bytes() < (1 << 30));
+        (ok && available()).then_some(Avx2 { view })
+    }
+}
+
+/// Per lane (in registers): stencil base index, trilinear fractions, and the lanes read.
+#[derive(Clone, Copy)]
+pub struct Stencil {
+    idx: __m256i,
+    fx: __m256,
+    fy: __m256,
+    fz: __m256,
+    mask: __m256i,
+}
+
+impl<T: Voxel> Kernel<T> for Avx2<'_> {
+    type Stencil = Stencil;
+
+    #[inline(always)]
+    fn view(&self) -> &LevelView {
+        self.view
+    }
+
+    #[inline(always)]
+    fn batch(&self) -> Batch<Stencil> {
+        // SAFETY: the kernel exists only where AVX2 is available ([`Avx2::new`])
+        let z = unsafe { _mm256_setzero_si256() };
+        let zf = unsafe { _mm256_setzero_ps() };
+        Batch {
+            k: 0,
+            n: 0,
+            keep: 0,
+            t: [0.0; 8],
+            v: [0.0; 8],
+            st: Stencil {
+                idx: z,
+                fx: zf,
+                fy: zf,
+                fz: zf,
+                mask: z,
+            },
+        }
+    }
+
+    #[inline(always)]
+    fn sample(&self, r: &Ray, k: i64, c: &Cur<T>, sure: i64, b: &mut Batch<Stencil>) {
+        // SAFETY: AVX2 is available and the view suits the gathers ([`Avx2::new`]); `c` is a
+        // brick of this view (its strides and slice agree), and every gather is masked to the
+        // lanes whose stencil lies in `c.vox`
+        unsafe { sample8(self.view, r, k, c, sure, b) }
+    }
+
+    #[inline(always)]
+    fn gradients(&self, r: &Ray, c: &Cur<T>, b: &Batch<Stencil>, lanes: u32) -> [[f64; 8]; 3] {
+        if self.view.ghost < 2 {
+            return lookup_gradients(self.view, r, b, lanes);
+        }
+        // SAFETY: as for `sample`; `central_diff8` masks its gathers to the brick
+        unsafe { central_diff8(c, b) }
+    }
+
+    #[inline(always)]
+    fn tf_rows(&self, lut: &TfLut, b: &Batch<Stencil>) -> [[f32; 4]; 8] {
+        // SAFETY: AVX2 is available ([`Avx2::new`])
+        unsafe { tf_rows8(lut, b) }
+    }
+
+    #[inline(always)]
+    fn shade(
+        &self,
+        s: &RayShading,
+        e: &[[f32; 4]; 8],
+        gi: &[[f64; 8]; 3],
+    ) -> Option<[[f64; 8]; 3]> {
+        let m = &self.view.geom.grad_to_world;
+        // SAFETY: AVX2 is available ([`Avx2::new`])
+        s.int_shininess.map(|ex| unsafe { shade8(s, ex, m, e, gi) })
+    }
+
+    #[inline(always)]
+    fn kept_max(&self, b: &Batch<Stencil>) -> (f32, usize) {
+        // SAFETY: AVX2 is available ([`Avx2::new`])
+        unsafe { kept_max8(b) }
+    }
+
+    #[inline(always)]
+    fn first_at_or_above(&self, b: &Batch<Stencil>, x: f64) -> Option<usize> {
+        // SAFETY: AVX2 is available ([`Avx2::new`])
+        unsafe { first_at_or_above8(b, x) }
+    }
+}
+
+/// For each lane of `mask` (all bits set), `v[idx]` and `v[idx + 1]` as f32; other lanes give 0
+/// and read nothing.
+///
+/// # Safety
+/// AVX2; every masked lane has `2 ≤ idx` and `idx + 1 < v.len()`.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn pair<T: Voxel>(v: &[T], idx: __m256i, mask: __m256i) -> (__m256, __m256) {
+    let z = _mm256_setzero_si256();
+    let (lo, hi) = match T::PAIR {
+        PairKind::F32 => {
+            let base = v.as_ptr() as *const f32;
+            let m = _mm256_castsi256_ps(mask);
+            let zf = _mm256_setzero_ps();
+            return (
+                _mm256_mask_i32gather_ps::<4>(zf, base, idx, m),
+                _mm256_mask_i32gather_ps::<4>(
+                    zf,
+                    base,
+                    _mm256_add_epi32(idx, _mm256_set1_epi32(1)),
+                    m,
+                ),
+            );
+        }
+        PairKind::U8 => {
+            let base = (v.as_ptr() as *const u8).wrapping_sub(2) as *const i32;
+            let x = _mm256_mask_i32gather_epi32::<1>(z, base, idx, mask);
+            (
+                _mm256_and_si256(_mm256_srli_epi32::<16>(x), _mm256_set1_epi32(0xff)),
+                _mm256_srli_epi32::<24>(x),
+            )
+        }
+        PairKind::U16 => {
+            let x = _mm256_mask_i32gather_epi32::<2>(z, v.as_ptr() as *const i32, idx, mask);
+            (
+                _mm256_and_si256(x, _mm256_set1_epi32(0xffff)),
+                _mm256_srli_epi32::<16>(x),
+            )
+        }
+        PairKind::I16 => {
+            let x = _mm256_mask_i32gather_epi32::<2>(z, v.as_ptr() as *const i32, idx, mask);
+            (
+                _mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(x)),
+                _mm256_srai_epi32::<16>(x),
+            )
+        }
+    };
+    (_mm256_cvtepi32_ps(lo), _mm256_cvtepi32_ps(hi))
+}
+
+/// `l·(1 − t) + h·t` with `g` = 1 − t (the scalar lerp's operations); with `CHECK` (f32
+/// voxels) a lane with t = 0 gives `l` itself, so a NaN or ±Inf `h` of weight 0 stays out, as
+/// in the scalar lerp.
+///
+/// # Safety
+/// AVX2 must be available.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn lerp<const CHECK: bool>(l: __m256, h: __m256, g: __m256, t: __m256) -> __m256 {
+    let r = _mm256_add_ps(_mm256_mul_ps(l, g), _mm256_mul_ps(h, t));
+    if CHECK {
+        _mm256_blendv_ps(r, l, _mm256_cmp_ps::<_CMP_EQ_OQ>(t, _mm256_setzero_ps()))
+    } else {
+        r
+    }
+}
+
+/// Trilinear interpolation of each lane's stencil at `idx` (the lane order of operations of
+/// [`super::scalar::trilinear`]).
+///
+/// # Safety
+/// AVX2 must be available, and every masked lane's stencil lies inside the brick slice it
+/// reads (what [`sample8`] establishes before any gather).
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn trilinear8<T: Voxel>(
+    c: &Cur<T>,
+    idx: __m256i,
+    mask: __m256i,
+    fx: __m256,
+    fy: __m256,
+    fz: __m256,
+) -> __m256 {
+    let sy = _mm256_set1_epi32(c.sy as i32);
+    let sz = _mm256_set1_epi32(c.sz as i32);
+    let (l00, h00) = pair(c.vox, idx, mask);
+    let (l10, h10) = pair(c.vox, _mm256_add_epi32(idx, sy), mask);
+    let (l01, h01) = pair(c.vox, _mm256_add_epi32(idx, sz), mask);
+    let (l11, h11) = pair(c.vox, _mm256_add_epi32(idx, _mm256_add_epi32(sy, sz)), mask);
+    let c = [l00, h00, l10, h10, l01, h01, l11, h11];
+    if T::PAIR == PairKind::F32 {
+        lerp3::<true>(c, fx, fy, fz)
+    } else {
+        lerp3::<false>(c, fx, fy, fz)
+    }
+}
+
+/// The seven lerps of a trilinear stencil (corners low/high in x for the four (y, z) rows, in the
+/// order [`trilinear8`] gathers them): x, then y, then z, as the scalar code.
+///
+/// # Safety
+/// AVX2 must be available (only reached from the kernel, which require it).
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn lerp3<const CHECK: bool>(c: [__m256; 8], fx: __m256, fy: __m256, fz: __m256) -> __m256 {
+    let one = _mm256_set1_ps(1.0);
+    let gx = _mm256_sub_ps(one, fx);
+    let c00 = lerp::<CHECK>(c[0], c[1], gx, fx);
+    let c10 = lerp::<CHECK>(c[2], c[3], gx, fx);
+    let c01 = lerp::<CHECK>(c[4], c[5], gx, fx);
+    let c11 = lerp::<CHECK>(c[6], c[7], gx, fx);
+    let gy = _mm256_sub_ps(one, fy);
+    let c0 = lerp::<CHECK>(c00, c10, gy, fy);
+    let c1 = lerp::<CHECK>(c01, c11, gy, fy);
+    lerp::<CHECK>(c0, c1, _mm256_sub_ps(one, fz), fz)
+}
+
+/// [`Kernel::sample`] eight lanes at a time: sets how many leading samples qualified, and as
+/// bits the lanes whose cell the occupancy grid samples and (f32) whose value is not NaN.
+///
+/// The common case (all eight qualify) is decided by a predicted branch, so the next batch
+/// does not wait for this one's gathers.
+///
+/// # Safety
+/// AVX2 must be available, `view` must suit the kernel ([`Avx2::new`]) and `c` be one of its
+/// bricks.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn sample8<T: Voxel>(
+    view: &LevelView,
+    r: &Ray,
+    k: i64,
+    c: &Cur<T>,
+    sure: i64,
+    b: &mut Batch<Stencil>,
+) {
+    let kk = _mm256_set1_pd(k as f64);
+    let uu = _mm256_set1_pd(r.u);
+    let st = _mm256_set1_pd(r.step);
+    // (k + j as f64 + u)·Δ: k + j is exact in f64, as in the scalar marcher
+    let t_lo = _mm256_mul_pd(
+        _mm256_add_pd(_mm256_add_pd(kk, _mm256_set_pd(3.0, 2.0, 1.0, 0.0)), uu),
+        st,
+    );
+    let t_hi = _mm256_mul_pd(
+        _mm256_add_pd(_mm256_add_pd(kk, _mm256_set_pd(7.0, 6.0, 5.0, 4.0)), uu),
+        st,
+    );
+    _mm256_storeu_pd(b.t.as_mut_ptr(), t_lo);
+    _mm256_storeu_pd(b.t.as_mut_ptr().add(4), t_hi);
+    let t1 = _mm256_set1_pd(r.t1);
+    let tok = (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(t_lo, t1))
+        | (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(t_hi, t1)) << 4)) as u32;
+    let zero = _mm256_setzero_pd();
+    let mut q = [_mm256_setzero_si256(); 3];
+    let mut f = [_mm256_setzero_ps(); 3];
+    for a in 0..3 {
+        let o = _mm256_set1_pd(r.oi[a]);
+        let d = _mm256_set1_pd(r.di[a]);
+        let hi = _mm256_set1_pd(view.nm1[a]);
+        // p = oi + di·t, clamped to the voxel centres; trunc = floor for p ≥ 0
+        let p_lo = _mm256_min_pd(
+            _mm256_max_pd(_mm256_add_pd(o, _mm256_mul_pd(d, t_lo)), zero),
+            hi,
+        );
+        let p_hi = _mm256_min_pd(
+            _mm256_max_pd(_mm256_add_pd(o, _mm256_mul_pd(d, t_hi)), zero),
+            hi,
+        );
+        let q_lo = _mm256_cvttpd_epi32(p_lo);
+        let q_hi = _mm256_cvttpd_epi32(p_hi);
+        let f_lo = _mm256_cvtpd_ps(_mm256_sub_pd(p_lo, _mm256_cvtepi32_pd(q_lo)));
+        let f_hi = _mm256_cvtpd_ps(_mm256_sub_pd(p_hi, _mm256_cvtepi32_pd(q_hi)));
+        q[a] = _mm256_set_m128i(q_hi, q_lo);
+        f[a] = _mm256_set_m128(f_hi, f_lo);
+    }
+    let local: [__m256i; 3] =
+        std::array::from_fn(|a| _mm256_sub_epi32(q[a], _mm256_set1_epi32(c.off[a] as i32)));
+    let idx = _mm256_add_epi32(
+        local[0],
+        _mm256_add_epi32(
+            _mm256_mullo_epi32(_mm256_set1_epi32(c.sy as i32), local[1]),
+            _mm256_mullo_epi32(_mm256_set1_epi32(c.sz as i32), local[2]),
+        ),
+    );
+    let n = if sure >= 8 && tok == 0xff {
+        8
+    } else {
+        // lanes past `sure` are tested for the brick one by one
+        let bs = _mm_cvtsi32_si128(view.shift.unwrap_or(0) as i32);
+        let mut same = _mm256_cmpgt_epi32(
+            _mm256_set1_epi32(sure.clamp(0, 8) as i32),
+            _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0),
+        );
+        let mut inb = _mm256_set1_epi32(-1);
+        for a in 0..3 {
+            let g = _mm256_srl_epi32(q[a], bs);
+            inb = _mm256_and_si256(inb, _mm256_cmpeq_epi32(g, _mm256_set1_epi32(c.g[a] as i32)));
+        }
+        same = _mm256_or_si256(same, inb);
+        let ok = tok & _mm256_movemask_ps(_mm256_castsi256_ps(same)) as u32;
+        (!ok).trailing_zeros().min(8) as usize
+    };
+    // the stencil within the brick's voxels (2 ≤ idx, idx + sy + sz + 1 < len) for the lanes
+    // read; a lane failing it (impossible for a lane in the brick) reads nothing
+    let top = c.vox.len() as i32 - c.sy as i32 - c.sz as i32 - 1;
+    let inside = _mm256_and_si256(
+        _mm256_cmpgt_epi32(idx, _mm256_set1_epi32(1)),
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(top), idx),
+    );
+    let lanes = _mm256_cmpgt_epi32(
+        _mm256_set1_epi32(n as i32),
+        _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0),
+    );
+    let mask = _mm256_and_si256(lanes, inside);
+    // occupancy of every lane's cell; positions are clamped into the level, so each read is
+    // in bounds (the grid carries 3 bytes of padding for the last cell's dword)
+    let cs = _mm_cvtsi32_si128(view.cell_shift.unwrap_or(0) as i32);
+    let cell: [__m256i; 3] = std::array::from_fn(|a| _mm256_srl_epi32(q[a], cs));
+    let [cx, cy, _] = view.cdims;
+    let ci = _mm256_add_epi32(
+        cell[0],
+        _mm256_mullo_epi32(
+            _mm256_set1_epi32(cx as i32),
+            _mm256_add_epi32(
+                cell[1],
+                _mm256_mullo_epi32(_mm256_set1_epi32(cy as i32), cell[2]),
+            ),
+        ),
+    );
+    let occ = _mm256_i32gather_epi32::<1>(view.occ.as_ptr() as *const i32, ci);
+    let keep = _mm256_cmpeq_epi32(
+        _mm256_and_si256(occ, _mm256_set1_epi32(0xff)),
+        _mm256_setzero_si256(),
+    );
+    let mut keep = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_and_si256(keep, mask))) as u32;
+    let v = trilinear8(c, idx, mask, f[0], f[1], f[2]);
+    if T::PAIR == PairKind::F32 {
+        // a NaN sample contributes nothing in any mode (the NaN rule), as if skipped
+        keep &= !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_UNORD_Q>(v, v)) as u32);
+    }
+    _mm256_storeu_ps(b.v.as_mut_ptr(), v);
+    b.k = k;
+    b.n = n;
+    b.keep = keep;
+    b.st = Stencil {
+        idx,
+        fx: f[0],
+        fy: f[1],
+        fz: f[2],
+        mask,
+    };
+}
+
+/// Table entry and fraction of four values: x = (v − lo)·inv clamped to [0, last] (x ≤ 0 gives
+/// entry 0 and x ≥ last entry `last`, each with fraction 0, as the scalar lookup's branches).
+///
+/// # Safety
+/// AVX2 must be available (only reached from the kernel, which require it).
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn table_pos(v: __m128, lo: __m256d, inv: __m256d, lastf: __m256d) -> (__m128i, __m128) {
+    let x = _mm256_mul_pd(_mm256_sub_pd(_mm256_cvtps_pd(v), lo), inv);
+    let x = _mm256_min_pd(_mm256_max_pd(x, _mm256_setzero_pd()), lastf);
+    let i = _mm256_cvttpd_epi32(x);
+    (i, _mm256_cvtpd_ps(_mm256_sub_pd(x, _mm256_cvtepi32_pd(i))))
+}
+
+/// Table entries (i, min(i + 1, last)) and fraction of eight values ([`TfLut::lookup`] per lane,
+/// for integer voxels).
+///
+/// # Safety
+/// AVX2 must be available (only reached from the kernel, which require it).
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn table_pos8(lut: &TfLut, v: &[f32; 8]) -> ([i32; 8], [i32; 8], [f32; 8]) {
+    let (lo, inv, last, _) = lut.parts();
+    let lo = _mm256_set1_pd(lo);
+    let inv = _mm256_set1_pd(inv);
+    let lastf = _mm256_set1_pd(last as f64);
+    let vv = _mm256_loadu_ps(v.as_ptr());
+    let (i_lo, f_lo) = table_pos(_mm256_castps256_ps128(vv), lo, inv, lastf);
+    let (i_hi, f_hi) = table_pos(_mm256_extractf128_ps::<1>(vv), lo, inv, lastf);
+    // entries i and min(i + 1, last), held in [0, last] (so the table reads need no bounds test)
+    let lastv = _mm256_set1_epi32(last as i32);
+    let i = _mm256_min_epi32(
+        _mm256_max_epi32(_mm256_set_m128i(i_hi, i_lo), _mm256_setzero_si256()),
+        lastv,
+    );
+    let i1 = _mm256_min_epi32(_mm256_add_epi32(i, _mm256_set1_epi32(1)), lastv);
+    let mut a = [0i32; 8];
+    let mut b = [0i32; 8];
+    let mut f = [0f32; 8];
+    _mm256_storeu_si256(a.as_mut_ptr() as *mut __m256i, i);
+    _mm256_storeu_si256(b.as_mut_ptr() as *mut __m256i, i1);
+    _mm256_storeu_ps(f.as_mut_ptr(), _mm256_set_m128(f_hi, f_lo));
+    (a, b, f)
+}
+
+/// Index-space central differences at each lane's stencil (as [`super::scalar::central_diff`]
+/// before its world transform): per axis the trilinear value one voxel up minus one down, in
+/// f64, halved; a non-finite difference gives 0 (integer voxels never do).
+///
+/// # Safety
+/// AVX2 must be available, and every masked lane's stencil lies inside the brick slice it
+/// reads (what [`sample8`] establishes before any gather).
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn central_diff8<T: Voxel>(c: &Cur<T>, b: &Batch<Stencil>) -> [[f64; 8]; 3] {
+    let st = [1, c.sy as i32, c.sz as i32];
+    // the ±1 stencils stay in the brick (always so with a ghost layer of 2): idx − sz ≥ 2 and
+    // idx + 2·sz + sy + 1 < len; a lane outside reads nothing
+    let top = c.vox.len() as i32 - 2 * c.sz as i32 - c.sy as i32 - 1;
+    let inside = _mm256_and_si256(
+        _mm256_cmpgt_epi32(b.st.idx, _mm256_set1_epi32(c.sz as i32 + 1)),
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(top), b.st.idx),
+    );
+    let mask = _mm256_and_si256(b.st.mask, inside);
+    let mut out = [[0f64; 8]; 3];
+    for a in 0..3 {
+        let s = _mm256_set1_epi32(st[a]);
+        let hi = trilinear8(
+            c,
+            _mm256_add_epi32(b.st.idx, s),
+            mask,
+            b.st.fx,
+            b.st.fy,
+            b.st.fz,
+        );
+        let lo = trilinear8(
+            c,
+            _mm256_sub_epi32(b.st.idx, s),
+            mask,
+            b.st.fx,
+            b.st.fy,
+            b.st.fz,
+        );
+        let half = _mm256_set1_pd(0.5);
+        let d_lo = _mm256_mul_pd(
+            _mm256_sub_pd(
+                _mm256_cvtps_pd(_mm256_castps256_ps128(hi)),
+                _mm256_cvtps_pd(_mm256_castps256_ps128(lo)),
+            ),
+            half,
+        );
+        let d_hi = _mm256_mul_pd(
+            _mm256_sub_pd(
+                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(hi)),
+                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(lo)),
+            ),
+            half,
+        );
+        let (d_lo, d_hi) = if T::PAIR == PairKind::F32 {
+            // a non-finite difference gives 0 (|d| < inf is false for NaN and ±inf)
+            let fin = |d: __m256d| {
+                let abs = _mm256_andnot_pd(_mm256_set1_pd(-0.0), d);
+                _mm256_and_pd(
+                    d,
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(abs, _mm256_set1_pd(f64::INFINITY)),
+                )
+            };
+            (fin(d_lo), fin(d_hi))
+        } else {
+            (d_lo, d_hi)
+        };
+        _mm256_storeu_pd(out[a].as_mut_ptr(), d_lo);
+        _mm256_storeu_pd(out[a].as_mut_ptr().add(4), d_hi);
+    }
+    out
+}
+
+/// [`RayShading::shade`] of eight samples (TF colours `e`, index-space gradients `gi`, turned
+/// into world gradients by `m` as [`mat_vec`] does) for a whole-number exponent `ex`: the same
+/// f64 operations in the same order per lane, in two vectors of four.
+///
+/// # Safety
+/// AVX2 must be available (only reached from the kernel, which require it).
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn shade8(
+    s: &RayShading,
+    ex: i32,
+    m: &[f64; 9],
+    e: &[[f32; 4]; 8],
+    gi: &[[f64; 8]; 3],
+) -> [[f64; 8]; 3] {
+    let mut out = [[0f64; 8]; 3];
+    let sh = s.params();
+    for h in 0..2 {
+        let lane = |x: &[f64; 8]| _mm256_loadu_pd(x.as_ptr().add(4 * h));
+        let g0 = lane(&gi[0]);
+        let g1 = lane(&gi[1]);
+        let g2 = lane(&gi[2]);
+        let row = |r: usize| {
+            let (a, b, c) = (
+                _mm256_set1_pd(m[3 * r]),
+                _mm256_set1_pd(m[3 * r + 1]),
+                _mm256_set1_pd(m[3 * r + 2]),
+            );
+            _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(a, g0), _mm256_mul_pd(b, g1)),
+                _mm256_mul_pd(c, g2),
+            )
+        };
+        let gw = [row(0), row(1), row(2)];
+        let base: [__m256d; 3] = std::array::from_fn(|k| {
+            _mm256_set_pd(
+                e[4 * h + 3][k] as f64,
+                e[4 * h + 2][k] as f64,
+                e[4 * h + 1][k] as f64,
+                e[4 * h][k] as f64,
+            )
+        });
+        let dot = |a: &[__m256d; 3], b: [f64; 3]| {
+            _mm256_add_pd(
+                _mm256_add_pd(
+                    _mm256_mul_pd(a[0], _mm256_set1_pd(b[0])),
+                    _mm256_mul_pd(a[1], _mm256_set1_pd(b[1])),
+                ),
+                _mm256_mul_pd(a[2], _mm256_set1_pd(b[2])),
+            )
+        };
+        // normalize: |g| finite and > 1e-300, else the colour stays unshaded
+        let l = _mm256_sqrt_pd(_mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(gw[0], gw[0]), _mm256_mul_pd(gw[1], gw[1])),
+            _mm256_mul_pd(gw[2], gw[2]),
+        ));
+        let ok = _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_LT_OQ>(l, _mm256_set1_pd(f64::INFINITY)),
+            _mm256_cmp_pd::<_CMP_GT_OQ>(l, _mm256_set1_pd(1e-300)),
+        );
+        let inv = _mm256_div_pd(_mm256_set1_pd(1.0), l);
+        let mut n = [
+            _mm256_mul_pd(gw[0], inv),
+            _mm256_mul_pd(gw[1], inv),
+            _mm256_mul_pd(gw[2], inv),
+        ];
+        // two-sided: face the eye
+        let flip = _mm256_cmp_pd::<_CMP_LT_OQ>(dot(&n, s.v), _mm256_setzero_pd());
+        for x in n.iter_mut() {
+            *x = _mm256_blendv_pd(*x, _mm256_mul_pd(*x, _mm256_set1_pd(-1.0)), flip);
+        }
+        let mut c: [__m256d; 3] =
+            std::array::from_fn(|k| _mm256_mul_pd(base[k], _mm256_set1_pd(sh.ka)));
+        for &(ld, hv, color) in &s.lights {
+            let diff = _mm256_max_pd(dot(&n, ld), _mm256_setzero_pd());
+            let spec = match hv {
+                Some(hv) => {
+                    let lit = _mm256_cmp_pd::<_CMP_GT_OQ>(diff, _mm256_setzero_pd());
+                    let mut x = _mm256_max_pd(dot(&n, hv), _mm256_setzero_pd());
+                    // powi_inline: square and multiply, the same steps for every lane
+                    let mut r = _mm256_set1_pd(1.0);
+                    let mut p = ex;
+                    loop {
+                        if p & 1 != 0 {
+                            r = _mm256_mul_pd(r, x);
+                        }
+                        p /= 2;
+                        if p == 0 {
+                            break;
+                        }
+                        x = _mm256_mul_pd(x, x);
+                    }
+                    _mm256_and_pd(r, lit)
+                }
+                None => _mm256_setzero_pd(),
+            };
+            let kdd = _mm256_mul_pd(_mm256_set1_pd(sh.kd), diff);
+            let kss = _mm256_mul_pd(_mm256_set1_pd(sh.ks), spec);
+            for k in 0..3 {
+                c[k] = _mm256_add_pd(
+                    c[k],
+                    _mm256_mul_pd(
+                        _mm256_set1_pd(color[k]),
+                        _mm256_add_pd(_mm256_mul_pd(kdd, base[k]), kss),
+                    ),
+                );
+            }
+        }
+        for k in 0..3 {
+            _mm256_storeu_pd(
+                out[k].as_mut_ptr().add(4 * h),
+                _mm256_blendv_pd(base[k], c[k], ok),
+            );
+        }
+    }
+    out
+}
+
+/// [`Kernel::tf_rows`]: table entries and fractions of all eight values at once, then the
+/// scalar lookup's `a + (b − a)·f` for the four channels of each kept lane.
+///
+/// # Safety
+/// AVX2 must be available.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn tf_rows8(lut: &TfLut, b: &Batch<Stencil>) -> [[f32; 4]; 8] {
+    let (ti, ti1, tf) = table_pos8(lut, &b.v);
+    let table = lut.parts().3.as_ptr();
+    let mut e = [[0f32; 4]; 8];
+    for j in 0..b.n {
+        if b.kept(j) {
+            // both indices are in [0, last] (table_pos8)
+            let lo = _mm_loadu_ps(table.add(ti[j] as usize) as *const f32);
+            let hi = _mm_loadu_ps(table.add(ti1[j] as usize) as *const f32);
+            let r = _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), _mm_set1_ps(tf[j])));
+            _mm_storeu_ps(e[j].as_mut_ptr(), r);
+        }
+    }
+    e
+}
+
+/// [`Kernel::kept_max`]: the maximum over the kept lanes by a vector reduction, and the first
+/// lane equal to it.
+///
+/// # Safety
+/// AVX2 must be available.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn kept_max8(b: &Batch<Stencil>) -> (f32, usize) {
+    let bits = _mm256_set_epi32(128, 64, 32, 16, 8, 4, 2, 1);
+    let lanes = _mm256_cmpgt_epi32(
+        _mm256_set1_epi32(b.n as i32),
+        _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0),
+    );
+    let kept = _mm256_and_si256(
+        lanes,
+        _mm256_cmpeq_epi32(
+            _mm256_and_si256(_mm256_set1_epi32(b.keep as i32), bits),
+            bits,
+        ),
+    );
+    let v = _mm256_blendv_ps(
+        _mm256_set1_ps(f32::NEG_INFINITY),
+        _mm256_loadu_ps(b.v.as_ptr()),
+        _mm256_castsi256_ps(kept),
+    );
+    let m = _mm256_max_ps(v, _mm256_permute2f128_ps::<1>(v, v));
+    let m = _mm256_max_ps(m, _mm256_permute_ps::<0b01_00_11_10>(m));
+    let m = _mm256_max_ps(m, _mm256_permute_ps::<0b10_11_00_01>(m));
+    let mx = _mm256_cvtss_f32(m);
+    let eq = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(v, _mm256_set1_ps(mx))) as u32;
+    (mx, (eq.trailing_zeros() as usize).min(7))
+}
+
+/// [`Kernel::first_at_or_above`]: `v ≥ x` in f64 (f32 → f64 is exact) for all lanes at once.
+///
+/// # Safety
+/// AVX2 must be available.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn first_at_or_above8(b: &Batch<Stencil>, x: f64) -> Option<usize> {
+    let x4 = _mm256_set1_pd(x);
+    let v = _mm256_loadu_ps(b.v.as_ptr());
+    let ge_lo = _mm256_cmp_pd::<_CMP_GE_OQ>(_mm256_cvtps_pd(_mm256_castps256_ps128(v)), x4);
+    let ge_hi = _mm256_cmp_pd::<_CMP_GE_OQ>(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)), x4);
+    let ge = (_mm256_movemask_pd(ge_lo) | (_mm256_movemask_pd(ge_hi) << 4)) as u32;
+    let m = ge & b.keep;
+    (m != 0).then(|| m.trailing_zeros() as usize)
+}

@@ -1,0 +1,370 @@
+//! The scalar sample kernel: the trilinear stencil and central differences lane by lane, and
+//! the point queries (one sample or gradient at a position) that hit refinement, curvature,
+//! iso shading and slices use.
+
+use super::{lookup_gradients, Batch, Cur, Kernel, Ray};
+use crate::render::geometry::{mat_vec, V3};
+use crate::render::shading::RayShading;
+use crate::render::tf::TfLut;
+use crate::render::volume::{LevelView, Loc};
+use crate::render::voxel::{with_voxel_type, Voxel};
+
+/// The scalar kernel over one level view.
+#[derive(Clone, Copy)]
+pub struct Scalar<'v> {
+    view: &'v LevelView,
+}
+
+impl<'v> Scalar<'v> {
+    /// The scalar kernel for `view` (runs anywhere).
+    pub fn new(view: &'v LevelView) -> Scalar<'v> {
+        Scalar { view }
+    }
+}
+
+/// Per lane: stencil base index and trilinear fractions; bits of the lanes read.
+#[derive(Clone, Copy)]
+pub struct Stencil {
+    idx: [usize; 8],
+    f: [[f32; 3]; 8],
+    mask: u32,
+}
+
+/// `a > b ? a : b`, the x86 `maxpd` rule (the 8-wide kernel's clamp; NaN gives `b`).
+#[inline(always)]
+fn max_sse(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `a < b ? a : b`, the x86 `minpd` rule.
+#[inline(always)]
+fn min_sse(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+impl<T: Voxel> Kernel<T> for Scalar<'_> {
+    type Stencil = Stencil;
+
+    #[inline(always)]
+    fn view(&self) -> &LevelView {
+        self.view
+    }
+
+    #[inline(always)]
+    fn batch(&self) -> Batch<Stencil> {
+        Batch {
+            k: 0,
+            n: 0,
+            keep: 0,
+            t: [0.0; 8],
+            v: [0.0; 8],
+            st: Stencil {
+                idx: [0; 8],
+                f: [[0.0; 3]; 8],
+                mask: 0,
+            },
+        }
+    }
+
+    #[inline(always)]
+    fn sample(&self, r: &Ray, k: i64, c: &Cur<T>, sure: i64, b: &mut Batch<Stencil>) {
+        let view = self.view;
+        let mut tok = 0u32;
+        let mut q = [[0i64; 3]; 8];
+        for j in 0..8 {
+            // (k + j + u)·Δ: k + j is exact in f64
+            let t = (k as f64 + j as f64 + r.u) * r.step;
+            b.t[j] = t;
+            tok |= ((t <= r.t1) as u32) << j;
+            for a in 0..3 {
+                // p = oi + di·t, clamped to the voxel centres; trunc = floor for p ≥ 0
+                let p = min_sse(max_sse(r.oi[a] + r.di[a] * t, 0.0), view.nm1[a]);
+                let qa = p as i64;
+                q[j][a] = qa;
+                b.st.f[j][a] = (p - qa as f64) as f32;
+            }
+        }
+        let brick_of = |x: i64| match view.shift {
+            Some(s) => x >> s,
+            None => x / view.b,
+        };
+        let n = if sure >= 8 && tok == 0xff {
+            8
+        } else {
+            // lanes past `sure` are tested for the brick one by one
+            let mut ok = 0u32;
+            for j in 0..8 {
+                let same =
+                    (j as i64) < sure.clamp(0, 8) || (0..3).all(|a| brick_of(q[j][a]) == c.g[a]);
+                ok |= (same as u32) << j;
+            }
+            (!(tok & ok)).trailing_zeros().min(8) as usize
+        };
+        let top = c.vox.len() as i64 - c.sy as i64 - c.sz as i64 - 1;
+        let [cx, cy, _] = view.cdims;
+        let mut mask = 0u32;
+        let mut keep = 0u32;
+        for j in 0..8 {
+            b.v[j] = 0.0;
+            if j >= n {
+                continue;
+            }
+            let l: [i64; 3] = std::array::from_fn(|a| q[j][a] - c.off[a]);
+            let idx = l[0] + c.sy as i64 * l[1] + c.sz as i64 * l[2];
+            // the stencil within the brick's voxels (impossible to fail for a lane in it)
+            if !(idx > 1 && idx < top) {
+                continue;
+            }
+            mask |= 1 << j;
+            b.st.idx[j] = idx as usize;
+            let v = trilinear(c.vox, idx as usize, c.sy, c.sz, b.st.f[j]);
+            b.v[j] = v;
+            let cl = view.cell_of(q[j]);
+            let occ = view.occ[cl[0] as usize + cx * (cl[1] as usize + cy * cl[2] as usize)];
+            // a NaN sample contributes nothing in any mode (the NaN rule), as if skipped
+            keep |= ((occ == 0 && (T::FINITE || !v.is_nan())) as u32) << j;
+        }
+        b.k = k;
+        b.n = n;
+        b.keep = keep;
+        b.st.mask = mask;
+    }
+
+    #[inline(always)]
+    fn gradients(&self, r: &Ray, c: &Cur<T>, b: &Batch<Stencil>, lanes: u32) -> [[f64; 8]; 3] {
+        if self.view.ghost < 2 {
+            return lookup_gradients(self.view, r, b, lanes);
+        }
+        // the ±1 stencils stay in the brick (always so with a ghost layer of 2)
+        let top = c.vox.len() as i64 - 2 * c.sz as i64 - c.sy as i64 - 1;
+        let mut out = [[0f64; 8]; 3];
+        for j in 0..b.n {
+            let idx = b.st.idx[j];
+            if (b.st.mask & lanes) >> j & 1 == 0
+                || !(idx as i64 > c.sz as i64 + 1 && (idx as i64) < top)
+            {
+                continue;
+            }
+            let g = central_diff(c.vox, idx, c.sy, c.sz, b.st.f[j]);
+            for a in 0..3 {
+                out[a][j] = g[a];
+            }
+        }
+        out
+    }
+
+    #[inline(always)]
+    fn tf_rows(&self, lut: &TfLut, b: &Batch<Stencil>) -> [[f32; 4]; 8] {
+        let mut e = [[0f32; 4]; 8];
+        for j in 0..b.n {
+            if b.kept(j) {
+                let (c, a) = lut.lookup(b.v[j]);
+                e[j] = [c[0], c[1], c[2], a];
+            }
+        }
+        e
+    }
+
+    #[inline(always)]
+    fn shade(
+        &self,
+        _s: &RayShading,
+        _e: &[[f32; 4]; 8],
+        _gi: &[[f64; 8]; 3],
+    ) -> Option<[[f64; 8]; 3]> {
+        None
+    }
+
+    #[inline(always)]
+    fn kept_max(&self, b: &Batch<Stencil>) -> (f32, usize) {
+        let (mut m, mut at) = (f32::NEG_INFINITY, 0);
+        for j in 0..b.n {
+            if b.kept(j) && b.v[j] > m {
+                m = b.v[j];
+                at = j;
+            }
+        }
+        (m, at)
+    }
+
+    #[inline(always)]
+    fn first_at_or_above(&self, b: &Batch<Stencil>, x: f64) -> Option<usize> {
+        (0..b.n).find(|&j| b.kept(j) && b.v[j] as f64 >= x)
+    }
+}
+
+/// Trilinear interpolation at a located position (NaN when its brick is not resident).
+#[inline(always)]
+pub fn interp(view: &LevelView, loc: &Loc) -> f32 {
+    let Some(br) = view.bricks[loc.brick].as_ref() else {
+        return f32::NAN;
+    };
+    let [dx, dy, _] = br.dims;
+    let base = loc.i0[0] + dx * (loc.i0[1] + dy * loc.i0[2]);
+    with_voxel_type!(&br.voxels, T, v => trilinear::<T>(v, base, dx, dx * dy, loc.f))
+}
+
+/// Trilinear sample at continuous index `p` (voxel centres at integers; clamped to the volume
+/// like the ghost layer). `None` when the brick is not resident (skipped as empty).
+/// NaN when any voxel with non-zero weight is NaN.
+#[inline]
+pub fn sample(view: &LevelView, p: V3) -> Option<f32> {
+    let loc = view.locate(p)?;
+    Some(interp(view, &loc))
+}
+
+/// Nearest-voxel sample (ties round half up).
+pub fn sample_nearest(view: &LevelView, p: V3) -> Option<f32> {
+    let q: V3 = std::array::from_fn(|a| (p[a] + 0.5).floor());
+    sample(view, q)
+}
+
+/// World-space gradient by central differences of one voxel in index space (clamped at the
+/// volume border like the ghost layer). With ghost ≥ 2 the whole stencil is read from the
+/// brick holding `p`; otherwise neighbours are looked up, and missing ones give a zero
+/// component. NaN samples give a zero component.
+pub fn gradient(view: &LevelView, p: V3) -> V3 {
+    if view.ghost >= 2 {
+        if let Some(loc) = view.locate(p) {
+            if let Some(br) = view.bricks[loc.brick].as_ref() {
+                let [dx, dy, _] = br.dims;
+                let base = loc.i0[0] + dx * (loc.i0[1] + dy * loc.i0[2]);
+                let gi = with_voxel_type!(&br.voxels, T, v =>
+                    central_diff::<T>(v, base, dx, dx * dy, loc.f));
+                return mat_vec(&view.geom.grad_to_world, gi);
+            }
+        }
+    }
+    mat_vec(&view.geom.grad_to_world, gradient_lookup_index(view, p))
+}
+
+/// Index-space gradient with every stencil point looked up on its own (ghost < 2 or `p` not
+/// resident); a missing or non-finite difference gives a zero component.
+pub fn gradient_lookup_index(view: &LevelView, p: V3) -> V3 {
+    let mut gi = [0.0f64; 3];
+    for (a, g) in gi.iter_mut().enumerate() {
+        let mut hi = p;
+        let mut lo = p;
+        hi[a] += 1.0;
+        lo[a] -= 1.0;
+        let (Some(fh), Some(fl)) = (sample(view, hi), sample(view, lo)) else {
+            continue;
+        };
+        let d = (fh as f64 - fl as f64) * 0.5;
+        if d.is_finite() {
+            *g = d;
+        }
+    }
+    gi
+}
+
+/// Index-space central differences (±1 voxel) of the trilinear field at the stencil `base`, one
+/// voxel of ghost needed on each side; a non-finite difference gives a zero component.
+#[inline]
+pub fn central_diff<T: Voxel>(v: &[T], base: usize, sy: usize, sz: usize, f: [f32; 3]) -> V3 {
+    let st = [1, sy, sz];
+    let mut gi = [0.0f64; 3];
+    for (a, g) in gi.iter_mut().enumerate() {
+        let hi = trilinear(v, base + st[a], sy, sz, f);
+        let lo = trilinear(v, base - st[a], sy, sz, f);
+        let d = (hi as f64 - lo as f64) * 0.5;
+        if d.is_finite() {
+            *g = d;
+        }
+    }
+    gi
+}
+
+/// Trilinear interpolation of the 2×2×2 stencil whose lower corner is `v[base]` (`sy`, `sz`:
+/// row and plane strides; fractions `f`). A corner with weight exactly 0 is not read into the
+/// result, so a NaN there cannot leak in (the NaN rule; integer types skip the test, which
+/// gives the same value for finite corners).
+#[inline(always)]
+pub fn trilinear<T: Voxel>(v: &[T], base: usize, sy: usize, sz: usize, f: [f32; 3]) -> f32 {
+    let s = &v[base..base + sz + sy + 2];
+    #[cfg(target_arch = "x86_64")]
+    if T::FINITE {
+        // SSE2 (part of x86_64): the four x-lerps in one vector, then y, then z; every lane does
+        // the scalar operations below in the same order, so the value is the same to the bit
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is always available on x86_64; only register arithmetic, no memory access.
+        unsafe {
+            let lo = _mm_set_ps(
+                s[sz + sy].to_f32(),
+                s[sz].to_f32(),
+                s[sy].to_f32(),
+                s[0].to_f32(),
+            );
+            let hi = _mm_set_ps(
+                s[sz + sy + 1].to_f32(),
+                s[sz + 1].to_f32(),
+                s[sy + 1].to_f32(),
+                s[1].to_f32(),
+            );
+            let one = _mm_set1_ps(1.0);
+            let fx = _mm_set1_ps(f[0]);
+            // lanes [c00, c10, c01, c11]
+            let c = _mm_add_ps(_mm_mul_ps(lo, _mm_sub_ps(one, fx)), _mm_mul_ps(hi, fx));
+            // low lanes [c00, c01], high lanes [c10, c11]
+            let c = _mm_shuffle_ps::<0b11_01_10_00>(c, c);
+            let fy = _mm_set1_ps(f[1]);
+            let cy = _mm_add_ps(
+                _mm_mul_ps(c, _mm_sub_ps(one, fy)),
+                _mm_mul_ps(_mm_movehl_ps(c, c), fy),
+            );
+            let c0 = _mm_cvtss_f32(cy);
+            let c1 = _mm_cvtss_f32(_mm_shuffle_ps::<0b01_01_01_01>(cy, cy));
+            return c0 * (1.0 - f[2]) + c1 * f[2];
+        }
+    }
+    #[inline(always)]
+    fn lerp<const CHECK: bool>(a: f32, b: f32, t: f32) -> f32 {
+        if CHECK && t == 0.0 {
+            a
+        } else {
+            a * (1.0 - t) + b * t
+        }
+    }
+    let lerp = if T::FINITE {
+        lerp::<false>
+    } else {
+        lerp::<true>
+    };
+    let c00 = lerp(s[0].to_f32(), s[1].to_f32(), f[0]);
+    let c10 = lerp(s[sy].to_f32(), s[sy + 1].to_f32(), f[0]);
+    let c01 = lerp(s[sz].to_f32(), s[sz + 1].to_f32(), f[0]);
+    let c11 = lerp(s[sz + sy].to_f32(), s[sz + sy + 1].to_f32(), f[0]);
+    let c0 = lerp(c00, c10, f[1]);
+    let c1 = lerp(c01, c11, f[1]);
+    lerp(c0, c1, f[2])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Trilinear: the SSE2 path for integer voxels equals the scalar formula to the bit.
+    #[test]
+    fn trilinear_integer_path_equals_scalar_formula() {
+        let v: Vec<u8> = (0..27u32).map(|i| (i * 37 % 256) as u8).collect();
+        let f32v: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+        for f in [
+            [0.0, 0.0, 0.0],
+            [0.25, 0.5, 0.75],
+            [0.999, 0.001, 0.5],
+            [0.1, 0.0, 0.9],
+        ] {
+            let a = trilinear(&v, 0, 3, 9, f);
+            let b = trilinear(&f32v, 0, 3, 9, f);
+            assert_eq!(a.to_bits(), b.to_bits(), "{f:?}");
+        }
+    }
+}
