@@ -2,12 +2,13 @@
 //! a frame that does not fit into passes over groups of tiles.
 
 use super::cull::lookup_box_corners;
+use super::geometry::LevelGeom;
 use super::plan::FramePlan;
-use super::source::brick_dims;
+use super::source::{brick_dims, BrickSource};
 use super::stats::FrameStats;
 use super::tiles::{TileGroup, TILE};
 use super::volume::{cell_edge, BrickData, LevelView};
-use super::{RenderError, Renderer};
+use super::RenderError;
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -23,6 +24,10 @@ pub struct BrickCache {
     pub(super) used: u64,
     /// Brick, frame of last use, pass sequence number of last use.
     pub(super) map: HashMap<Key, (BrickData, u64, u64)>,
+    /// Frames begun so far.
+    frame: u64,
+    /// Pass counter across all frames (orders uses for the paging policy).
+    seq: u64,
 }
 
 /// Eviction rank of a cached brick last used in frame `last_frame`, pass `last_seq`, when
@@ -42,11 +47,18 @@ impl BrickCache {
             cap,
             used: 0,
             map: HashMap::new(),
+            frame: 0,
+            seq: 0,
         }
     }
     /// Bytes held.
     pub fn used(&self) -> u64 {
         self.used
+    }
+
+    /// Starts a new frame (for the paging policy).
+    pub(super) fn begin_frame(&mut self) {
+        self.frame += 1;
     }
 }
 
@@ -56,122 +68,131 @@ fn brick_bytes(d: [u64; 3], per_voxel: u64) -> u64 {
         .saturating_mul(per_voxel)
 }
 
-impl Renderer<'_> {
-    /// Bytes the listed bricks of `level` take when resident.
-    pub(super) fn working_set_bytes(&self, level: usize, bricks: &[[u32; 3]]) -> u64 {
-        let info = self.source.info();
-        let d = info.levels[level].dims;
-        bricks
-            .iter()
-            .map(|&gr| {
-                brick_bytes(
-                    brick_dims(d, info.brick_size, info.ghost, gr),
-                    self.source.resident_voxel_bytes(),
-                )
-            })
-            .fold(0u64, |a, x| a.saturating_add(x))
-    }
+/// Bytes the listed bricks of `level` take when resident.
+pub(super) fn working_set_bytes(
+    source: &dyn BrickSource,
+    level: usize,
+    bricks: &[[u32; 3]],
+) -> u64 {
+    let info = source.info();
+    let d = info.levels[level].dims;
+    bricks
+        .iter()
+        .map(|&gr| {
+            brick_bytes(
+                brick_dims(d, info.brick_size, info.ghost, gr),
+                source.resident_voxel_bytes(),
+            )
+        })
+        .fold(0u64, |a, x| a.saturating_add(x))
+}
 
-    /// Splits a frame whose bricks exceed the cache into passes: square groups of screen tiles,
-    /// halved until every group's bricks fit, visited in serpentine order (neighbouring groups
-    /// share bricks). A group holds every brick whose screen box (its ghost-padded box
-    /// projected; the whole screen when it reaches behind the eye) overlaps the group, so each
-    /// ray meets only resident bricks and the image is the same bits as an unpaged frame.
-    pub(super) fn tile_groups(
-        &self,
-        plan: &FramePlan,
-        level: usize,
-        needed: &[[u32; 3]],
-    ) -> Result<Vec<TileGroup>, RenderError> {
-        let [w, h] = plan.size;
-        let (tx, ty) = (w.div_ceil(TILE), h.div_ceil(TILE));
-        let g = &self.geoms[level];
-        let b = self.source.info().brick_size as u64;
-        let rects: Vec<[u32; 4]> = needed
-            .iter()
-            .map(|&gi| {
-                match plan.camera.screen_box(&lookup_box_corners(g, b, gi)) {
-                    // Wholly behind the eye: no ray meets it (the frustum test keeps few such).
-                    None => [1, 1, 0, 0],
-                    Some([x0, y0, x1, y1]) => {
-                        // One pixel of margin against rounding; off-screen parts clamp.
-                        let t = |v: f64, n: u32| {
-                            (v / TILE as f64).floor().clamp(0.0, (n - 1) as f64) as u32
-                        };
-                        [
-                            t(x0 - 1.0, tx),
-                            t(y0 - 1.0, ty),
-                            t(x1 + 1.0, tx),
-                            t(y1 + 1.0, ty),
-                        ]
-                    }
-                }
-            })
-            .collect();
-        let mut side = tx.max(ty);
-        loop {
-            side = side.div_ceil(2).max(1);
-            let (sx, sy) = (tx.div_ceil(side), ty.div_ceil(side));
-            let mut sets: Vec<Vec<[u32; 3]>> = vec![Vec::new(); (sx * sy) as usize];
-            for (r, &gi) in rects.iter().zip(needed) {
-                if r[0] > r[2] {
-                    continue;
-                }
-                for gy in r[1] / side..=r[3] / side {
-                    for gx in r[0] / side..=r[2] / side {
-                        sets[(gy * sx + gx) as usize].push(gi);
-                    }
+/// Splits a frame whose bricks exceed the cache into passes: square groups of screen tiles,
+/// halved until every group's bricks fit, visited in serpentine order (neighbouring groups
+/// share bricks). A group holds every brick whose screen box (its ghost-padded box
+/// projected; the whole screen when it reaches behind the eye) overlaps the group, so each
+/// ray meets only resident bricks and the image is the same bits as an unpaged frame.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn tile_groups(
+    source: &dyn BrickSource,
+    g: &LevelGeom,
+    cap: u64,
+    plan: &FramePlan,
+    level: usize,
+    needed: &[[u32; 3]],
+) -> Result<Vec<TileGroup>, RenderError> {
+    let [w, h] = plan.size;
+    let (tx, ty) = (w.div_ceil(TILE), h.div_ceil(TILE));
+    let b = source.info().brick_size as u64;
+    let rects: Vec<[u32; 4]> = needed
+        .iter()
+        .map(|&gi| {
+            match plan.camera.screen_box(&lookup_box_corners(g, b, gi)) {
+                // Wholly behind the eye: no ray meets it (the frustum test keeps few such).
+                None => [1, 1, 0, 0],
+                Some([x0, y0, x1, y1]) => {
+                    // One pixel of margin against rounding; off-screen parts clamp.
+                    let t = |v: f64, n: u32| {
+                        (v / TILE as f64).floor().clamp(0.0, (n - 1) as f64) as u32
+                    };
+                    [
+                        t(x0 - 1.0, tx),
+                        t(y0 - 1.0, ty),
+                        t(x1 + 1.0, tx),
+                        t(y1 + 1.0, ty),
+                    ]
                 }
             }
-            let worst = sets
-                .iter()
-                .map(|s| self.working_set_bytes(level, s))
-                .max()
-                .unwrap_or(0);
-            if worst <= self.cache.cap {
-                let mut groups = Vec::new();
-                for gy in 0..sy {
-                    for k in 0..sx {
-                        let gx = if gy % 2 == 0 { k } else { sx - 1 - k };
-                        let mut tiles = Vec::new();
-                        for y in gy * side..((gy + 1) * side).min(ty) {
-                            for x in gx * side..((gx + 1) * side).min(tx) {
-                                tiles.push(y * tx + x);
-                            }
-                        }
-                        groups.push((tiles, std::mem::take(&mut sets[(gy * sx + gx) as usize])));
-                    }
-                }
-                return Ok(groups);
+        })
+        .collect();
+    let mut side = tx.max(ty);
+    loop {
+        side = side.div_ceil(2).max(1);
+        let (sx, sy) = (tx.div_ceil(side), ty.div_ceil(side));
+        let mut sets: Vec<Vec<[u32; 3]>> = vec![Vec::new(); (sx * sy) as usize];
+        for (r, &gi) in rects.iter().zip(needed) {
+            if r[0] > r[2] {
+                continue;
             }
-            if side == 1 {
-                return Err(RenderError::Invalid(format!(
-                    "one {TILE}×{TILE}-pixel tile needs {} MiB of bricks of level {level}, over the cache cap of {} MiB (raise --cache-mb or pick a coarser --lod)",
-                    worst.div_ceil(1 << 20),
-                    self.cache.cap >> 20
-                )));
+            for gy in r[1] / side..=r[3] / side {
+                for gx in r[0] / side..=r[2] / side {
+                    sets[(gy * sx + gx) as usize].push(gi);
+                }
             }
         }
+        let worst = sets
+            .iter()
+            .map(|s| working_set_bytes(source, level, s))
+            .max()
+            .unwrap_or(0);
+        if worst <= cap {
+            let mut groups = Vec::new();
+            for gy in 0..sy {
+                for k in 0..sx {
+                    let gx = if gy % 2 == 0 { k } else { sx - 1 - k };
+                    let mut tiles = Vec::new();
+                    for y in gy * side..((gy + 1) * side).min(ty) {
+                        for x in gx * side..((gx + 1) * side).min(tx) {
+                            tiles.push(y * tx + x);
+                        }
+                    }
+                    groups.push((tiles, std::mem::take(&mut sets[(gy * sx + gx) as usize])));
+                }
+            }
+            return Ok(groups);
+        }
+        if side == 1 {
+            return Err(RenderError::Invalid(format!(
+                "one {TILE}×{TILE}-pixel tile needs {} MiB of bricks of level {level}, over the cache cap of {} MiB (raise --cache-mb or pick a coarser --lod)",
+                worst.div_ceil(1 << 20),
+                cap >> 20
+            )));
+        }
     }
+}
 
+impl BrickCache {
     /// Makes `needed` resident (evicting least recently used bricks of earlier frames) and builds
     /// the frame's level view.
     pub(super) fn load(
         &mut self,
+        source: &dyn BrickSource,
+        pool: &rayon::ThreadPool,
+        geom: &LevelGeom,
         level: usize,
         needed: &[[u32; 3]],
         st: &mut FrameStats,
     ) -> Result<LevelView, RenderError> {
-        let info = self.source.info();
+        let info = source.info();
         let d = info.levels[level].dims;
         let grid = info.levels[level].brick_grid;
-        let frame = self.frame_no;
-        self.use_seq += 1;
-        let seq = self.use_seq;
+        let frame = self.frame;
+        self.seq += 1;
+        let seq = self.seq;
         let want: std::collections::HashSet<Key> = needed.iter().map(|&g| (level, g)).collect();
         let mut misses = Vec::new();
         for &g in needed {
-            match self.cache.map.get_mut(&(level, g)) {
+            match self.map.get_mut(&(level, g)) {
                 Some(e) => {
                     e.1 = frame;
                     e.2 = seq;
@@ -180,10 +201,9 @@ impl Renderer<'_> {
                 None => misses.push(g),
             }
         }
-        let miss_bytes: u64 = self.working_set_bytes(level, &misses);
-        if self.cache.used.saturating_add(miss_bytes) > self.cache.cap {
+        let miss_bytes: u64 = working_set_bytes(source, level, &misses);
+        if self.used.saturating_add(miss_bytes) > self.cap {
             let mut cand: Vec<((u8, u64), Key)> = self
-                .cache
                 .map
                 .iter()
                 .filter(|(k, _)| !want.contains(k))
@@ -191,17 +211,17 @@ impl Renderer<'_> {
                 .collect();
             cand.sort();
             for (_, k) in cand {
-                if self.cache.used.saturating_add(miss_bytes) <= self.cache.cap {
+                if self.used.saturating_add(miss_bytes) <= self.cap {
                     break;
                 }
-                if let Some((bd, _, _)) = self.cache.map.remove(&k) {
-                    self.cache.used -= bd.bytes();
+                if let Some((bd, _, _)) = self.map.remove(&k) {
+                    self.used -= bd.bytes();
                     st.evicted += 1;
                 }
             }
         }
-        let src = self.source;
-        let loaded: Vec<Result<BrickData, RenderError>> = self.pool.install(|| {
+        let src = source;
+        let loaded: Vec<Result<BrickData, RenderError>> = pool.install(|| {
             misses
                 .par_iter()
                 .map(|&g| {
@@ -231,17 +251,17 @@ impl Renderer<'_> {
                 .brick_meta(level, g)
                 .map(|m| m.stored_bytes)
                 .unwrap_or(0);
-            self.cache.used += bd.bytes();
-            self.cache.map.insert((level, g), (bd, frame, seq));
+            self.used += bd.bytes();
+            self.map.insert((level, g), (bd, frame, seq));
         }
         let mut bricks = vec![None; grid[0] as usize * grid[1] as usize * grid[2] as usize];
         for &g in needed {
             let i = g[0] as usize
                 + grid[0] as usize * (g[1] as usize + grid[1] as usize * g[2] as usize);
-            bricks[i] = self.cache.map.get(&(level, g)).map(|e| e.0.clone());
+            bricks[i] = self.map.get(&(level, g)).map(|e| e.0.clone());
         }
         Ok(LevelView::new(
-            self.geoms[level].clone(),
+            geom.clone(),
             info.brick_size as i64,
             info.ghost as i64,
             grid,

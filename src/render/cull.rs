@@ -3,78 +3,77 @@
 
 use super::geometry::{LevelGeom, V3};
 use super::plan::FramePlan;
+use super::source::BrickSource;
 use super::stats::FrameStats;
-use super::{RenderError, Renderer};
+use super::RenderError;
 
-impl Renderer<'_> {
-    /// Bricks of `level` the plan needs, sorted by grid index; also counts culled/skipped.
-    pub(super) fn needed(
-        &self,
-        plan: &FramePlan,
-        level: usize,
-        st: &mut FrameStats,
-    ) -> Result<Vec<[u32; 3]>, RenderError> {
-        let info = self.source.info();
-        let g = &self.geoms[level];
-        let grid = info.levels[level].brick_grid;
-        let b = info.brick_size as u64;
-        let count = grid[0] as usize * grid[1] as usize * grid[2] as usize;
-        let mut metas = Vec::with_capacity(count);
-        for k in 0..grid[2] {
-            for j in 0..grid[1] {
-                for i in 0..grid[0] {
-                    let m = self.source.brick_meta(level, [i, j, k]).ok_or_else(|| {
-                        RenderError::Invalid(format!("level {level} brick [{i},{j},{k}] missing"))
-                    })?;
-                    metas.push(m);
-                }
+/// Bricks of `level` the plan needs, sorted by grid index; also counts culled/skipped.
+pub(super) fn needed(
+    source: &dyn BrickSource,
+    g: &LevelGeom,
+    plan: &FramePlan,
+    level: usize,
+    st: &mut FrameStats,
+) -> Result<Vec<[u32; 3]>, RenderError> {
+    let info = source.info();
+    let grid = info.levels[level].brick_grid;
+    let b = info.brick_size as u64;
+    let count = grid[0] as usize * grid[1] as usize * grid[2] as usize;
+    let mut metas = Vec::with_capacity(count);
+    for k in 0..grid[2] {
+        for j in 0..grid[1] {
+            for i in 0..grid[0] {
+                let m = source.brick_meta(level, [i, j, k]).ok_or_else(|| {
+                    RenderError::Invalid(format!("level {level} brick [{i},{j},{k}] missing"))
+                })?;
+                metas.push(m);
             }
         }
-        let at = |i: i64, j: i64, k: i64| (i + grid[0] as i64 * (j + grid[1] as i64 * k)) as usize;
-        st.bricks_in_level = count as u64;
-        let mut out = Vec::new();
-        for k in 0..grid[2] as i64 {
-            for j in 0..grid[1] as i64 {
-                for i in 0..grid[0] as i64 {
-                    let corners = lookup_box_corners(g, b, [i as u32, j as u32, k as u32]);
-                    let culled = plan.integrator.culls(&plan.camera, &plan.clips, &corners);
-                    if culled {
-                        st.culled += 1;
-                        continue;
-                    }
-                    if plan.skip {
-                        let mut mn = f64::INFINITY;
-                        let mut mx = f64::NEG_INFINITY;
-                        for dk in -1..=1 {
-                            for dj in -1..=1 {
-                                for di in -1..=1 {
-                                    let (x, y, z) = (i + di, j + dj, k + dk);
-                                    if x < 0
-                                        || y < 0
-                                        || z < 0
-                                        || x >= grid[0] as i64
-                                        || y >= grid[1] as i64
-                                        || z >= grid[2] as i64
-                                    {
-                                        continue;
-                                    }
-                                    let m = &metas[at(x, y, z)];
-                                    mn = mn.min(m.min);
-                                    mx = mx.max(m.max);
+    }
+    let at = |i: i64, j: i64, k: i64| (i + grid[0] as i64 * (j + grid[1] as i64 * k)) as usize;
+    st.bricks_in_level = count as u64;
+    let mut out = Vec::new();
+    for k in 0..grid[2] as i64 {
+        for j in 0..grid[1] as i64 {
+            for i in 0..grid[0] as i64 {
+                let corners = lookup_box_corners(g, b, [i as u32, j as u32, k as u32]);
+                let culled = plan.integrator.culls(&plan.camera, &plan.clips, &corners);
+                if culled {
+                    st.culled += 1;
+                    continue;
+                }
+                if plan.skip {
+                    let mut mn = f64::INFINITY;
+                    let mut mx = f64::NEG_INFINITY;
+                    for dk in -1..=1 {
+                        for dj in -1..=1 {
+                            for di in -1..=1 {
+                                let (x, y, z) = (i + di, j + dj, k + dk);
+                                if x < 0
+                                    || y < 0
+                                    || z < 0
+                                    || x >= grid[0] as i64
+                                    || y >= grid[1] as i64
+                                    || z >= grid[2] as i64
+                                {
+                                    continue;
                                 }
+                                let m = &metas[at(x, y, z)];
+                                mn = mn.min(m.min);
+                                mx = mx.max(m.max);
                             }
                         }
-                        if !plan.integrator.may_contribute(mn, mx) {
-                            st.skipped_empty += 1;
-                            continue;
-                        }
                     }
-                    out.push([i as u32, j as u32, k as u32]);
+                    if !plan.integrator.may_contribute(mn, mx) {
+                        st.skipped_empty += 1;
+                        continue;
+                    }
                 }
+                out.push([i as u32, j as u32, k as u32]);
             }
         }
-        Ok(out)
     }
+    Ok(out)
 }
 
 /// World corners of brick `gi`'s lookup box (its core ± 1.5 voxels, as far as any sample that

@@ -50,9 +50,9 @@ pub mod voxel;
 use cache::evict_rank;
 pub use cache::BrickCache;
 pub use error::RenderError;
-#[cfg(test)]
-pub(crate) use kernel::simd_available as batch_ok_on_this_cpu;
 pub use plan::{FramePlan, MAX_FRAMES};
+#[cfg(test)]
+pub(crate) use renderer::simd_available as batch_ok_on_this_cpu;
 pub use renderer::Renderer;
 pub use sampler::pixel_jitter;
 #[cfg(test)]

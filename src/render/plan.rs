@@ -3,6 +3,7 @@
 
 use super::camera::Camera;
 use super::film;
+use super::geometry::LevelGeom;
 use super::geometry::{add, dot, length, normalize, scale, sub, V3};
 use super::integrators::{
     clearview::ClearView, dvr::Dvr, iso::Iso, mip::Mip, tf2d::Tf2d, RayIntegrator,
@@ -10,9 +11,10 @@ use super::integrators::{
 use super::scene::{Lod, Mode, Projection, Scene};
 use super::shading::{Light, Shading};
 use super::slice::{self, Slice};
+use super::source::BrickSource;
 use super::tf::{self, TfLut};
 use super::volume::LevelView;
-use super::{RenderError, Renderer};
+use super::RenderError;
 
 /// Everything resolved for one frame.
 pub struct FramePlan {
@@ -124,240 +126,240 @@ impl Integrator {
 /// frames are rendered and written one at a time, so memory does not grow with it.
 pub const MAX_FRAMES: u32 = 100_000;
 
-impl Renderer<'_> {
-    /// Volume centre and bounding-sphere radius (level 0, world).
-    fn bounds(&self) -> (V3, f64) {
-        let g = &self.geoms[0];
-        let n: V3 = std::array::from_fn(|a| g.dims[a] as f64);
-        let c = g.world(std::array::from_fn(|a| 0.5 * (n[a] - 1.0)));
-        let corners = g.box_corners([-0.5; 3], std::array::from_fn(|a| n[a] - 0.5));
-        let r = corners
-            .iter()
-            .map(|&p| length(sub(p, c)))
-            .fold(0.0, f64::max);
-        (c, r.max(1e-9))
+/// Volume centre and bounding-sphere radius (level 0, world).
+fn bounds(geoms: &[LevelGeom]) -> (V3, f64) {
+    let g = &geoms[0];
+    let n: V3 = std::array::from_fn(|a| g.dims[a] as f64);
+    let c = g.world(std::array::from_fn(|a| 0.5 * (n[a] - 1.0)));
+    let corners = g.box_corners([-0.5; 3], std::array::from_fn(|a| n[a] - 0.5));
+    let r = corners
+        .iter()
+        .map(|&p| length(sub(p, c)))
+        .fold(0.0, f64::max);
+    (c, r.max(1e-9))
+}
+
+/// Resolves a scene into a frame plan (defaults from the data). `turn` ∈ [0, 1) adds that
+/// fraction of a full turn to the azimuth (turntable).
+pub fn resolve(
+    source: &dyn BrickSource,
+    geoms: &[LevelGeom],
+    scene: &Scene,
+    turn: f64,
+) -> Result<FramePlan, RenderError> {
+    validate(scene)?;
+    let info = source.info();
+    let serr = |s: String| RenderError::Scene(s);
+    let mode = scene.mode.unwrap_or_default();
+    let (centre, radius) = bounds(geoms);
+    let cam = &scene.camera;
+    let projection = cam.projection.unwrap_or_default();
+    let fov = cam.fov.unwrap_or(30.0);
+    let target = cam.look_at.unwrap_or(centre);
+    let up = cam.up.unwrap_or([0.0, 0.0, 1.0]);
+    let eye = match cam.eye {
+        Some(e) => {
+            // turntable: rotate the explicit eye about the superior axis through the target
+            let a = (360.0 * turn).to_radians();
+            let q = sub(e, target);
+            let r = [
+                q[0] * a.cos() - q[1] * a.sin(),
+                q[0] * a.sin() + q[1] * a.cos(),
+                q[2],
+            ];
+            add(target, r)
+        }
+        None => {
+            let az = (cam.azimuth.unwrap_or(0.0) + 360.0 * turn).to_radians();
+            let el = cam.elevation.unwrap_or(0.0).to_radians();
+            let dir = [az.sin() * el.cos(), -az.cos() * el.cos(), el.sin()];
+            let dist = cam.distance.unwrap_or(match projection {
+                Projection::Perspective => 1.05 * radius / (0.5 * fov.to_radians()).sin(),
+                Projection::Orthographic => 2.0 * radius,
+            });
+            add(target, scale(dir, dist))
+        }
+    };
+    let ortho_h = cam.ortho_height.unwrap_or(2.1 * radius);
+    let lod_sel = scene.lod.unwrap_or_default();
+    let nlev = info.levels.len();
+    if let Lod::Level(n) = lod_sel {
+        if n >= nlev {
+            return Err(serr(format!(
+                "lod {n} does not exist: the pyramid has {nlev} levels (0 to {})",
+                nlev - 1
+            )));
+        }
     }
+    // slice plane and default size
+    let mut size = scene.size;
+    let mut slice_plane = None;
+    let mut slice_level = 0usize;
+    if mode == Mode::Slice {
+        slice_level = slice::level_of(lod_sel, nlev);
+        let (plane, dflt) = slice::plane(scene, &geoms[slice_level], slice_level, centre, size)?;
+        size = Some(size.unwrap_or(dflt));
+        slice_plane = Some(plane);
+    }
+    let [w, h] = size.unwrap_or([512, 512]);
+    film::check_size(w, h).map_err(serr)?;
+    let camera = Camera::look_at(eye, target, up, projection, fov, ortho_h, w, h).map_err(serr)?;
 
-    /// Resolves a scene into a frame plan (defaults from the data). `turn` ∈ [0, 1) adds that
-    /// fraction of a full turn to the azimuth (turntable).
-    pub fn plan(&self, scene: &Scene, turn: f64) -> Result<FramePlan, RenderError> {
-        validate(scene)?;
-        let info = self.source.info();
-        let serr = |s: String| RenderError::Scene(s);
-        let mode = scene.mode.unwrap_or_default();
-        let (centre, radius) = self.bounds();
-        let cam = &scene.camera;
-        let projection = cam.projection.unwrap_or_default();
-        let fov = cam.fov.unwrap_or(30.0);
-        let target = cam.look_at.unwrap_or(centre);
-        let up = cam.up.unwrap_or([0.0, 0.0, 1.0]);
-        let eye = match cam.eye {
-            Some(e) => {
-                // turntable: rotate the explicit eye about the superior axis through the target
-                let a = (360.0 * turn).to_radians();
-                let q = sub(e, target);
-                let r = [
-                    q[0] * a.cos() - q[1] * a.sin(),
-                    q[0] * a.sin() + q[1] * a.cos(),
-                    q[2],
-                ];
-                add(target, r)
-            }
-            None => {
-                let az = (cam.azimuth.unwrap_or(0.0) + 360.0 * turn).to_radians();
-                let el = cam.elevation.unwrap_or(0.0).to_radians();
-                let dir = [az.sin() * el.cos(), -az.cos() * el.cos(), el.sin()];
-                let dist = cam.distance.unwrap_or(match projection {
-                    Projection::Perspective => 1.05 * radius / (0.5 * fov.to_radians()).sin(),
-                    Projection::Orthographic => 2.0 * radius,
-                });
-                add(target, scale(dir, dist))
-            }
-        };
-        let ortho_h = cam.ortho_height.unwrap_or(2.1 * radius);
-        let lod_sel = scene.lod.unwrap_or_default();
-        let nlev = info.levels.len();
-        if let Lod::Level(n) = lod_sel {
-            if n >= nlev {
-                return Err(serr(format!(
-                    "lod {n} does not exist: the pyramid has {nlev} levels (0 to {})",
-                    nlev - 1
-                )));
-            }
-        }
-        // slice plane and default size
-        let mut size = scene.size;
-        let mut slice_plane = None;
-        let mut slice_level = 0usize;
-        if mode == Mode::Slice {
-            slice_level = slice::level_of(lod_sel, nlev);
-            let (plane, dflt) =
-                slice::plane(scene, &self.geoms[slice_level], slice_level, centre, size)?;
-            size = Some(size.unwrap_or(dflt));
-            slice_plane = Some(plane);
-        }
-        let [w, h] = size.unwrap_or([512, 512]);
-        film::check_size(w, h).map_err(serr)?;
-        let camera =
-            Camera::look_at(eye, target, up, projection, fov, ortho_h, w, h).map_err(serr)?;
-
-        // level of detail
-        let level = match (mode, lod_sel) {
-            (Mode::Slice, _) => slice_level,
-            (_, Lod::Level(n)) => n.min(nlev - 1),
-            (_, Lod::Auto) => {
-                let d = length(sub(target, eye)).max(1e-9);
-                let fp = camera.pixel_footprint(d) * 2f64.powf(scene.lod_bias.unwrap_or(0.0));
-                let mut l = 0;
-                for (i, g) in self.geoms.iter().enumerate() {
-                    if g.min_spacing() <= fp * (1.0 + 1e-9) {
-                        l = i;
-                    }
+    // level of detail
+    let level = match (mode, lod_sel) {
+        (Mode::Slice, _) => slice_level,
+        (_, Lod::Level(n)) => n.min(nlev - 1),
+        (_, Lod::Auto) => {
+            let d = length(sub(target, eye)).max(1e-9);
+            let fp = camera.pixel_footprint(d) * 2f64.powf(scene.lod_bias.unwrap_or(0.0));
+            let mut l = 0;
+            for (i, g) in geoms.iter().enumerate() {
+                if g.min_spacing() <= fp * (1.0 + 1e-9) {
+                    l = i;
                 }
-                l
             }
-        };
+            l
+        }
+    };
 
-        // shading and lights
-        let sd = &scene.shading;
-        let lights = match &scene.lights {
-            None => vec![Light {
-                to_light: None,
-                color: [1.0; 3],
-            }],
-            Some(ls) => ls
-                .iter()
-                .map(|l| {
-                    let to_light = if l.headlight {
-                        None
-                    } else {
-                        Some(
-                            normalize(scale(l.direction.unwrap_or([0.0, 1.0, 0.0]), -1.0))
-                                .ok_or_else(|| serr("light direction is zero".into()))?,
-                        )
-                    };
-                    Ok(Light {
-                        to_light,
-                        color: l.color.unwrap_or([1.0; 3]),
-                    })
-                })
-                .collect::<Result<Vec<_>, RenderError>>()?,
-        };
-        let shading = Shading {
-            ka: sd.ambient.unwrap_or(0.25),
-            kd: sd.diffuse.unwrap_or(0.75),
-            ks: sd.specular.unwrap_or(0.3),
-            shininess: sd.shininess.unwrap_or(32.0),
-            lights,
-        };
-        let shade_opt = if sd.enabled.unwrap_or(true) {
-            Some(shading.clone())
-        } else {
-            None
-        };
-        let [vlo, vhi] = info.value_range;
-        let window = match scene.window {
-            Some([l, wdt]) => [l - 0.5 * wdt, l + 0.5 * wdt],
-            None => [vlo, vhi],
-        };
-        let iso_default = tf::default_isovalue(info);
-        // the parts that can fail, in the order they are reported
-        let tf1d = match mode {
-            Mode::Dvr => Some(match (&scene.tf.points, &scene.tf.preset) {
-                (Some(p), _) => tf::Tf1d::new(p.clone()).map_err(serr)?,
-                (None, Some(name)) => tf::Tf1d::preset(name, info).map_err(serr)?,
-                (None, None) => tf::default_tf(info),
-            }),
-            _ => None,
-        };
-        let nearest = match scene.slice.interpolation.as_deref() {
-            None | Some("linear") => false,
-            Some("nearest") => true,
-            Some(o) if mode == Mode::Slice => {
-                return Err(serr(format!("slice interpolation `{o}` (nearest|linear)")))
-            }
-            Some(_) => false,
-        };
-        let clips = scene
-            .clip_planes
+    // shading and lights
+    let sd = &scene.shading;
+    let lights = match &scene.lights {
+        None => vec![Light {
+            to_light: None,
+            color: [1.0; 3],
+        }],
+        Some(ls) => ls
             .iter()
-            .map(|c| {
-                let n =
-                    normalize(c.normal).ok_or_else(|| serr("clip plane normal is zero".into()))?;
-                Ok((n, dot(n, c.point)))
+            .map(|l| {
+                let to_light = if l.headlight {
+                    None
+                } else {
+                    Some(
+                        normalize(scale(l.direction.unwrap_or([0.0, 1.0, 0.0]), -1.0))
+                            .ok_or_else(|| serr("light direction is zero".into()))?,
+                    )
+                };
+                Ok(Light {
+                    to_light,
+                    color: l.color.unwrap_or([1.0; 3]),
+                })
             })
-            .collect::<Result<Vec<_>, RenderError>>()?;
-        let rate = scene.sampling_rate.unwrap_or(1.0);
-        if !(rate > 0.0 && rate <= 1024.0) {
-            return Err(serr(format!("sampling_rate {rate} must be in (0, 1024]")));
+            .collect::<Result<Vec<_>, RenderError>>()?,
+    };
+    let shading = Shading {
+        ka: sd.ambient.unwrap_or(0.25),
+        kd: sd.diffuse.unwrap_or(0.75),
+        ks: sd.specular.unwrap_or(0.3),
+        shininess: sd.shininess.unwrap_or(32.0),
+        lights,
+    };
+    let shade_opt = if sd.enabled.unwrap_or(true) {
+        Some(shading.clone())
+    } else {
+        None
+    };
+    let [vlo, vhi] = info.value_range;
+    let window = match scene.window {
+        Some([l, wdt]) => [l - 0.5 * wdt, l + 0.5 * wdt],
+        None => [vlo, vhi],
+    };
+    let iso_default = tf::default_isovalue(info);
+    // the parts that can fail, in the order they are reported
+    let tf1d = match mode {
+        Mode::Dvr => Some(match (&scene.tf.points, &scene.tf.preset) {
+            (Some(p), _) => tf::Tf1d::new(p.clone()).map_err(serr)?,
+            (None, Some(name)) => tf::Tf1d::preset(name, info).map_err(serr)?,
+            (None, None) => tf::default_tf(info),
+        }),
+        _ => None,
+    };
+    let nearest = match scene.slice.interpolation.as_deref() {
+        None | Some("linear") => false,
+        Some("nearest") => true,
+        Some(o) if mode == Mode::Slice => {
+            return Err(serr(format!("slice interpolation `{o}` (nearest|linear)")))
         }
-        let step = self.geoms[level].min_spacing() / rate;
-        let d0 = scene.tf.opacity_unit.unwrap_or(self.geoms[0].min_spacing());
-        if d0.is_nan() || d0 <= 0.0 {
-            return Err(serr("tf.opacity_unit must be > 0".into()));
-        }
-        let ratio = step / d0;
-        let integrator = match mode {
-            Mode::Dvr => {
-                let tf = tf1d.ok_or_else(|| serr("dvr transfer function".into()))?;
-                Integrator::Dvr(Dvr {
-                    lut: TfLut::new(&tf, ratio),
-                    tf,
-                    shading: shade_opt,
-                })
-            }
-            Mode::Tf2d => Integrator::Tf2d(Tf2d {
-                tf: match &scene.tf2d {
-                    Some(wg) => tf::Tf2d {
-                        widgets: wg.clone(),
-                    },
-                    None => tf::Tf2d::from_histogram(info),
-                },
-                shading: shade_opt,
-            }),
-            Mode::Iso => Integrator::Iso(Iso {
-                iso: scene.isovalue.unwrap_or(iso_default),
-                color: scene.iso_color.unwrap_or([0.85, 0.85, 0.8]),
-                shading,
-            }),
-            Mode::Clearview => {
-                let cv = &scene.clearview;
-                let (dc, df) = tf::default_clearview_isos(info);
-                Integrator::ClearView(ClearView {
-                    context_iso: cv.context_iso.unwrap_or(dc),
-                    focus_iso: cv.focus_iso.unwrap_or(df),
-                    focus_point: cv.focus_point.unwrap_or(centre),
-                    lens_radius: cv.lens_radius.unwrap_or(0.5 * radius),
-                    curvature_weight: cv.curvature_weight.unwrap_or(0.3),
-                    context_color: cv.context_color.unwrap_or([0.9, 0.7, 0.6]),
-                    focus_color: cv.focus_color.unwrap_or([0.95, 0.95, 0.85]),
-                    shading,
-                })
-            }
-            Mode::Mip => Integrator::Mip(Mip { window }),
-            Mode::Slice => Integrator::Slice(Slice {
-                plane: slice_plane.ok_or_else(|| serr("slice plane".into()))?,
-                window,
-                nearest,
-            }),
-        };
-        let epsilon = scene.early_termination.unwrap_or(1e-3);
-        let background = scene.background.unwrap_or([0.0, 0.0, 0.0, 1.0]);
-        Ok(FramePlan {
-            camera,
-            integrator,
-            level,
-            clips,
-            step,
-            ratio,
-            epsilon,
-            skip: scene.empty_space_skipping.unwrap_or(true),
-            jitter: scene.jitter.unwrap_or(true),
-            simd: scene.simd.unwrap_or(true),
-            background,
-            size: [w, h],
+        Some(_) => false,
+    };
+    let clips = scene
+        .clip_planes
+        .iter()
+        .map(|c| {
+            let n = normalize(c.normal).ok_or_else(|| serr("clip plane normal is zero".into()))?;
+            Ok((n, dot(n, c.point)))
         })
+        .collect::<Result<Vec<_>, RenderError>>()?;
+    let rate = scene.sampling_rate.unwrap_or(1.0);
+    if !(rate > 0.0 && rate <= 1024.0) {
+        return Err(serr(format!("sampling_rate {rate} must be in (0, 1024]")));
     }
+    let step = geoms[level].min_spacing() / rate;
+    let d0 = scene.tf.opacity_unit.unwrap_or(geoms[0].min_spacing());
+    if d0.is_nan() || d0 <= 0.0 {
+        return Err(serr("tf.opacity_unit must be > 0".into()));
+    }
+    let ratio = step / d0;
+    let integrator = match mode {
+        Mode::Dvr => {
+            let tf = tf1d.ok_or_else(|| serr("dvr transfer function".into()))?;
+            Integrator::Dvr(Dvr {
+                lut: TfLut::new(&tf, ratio),
+                tf,
+                shading: shade_opt,
+            })
+        }
+        Mode::Tf2d => Integrator::Tf2d(Tf2d {
+            tf: match &scene.tf2d {
+                Some(wg) => tf::Tf2d {
+                    widgets: wg.clone(),
+                },
+                None => tf::Tf2d::from_histogram(info),
+            },
+            shading: shade_opt,
+        }),
+        Mode::Iso => Integrator::Iso(Iso {
+            iso: scene.isovalue.unwrap_or(iso_default),
+            color: scene.iso_color.unwrap_or([0.85, 0.85, 0.8]),
+            shading,
+        }),
+        Mode::Clearview => {
+            let cv = &scene.clearview;
+            let (dc, df) = tf::default_clearview_isos(info);
+            Integrator::ClearView(ClearView {
+                context_iso: cv.context_iso.unwrap_or(dc),
+                focus_iso: cv.focus_iso.unwrap_or(df),
+                focus_point: cv.focus_point.unwrap_or(centre),
+                lens_radius: cv.lens_radius.unwrap_or(0.5 * radius),
+                curvature_weight: cv.curvature_weight.unwrap_or(0.3),
+                context_color: cv.context_color.unwrap_or([0.9, 0.7, 0.6]),
+                focus_color: cv.focus_color.unwrap_or([0.95, 0.95, 0.85]),
+                shading,
+            })
+        }
+        Mode::Mip => Integrator::Mip(Mip { window }),
+        Mode::Slice => Integrator::Slice(Slice {
+            plane: slice_plane.ok_or_else(|| serr("slice plane".into()))?,
+            window,
+            nearest,
+        }),
+    };
+    let epsilon = scene.early_termination.unwrap_or(1e-3);
+    let background = scene.background.unwrap_or([0.0, 0.0, 0.0, 1.0]);
+    Ok(FramePlan {
+        camera,
+        integrator,
+        level,
+        clips,
+        step,
+        ratio,
+        epsilon,
+        skip: scene.empty_space_skipping.unwrap_or(true),
+        jitter: scene.jitter.unwrap_or(true),
+        simd: scene.simd.unwrap_or(true),
+        background,
+        size: [w, h],
+    })
 }
 
 /// Rejects scene values no frame can be made from, naming the field: non-finite numbers

@@ -2,12 +2,12 @@
 //! resolves the plan ([`super::plan`]), culls bricks ([`super::cull`]), makes them resident
 //! ([`super::cache`]) and renders the tiles ([`super::tiles`]) pass by pass.
 
-use super::cache::BrickCache;
+use super::cache::{tile_groups, working_set_bytes, BrickCache};
+use super::cull;
 use super::film::Film;
 use super::geometry::LevelGeom;
 use super::integrators::FrameCtx;
-use super::kernel::simd_ok;
-use super::plan::FramePlan;
+use super::plan::{self, FramePlan};
 use super::scene::Scene;
 use super::slice;
 use super::source::BrickSource;
@@ -18,13 +18,10 @@ use super::RenderError;
 
 /// The renderer: a source, a thread pool and a brick cache kept across frames.
 pub struct Renderer<'a> {
-    pub(super) source: &'a dyn BrickSource,
-    pub(super) pool: rayon::ThreadPool,
-    pub(super) cache: BrickCache,
-    pub(super) frame_no: u64,
-    /// Pass counter across all frames (orders uses for the paging policy).
-    pub(super) use_seq: u64,
-    pub(super) geoms: Vec<LevelGeom>,
+    source: &'a dyn BrickSource,
+    pool: rayon::ThreadPool,
+    cache: BrickCache,
+    geoms: Vec<LevelGeom>,
 }
 
 impl<'a> Renderer<'a> {
@@ -75,8 +72,6 @@ impl<'a> Renderer<'a> {
             source,
             pool,
             cache: BrickCache::new(cache_bytes),
-            frame_no: 0,
-            use_seq: 0,
             geoms,
         })
     }
@@ -94,6 +89,12 @@ impl<'a> Renderer<'a> {
     /// Geometry of the level `scene`'s slice samples (its `slice.index` counts voxels of it).
     pub fn slice_geometry(&self, scene: &Scene) -> &LevelGeom {
         &self.geoms[slice::level_of(scene.lod.unwrap_or_default(), self.geoms.len())]
+    }
+
+    /// Resolves a scene into a frame plan (defaults from the data). `turn` ∈ [0, 1) adds that
+    /// fraction of a full turn to the azimuth (turntable).
+    pub fn plan(&self, scene: &Scene, turn: f64) -> Result<FramePlan, RenderError> {
+        plan::resolve(self.source, &self.geoms, scene, turn)
     }
 
     /// Renders frame `index` of `frames` (turntable: azimuth advances 360°/frames per frame).
@@ -115,14 +116,21 @@ impl<'a> Renderer<'a> {
             ..Default::default()
         };
         let level = plan.level;
-        let needed = self.needed(&plan, level, &mut st)?;
+        let needed = cull::needed(self.source, &self.geoms[level], &plan, level, &mut st)?;
         // Over the cap the frame is paged (`tile_groups`) at the level the footprint chose: the
         // cap costs time, never accuracy.
-        let paged = self.working_set_bytes(level, &needed) > self.cache.cap;
-        self.frame_no += 1;
+        let paged = working_set_bytes(self.source, level, &needed) > self.cache.cap;
+        self.cache.begin_frame();
         let [w, h] = plan.size;
         let groups = if paged {
-            self.tile_groups(&plan, level, &needed)?
+            tile_groups(
+                self.source,
+                &self.geoms[level],
+                self.cache.cap,
+                &plan,
+                level,
+                &needed,
+            )?
         } else {
             vec![((0..w.div_ceil(TILE) * h.div_ceil(TILE)).collect(), needed)]
         };
@@ -174,11 +182,44 @@ impl<'a> Renderer<'a> {
         needed: &[[u32; 3]],
         st: &mut FrameStats,
     ) -> Result<LevelView, RenderError> {
-        let mut view = self.load(level, needed, st)?;
+        let mut view = self.cache.load(
+            self.source,
+            &self.pool,
+            &self.geoms[level],
+            level,
+            needed,
+            st,
+        )?;
         if plan.skip && plan.integrator.casts_rays() {
             let integ = &plan.integrator;
             view.build_occupancy(Some(&|mn, mx| integ.may_contribute(mn, mx)));
         }
         Ok(view)
+    }
+}
+
+/// Whether this CPU has the 8-wide kernel.
+#[cfg(test)]
+pub(crate) fn simd_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        super::kernel::avx2::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether the 8-wide kernel runs on this CPU for `view` (chosen once per frame).
+fn simd_ok(view: &LevelView) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        super::kernel::avx2::Avx2::new(view).is_some()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = view;
+        false
     }
 }

@@ -8,7 +8,8 @@
 //! scenes both ways. The common case (eight samples in the brick) is decided by a predicted
 //! branch, so the next batch's reads do not wait for this one's.
 
-use super::{lookup_gradients, Batch, Cur, Kernel, Ray};
+use super::scalar::lookup_gradients;
+use super::{Batch, Cur, Kernel, Ray};
 use crate::render::shading::RayShading;
 use crate::render::tf::TfLut;
 use crate::render::volume::LevelView;

@@ -1,6 +1,6 @@
 //! The sample kernel: values and gradients of up to eight consecutive samples of one ray, with
 //! a scalar and an AVX2 implementation behind one interface ([`Kernel`]), chosen once per
-//! frame ([`simd_ok`]).
+//! frame (by the tiles, see [`super::tiles`]).
 //!
 //! Both implementations perform the same IEEE operations in the same order for every lane
 //! (positions `o + d·t`, clamping, the seven lerps of the trilinear stencil, the table lookup,
@@ -107,50 +107,4 @@ pub trait Kernel<T: Voxel>: Copy {
     fn kept_max(&self, b: &Batch<Self::Stencil>) -> (f32, usize);
     /// The first kept lane whose value is at or above `x` (compared in f64).
     fn first_at_or_above(&self, b: &Batch<Self::Stencil>, x: f64) -> Option<usize>;
-}
-
-/// Whether this CPU has the 8-wide kernel.
-pub fn simd_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        avx2::available()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
-/// Whether the 8-wide kernel runs on this CPU for `view`.
-pub fn simd_ok(view: &LevelView) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        avx2::Avx2::new(view).is_some()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = view;
-        false
-    }
-}
-
-/// Index-space gradients of the lanes in `lanes` with every stencil point looked up on its
-/// own (ghost < 2: the ±1 stencil may leave the brick), at the samples' unclamped positions.
-#[inline(never)]
-pub(crate) fn lookup_gradients<S>(
-    view: &LevelView,
-    r: &Ray,
-    b: &Batch<S>,
-    lanes: u32,
-) -> [[f64; 8]; 3] {
-    let mut out = [[0f64; 8]; 3];
-    for j in 0..b.n {
-        if (lanes >> j) & 1 != 0 {
-            let g = scalar::gradient_lookup_index(view, r.at(b.t[j]));
-            for a in 0..3 {
-                out[a][j] = g[a];
-            }
-        }
-    }
-    out
 }

@@ -2,7 +2,7 @@
 //! the point queries (one sample or gradient at a position) that hit refinement, curvature,
 //! iso shading and slices use.
 
-use super::{lookup_gradients, Batch, Cur, Kernel, Ray};
+use super::{Batch, Cur, Kernel, Ray};
 use crate::render::geometry::{mat_vec, V3};
 use crate::render::shading::RayShading;
 use crate::render::tf::TfLut;
@@ -199,6 +199,27 @@ impl<T: Voxel> Kernel<T> for Scalar<'_> {
     fn first_at_or_above(&self, b: &Batch<Stencil>, x: f64) -> Option<usize> {
         (0..b.n).find(|&j| b.kept(j) && b.v[j] as f64 >= x)
     }
+}
+
+/// Index-space gradients of the lanes in `lanes` with every stencil point looked up on its
+/// own (ghost < 2: the ±1 stencil may leave the brick), at the samples' unclamped positions.
+#[inline(never)]
+pub(crate) fn lookup_gradients<S>(
+    view: &LevelView,
+    r: &Ray,
+    b: &Batch<S>,
+    lanes: u32,
+) -> [[f64; 8]; 3] {
+    let mut out = [[0f64; 8]; 3];
+    for j in 0..b.n {
+        if (lanes >> j) & 1 != 0 {
+            let g = gradient_lookup_index(view, r.at(b.t[j]));
+            for a in 0..3 {
+                out[a][j] = g[a];
+            }
+        }
+    }
+    out
 }
 
 /// Trilinear interpolation at a located position (NaN when its brick is not resident).
