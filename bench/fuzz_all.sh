@@ -2,8 +2,11 @@
 # Runs every fuzz target of tests/fuzz one after the other (libFuzzer through cargo-fuzz, nightly
 # toolchain), each for SECONDS (default 600), with seed corpora copied from fixtures/ at run time
 # into $CORPUS (default /tmp/volbrick-fuzz-corpus; nothing is committed). Logs go to $LOGS
-# (default /tmp/volbrick-fuzz-logs); the last lines of each log give executions and coverage
-# (cov/ft). A crash input lands in tests/fuzz/artifacts/TARGET/.
+# (default /tmp/volbrick-fuzz-logs), each line prefixed with the seconds since the target started;
+# the last lines give executions and coverage (cov/ft), and the summary printed per target shows
+# the coverage at half time beside the final one (a plateau when they are close). A crash input
+# lands in tests/fuzz/artifacts/TARGET/. Container seeds are written by $VOLBRICK (default
+# target/release/volbrick, built when missing).
 #
 #   bench/fuzz_all.sh [SECONDS] [TARGET...]
 #
@@ -36,19 +39,28 @@ seed scene_file $(find fixtures docs examples -name '*.json' -size -64k -o -name
 seed compare_image fixtures/compare/*.png fixtures/compare/*.exr
 # containers: written by the release binary from small fixtures (several codecs)
 mkdir -p "$corpus/container"
-if [ ! -x target/release/volbrick ]; then cargo build --release --locked; fi
+vb=${VOLBRICK:-target/release/volbrick}
+if [ ! -x "$vb" ]; then cargo build --release --locked; vb=target/release/volbrick; fi
 for codec in none zstd:3; do
   for f in fixtures/nrrd/pynrrd_gzip_i16.nrrd fixtures/metaimage/sitk_u16.mha; do
     out="$corpus/container/$(basename "$f").${codec/:/}.vbk"
-    [ -f "$out" ] || target/release/volbrick convert "$f" -o "$out" --brick-size 16 --codec "$codec" -q --no-fsync
+    [ -f "$out" ] || "$vb" convert "$f" -o "$out" --brick-size 16 --codec "$codec" -q --no-fsync
   done
 done
 
+stamp() { # prefixes each line with the seconds since the target started
+  local t0=$SECONDS l
+  while IFS= read -r l; do printf '%ss %s\n' "$((SECONDS - t0))" "$l"; done
+}
+
 for t in "${targets[@]}"; do
   echo "== $t: ${secs}s" >&2
+  nice -n 19 cargo +nightly fuzz build --fuzz-dir tests/fuzz -O "$t" # before the clock starts
   nice -n 19 cargo +nightly fuzz run --fuzz-dir tests/fuzz -O "$t" "$corpus/$t" -- \
-    -max_total_time="$secs" -rss_limit_mb=2048 -max_len=1048576 -print_final_stats=1 \
-    >"$logs/$t.log" 2>&1 || echo "$t: libFuzzer exited with $? (see $logs/$t.log)" >&2
-  grep -E '^#[0-9]+.*(DONE|pulse|NEW)' "$logs/$t.log" | tail -1 >&2 || true
+    -max_total_time="$secs" -rss_limit_mb=2048 -max_len=1048576 -print_final_stats=1 2>&1 |
+    stamp >"$logs/$t.log" || echo "$t: libFuzzer exited with an error (see $logs/$t.log)" >&2
+  # coverage at half time and at the end: a plateau when they are close
+  awk -v h=$((secs / 2)) '/#[0-9]+.*cov:/ { if ($1 + 0 <= h) half = $0; last = $0 }
+    END { print "  at " h "s: " half; print "  at end: " last }' "$logs/$t.log" >&2
   grep -E 'stat::number_of_executed_units|stat::peak_rss' "$logs/$t.log" >&2 || true
 done

@@ -301,14 +301,23 @@ fn film_size_is_limited_by_a_named_limit() {
 }
 
 /// Peak resident memory (KiB) of running volbrick with `args`, from `wait4`.
-fn peak_kib(args: &[&str]) -> (i32, i64) {
+fn peak_kib(args: &[&str]) -> (i32, i64, String) {
+    use std::io::Read;
     // reaped by wait4 below, which also gives its peak memory
     #[allow(clippy::zombie_processes)]
-    let child = Command::new(env!("CARGO_BIN_EXE_volbrick"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_volbrick"))
         .args(args)
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
+        .unwrap();
+    let mut err = String::new();
+    // Read to the end: the pipe closes when the child exits.
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
         .unwrap();
     let pid = child.id() as libc::pid_t;
     let mut status = 0;
@@ -317,7 +326,7 @@ fn peak_kib(args: &[&str]) -> (i32, i64) {
     // SAFETY: pid is our own unwaited child; status and ru are valid for writes.
     let rc = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
     assert_eq!(rc, pid);
-    (libc::WEXITSTATUS(status), ru.ru_maxrss)
+    (libc::WEXITSTATUS(status), ru.ru_maxrss, err)
 }
 
 /// A 1 KiB gzip NRRD that claims 11585 × 11585 × 400 f64 (a 1 GiB first slice) fails without
@@ -337,10 +346,37 @@ fn huge_compressed_claim_allocates_as_data_arrives() {
     assert!(b.len() < 2048);
     std::fs::write(&p, b).unwrap();
     let out = dir.path().join("o.vbk");
-    let (code, kib) = peak_kib(&["convert", s(&p), "-o", s(&out), "-q"]);
+    let (code, kib, _) = peak_kib(&["convert", s(&p), "-o", s(&out), "-q"]);
     assert_eq!(code, 1);
     assert!(kib < 300 * 1024, "peak resident memory {kib} KiB");
     assert!(others(dir.path(), &["bomb.nrrd"]).is_empty());
+}
+
+/// Found by the dicom_file fuzz target: a 9 KiB DICOM file (pydicom's MR_small_implicit.dcm
+/// with the length of ImageType patched to 0xC0000000, fixtures/bad) made dicom-object allocate
+/// the declared 3.2 GB before reading the value. The declared length is now checked against the
+/// bytes left in the file first: exit 1, the file and the element named, memory stays small.
+#[test]
+fn dicom_huge_element_length_is_refused_before_allocating() {
+    let p =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/bad/dicom-huge-element-length.dcm");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.vbk");
+    let series = tempfile::tempdir().unwrap();
+    std::fs::copy(&p, series.path().join("dicom-huge-element-length.dcm")).unwrap();
+    for args in [
+        vec!["convert", s(&p), "-o", s(&out), "-q"],
+        vec!["convert", s(&p), "-o", s(&out), "-q", "--format", "dicom"],
+        vec!["list-series", s(series.path())],
+    ] {
+        let (code, kib, err) = peak_kib(&args);
+        assert_eq!(code, 1, "{args:?}: {err}");
+        assert!(kib < 100 * 1024, "{args:?}: peak resident memory {kib} KiB");
+        assert!(err.contains("dicom-huge-element-length.dcm"), "{err}");
+        assert!(err.contains("(0008,0008) ImageType"), "{err}");
+        assert!(err.contains("3221225472"), "{err}");
+        assert!(others(dir.path(), &[]).is_empty());
+    }
 }
 
 // ---- item 4 -------------------------------------------------------------------------------

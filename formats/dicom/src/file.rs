@@ -293,12 +293,14 @@ pub const PHI_ATTRIBUTES: &[(Tag, &str)] = &[
     (tags::PATIENT_COMMENTS, "dicom.patient_comments"),
 ];
 
-/// Opens a file completely (pixel data included) or up to the pixel data.
+/// Opens a file completely (pixel data included) or up to the pixel data, after checking every
+/// declared element length against the size of the file (see `lengths`).
 pub fn open_object(
     path: &Path,
     layout: Layout,
     headers_only: bool,
 ) -> Result<(InMemDicomObject, String), SourceError> {
+    crate::lengths::check_lengths(path, layout)?;
     match layout {
         Layout::Part10 => {
             let mut o = OpenFileOptions::new().read_preamble(ReadPreamble::Always);

@@ -14,6 +14,7 @@
 
 mod file;
 mod geometry;
+mod lengths;
 mod pixels;
 
 use file::FileHeader;

@@ -197,6 +197,7 @@ pub fn open_access(fh: &FileHeader) -> Result<Access, SourceError> {
         return Ok(Access::Parsed(open_object(path, fh.layout, false)?.0));
     }
     check_decodable(path, &fh.transfer_syntax, fh.bits_allocated)?;
+    crate::lengths::check_lengths(path, fh.layout)?;
     let obj = OpenFileOptions::new()
         .read_preamble(ReadPreamble::Always)
         .open_file(path)

@@ -475,3 +475,110 @@ fn series_scanner_in_small_batches_equals_scan_from_full_headers() {
         assert_eq!(s.finish(), want, "{}", dir.display());
     }
 }
+
+/// Copies fixture `name` into `dir` with the 4-byte length that follows the first occurrence of
+/// `header` replaced by `len` (little or big endian as `be` says).
+fn patched(dir: &Path, name: &str, header: &[u8], len: u32, be: bool) -> PathBuf {
+    let mut b = std::fs::read(root().join("dicom/pydicom").join(name)).unwrap();
+    let i = b.windows(header.len()).position(|w| w == header).unwrap() + header.len();
+    let l = if be {
+        len.to_be_bytes()
+    } else {
+        len.to_le_bytes()
+    };
+    b[i..i + 4].copy_from_slice(&l);
+    let p = dir.join(name);
+    std::fs::write(&p, b).unwrap();
+    p
+}
+
+/// Regression (found by the dicom_file fuzz target): dicom-object allocated an element's
+/// declared length before reading it, so a 9 KiB file declaring 0xC0000000 bytes made it
+/// allocate 3.2 GB. Every declared length (top-level elements, pixel data of every byte order,
+/// items and fragments of encapsulated pixel data, a deflated data set) is now checked against
+/// the bytes left, and the error names the file and the element.
+#[test]
+fn dicom_huge_element_length_is_refused_naming_the_element() {
+    let dir = tempfile::tempdir().unwrap();
+    let huge = 0xC000_0000u32;
+    let cases = [
+        (
+            bad("dicom-huge-element-length.dcm"),
+            "(0008,0008) ImageType",
+        ),
+        (
+            patched(
+                dir.path(),
+                "MR_small.dcm",
+                b"\xe0\x7f\x10\x00OW\x00\x00",
+                huge,
+                false,
+            ),
+            "(7FE0,0010) PixelData",
+        ),
+        (
+            patched(
+                dir.path(),
+                "MR_small_bigendian.dcm",
+                b"\x7f\xe0\x00\x10OW\x00\x00",
+                huge,
+                true,
+            ),
+            "(7FE0,0010) PixelData",
+        ),
+        (
+            // the basic offset table item of the encapsulated pixel data
+            patched(
+                dir.path(),
+                "JPGExtended.dcm",
+                b"\xe0\x7f\x10\x00OB\x00\x00\xff\xff\xff\xff\xfe\xff\x00\xe0",
+                huge,
+                false,
+            ),
+            "(FFFE,E000)",
+        ),
+        (
+            deflated_with_huge_pixel_length(dir.path()),
+            "(7FE0,0010) PixelData",
+        ),
+    ];
+    for (p, element) in cases {
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        let e = open_and_read(&p).unwrap_err();
+        assert!(e.contains(&name), "{e}");
+        assert!(e.contains(element), "{name}: {e}");
+        assert!(e.contains("3221225472"), "{name}: {e}");
+    }
+}
+
+/// pydicom's image_dfl.dcm (deflated explicit VR little endian) with the PixelData length of
+/// its inflated data set set to 0xC0000000, deflated again.
+fn deflated_with_huge_pixel_length(dir: &Path) -> PathBuf {
+    use std::io::Write;
+    let b = std::fs::read(root().join("dicom/pydicom/image_dfl.dcm")).unwrap();
+    // The meta group ends where the first non-0002 group would start: walk it.
+    let mut p = 132;
+    while u16::from_le_bytes([b[p], b[p + 1]]) == 2 {
+        let vr = &b[p + 4..p + 6];
+        p += if vr == b"OB" || vr == b"UN" {
+            12 + u32::from_le_bytes(b[p + 8..p + 12].try_into().unwrap()) as usize
+        } else {
+            8 + u16::from_le_bytes([b[p + 6], b[p + 7]]) as usize
+        };
+    }
+    let mut ds = Vec::new();
+    flate2::read::DeflateDecoder::new(&b[p..])
+        .read_to_end(&mut ds)
+        .unwrap();
+    let i = ds
+        .windows(8)
+        .position(|w| w == b"\xe0\x7f\x10\x00OB\x00\x00" || w == b"\xe0\x7f\x10\x00OW\x00\x00")
+        .unwrap()
+        + 8;
+    ds[i..i + 4].copy_from_slice(&0xC000_0000u32.to_le_bytes());
+    let mut z = flate2::write::DeflateEncoder::new(b[..p].to_vec(), flate2::Compression::fast());
+    z.write_all(&ds).unwrap();
+    let out = dir.join("image_dfl.dcm");
+    std::fs::write(&out, z.finish().unwrap()).unwrap();
+    out
+}
