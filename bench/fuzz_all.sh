@@ -33,20 +33,22 @@ seed() { # seed TARGET FILES...
 seed nrrd_header fixtures/nrrd/*.nrrd fixtures/sample/*.nrrd fixtures/bad/*.nrrd
 seed metaimage_header fixtures/metaimage/*.mha fixtures/bad/*.mha
 seed nifti_header fixtures/nifti/*.nii fixtures/nifti/*.nii.gz fixtures/bad/*.nii
-seed dicom_file $(find fixtures/dicom -type f -size -200k ! -name '*.py' ! -name '*.json' | head -200)
+seed dicom_file $(find fixtures/dicom -type f -size -200k ! -name '*.py' ! -name '*.json' | head -200) fixtures/bad/*.dcm
 seed tiff_file fixtures/tiff/*.tif fixtures/bad/*.tif
 seed scene_file $(find fixtures docs examples -name '*.json' -size -64k -o -name '*.toml' -size -64k | head -100)
 seed compare_image fixtures/compare/*.png fixtures/compare/*.exr
-# containers: written by the release binary from small fixtures (several codecs)
-mkdir -p "$corpus/container"
-vb=${VOLBRICK:-target/release/volbrick}
-if [ ! -x "$vb" ]; then cargo build --release --locked; vb=target/release/volbrick; fi
-for codec in none zstd:3; do
-  for f in fixtures/nrrd/pynrrd_gzip_i16.nrrd fixtures/metaimage/sitk_u16.mha; do
-    out="$corpus/container/$(basename "$f").${codec/:/}.vbk"
-    [ -f "$out" ] || "$vb" convert "$f" -o "$out" --brick-size 16 --codec "$codec" -q --no-fsync
+# containers: written by $VOLBRICK from small fixtures (several codecs), when that target runs
+if [[ " ${targets[*]} " == *" container "* ]]; then
+  mkdir -p "$corpus/container"
+  vb=${VOLBRICK:-target/release/volbrick}
+  if [ ! -x "$vb" ]; then cargo build --release --locked; vb=target/release/volbrick; fi
+  for codec in none zstd:3; do
+    for f in fixtures/nrrd/pynrrd_gzip_i16.nrrd fixtures/metaimage/sitk_u16.mha; do
+      out="$corpus/container/$(basename "$f").${codec/:/}.vbk"
+      [ -f "$out" ] || "$vb" convert "$f" -o "$out" --brick-size 16 --codec "$codec" -q --no-fsync
+    done
   done
-done
+fi
 
 stamp() { # prefixes each line with the seconds since the target started
   local t0=$SECONDS l

@@ -377,6 +377,10 @@ fn dicom_huge_element_length_is_refused_before_allocating() {
         assert!(err.contains("3221225472"), "{err}");
         assert!(others(dir.path(), &[]).is_empty());
     }
+    // The file it was made from (its preamble is a TIFF header) is detected as DICOM and reads.
+    let good =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/dicom/pydicom/MR_small_implicit.dcm");
+    ok(&["convert", s(&good), "-o", s(&out), "-q"]);
 }
 
 // ---- item 4 -------------------------------------------------------------------------------

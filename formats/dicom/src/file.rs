@@ -307,8 +307,10 @@ pub fn open_object(
             if headers_only {
                 o = o.read_until(tags::PIXEL_DATA);
             }
-            let obj = o.open_file(path).map_err(|e| {
-                SourceError::malformed(path, format!("not a readable DICOM file: {e}"))
+            let obj = volbrick_source::panics::guarded(path, "not a readable DICOM file", || {
+                o.open_file(path).map_err(|e| {
+                    SourceError::malformed(path, format!("not a readable DICOM file: {e}"))
+                })
             })?;
             let ts = obj
                 .meta()

@@ -251,16 +251,16 @@ pub fn frame_shared(fh: &FileHeader, access: &Access) -> Result<(Vec<u8>, bool),
             Ok((planar(frame, fh), false))
         }
         Access::Encapsulated(obj) => {
-            let decoded = obj.decode_pixel_data_frame(fh.frame).map_err(|e| {
-                SourceError::malformed(
-                    path,
-                    format!(
-                        "decoding frame {} of the pixel data ({}) failed: {}",
-                        fh.frame,
-                        fh.transfer_syntax,
-                        error_chain(&e)
-                    ),
-                )
+            let what = format!(
+                "decoding frame {} of the pixel data ({}) failed",
+                fh.frame, fh.transfer_syntax
+            );
+            // dicom-rs's codecs index malformed streams without checking (the RLE decoder,
+            // found by fuzzing): a panic there is an error naming the file.
+            let decoded = volbrick_source::panics::guarded(path, &what, || {
+                obj.decode_pixel_data_frame(fh.frame).map_err(|e| {
+                    SourceError::malformed(path, format!("{what}: {}", error_chain(&e)))
+                })
             })?;
             let data = decoded.data();
             if (data.len() as u64) < want {

@@ -582,3 +582,15 @@ fn deflated_with_huge_pixel_length(dir: &Path) -> PathBuf {
     std::fs::write(&out, z.finish().unwrap()).unwrap();
     out
 }
+
+/// Regression (found by the dicom_file fuzz target; the fuzzer's 2006-byte output): an RLE
+/// Lossless segment that decodes to fewer bytes than Rows × Columns made dicom-rs's RLE decoder
+/// (dicom-transfer-syntax-registry 0.10.1, rle_lossless.rs:223) index past the decoded segment:
+/// a panic. The codec call is guarded: an error naming the file and the frame.
+#[test]
+fn dicom_rle_decoder_panic_is_an_error() {
+    let e = open_and_read(&bad("fuzz_dicom_rle_panic.dcm")).unwrap_err();
+    assert!(e.contains("fuzz_dicom_rle_panic.dcm"), "{e}");
+    assert!(e.contains("decoding frame 0 of the pixel data"), "{e}");
+    assert!(e.contains("1.2.840.10008.1.2.5"), "{e}");
+}

@@ -22,6 +22,7 @@ mod error;
 pub mod geometry;
 mod header;
 pub mod limits;
+pub mod panics;
 mod voxel;
 
 pub use error::SourceError;

@@ -163,29 +163,7 @@ fn guarded<T>(
     place: &str,
     f: impl FnOnce() -> Result<T, SourceError>,
 ) -> Result<T, SourceError> {
-    thread_local! {
-        static GUARDED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-    }
-    static QUIET_HOOK: std::sync::Once = std::sync::Once::new();
-    // A caught decoder panic is reported as an error, so the default hook must not print it
-    // (panics elsewhere are printed as before).
-    QUIET_HOOK.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if !GUARDED.with(|g| g.get()) {
-                previous(info);
-            }
-        }));
-    });
-    let was = GUARDED.with(|g| g.replace(true));
-    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
-    GUARDED.with(|g| g.set(was));
-    r.unwrap_or_else(|_| {
-        Err(SourceError::malformed(
-            path,
-            format!("{place}: malformed TIFF structure (the decoder gave up)"),
-        ))
-    })
+    volbrick_source::panics::guarded(path, &format!("{place}: malformed TIFF structure"), f)
 }
 
 fn decoder(path: &Path) -> Result<Dec, SourceError> {
