@@ -420,8 +420,10 @@ pub fn open_multipage(path: &Path, _opts: &TiffOptions) -> Result<TiffSource, So
             break;
         }
         index += 1;
-        dec.next_image()
-            .map_err(|e| tiff_err(path, &format!("page {index}"), e))?;
+        let place = format!("page {index}");
+        guarded(path, &place, || {
+            dec.next_image().map_err(|e| tiff_err(path, &place, e))
+        })?;
     }
     let reference = reference.ok_or_else(|| {
         SourceError::malformed(path, "the file holds only reduced-resolution pages")
@@ -487,8 +489,10 @@ pub fn open_slices(files: &[PathBuf], _opts: &TiffOptions) -> Result<TiffSource,
                 break;
             }
             index += 1;
-            dec.next_image()
-                .map_err(|e| tiff_err(f, &format!("slice {z}, page {index}"), e))?;
+            let place = format!("slice {z}, page {index}");
+            guarded(f, &place, || {
+                dec.next_image().map_err(|e| tiff_err(f, &place, e))
+            })?;
         }
         let chosen = chosen.ok_or_else(|| {
             SourceError::malformed(f, format!("slice {z} holds only reduced-resolution pages"))

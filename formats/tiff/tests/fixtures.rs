@@ -151,3 +151,18 @@ fn bad_inputs_fail_cleanly() {
         assert!(msg.contains(want), "{name}: expected `{want}` in: {msg}");
     }
 }
+
+/// Regression (found by the tiff_file fuzz target; the fuzzer's 905-byte output): a later page
+/// whose SampleFormat array is empty made the `tiff` crate (0.10.3, decoder/image.rs:153) index
+/// out of bounds inside `next_image`, which was not guarded like the first page: a panic. Now an
+/// error naming the file and the page.
+#[test]
+fn tiff_next_page_panic_is_an_error() {
+    let path = root().join("bad/fuzz_tiff_next_page_panic.tif");
+    let err = open(&path, &TiffOptions::default())
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(err.contains("fuzz_tiff_next_page_panic.tif"), "{err}");
+    assert!(err.contains("page 1: malformed TIFF structure"), "{err}");
+}
