@@ -159,10 +159,10 @@ fn bad_inputs_fail_cleanly() {
 #[test]
 fn tiff_next_page_panic_is_an_error() {
     let path = root().join("bad/fuzz_tiff_next_page_panic.tif");
-    let err = open(&path, &TiffOptions::default())
-        .err()
-        .expect("refused")
-        .to_string();
+    let Err(err) = open(&path, &TiffOptions::default()) else {
+        panic!("accepted");
+    };
+    let err = err.to_string();
     assert!(err.contains("fuzz_tiff_next_page_panic.tif"), "{err}");
     assert!(err.contains("page 1: malformed TIFF structure"), "{err}");
 }
