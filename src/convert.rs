@@ -1,7 +1,9 @@
 //! `convert`: source → streaming pyramid → container, with provenance and a summary.
-use crate::container::{ContainerError, ContainerWriter, WriteStats, WriterOptions};
+use crate::container::{
+    ContainerError, ContainerWriter, MemoryContainer, WriteStats, WriterOptions,
+};
 use crate::input::{open_input, InputOptions};
-use crate::pyramid::{self, BuildError, BuildOptions, BuildSummary};
+use crate::pyramid::{self, BuildError, BuildOptions, Level, Plan, Summary};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -38,8 +40,10 @@ pub struct ConvertReport {
     pub format: &'static str,
     /// Bytes of voxels read.
     pub input_bytes: u64,
+    /// The plan the pyramid and the container followed.
+    pub plan: Plan,
     /// Pyramid summary.
-    pub build: BuildSummary,
+    pub build: Summary,
     /// Writer statistics.
     pub write: WriteStats,
     /// Wall-clock seconds.
@@ -56,7 +60,7 @@ pub enum ConvertError {
     Source(#[from] SourceError),
     /// The pyramid failed.
     #[error(transparent)]
-    Build(#[from] BuildError),
+    Build(#[from] BuildError<ContainerError>),
     /// The container could not be written.
     #[error(transparent)]
     Container(#[from] ContainerError),
@@ -125,7 +129,7 @@ pub fn peak_rss() -> Option<u64> {
 pub fn check_level_geometry(
     input: &Path,
     header: &Header,
-    levels: &[pyramid::plan::LevelPlan],
+    levels: &[Level],
 ) -> Result<(), SourceError> {
     for (k, l) in levels.iter().enumerate() {
         volbrick_source::geometry::check(&header.direction, l.spacing).map_err(|m| {
@@ -147,66 +151,119 @@ pub fn check_level_geometry(
     Ok(())
 }
 
-/// Runs a conversion. `progress(done, total)` is called with level-0 slices.
-pub fn convert(
-    opts: &ConvertOptions,
-    progress: &(dyn Fn(u64, u64) + Sync),
-) -> Result<ConvertReport, ConvertError> {
-    let t0 = Instant::now();
-    pyramid::check_options(&opts.build)?;
-    let mut src = open_input(&opts.inputs, &opts.input)?;
+/// An opened input, ready to be built: its reader, the plan and the container's metadata fields.
+struct Opened {
+    src: Box<dyn volbrick_source::VolumeSource>,
+    header: Header,
+    format: &'static str,
+    plan: Plan,
+    fields: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Opens the inputs, plans the pyramid (refusing unusable geometry before anything is written)
+/// and gathers the provenance.
+fn open(
+    inputs: &[PathBuf],
+    input: &InputOptions,
+    build: &BuildOptions,
+    command_line: &[String],
+    fingerprint: bool,
+) -> Result<Opened, ConvertError> {
+    let src = open_input(inputs, input)?;
     let header = src.header().clone();
     let format = src.format_name();
-    let fingerprint = opts.fingerprint.then(|| {
-        let files = crate::batch::fingerprint::files_of(&*src, &opts.inputs);
-        crate::batch::fingerprint::Fingerprint::compute(
-            &canonical_command(&opts.command_line),
-            &files,
-        )
+    let fingerprint = fingerprint.then(|| {
+        let files = crate::batch::fingerprint::files_of(&*src, inputs);
+        crate::batch::fingerprint::Fingerprint::compute(&canonical_command(command_line), &files)
     });
-    let levels = pyramid::plan_for(&header, &opts.build);
-    check_level_geometry(&opts.inputs[0], &header, &levels)?;
-    let mut writer =
-        ContainerWriter::create(&opts.output, &header, &levels, &opts.build, opts.writer)?;
-    let nz = header.dims[2];
-    let build = pyramid::build(&mut *src, &mut writer, &opts.build, &|z| progress(z, nz))?;
-    let inputs: Vec<serde_json::Value> = opts
-        .inputs
+    let plan = Plan::new(&header, build);
+    check_level_geometry(&inputs[0], &header, plan.levels())?;
+    let inputs: Vec<serde_json::Value> = inputs
         .iter()
         .map(|p| json!({"name": p.to_string_lossy(), "bytes": input_size(p)}))
         .collect();
     let mut provenance = json!({
         "tool": "volbrick",
         "version": env!("CARGO_PKG_VERSION"),
-        "command": canonical_command(&opts.command_line),
+        "command": canonical_command(command_line),
         "inputs": inputs,
         "reader": format,
     });
     if let Some(fp) = fingerprint {
         provenance["fingerprint"] = fp.to_json();
     }
-    let meta = json!({
-        "provenance": provenance,
-        "pyramid": {
-            "filter": opts.build.filter.name(),
-            "halving": format!("{:?}", opts.build.halving).to_lowercase(),
+    // The writer appends the builder's counts and histograms to these fields.
+    let mut fields = serde_json::Map::new();
+    fields.insert("provenance".into(), provenance);
+    fields.insert(
+        "pyramid".into(),
+        json!({
+            "filter": build.filter.name(),
+            "halving": build.halving.name(),
             "nan_policy": "mean ignores NaN voxels (NaN only if all are NaN); min/max exclude NaN",
-        },
-        "source_metadata": header.metadata,
-        "counts": {"nan": build.nan_count, "inf": build.inf_count},
-        "histogram": build.histogram,
-        "histogram2d": build.histogram2d,
-    });
-    let write = writer.finish(&build, meta)?;
+        }),
+    );
+    fields.insert("source_metadata".into(), json!(header.metadata));
+    Ok(Opened {
+        src,
+        header,
+        format,
+        plan,
+        fields,
+    })
+}
+
+/// Runs a conversion. `progress(done, total)` is called with level-0 slices.
+pub fn convert(
+    opts: &ConvertOptions,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<ConvertReport, ConvertError> {
+    let t0 = Instant::now();
+    let Opened {
+        mut src,
+        header,
+        format,
+        plan,
+        fields,
+    } = open(
+        &opts.inputs,
+        &opts.input,
+        &opts.build,
+        &opts.command_line,
+        opts.fingerprint,
+    )?;
+    let mut writer = ContainerWriter::create(&opts.output, &header, fields, opts.writer)?;
+    let nz = header.dims[2];
+    let build = pyramid::build(&mut *src, &mut writer, &plan, &|z| progress(z, nz))?;
     Ok(ConvertReport {
         header: header.clone(),
         format,
         input_bytes: header.total_bytes(),
+        plan,
         build,
-        write,
+        write: writer.stats().clone(),
         seconds: t0.elapsed().as_secs_f64(),
         peak_rss: peak_rss(),
     })
+}
+
+/// Converts `inputs` into a container held in memory (what `render <scan>` renders), with the
+/// same plan, values and header a `convert` with these options writes.
+pub fn convert_to_memory(
+    inputs: &[PathBuf],
+    input: &InputOptions,
+    build: &BuildOptions,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<MemoryContainer, ConvertError> {
+    let command_line: Vec<String> = std::env::args().collect();
+    let mut o = open(inputs, input, build, &command_line, false)?;
+    let nz = o.header.dims[2];
+    Ok(MemoryContainer::build(
+        &mut *o.src,
+        &o.plan,
+        o.fields,
+        &|z| progress(z, nz),
+    )?)
 }
 
 /// Conversion progress as plain lines (off a terminal, or where no bar is drawn): one

@@ -20,17 +20,17 @@ macro_rules! errln {
 
 pub mod batch;
 pub mod compare;
-pub mod container;
 pub mod convert;
 pub mod extract;
 pub mod input;
 pub mod inspect;
-pub mod pyramid;
 pub mod regress;
 pub mod render;
-pub mod tempfiles;
 pub mod term;
 pub mod tradeoff;
 pub mod zarr_export;
 
+pub use volbrick_container as container;
+pub use volbrick_output as tempfiles;
+pub use volbrick_pyramid as pyramid;
 pub use volbrick_source as source;

@@ -89,7 +89,8 @@ fn dtype_v3(t: VoxelType) -> &'static str {
 /// The `multiscales` entry (same shape in 0.4 and 0.5, bar the `version` key).
 fn multiscales(h: &crate::container::ContainerHeader, version: Option<&str>) -> Value {
     let datasets: Vec<Value> = h
-        .levels
+        .plan
+        .levels()
         .iter()
         .enumerate()
         .map(|(i, l)| {
@@ -110,8 +111,8 @@ fn multiscales(h: &crate::container::ContainerHeader, version: Option<&str>) -> 
             {"name": "x", "type": "space", "unit": "millimeter"}
         ],
         "datasets": datasets,
-        "type": h.filter,
-        "metadata": {"description": "pyramid built by volbrick", "filter": h.filter, "halving": h.halving}
+        "type": h.plan.filter().name(),
+        "metadata": {"description": "pyramid built by volbrick", "filter": h.plan.filter().name(), "halving": h.plan.halving().name()}
     });
     if let Some(v) = version {
         m["version"] = json!(v);
@@ -126,7 +127,7 @@ fn volbrick_attrs(h: &crate::container::ContainerHeader) -> Value {
         "space": "LPS",
         "axis_order": "x fastest; NGFF axes z,y,x",
         "value_range": h.value_range,
-        "brick_size": h.brick_size,
+        "brick_size": h.plan.layout().brick_size().get(),
     })
 }
 
@@ -228,7 +229,7 @@ fn write_store(
         source: e,
     })?;
     let store = Arc::new(FilesystemStore::new(dir).map_err(|e| zarr_err(dir, e))?);
-    let b = h.brick_size as u64;
+    let b = h.plan.layout().edge();
     let (group_meta, attrs) = match version {
         NgffVersion::V04 => (
             json!({"zarr_format": 2}),
@@ -250,7 +251,7 @@ fn write_store(
     }
     group.store_metadata().map_err(|e| zarr_err(dir, e))?;
     let mut chunks = 0u64;
-    for (li, l) in h.levels.iter().enumerate() {
+    for (li, l) in h.plan.levels().iter().enumerate() {
         let shape = [l.dims[2], l.dims[1], l.dims[0]];
         let chunk = [b.min(shape[0]), b.min(shape[1]), b.min(shape[2])];
         let meta = match version {
@@ -288,7 +289,7 @@ fn write_store(
         let g = l.brick_grid;
         let n = g[0] as usize * g[1] as usize * g[2] as usize;
         let vb = h.voxel_bytes() as usize;
-        let ghost = h.ghost as usize;
+        let ghost = h.plan.layout().ghost() as usize;
         // Bricks in grid order, in parallel; each chunk is its own file, so the output does not
         // depend on the thread count.
         (0..n)
@@ -333,7 +334,7 @@ fn write_store(
         chunks += n as u64;
     }
     Ok(ExportSummary {
-        levels: h.levels.len(),
+        levels: h.plan.levels().len(),
         chunks,
         direction_lost: h.direction != volbrick_source::IDENTITY_DIRECTION,
     })

@@ -179,7 +179,7 @@ fn all_voxels(path: &Path) -> Option<Vec<Vec<u8>>> {
     use volbrick::source::VolumeSource;
     let r = Arc::new(ContainerReader::open(path).ok()?);
     let mut out = Vec::new();
-    for l in 0..r.header().levels.len() {
+    for l in 0..r.header().plan.levels().len() {
         let mut src = RegionSource::level(r.clone(), l).ok()?;
         let h = src.header().clone();
         let mut buf = vec![0u8; h.total_bytes() as usize];

@@ -150,7 +150,7 @@ fn degenerate_geometry_is_refused_at_convert() {
 #[test]
 fn degenerate_geometry_fails_verify() {
     use volbrick::container::{ContainerWriter, WriterOptions};
-    use volbrick::pyramid::{self, BuildOptions};
+    use volbrick::pyramid::{self, BrickLayout, BrickSize, BuildOptions, Plan};
     use volbrick::source::{Header, SourceError, VolumeSource, VoxelType};
     struct Mem(Header, Vec<u8>);
     impl VolumeSource for Mem {
@@ -175,10 +175,10 @@ fn degenerate_geometry_fails_verify() {
     // axes x and y both along world x: collinear
     h.direction = [1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
     let build = BuildOptions {
-        brick_size: 16,
+        layout: BrickLayout::new(BrickSize::new(16).unwrap(), 2).unwrap(),
         ..Default::default()
     };
-    let levels = pyramid::plan_for(&h, &build);
+    let plan = Plan::new(&h, &build);
     let out = dir.path().join("bad-geometry.vbk");
     let opts = WriterOptions {
         codec: volbrick::container::Codec::None,
@@ -187,10 +187,9 @@ fn degenerate_geometry_fails_verify() {
         shuffle: false,
         direct_io: false,
     };
-    let mut w = ContainerWriter::create(&out, &h, &levels, &build, opts).unwrap();
+    let mut w = ContainerWriter::create(&out, &h, Default::default(), opts).unwrap();
     let mut src = Mem(h, (0..8000u32).map(|i| (i % 251) as u8).collect());
-    let sum = pyramid::build(&mut src, &mut w, &build, &|_| {}).unwrap();
-    w.finish(&sum, serde_json::json!({})).unwrap();
+    pyramid::build(&mut src, &mut w, &plan, &|_| {}).unwrap();
     let o = volbrick(&["verify", s(&out)]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(1), "{text}");
@@ -429,7 +428,7 @@ fn stale_temp_files_of_dead_processes_are_removed() {
 /// afterwards, on success and on failure, and removes what killed renders left; a file planted at the old predictable name
 /// (`volbrick-render-PID.vbk`) cannot be hit because the name no longer derives from the PID.
 #[test]
-fn render_temporary_container_is_private_and_removed() {
+fn render_of_a_scan_writes_no_temporary_file() {
     let dir = tempfile::tempdir().unwrap();
     let tmp = dir.path().join("tmp");
     std::fs::create_dir(&tmp).unwrap();
@@ -450,21 +449,16 @@ fn render_temporary_container_is_private_and_removed() {
             .output()
             .unwrap()
     };
-    // what a killed render left (its PID is dead now) is removed by the next one
-    let mut c = Command::new("true").spawn().unwrap();
-    let dead = c.id();
-    c.wait().unwrap();
-    let left = tmp.join(format!("volbrick-render-{dead}-abcdef"));
-    std::fs::create_dir(&left).unwrap();
-    std::fs::write(left.join("scan.vbk"), b"leftover").unwrap();
+    // the scan is converted in memory: nothing appears in the temporary folder or beside it
     let o = run(&dir.path().join("a.png"), &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(dir.path().join("a.png").exists());
     assert_eq!(others(&tmp, &[]), Vec::<String>::new());
-    // a failure after the conversion (lod out of range) cleans up too
+    // a failure after the conversion (lod out of range) leaves nothing either
     let o = run(&dir.path().join("b.png"), &["--lod", "50"]);
     assert_eq!(o.status.code(), Some(1));
     assert_eq!(others(&tmp, &[]), Vec::<String>::new());
+    assert!(!dir.path().join("b.png").exists());
 }
 
 // ---- item 5 -------------------------------------------------------------------------------

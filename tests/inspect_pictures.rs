@@ -426,7 +426,13 @@ fn html_page_is_self_contained_and_bounded() {
         },
     )
     .unwrap();
-    let total: u64 = r.header().levels.iter().map(|l| l.brick_count()).sum();
+    let total: u64 = r
+        .header()
+        .plan
+        .levels()
+        .iter()
+        .map(|l| l.brick_count())
+        .sum();
     assert_eq!(page.rows, (5, total as usize));
     assert!(page
         .html

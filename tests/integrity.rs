@@ -282,7 +282,7 @@ fn random_byte_flips_never_panic() {
     use volbrick::source::VolumeSource;
     fn voxels(path: &std::path::Path) -> Option<Vec<Vec<u8>>> {
         let r = Arc::new(ContainerReader::open(path).ok()?);
-        (0..r.header().levels.len())
+        (0..r.header().plan.levels().len())
             .map(|l| {
                 let mut src = RegionSource::level(r.clone(), l).ok()?;
                 let h = src.header().clone();

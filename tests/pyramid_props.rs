@@ -4,7 +4,9 @@ mod common;
 use common::*;
 use proptest::prelude::*;
 use std::collections::HashMap;
-use volbrick::pyramid::{build, Brick, BrickSink, BuildOptions, Filter};
+use volbrick::pyramid::{
+    build, Brick, BrickLayout, BrickSink, BrickSize, BuildOptions, Filter, Plan, Summary,
+};
 use volbrick::source::{Header, SourceError, VolumeSource, VoxelType};
 
 struct MemSource {
@@ -30,13 +32,30 @@ impl VolumeSource for MemSource {
 #[derive(Default)]
 struct MemSink {
     bricks: HashMap<(u32, [u32; 3]), Brick>,
+    began: bool,
+    finished: bool,
 }
 
 impl BrickSink for MemSink {
-    fn put_bricks(
-        &mut self,
-        bricks: Vec<Brick>,
-    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    type Error = std::convert::Infallible;
+    fn begin(&mut self, _: &Plan) -> Result<(), Self::Error> {
+        assert!(
+            !self.began && self.bricks.is_empty(),
+            "begin comes first, once"
+        );
+        self.began = true;
+        Ok(())
+    }
+    fn finish(&mut self, _: &Summary) -> Result<(), Self::Error> {
+        assert!(self.began && !self.finished, "finish comes last, once");
+        self.finished = true;
+        Ok(())
+    }
+    fn put_bricks(&mut self, bricks: Vec<Brick>) -> Result<(), Self::Error> {
+        assert!(
+            self.began && !self.finished,
+            "bricks between begin and finish"
+        );
         for b in bricks {
             assert!(
                 self.bricks.insert((b.level, b.grid), b).is_none(),
@@ -56,16 +75,17 @@ fn run_case(t: &str, vt: VoxelType, d: [usize; 3], c: usize, bytes: Vec<u8>, bri
     };
     let mut sink = MemSink::default();
     let opts = BuildOptions {
-        brick_size: brick,
-        ghost: 2,
+        layout: BrickLayout::new(BrickSize::new(brick).unwrap(), 2).unwrap(),
         filter: Filter::Mean,
         ..Default::default()
     };
-    let summary = build(&mut src, &mut sink, &opts, &|_| {}).unwrap();
+    let plan = Plan::new(&src.h, &opts);
+    let summary = build(&mut src, &mut sink, &plan, &|_| {}).unwrap();
+    assert!(sink.finished);
     let mut vals = decode(t, &bytes);
     let mut dims = d;
     let w = vt.size();
-    for (l, plan) in summary.levels.iter().enumerate() {
+    for (l, level) in plan.levels().iter().enumerate() {
         if l > 0 {
             let (mut nv, nd) = ref_level(&vals, dims, c, [true; 3]);
             if t == "f32" {
@@ -78,7 +98,7 @@ fn run_case(t: &str, vt: VoxelType, d: [usize; 3], c: usize, bytes: Vec<u8>, bri
             vals = nv;
             dims = nd;
         }
-        assert_eq!(plan.dims, [dims[0] as u64, dims[1] as u64, dims[2] as u64]);
+        assert_eq!(level.dims, [dims[0] as u64, dims[1] as u64, dims[2] as u64]);
         let b = brick as usize;
         let g = 2i64;
         let grid = [

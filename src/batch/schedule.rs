@@ -123,7 +123,7 @@ pub fn memory_estimate(item: &Item, threads: usize) -> u64 {
         * item.components.max(1) as u64;
     let slice = nx.saturating_mul(ny).saturating_mul(vb);
     let volume = slice.saturating_mul(nz);
-    let span = item.flags.brick_size as u64 + 4;
+    let span = item.flags.brick_size.get() as u64 + 4;
     let planes = (2 * span).min(2 * nz) + 32;
     let brick = span.pow(3).saturating_mul(vb).saturating_mul(3);
     BASE_MEMORY
@@ -303,7 +303,7 @@ pub fn check_existing(item: &Item, out: &Path, o: &RunOptions) -> Decision {
     }
     Decision::Complete {
         bytes: r.file_len(),
-        levels: r.header().levels.len() as u64,
+        levels: r.header().plan.levels().len() as u64,
     }
 }
 
@@ -464,7 +464,7 @@ fn run_one(
         Ok(r) => {
             line.status = status::DONE.into();
             line.output_bytes = r.write.file_len;
-            line.levels = Some(r.build.levels.len() as u64);
+            line.levels = Some(r.plan.levels().len() as u64);
             line.dims = Some(r.header.dims);
             line.voxel_type = Some(r.header.voxel_type.to_string());
             line.format = r.format.to_string();

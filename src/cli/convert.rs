@@ -118,7 +118,7 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
             r.format
         );
         outln!("  level  dims              stored       raw          ratio  constant bricks");
-        for (l, p) in r.build.levels.iter().enumerate() {
+        for (l, p) in r.plan.levels().iter().enumerate() {
             let st = r.write.stored_per_level[l];
             let raw = r.write.raw_per_level[l];
             outln!(

@@ -70,7 +70,8 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
     let h = r.header();
     let c = h.components as usize;
     let levels: Vec<serde_json::Value> = h
-        .levels
+        .plan
+        .levels()
         .iter()
         .enumerate()
         .map(|(l, lv)| {
@@ -135,12 +136,12 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
         "origin": h.origin,
         "direction": h.direction,
         "value_range": h.value_range,
-        "brick_size": h.brick_size,
-        "ghost": h.ghost,
+        "brick_size": h.plan.layout().brick_size().get(),
+        "ghost": h.plan.layout().ghost(),
         "codec": h.codec.name(),
         "shuffle": h.shuffle,
-        "filter": h.filter,
-        "halving": h.halving,
+        "filter": h.plan.filter().name(),
+        "halving": h.plan.halving().name(),
         "checksum": "xxh3-64",
         "levels": levels,
         "stop_reason": pics::stop_explanation(r),
@@ -305,18 +306,18 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
     outln!("value range  {} .. {}", h.value_range[0], h.value_range[1]);
     outln!(
         "bricks       {}³ core + {} ghost, codec {}{}, filter {}, halving {}",
-        h.brick_size,
-        h.ghost,
+        h.plan.layout().brick_size().get(),
+        h.plan.layout().ghost(),
         h.codec.name(),
         if h.shuffle { " (byte-shuffled)" } else { "" },
-        h.filter,
-        h.halving
+        h.plan.filter().name(),
+        h.plan.halving().name()
     );
     outln!();
     outln!(
         "level  dims              grid        bricks  constant  stored       raw          ratio"
     );
-    for (l, lv) in h.levels.iter().enumerate() {
+    for (l, lv) in h.plan.levels().iter().enumerate() {
         let es = r.level_entries(l);
         let stored: u64 = es.iter().map(|e| e.stored_len).sum();
         let raw: u64 = es.iter().map(|e| e.raw_len).sum();

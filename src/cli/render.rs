@@ -34,8 +34,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
             )));
         }
     }
-    // anything but a container is converted to a temporary one first (in a private folder,
-    // removed on return, and by the interrupt handler)
+    // anything but a container is converted to one held in memory first
     let prepared = match a.prepare_input() {
         Ok(p) => p,
         Err(msg) => {
@@ -66,7 +65,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
         }
     }
     let result = volbrick::render::args::render_frames(
-        prepared.path(),
+        &prepared,
         &a.input,
         &scene,
         a.threads,

@@ -41,7 +41,7 @@ pub fn run(a: &VerifyArgs) -> anyhow::Result<i32> {
             "{}: OK ({} bricks in {} levels, header, index and metadata checksums match)",
             a.file.display(),
             rep.bricks_checked,
-            r.header().levels.len()
+            r.header().plan.levels().len()
         );
         Ok(0)
     } else {

@@ -1,6 +1,7 @@
 //! Byte layout of container format v2 (v1 files are read too; the normative description is docs/container-format.md).
 //! Every multi-byte value is little-endian; every offset is u64.
 use super::ContainerError;
+use volbrick_pyramid::{BrickFlags, Filter, Halving};
 use volbrick_source::VoxelType;
 
 /// File magic: 8 bytes, PNG-style so that text-mode transfers and truncation to 7 bits show.
@@ -307,10 +308,131 @@ impl PutLe for Vec<u8> {
     }
 }
 
+/// Voxel type codes of the header's `voxel_type` byte.
+pub const VOXEL_TYPE_CODES: [(VoxelType, u8); 10] = [
+    (VoxelType::U8, 0),
+    (VoxelType::I8, 1),
+    (VoxelType::U16, 2),
+    (VoxelType::I16, 3),
+    (VoxelType::U32, 4),
+    (VoxelType::I32, 5),
+    (VoxelType::U64, 6),
+    (VoxelType::I64, 7),
+    (VoxelType::F32, 8),
+    (VoxelType::F64, 9),
+];
+
+/// Filter codes of the header's `filter` byte.
+pub const FILTER_CODES: [(Filter, u8); 5] = [
+    (Filter::Mean, 0),
+    (Filter::Nearest, 1),
+    (Filter::Min, 2),
+    (Filter::Max, 3),
+    (Filter::Mode, 4),
+];
+
+/// Halving policy codes of the header's `halving` byte.
+pub const HALVING_CODES: [(Halving, u8); 2] = [(Halving::Auto, 0), (Halving::All, 1)];
+
+/// Brick flag bit (index entry `flags`): constant brick (no payload).
+pub const FLAG_CONSTANT: u32 = 1;
+/// Brick flag bit: contains NaN.
+pub const FLAG_HAS_NAN: u32 = 2;
+/// Brick flag bit: contains ±Inf.
+pub const FLAG_HAS_INF: u32 = 4;
+
+/// Volume flag bit (header `value_flags`): some voxel is NaN.
+pub const VALUE_FLAG_NAN: u16 = 1;
+/// Volume flag bit: some voxel is ±Inf.
+pub const VALUE_FLAG_INF: u16 = 2;
+
+fn encode<T: PartialEq + Copy>(table: &[(T, u8)], v: T) -> u8 {
+    table
+        .iter()
+        .find(|(t, _)| *t == v)
+        .map(|&(_, c)| c)
+        .expect("every value has a code")
+}
+
+fn decode<T: Copy>(table: &[(T, u8)], code: u8) -> Option<T> {
+    table.iter().find(|(_, c)| *c == code).map(|&(t, _)| t)
+}
+
+/// The code of a voxel type.
+pub fn voxel_type_code(t: VoxelType) -> u8 {
+    encode(&VOXEL_TYPE_CODES, t)
+}
+
 /// Decodes a voxel type code, naming the field on error.
 pub fn voxel_type(code: u8) -> Result<VoxelType, ContainerError> {
-    VoxelType::from_code(code)
+    decode(&VOXEL_TYPE_CODES, code)
         .ok_or_else(|| ContainerError::Corrupt(format!("header: unknown voxel type code {code}")))
+}
+
+/// The code of a filter.
+pub fn filter_code(f: Filter) -> u8 {
+    encode(&FILTER_CODES, f)
+}
+
+/// Decodes a filter code, naming the field on error.
+pub fn filter(code: u8) -> Result<Filter, ContainerError> {
+    decode(&FILTER_CODES, code)
+        .ok_or_else(|| ContainerError::Corrupt(format!("header: unknown filter code {code}")))
+}
+
+/// The code of a halving policy.
+pub fn halving_code(h: Halving) -> u8 {
+    encode(&HALVING_CODES, h)
+}
+
+/// Decodes a halving policy code, naming the field on error.
+pub fn halving(code: u8) -> Result<Halving, ContainerError> {
+    decode(&HALVING_CODES, code)
+        .ok_or_else(|| ContainerError::Corrupt(format!("header: unknown halving code {code}")))
+}
+
+/// The index entry's flag bits of a brick.
+pub fn brick_flags(f: BrickFlags) -> u32 {
+    let mut bits = 0;
+    if f.constant {
+        bits |= FLAG_CONSTANT;
+    }
+    if f.has_nan {
+        bits |= FLAG_HAS_NAN;
+    }
+    if f.has_inf {
+        bits |= FLAG_HAS_INF;
+    }
+    bits
+}
+
+#[cfg(test)]
+mod code_tests {
+    use super::*;
+
+    #[test]
+    fn every_code_decodes_to_what_encodes_it() {
+        for t in VoxelType::ALL {
+            assert_eq!(voxel_type(voxel_type_code(t)).unwrap(), t);
+        }
+        for (f, c) in FILTER_CODES {
+            assert_eq!((filter_code(f), filter(c).unwrap()), (c, f));
+        }
+        for (h, c) in HALVING_CODES {
+            assert_eq!((halving_code(h), halving(c).unwrap()), (c, h));
+        }
+        assert!(voxel_type(10).is_err() && filter(5).is_err() && halving(2).is_err());
+        // the format's published values (docs/container-format.md)
+        assert_eq!(voxel_type_code(VoxelType::F32), 8);
+        assert_eq!(filter_code(Filter::Mode), 4);
+        let all = BrickFlags {
+            constant: true,
+            has_nan: true,
+            has_inf: true,
+        };
+        assert_eq!(brick_flags(all), 7);
+        assert_eq!(brick_flags(BrickFlags::default()), 0);
+    }
 }
 
 #[cfg(test)]

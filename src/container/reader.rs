@@ -1,9 +1,8 @@
 //! The container reader: memory-mapped, every block checked against its checksum when opened and
 //! every brick when read. [`RegionSource`] makes any level (or a region of it) a `VolumeSource`.
-use super::format::{self, Cursor, Superblock};
-use super::{
-    BrickEntry, Codec, ContainerError, ContainerHeader, Histogram1D, Histogram2D, LevelInfo,
-};
+use super::format::{self, Superblock};
+use super::header::{decode_header, decode_index};
+use super::{BrickEntry, BrickStore, ContainerError, ContainerHeader};
 use rayon::prelude::*;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -145,14 +144,8 @@ impl ContainerReader {
         let meta: serde_json::Value = serde_json::from_slice(&map[mr.clone()]).map_err(|e| {
             ContainerError::Corrupt(format!("metadata block is not valid JSON: {e}"))
         })?;
-        let (header, entries) = parse(
-            &map[hr.clone()],
-            &map[ir.clone()],
-            sb.major,
-            sb.minor,
-            meta,
-            len,
-        )?;
+        let (header, entry_len) = decode_header(&map[hr.clone()], sb.major, sb.minor, meta)?;
+        let entries = decode_index(&map[ir.clone()], &header, entry_len, len)?;
         Ok(ContainerReader {
             path: path.to_path_buf(),
             map,
@@ -179,30 +172,21 @@ impl ContainerReader {
         self.map.len() as u64
     }
 
-    fn slot(&self, level: usize, grid: [u32; 3]) -> Option<usize> {
-        let l = self.header.levels.get(level)?;
-        let g = l.brick_grid;
-        if grid.iter().zip(&g).any(|(a, b)| a >= b) {
-            return None;
-        }
-        let i = (grid[2] as u64 * g[1] as u64 + grid[1] as u64) * g[0] as u64 + grid[0] as u64;
-        Some((l.first_entry + i) as usize)
-    }
-
     /// The index entry of a brick (O(1)).
     pub fn brick(&self, level: usize, grid: [u32; 3]) -> Option<&BrickEntry> {
-        self.slot(level, grid).and_then(|s| self.entries.get(s))
+        let slot = self.header.plan.brick_index(level, grid)?;
+        self.entries.get(slot as usize)
     }
 
     /// All index entries of a level in grid order (x fastest).
     pub fn level_entries(&self, level: usize) -> &[BrickEntry] {
-        let l = &self.header.levels[level];
-        &self.entries[l.first_entry as usize..(l.first_entry + l.brick_count()) as usize]
+        let l = &self.header.plan.levels()[level];
+        &self.entries[l.first_brick as usize..(l.first_brick + l.brick_count()) as usize]
     }
 
     /// Stored voxel dims of a brick, ghost layer included.
     pub fn brick_dims(&self, level: usize, grid: [u32; 3]) -> [u64; 3] {
-        brick_dims(&self.header, level, grid)
+        self.header.plan.brick_dims(level, grid)
     }
 
     /// Decoded voxels of a brick (ghosts included), checksum verified.
@@ -220,12 +204,7 @@ impl ContainerReader {
             if format::checksum(&e.constant) != e.checksum {
                 return Err(bad("constant value checksum mismatch".into()));
             }
-            let vb = self.header.voxel_bytes() as usize;
-            let mut out = Vec::with_capacity(e.raw_len as usize);
-            for _ in 0..e.raw_len as usize / vb {
-                out.extend_from_slice(&e.constant[..vb]);
-            }
-            return Ok(out);
+            return Ok(e.constant_voxels(self.header.voxel_bytes() as usize));
         }
         let r = range_in(
             self.map.len() as u64,
@@ -275,7 +254,7 @@ impl ContainerReader {
             problems: self.problems.clone(),
             ..Default::default()
         };
-        for (l, lv) in self.header.levels.iter().enumerate() {
+        for (l, lv) in self.header.plan.levels().iter().enumerate() {
             if let Err(m) = volbrick_source::geometry::check(&self.header.direction, lv.spacing) {
                 rep.problems.push(format!("level {l}: {m}"));
             }
@@ -284,7 +263,7 @@ impl ContainerReader {
                     .push(format!("level {l}: origin {:?} is not finite", lv.origin));
             }
         }
-        for (l, lv) in self.header.levels.iter().enumerate() {
+        for (l, lv) in self.header.plan.levels().iter().enumerate() {
             let g = lv.brick_grid;
             let n = lv.brick_count() as usize;
             let bad: Vec<(usize, [u32; 3], String)> = (0..n)
@@ -311,13 +290,28 @@ impl ContainerReader {
     /// The volume header of `level` (for `VolumeSource` users), with this level's geometry.
     pub fn level_header(&self, level: usize) -> Header {
         let h = &self.header;
-        let l = &h.levels[level];
+        let l = &h.plan.levels()[level];
         let mut out = Header::new(l.dims, h.voxel_type, h.components);
         out.spacing = l.spacing;
         out.origin = l.origin;
         out.direction = h.direction;
         out.value_range = Some(h.value_range);
         out
+    }
+}
+
+impl BrickStore for ContainerReader {
+    fn header(&self) -> &ContainerHeader {
+        ContainerReader::header(self)
+    }
+    fn brick(&self, level: usize, grid: [u32; 3]) -> Option<&BrickEntry> {
+        ContainerReader::brick(self, level, grid)
+    }
+    fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<u8>, ContainerError> {
+        ContainerReader::read_brick(self, level, grid)
+    }
+    fn name(&self) -> String {
+        self.path.display().to_string()
     }
 }
 
@@ -342,237 +336,6 @@ fn zstd_decompress(stored: &[u8], cap: usize) -> std::io::Result<Vec<u8>> {
     })
 }
 
-/// Stored voxel dims of a brick.
-pub fn brick_dims(h: &ContainerHeader, level: usize, grid: [u32; 3]) -> [u64; 3] {
-    let b = h.brick_size as u64;
-    let d = h.levels[level].dims;
-    let g = 2 * h.ghost as u64;
-    [
-        (d[0] - grid[0] as u64 * b).min(b) + g,
-        (d[1] - grid[1] as u64 * b).min(b) + g,
-        (d[2] - grid[2] as u64 * b).min(b) + g,
-    ]
-}
-
-fn parse(
-    hb: &[u8],
-    ib: &[u8],
-    major: u16,
-    minor: u16,
-    meta: serde_json::Value,
-    file_len: u64,
-) -> Result<(ContainerHeader, Vec<BrickEntry>), ContainerError> {
-    let mut c = Cursor::new(hb, "header");
-    let dims = [c.u64()?, c.u64()?, c.u64()?];
-    let voxel_type = format::voxel_type(c.u8()?)?;
-    let components = c.u8()? as u32;
-    let codec_id = c.u8()?;
-    let codec_level = c.u8()? as i8 as i32;
-    let brick_size = c.u32()?;
-    let ghost = c.u32()?;
-    let nlevels = c.u32()? as usize;
-    let mut f = [0f64; 3 + 3 + 9 + 2];
-    for v in f.iter_mut() {
-        *v = c.f64()?;
-    }
-    let filter = ["mean", "nearest", "min", "max", "mode"]
-        .get(c.u8()? as usize)
-        .copied()
-        .unwrap_or("unknown");
-    let halving = ["auto", "all"]
-        .get(c.u8()? as usize)
-        .copied()
-        .unwrap_or("unknown");
-    let _vflags = c.u16()?;
-    let level_len = c.u32()? as usize;
-    let entry_len = c.u32()? as usize;
-    let corrupt = |m: String| ContainerError::Corrupt(format!("header: {m}"));
-    if !(1..=4).contains(&components) {
-        return Err(corrupt(format!("components {components}")));
-    }
-    if !(16..=512).contains(&brick_size) || !brick_size.is_power_of_two() || ghost > 8 {
-        return Err(corrupt(format!("brick size {brick_size} / ghost {ghost}")));
-    }
-    if nlevels == 0
-        || nlevels > 64
-        || level_len < format::LEVEL_RECORD_LEN
-        || entry_len < format::INDEX_ENTRY_LEN
-    {
-        return Err(corrupt(format!(
-            "{nlevels} levels, record {level_len}, entry {entry_len} bytes"
-        )));
-    }
-    volbrick_source::limits::check_volume(
-        Path::new("container"),
-        dims,
-        voxel_type.size() as u64 * components as u64,
-    )
-    .map_err(|e| corrupt(e.to_string()))?;
-    let mut levels = Vec::with_capacity(nlevels);
-    let mut expect_first = 0u64;
-    for l in 0..nlevels {
-        c.seek(format::HEADER_FIXED_LEN + l * level_len);
-        let ld = [c.u64()?, c.u64()?, c.u64()?];
-        let grid = [c.u32()?, c.u32()?, c.u32()?];
-        let factor = [c.u32()?, c.u32()?, c.u32()?];
-        let first_entry = c.u64()?;
-        let count = c.u64()?;
-        let mut g = [0f64; 6];
-        for v in g.iter_mut() {
-            *v = c.f64()?;
-        }
-        let info = LevelInfo {
-            dims: ld,
-            spacing: [g[0], g[1], g[2]],
-            origin: [g[3], g[4], g[5]],
-            brick_grid: grid,
-            factor,
-            first_entry,
-        };
-        let want_grid = crate::pyramid::brick_grid(ld, brick_size);
-        if ld.iter().zip(&dims).any(|(a, b)| *a == 0 || a > b)
-            || grid != want_grid
-            || count != info.brick_count()
-            || first_entry != expect_first
-        {
-            return Err(corrupt(format!("level {l} record is inconsistent")));
-        }
-        expect_first += count;
-        levels.push(info);
-    }
-    if levels[0].dims != dims {
-        return Err(corrupt("level 0 dims differ from the volume dims".into()));
-    }
-    if (ib.len() / entry_len) as u64 != expect_first || ib.len() % entry_len != 0 {
-        return Err(ContainerError::Corrupt(format!(
-            "brick index holds {} bytes, the levels need {expect_first} entries of {entry_len} bytes",
-            ib.len()
-        )));
-    }
-    let header = ContainerHeader {
-        format_major: major,
-        format_minor: minor,
-        dims,
-        voxel_type,
-        components,
-        spacing: [f[0], f[1], f[2]],
-        origin: [f[3], f[4], f[5]],
-        direction: f[6..15].try_into().unwrap(),
-        value_range: [f[15], f[16]],
-        brick_size,
-        ghost,
-        codec: if codec_id == format::CODEC_ZSTD || codec_id == format::CODEC_ZSTD_SHUFFLE {
-            Codec::Zstd(codec_level)
-        } else {
-            Codec::None
-        },
-        shuffle: codec_id == format::CODEC_ZSTD_SHUFFLE,
-        filter: filter.into(),
-        halving: halving.into(),
-        levels,
-        histogram: hist1d(&meta),
-        histogram2d: hist2d(&meta),
-        metadata: meta,
-    };
-    let vb = header.voxel_bytes();
-    let mut entries = Vec::with_capacity(expect_first as usize);
-    for (l, lv) in header.levels.iter().enumerate() {
-        for k in 0..lv.brick_grid[2] {
-            for j in 0..lv.brick_grid[1] {
-                for i in 0..lv.brick_grid[0] {
-                    let n = entries.len();
-                    let mut c = Cursor::new(&ib[n * entry_len..(n + 1) * entry_len], "brick index");
-                    let offset = c.u64()?;
-                    let stored_len = c.u64()?;
-                    let raw_len = c.u64()?;
-                    let checksum = c.u64()?;
-                    let codec = c.u8()?;
-                    let flags = c.u8()? as u32;
-                    c.take(6)?;
-                    let mut mm = [0f64; 8];
-                    for v in mm.iter_mut() {
-                        *v = c.f64()?;
-                    }
-                    let constant: [u8; 32] = c.take(32)?.try_into().unwrap();
-                    let bd = brick_dims(&header, l, [i, j, k]);
-                    let want_raw = bd[0] * bd[1] * bd[2] * vb;
-                    let fits = offset
-                        .checked_add(stored_len)
-                        .is_some_and(|e| e <= file_len);
-                    let known = if major >= 2 {
-                        format::CODEC_ZSTD_SHUFFLE
-                    } else {
-                        format::CODEC_CONSTANT
-                    };
-                    if raw_len != want_raw || !fits || codec > known {
-                        return Err(ContainerError::Corrupt(format!(
-                            "brick index entry of level {l} grid [{i},{j},{k}] is inconsistent"
-                        )));
-                    }
-                    entries.push(BrickEntry {
-                        offset,
-                        stored_len,
-                        raw_len,
-                        checksum,
-                        codec,
-                        flags,
-                        min: mm[..4].try_into().unwrap(),
-                        max: mm[4..].try_into().unwrap(),
-                        constant,
-                    });
-                }
-            }
-        }
-    }
-    Ok((header, entries))
-}
-
-fn f64s(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array()
-        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
-        .unwrap_or_default()
-}
-
-fn u64s(v: &serde_json::Value) -> Vec<u64> {
-    v.as_array()
-        .map(|a| a.iter().filter_map(|x| x.as_u64()).collect())
-        .unwrap_or_default()
-}
-
-fn hist1d(meta: &serde_json::Value) -> Histogram1D {
-    let h = &meta["histogram"];
-    let r = f64s(&h["range"]);
-    Histogram1D {
-        range: [
-            r.first().copied().unwrap_or(0.0),
-            r.get(1).copied().unwrap_or(0.0),
-        ],
-        counts: u64s(&h["counts"]),
-    }
-}
-
-fn hist2d(meta: &serde_json::Value) -> Histogram2D {
-    let h = &meta["histogram2d"];
-    let vr = f64s(&h["value_range"]);
-    let gr = f64s(&h["grad_range"]);
-    let b = u64s(&h["bins"]);
-    Histogram2D {
-        value_range: [
-            vr.first().copied().unwrap_or(0.0),
-            vr.get(1).copied().unwrap_or(0.0),
-        ],
-        grad_range: [
-            gr.first().copied().unwrap_or(0.0),
-            gr.get(1).copied().unwrap_or(0.0),
-        ],
-        bins: [
-            b.first().copied().unwrap_or(0) as u32,
-            b.get(1).copied().unwrap_or(0) as u32,
-        ],
-        counts: u64s(&h["counts"]),
-    }
-}
-
 /// A level of a container, or a box-shaped region of it, as a [`VolumeSource`] (random access).
 pub struct RegionSource {
     reader: Arc<ContainerReader>,
@@ -592,12 +355,13 @@ impl RegionSource {
     ) -> Result<RegionSource, ContainerError> {
         let d = reader
             .header()
-            .levels
+            .plan
+            .levels()
             .get(level)
             .ok_or_else(|| {
                 ContainerError::Request(format!(
                     "level {level} does not exist ({} levels)",
-                    reader.header().levels.len()
+                    reader.header().plan.levels().len()
                 ))
             })?
             .dims;
@@ -611,7 +375,7 @@ impl RegionSource {
         start: [u64; 3],
         end: [u64; 3],
     ) -> Result<RegionSource, ContainerError> {
-        let levels = &reader.header().levels;
+        let levels = reader.header().plan.levels();
         let lv = levels.get(level).ok_or_else(|| {
             ContainerError::Request(format!(
                 "level {level} does not exist ({} levels)",
@@ -666,10 +430,10 @@ impl VolumeSource for RegionSource {
         // instead of copying it on every slab.
         let owner = self.reader.clone();
         let h = owner.header();
-        let b = h.brick_size as u64;
-        let g = h.ghost as u64;
+        let layout = h.plan.layout();
+        let (b, g) = (layout.edge(), layout.ghost() as u64);
         let vb = h.voxel_bytes() as usize;
-        let grid = h.levels[self.level].brick_grid;
+        let grid = h.plan.levels()[self.level].brick_grid;
         let [rx, ry, _] = self.header.dims;
         let [sx, sy, sz] = self.start;
         let (i0, i1) = ((sx / b) as u32, ((sx + rx - 1) / b) as u32);
@@ -696,7 +460,7 @@ impl VolumeSource for RegionSource {
                         match reader.read_brick(level, [i, j, k]) {
                             Ok(b) => Ok(Some((b, None))),
                             Err(ContainerError::BadBrick { message, .. }) if skip => {
-                                let d = brick_dims(reader.header(), level, [i, j, k]);
+                                let d = reader.brick_dims(level, [i, j, k]);
                                 let zeros = vec![0u8; (d[0] * d[1] * d[2]) as usize * vb];
                                 Ok(Some((zeros, Some(([i, j, k], message)))))
                             }
@@ -732,7 +496,7 @@ impl VolumeSource for RegionSource {
                     let i = (gx / b) as u32;
                     let lx = gx - i as u64 * b + g;
                     let run = ((i as u64 + 1) * b - gx).min(rx - x);
-                    let bd = brick_dims(h, self.level, [i, j, k]);
+                    let bd = h.plan.brick_dims(self.level, [i, j, k]);
                     let data = bricks[(j * grid[0] + i) as usize]
                         .as_ref()
                         .expect("brick in window");

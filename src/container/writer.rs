@@ -1,13 +1,14 @@
 //! The container writer: a [`BrickSink`] that encodes bricks in parallel and writes them through
 //! 16 MiB aligned requests into a temporary file that is renamed over the target at the end.
-use super::format::{self, PutLe, Superblock};
+use super::format::{self, Superblock};
+use super::header::{encode_header, encode_index, finished_header};
 use super::{BrickEntry, Codec, ContainerError};
-use crate::pyramid::plan::LevelPlan;
-use crate::pyramid::{brick_grid, Brick, BrickSink, BuildOptions, BuildSummary, FLAG_CONSTANT};
 use rayon::prelude::*;
 use std::fs::File;
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
+use volbrick_output as tempfiles;
+use volbrick_pyramid::{Brick, BrickSink, Plan, Summary};
 use volbrick_source::aligned::BULK_ALIGN;
 use volbrick_source::Header;
 
@@ -191,12 +192,12 @@ pub struct ContainerWriter {
     chunk: Chunk,
     chunk_start: u64,
     pos: u64,
-    levels: Vec<LevelPlan>,
-    grids: Vec<[u32; 3]>,
-    first_entry: Vec<u64>,
+    /// The plan every brick follows (set by [`BrickSink::begin`]).
+    plan: Option<Plan>,
     entries: Vec<Option<BrickEntry>>,
     header: Header,
-    build: BuildOptions,
+    /// Metadata fields ahead of the builder's counts and histograms.
+    fields: serde_json::Map<String, serde_json::Value>,
     stats: WriteStats,
 }
 
@@ -207,7 +208,7 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> ContainerError + '_ {
     }
 }
 
-/// Maps a [`crate::tempfiles`] error about `target` to a container error.
+/// Maps a [`volbrick_output`] error about `target` to a container error.
 fn publish_error(target: &Path, e: std::io::Error) -> ContainerError {
     if e.kind() == std::io::ErrorKind::AlreadyExists {
         ContainerError::Exists(target.to_path_buf())
@@ -220,18 +221,19 @@ fn publish_error(target: &Path, e: std::io::Error) -> ContainerError {
 }
 
 impl ContainerWriter {
-    /// Creates the temporary file beside `target`. Fails if `target` exists and `force` is off.
+    /// Creates the temporary file beside `target` for a volume with `header`. Fails if `target`
+    /// exists and `force` is off. `fields` open the metadata block (provenance and the like);
+    /// the builder's counts and histograms follow them.
     pub fn create(
         target: &Path,
         header: &Header,
-        levels: &[LevelPlan],
-        build: &BuildOptions,
+        fields: serde_json::Map<String, serde_json::Value>,
         opts: WriterOptions,
     ) -> Result<ContainerWriter, ContainerError> {
-        crate::tempfiles::check_target(target, opts.force).map_err(|e| publish_error(target, e))?;
-        crate::tempfiles::remove_stale(target);
-        let tmp = crate::tempfiles::beside(target, "tmp-vbk");
-        let open = |direct: bool| crate::tempfiles::create(&tmp, if direct { O_DIRECT } else { 0 });
+        tempfiles::check_target(target, opts.force).map_err(|e| publish_error(target, e))?;
+        tempfiles::remove_stale(target);
+        let tmp = tempfiles::beside(target, "tmp-vbk");
+        let open = |direct: bool| tempfiles::create(&tmp, if direct { O_DIRECT } else { 0 });
         // A file system without O_DIRECT refuses it at open with EINVAL: go on buffered.
         let want = opts.direct_io && O_DIRECT != 0;
         let (file, direct) = match open(want) {
@@ -242,17 +244,6 @@ impl ContainerWriter {
             path: target.to_path_buf(),
             source: std::io::Error::new(e.kind(), format!("cannot create the output: {e}")),
         })?;
-        let grids: Vec<[u32; 3]> = levels
-            .iter()
-            .map(|l| brick_grid(l.dims, build.brick_size))
-            .collect();
-        let mut first_entry = Vec::with_capacity(levels.len());
-        let mut total = 0u64;
-        for g in &grids {
-            first_entry.push(total);
-            total += g.iter().map(|&v| v as u64).product::<u64>();
-        }
-        let n = levels.len();
         let chunks = Some(ChunkWriter::start(
             file.try_clone().map_err(io(&tmp))?,
             direct,
@@ -266,18 +257,11 @@ impl ContainerWriter {
             chunk: Chunk::new(),
             chunk_start: 0,
             pos: 0,
-            levels: levels.to_vec(),
-            grids,
-            first_entry,
-            entries: vec![None; total as usize],
+            plan: None,
+            entries: Vec::new(),
             header: header.clone(),
-            build: *build,
-            stats: WriteStats {
-                stored_per_level: vec![0; n],
-                raw_per_level: vec![0; n],
-                constant_per_level: vec![0; n],
-                ..Default::default()
-            },
+            fields,
+            stats: WriteStats::default(),
         }
         .with_reserved_superblock())
     }
@@ -353,70 +337,6 @@ impl ContainerWriter {
         Ok(())
     }
 
-    fn encode(
-        codec: Codec,
-        voxel_bytes: usize,
-        shuffle_size: usize,
-        b: Brick,
-    ) -> (Brick, BrickEntry, Option<Vec<u8>>) {
-        let raw_len = b.data.len() as u64;
-        let mut e = BrickEntry {
-            offset: 0,
-            stored_len: 0,
-            raw_len,
-            checksum: 0,
-            codec: format::CODEC_NONE,
-            flags: b.flags as u32,
-            min: b.min,
-            max: b.max,
-            constant: [0; 32],
-        };
-        if b.flags & FLAG_CONSTANT != 0 {
-            let vb = voxel_bytes;
-            e.constant[..vb].copy_from_slice(&b.data[..vb]);
-            e.codec = format::CODEC_CONSTANT;
-            e.checksum = format::checksum(&e.constant);
-            return (
-                Brick {
-                    data: Vec::new(),
-                    ..b
-                },
-                e,
-                None,
-            );
-        }
-        let compressed = match codec {
-            Codec::None => None,
-            Codec::Zstd(level) => {
-                compress_zstd(&b.data, level, shuffle_size).filter(|c| c.len() < b.data.len())
-            }
-        };
-        match compressed {
-            Some(c) => {
-                e.codec = if shuffle_size > 1 {
-                    format::CODEC_ZSTD_SHUFFLE
-                } else {
-                    format::CODEC_ZSTD
-                };
-                e.stored_len = c.len() as u64;
-                e.checksum = format::checksum(&c);
-                (
-                    Brick {
-                        data: Vec::new(),
-                        ..b
-                    },
-                    e,
-                    Some(c),
-                )
-            }
-            None => {
-                e.stored_len = raw_len;
-                e.checksum = format::checksum(&b.data);
-                (b, e, None)
-            }
-        }
-    }
-
     /// Scalar size to byte-shuffle by before zstd; 1 (no shuffle) when off or for 8-bit data.
     fn shuffle_size(&self) -> usize {
         if self.opts.shuffle {
@@ -426,129 +346,65 @@ impl ContainerWriter {
         }
     }
 
+    fn plan(&self) -> Result<&Plan, ContainerError> {
+        self.plan
+            .as_ref()
+            .ok_or_else(|| ContainerError::Request("bricks before the plan".into()))
+    }
+
     fn entry_slot(&self, level: u32, grid: [u32; 3]) -> Result<usize, ContainerError> {
+        let plan = self.plan()?;
         let l = level as usize;
-        let g = self
-            .grids
-            .get(l)
-            .ok_or_else(|| ContainerError::Request(format!("level {l} is not planned")))?;
-        if grid.iter().zip(g).any(|(a, b)| a >= b) {
-            return Err(ContainerError::Request(format!(
-                "brick {grid:?} outside level {l}'s grid {g:?}"
-            )));
-        }
-        let idx = ((grid[2] as u64 * g[1] as u64 + grid[1] as u64) * g[0] as u64 + grid[0] as u64)
-            as usize;
-        Ok(self.first_entry[l] as usize + idx)
+        plan.brick_index(l, grid)
+            .map(|i| i as usize)
+            .ok_or_else(|| match plan.levels().get(l) {
+                None => ContainerError::Request(format!("level {l} is not planned")),
+                Some(lv) => ContainerError::Request(format!(
+                    "brick {grid:?} outside level {l}'s grid {:?}",
+                    lv.brick_grid
+                )),
+            })
+    }
+
+    /// What the writer did so far (complete once the builder has called
+    /// [`BrickSink::finish`]).
+    pub fn stats(&self) -> &WriteStats {
+        &self.stats
     }
 
     /// Writes header, index and metadata, the superblock last, then fsyncs and renames.
-    pub fn finish(
-        mut self,
-        summary: &BuildSummary,
-        metadata: serde_json::Value,
-    ) -> Result<WriteStats, ContainerError> {
+    fn publish(&mut self, summary: &Summary) -> Result<(), ContainerError> {
         if let Some(i) = self.entries.iter().position(|e| e.is_none()) {
             return Err(ContainerError::Request(format!(
                 "brick index slot {i} was never written"
             )));
         }
+        let plan = self.plan()?.clone();
         // Header block.
         self.pad_to(format::PAYLOAD_ALIGN)?;
-        let h = &self.header;
-        let mut hb = Vec::new();
-        for d in h.dims {
-            hb.put(d);
-        }
-        hb.put(h.voxel_type.code());
-        hb.put(h.components as u8);
-        let (codec, level) = match self.opts.codec {
-            Codec::None => (format::CODEC_NONE, 0i8),
-            Codec::Zstd(l) if self.shuffle_size() > 1 => (format::CODEC_ZSTD_SHUFFLE, l as i8),
-            Codec::Zstd(l) => (format::CODEC_ZSTD, l as i8),
-        };
-        hb.put(codec);
-        hb.put(level as u8);
-        hb.put(self.build.brick_size);
-        hb.put(self.build.ghost);
-        hb.put(self.levels.len() as u32);
-        for v in h
-            .spacing
-            .iter()
-            .chain(&h.origin)
-            .chain(&h.direction)
-            .chain(&summary.value_range)
-        {
-            hb.put(*v);
-        }
-        let filter = self.build.filter as u8;
-        let halving = self.build.halving as u8;
-        hb.put(filter);
-        hb.put(halving);
-        let mut vflags = 0u16;
-        if summary.nan_count > 0
-            || self
-                .entries
-                .iter()
-                .flatten()
-                .any(|e| e.flags & super::FLAG_HAS_NAN != 0)
-        {
-            vflags |= 1;
-        }
-        if summary.inf_count > 0
-            || self
-                .entries
-                .iter()
-                .flatten()
-                .any(|e| e.flags & super::FLAG_HAS_INF != 0)
-        {
-            vflags |= 2;
-        }
-        hb.put(vflags);
-        hb.put(format::LEVEL_RECORD_LEN as u32);
-        hb.put(format::INDEX_ENTRY_LEN as u32);
-        hb.put(0u32);
-        debug_assert_eq!(hb.len(), format::HEADER_FIXED_LEN);
-        for (l, p) in self.levels.iter().enumerate() {
-            for d in p.dims {
-                hb.put(d);
-            }
-            for g in self.grids[l] {
-                hb.put(g);
-            }
-            for f in p.factor {
-                hb.put(f as u32);
-            }
-            hb.put(self.first_entry[l]);
-            hb.put(self.grids[l].iter().map(|&g| g as u64).product::<u64>());
-            for v in p.spacing.iter().chain(&p.origin) {
-                hb.put(*v);
-            }
-        }
+        let entries: Vec<BrickEntry> = self.entries.iter().flatten().cloned().collect();
+        let fields = std::mem::take(&mut self.fields);
+        let shuffle = self.shuffle_size() > 1;
+        let header = finished_header(
+            &self.header,
+            plan,
+            self.opts.codec,
+            shuffle,
+            summary,
+            &entries,
+            fields,
+        )?;
+        let hb = encode_header(&header);
         let header_off = self.pos;
         self.append(&hb)?;
         // Brick index.
-        let mut ib = Vec::with_capacity(self.entries.len() * format::INDEX_ENTRY_LEN);
-        for e in self.entries.iter().flatten() {
-            ib.put(e.offset);
-            ib.put(e.stored_len);
-            ib.put(e.raw_len);
-            ib.put(e.checksum);
-            ib.put(e.codec);
-            ib.put(e.flags as u8);
-            ib.put(0u16);
-            ib.put(0u32);
-            for v in e.min.iter().chain(&e.max) {
-                ib.put(*v);
-            }
-            ib.extend_from_slice(&e.constant);
-        }
+        let ib = encode_index(&entries);
         self.pad_to(8)?;
         let index_off = self.pos;
         self.append(&ib)?;
         // Metadata.
-        let mb =
-            serde_json::to_vec(&metadata).map_err(|e| ContainerError::Request(e.to_string()))?;
+        let mb = serde_json::to_vec(&header.metadata)
+            .map_err(|e| ContainerError::Request(e.to_string()))?;
         let meta_off = self.pos;
         self.append(&mb)?;
         let file_len = self.pos;
@@ -560,19 +416,8 @@ impl ContainerWriter {
             // The superblock is one small buffered write into block 0.
             set_direct(self.file(), false).map_err(io(&self.tmp))?;
         }
-        // The lowest major version that describes the file, so that 1.x readers read what
-        // they can.
-        let uses_shuffle = self
-            .entries
-            .iter()
-            .flatten()
-            .any(|e| e.codec == format::CODEC_ZSTD_SHUFFLE);
         let sb = Superblock {
-            major: if uses_shuffle {
-                format::VERSION_MAJOR
-            } else {
-                format::VERSION_MAJOR_OLDEST
-            },
+            major: header.format_major,
             minor: format::VERSION_MINOR,
             header: (header_off, hb.len() as u64),
             index: (index_off, ib.len() as u64),
@@ -598,13 +443,80 @@ impl ContainerWriter {
         }
         drop(self.file.take());
         let published =
-            crate::tempfiles::publish(&self.tmp, &self.target, self.opts.force, self.opts.fsync);
+            tempfiles::publish(&self.tmp, &self.target, self.opts.force, self.opts.fsync);
         if let Err(e) = published {
-            crate::tempfiles::discard(&self.tmp);
+            tempfiles::discard(&self.tmp);
             return Err(publish_error(&self.target, e));
         }
         self.stats.fsync_seconds = t.elapsed().as_secs_f64();
-        Ok(std::mem::take(&mut self.stats))
+        Ok(())
+    }
+}
+
+/// Encodes one brick for the index: constant bricks keep only their voxel, others are tried
+/// with `codec` (byte-shuffled by `shuffle_size` first) and kept raw unless that shrinks them.
+/// Returns the brick (its data emptied when not stored raw), its entry and the compressed payload.
+pub(crate) fn encode_brick(
+    codec: Codec,
+    voxel_bytes: usize,
+    shuffle_size: usize,
+    b: Brick,
+) -> (Brick, BrickEntry, Option<Vec<u8>>) {
+    let raw_len = b.data.len() as u64;
+    let mut e = BrickEntry {
+        offset: 0,
+        stored_len: 0,
+        raw_len,
+        checksum: 0,
+        codec: format::CODEC_NONE,
+        flags: format::brick_flags(b.flags),
+        min: b.min,
+        max: b.max,
+        constant: [0; 32],
+    };
+    if b.flags.constant {
+        let vb = voxel_bytes;
+        e.constant[..vb].copy_from_slice(&b.data[..vb]);
+        e.codec = format::CODEC_CONSTANT;
+        e.checksum = format::checksum(&e.constant);
+        return (
+            Brick {
+                data: Vec::new(),
+                ..b
+            },
+            e,
+            None,
+        );
+    }
+    let compressed = match codec {
+        Codec::None => None,
+        Codec::Zstd(level) => {
+            compress_zstd(&b.data, level, shuffle_size).filter(|c| c.len() < b.data.len())
+        }
+    };
+    match compressed {
+        Some(c) => {
+            e.codec = if shuffle_size > 1 {
+                format::CODEC_ZSTD_SHUFFLE
+            } else {
+                format::CODEC_ZSTD
+            };
+            e.stored_len = c.len() as u64;
+            e.checksum = format::checksum(&c);
+            (
+                Brick {
+                    data: Vec::new(),
+                    ..b
+                },
+                e,
+                Some(c),
+            )
+        }
+        None => {
+            e.stored_len = raw_len;
+            e.checksum = format::checksum(&b.data);
+            (b, e, None)
+        }
     }
 }
 
@@ -636,24 +548,41 @@ fn compress_zstd(data: &[u8], level: i32, shuffle_size: usize) -> Option<Vec<u8>
 }
 
 impl BrickSink for ContainerWriter {
-    fn put_bricks(
-        &mut self,
-        bricks: Vec<Brick>,
-    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    type Error = ContainerError;
+
+    fn begin(&mut self, plan: &Plan) -> Result<(), ContainerError> {
+        if self.plan.is_some() {
+            return Err(ContainerError::Request("the plan was given twice".into()));
+        }
+        let n = plan.levels().len();
+        self.entries = vec![None; plan.brick_count() as usize];
+        self.stats.stored_per_level = vec![0; n];
+        self.stats.raw_per_level = vec![0; n];
+        self.stats.constant_per_level = vec![0; n];
+        self.plan = Some(plan.clone());
+        Ok(())
+    }
+
+    fn finish(&mut self, summary: &Summary) -> Result<(), ContainerError> {
+        self.publish(summary)
+    }
+
+    fn put_bricks(&mut self, bricks: Vec<Brick>) -> Result<(), ContainerError> {
         let encoded: Vec<(Brick, BrickEntry, Option<Vec<u8>>)> = {
             let (codec, vb) = (self.opts.codec, self.header.voxel_bytes() as usize);
             let ss = self.shuffle_size();
             bricks
                 .into_par_iter()
-                .map(|b| Self::encode(codec, vb, ss, b))
+                .map(|b| encode_brick(codec, vb, ss, b))
                 .collect()
         };
         for (b, mut e, comp) in encoded {
             let slot = self.entry_slot(b.level, b.grid)?;
             if self.entries[slot].is_some() {
-                return Err(
-                    format!("brick level {} grid {:?} written twice", b.level, b.grid).into(),
-                );
+                return Err(ContainerError::Request(format!(
+                    "brick level {} grid {:?} written twice",
+                    b.level, b.grid
+                )));
             }
             let l = b.level as usize;
             self.stats.raw_per_level[l] += e.raw_len;
@@ -679,7 +608,7 @@ impl Drop for ContainerWriter {
         }
         if self.file.take().is_some() {
             let _ = std::fs::remove_file(&self.tmp);
-            crate::tempfiles::unregister(&self.tmp);
+            tempfiles::unregister(&self.tmp);
         }
     }
 }

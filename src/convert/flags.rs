@@ -3,8 +3,7 @@
 //! items, so that each is parsed and validated in one place.
 use crate::container::Codec;
 use crate::input::{InputFormat, InputOptions};
-use crate::pyramid::plan::Halving;
-use crate::pyramid::{BuildOptions, Filter};
+use crate::pyramid::{BrickLayout, BrickSize, BuildOptions, Filter, Halving};
 use clap::{Args, Parser};
 use volbrick_raw::RawOptions;
 use volbrick_source::endian::Endian;
@@ -38,16 +37,8 @@ fn parse_voxel_type(s: &str) -> Result<String, String> {
 }
 
 /// `--brick-size`: a power of two from 16 to 512 (a usage error, exit 2, otherwise).
-fn parse_brick_size(s: &str) -> Result<u32, String> {
-    let n: u32 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}` is not a whole number"))?;
-    if (16..=512).contains(&n) && n.is_power_of_two() {
-        Ok(n)
-    } else {
-        Err(format!("{n} is not a power of two from 16 to 512"))
-    }
+fn parse_brick_size(s: &str) -> Result<BrickSize, String> {
+    s.parse()
 }
 
 /// Content options of `convert` (every flag that changes the output's bytes).
@@ -91,8 +82,8 @@ pub struct ConvertFlags {
     #[arg(long)]
     pub timestep: Option<u64>,
     /// Brick core edge without ghosts (a power of two from 16 to 512).
-    #[arg(long, default_value_t = 64, value_parser = parse_brick_size)]
-    pub brick_size: u32,
+    #[arg(long, default_value_t = BrickSize::DEFAULT, value_parser = parse_brick_size)]
+    pub brick_size: BrickSize,
     /// Downsampling filter: mean, nearest, min, max, mode (label maps).
     #[arg(long, default_value = "mean")]
     pub filter: Filter,
@@ -185,8 +176,8 @@ impl ConvertFlags {
                 timestep: self.timestep,
             },
             build: BuildOptions {
-                brick_size: self.brick_size,
-                ghost: 2,
+                layout: BrickLayout::new(self.brick_size, crate::pyramid::plan::GHOST_DEFAULT)
+                    .map_err(|e| e.to_string())?,
                 filter: self.filter,
                 halving: self.halving,
             },

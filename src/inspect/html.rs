@@ -88,9 +88,9 @@ fn script_json(v: &serde_json::Value) -> String {
 /// at most [`MAX_SLICES_PER_LEVEL`] of them.
 pub fn page_slices(r: &ContainerReader, level: usize, axis: Axis) -> Vec<u64> {
     let h = r.header();
-    let lv = &h.levels[level];
+    let lv = &h.plan.levels()[level];
     let a = axis.index();
-    let b = h.brick_size as u64;
+    let b = h.plan.layout().edge();
     let layers = lv.brick_grid[a] as u64;
     let pick: Vec<u64> = if layers as usize <= MAX_SLICES_PER_LEVEL {
         (0..layers).collect()
@@ -174,7 +174,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
         h.dims[1],
         h.dims[2],
         h.voxel_type.name(),
-        h.levels.len(),
+        h.plan.levels().len(),
         esc(&h.codec.name()),
         fmt_bytes(r.file_len())
     ));
@@ -234,7 +234,11 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
         ),
         (
             "bricks".into(),
-            format!("{}³ core + {} ghost voxels per side", h.brick_size, h.ghost),
+            format!(
+                "{}³ core + {} ghost voxels per side",
+                h.plan.layout().brick_size().get(),
+                h.plan.layout().ghost()
+            ),
         ),
         (
             "codec".into(),
@@ -246,7 +250,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
         ),
         (
             "filter / halving".into(),
-            format!("{} / {}", h.filter, h.halving),
+            format!("{} / {}", h.plan.filter().name(), h.plan.halving().name()),
         ),
         ("checksum".into(), "xxh3-64 of stored bytes".into()),
     ];
@@ -271,7 +275,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
 
     // Levels.
     o.push_str("<section id=\"levels\"><h2>Levels</h2><table class=\"grid\"><thead><tr><th>level</th><th>dims</th><th>spacing</th><th>brick grid</th><th>bricks</th><th>stored</th><th>constant</th><th>absent</th><th>logical bytes</th><th>raw (with ghosts)</th><th>stored bytes</th><th>on disk (padded)</th><th>logical / stored</th></tr></thead><tbody>");
-    for (l, lv) in h.levels.iter().enumerate() {
+    for (l, lv) in h.plan.levels().iter().enumerate() {
         let b = level_bytes(r, l);
         o.push_str(&format!(
             "<tr><td>{l}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
@@ -323,7 +327,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
     }
     o.push_str("</div><p class=\"note\">Each map shows the middle slice of one brick layer; the slider steps through the layers. Grid lines are brick boundaries; numbers along the edges are brick indices; the bar under each map is a scale in world units.</p>");
     let mut nmaps = 0;
-    for l in 0..h.levels.len() {
+    for l in 0..h.plan.levels().len() {
         let slices = page_slices(r, l, opts.axis);
         let mut items = Vec::new();
         let mut corrupt_total = 0;
@@ -361,7 +365,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
         }
         let mid = items.len() / 2;
         let first_src = items[mid]["src"].as_str().unwrap_or("").to_string();
-        let lv = &h.levels[l];
+        let lv = &h.plan.levels()[l];
         o.push_str(&format!(
             "<div class=\"level-map\" data-level=\"{l}\"><h3>Level {l} <small>{} voxels, {} bricks</small></h3>{}<div class=\"ctl\"><input type=\"range\" class=\"slider\" id=\"slider-{l}\" min=\"0\" max=\"{}\" value=\"{mid}\" aria-label=\"slice of level {l}\"><span class=\"slice-label\" id=\"label-{l}\"></span></div><img class=\"map\" id=\"map-{l}\" alt=\"brick map of level {l}\" src=\"{first_src}\"><p class=\"note\">{}{}</p><script type=\"application/json\" id=\"slices-{l}\">{}</script></div>",
             vec3(&lv.dims),
@@ -389,9 +393,14 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
     // Bricks.
     let c = h.components as usize;
     let bg = h.value_range[0];
-    let total: usize = h.levels.iter().map(|lv| lv.brick_count() as usize).sum();
+    let total: usize = h
+        .plan
+        .levels()
+        .iter()
+        .map(|lv| lv.brick_count() as usize)
+        .sum();
     let mut data = Vec::new();
-    'outer: for (l, lv) in h.levels.iter().enumerate() {
+    'outer: for (l, lv) in h.plan.levels().iter().enumerate() {
         for (i, e) in r.level_entries(l).iter().enumerate() {
             if data.len() >= opts.max_rows.min(MAX_BRICK_ROWS) {
                 break 'outer;
@@ -428,7 +437,7 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
     }
     let shown = data.len();
     o.push_str("<section id=\"bricks\"><h2>Bricks</h2><div class=\"ctl\"><label>grid index <input id=\"brick-search\" placeholder=\"i,j,k (e.g. 2,*,0)\"></label> <label>level <select id=\"brick-level\"><option value=\"\">all</option>");
-    for l in 0..h.levels.len() {
+    for l in 0..h.plan.levels().len() {
         o.push_str(&format!("<option value=\"{l}\">{l}</option>"));
     }
     o.push_str("</select></label> <span id=\"brick-count\"></span> <button id=\"prev\">&lt; prev</button> <button id=\"next\">next &gt;</button></div>");

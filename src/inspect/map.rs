@@ -107,11 +107,11 @@ fn read_plane(
     slice: u64,
 ) -> Result<Plane, InspectError> {
     let h = r.header();
-    let lv = &h.levels[level];
+    let lv = &h.plan.levels()[level];
     let (au, av) = axis.plane();
     let aw = axis.index();
-    let b = h.brick_size as u64;
-    let g = h.ghost as u64;
+    let b = h.plan.layout().edge();
+    let g = h.plan.layout().ghost() as u64;
     let (nu, nv) = (lv.dims[au] as usize, lv.dims[av] as usize);
     let bw = (slice / b) as u32;
     let grid = lv.brick_grid;
@@ -184,7 +184,7 @@ fn read_plane(
 /// picture's axes (the coarsest level when none has).
 fn source_level(r: &ContainerReader, level: usize, axis: Axis, w: u32, h: u32) -> usize {
     let (au, av) = axis.plane();
-    let levels = &r.header().levels;
+    let levels = &r.header().plan.levels();
     (level..levels.len())
         .find(|&k| levels[k].dims[au] <= w as u64 && levels[k].dims[av] <= h as u64)
         .unwrap_or(levels.len() - 1)
@@ -223,7 +223,7 @@ pub fn stat_colour(by: Stat, v: f64, range: [f64; 2]) -> Rgb {
 
 /// Range of the statistic over every brick of `level` (so that all slices share one legend).
 pub fn stat_range(r: &ContainerReader, level: usize, by: Stat) -> [f64; 2] {
-    let g = r.header().levels[level].brick_grid;
+    let g = r.header().plan.levels()[level].brick_grid;
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     for (i, e) in r.level_entries(level).iter().enumerate() {
@@ -279,7 +279,7 @@ pub fn swatch(c: &mut Canvas, class: BrickClass, tint: Rgb, x0: i32, y0: i32, w:
 /// Draws the map of `opts` for the container `r`.
 pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, InspectError> {
     let h = r.header();
-    let nlev = h.levels.len();
+    let nlev = h.plan.levels().len();
     if opts.level >= nlev {
         return Err(InspectError::Usage(format!(
             "{}: --level {} does not exist (levels 0..={})",
@@ -288,7 +288,7 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
             nlev - 1
         )));
     }
-    let lv = &h.levels[opts.level];
+    let lv = &h.plan.levels()[opts.level];
     let (au, av) = opts.axis.plane();
     let aw = opts.axis.index();
     let slice = opts.slice.unwrap_or(lv.dims[aw] / 2);
@@ -310,14 +310,14 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
     let mh = ((ext_v * ppw).round() as u32).clamp(1, max_px);
 
     let src = source_level(r, opts.level, opts.axis, mw, mh);
-    let slv = &h.levels[src];
+    let slv = &h.plan.levels()[src];
     // Slice of the source level holding the mapped slice (block edges line up: factor ratios).
     let fr = |a: usize| (slv.factor[a] / lv.factor[a].max(1)).max(1) as u64;
     let src_slice = (slice / fr(aw)).min(slv.dims[aw] - 1);
     let plane = read_plane(r, src, opts.axis, src_slice)?;
 
     // Classes of the shown bricks of the mapped level, and the corrupt ones.
-    let b = h.brick_size as u64;
+    let b = h.plan.layout().edge();
     let bw = (slice / b) as u32;
     let grid = lv.brick_grid;
     let bg = h.value_range[0];
@@ -538,7 +538,7 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
 
 fn draw_title(c: &mut Canvas, r: &ContainerReader, opts: &MapOptions, slice: u64, src: usize) {
     let h = r.header();
-    let lv = &h.levels[opts.level];
+    let lv = &h.plan.levels()[opts.level];
     let name = r
         .path()
         .file_name()
@@ -552,7 +552,7 @@ fn draw_title(c: &mut Canvas, r: &ContainerReader, opts: &MapOptions, slice: u64
         &format!(
             "{name}  level {} (levels 0..{})",
             opts.level,
-            h.levels.len() - 1
+            h.plan.levels().len() - 1
         ),
         Font::Title,
         INK,
@@ -777,11 +777,11 @@ pub const THUMB_MIN_VOXELS: u64 = 64;
 /// Also returns the level read and the bricks of it whose read failed (drawn black).
 pub fn thumbnail(r: &ContainerReader, max_px: u32) -> Result<Thumbnail, InspectError> {
     let h = r.header();
-    let level = (0..h.levels.len())
+    let level = (0..h.plan.levels().len())
         .rev()
-        .find(|&l| h.levels[l].dims[0].max(h.levels[l].dims[1]) >= THUMB_MIN_VOXELS)
+        .find(|&l| h.plan.levels()[l].dims[0].max(h.plan.levels()[l].dims[1]) >= THUMB_MIN_VOXELS)
         .unwrap_or(0);
-    let lv = &h.levels[level];
+    let lv = &h.plan.levels()[level];
     let plane = read_plane(r, level, Axis::Z, lv.dims[2] / 2)?;
     let ext_u = lv.dims[0] as f64 * lv.spacing[0];
     let ext_v = lv.dims[1] as f64 * lv.spacing[1];

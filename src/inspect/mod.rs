@@ -289,9 +289,13 @@ impl LevelBytes {
 /// Core (logical) bytes of brick `grid` of `level`: its voxels without ghosts.
 pub fn brick_logical_bytes(r: &ContainerReader, level: usize, grid: [u32; 3]) -> u64 {
     let h = r.header();
-    let d = r.brick_dims(level, grid);
-    let g = 2 * h.ghost as u64;
-    d.iter().map(|&n| n.saturating_sub(g)).product::<u64>() * h.voxel_bytes()
+    let dims = h.plan.levels()[level].dims;
+    h.plan
+        .layout()
+        .core_dims(dims, grid)
+        .iter()
+        .product::<u64>()
+        * h.voxel_bytes()
 }
 
 /// Grid position of the `i`-th entry of a level (x fastest).
@@ -307,7 +311,7 @@ pub fn grid_of(i: usize, g: [u32; 3]) -> [u32; 3] {
 /// The byte accounting of `level`, from the index alone.
 pub fn level_bytes(r: &ContainerReader, level: usize) -> LevelBytes {
     let h = r.header();
-    let lv = &h.levels[level];
+    let lv = &h.plan.levels()[level];
     let bg = h.value_range[0];
     let mut out = LevelBytes {
         logical: lv.dims.iter().product::<u64>() * h.voxel_bytes(),
@@ -328,17 +332,16 @@ pub fn level_bytes(r: &ContainerReader, level: usize) -> LevelBytes {
 
 /// Why the pyramid of `r` ends at its last level (the builder's rule, from its plan).
 pub fn stop_explanation(r: &ContainerReader) -> String {
-    use crate::pyramid::plan::{stop_reason, Halving};
-    let h = r.header();
-    let last = h.levels.len() - 1;
-    let lv = &h.levels[last];
-    let policy = h.halving.parse().unwrap_or(Halving::Auto);
-    match stop_reason(lv.dims, lv.spacing, h.brick_size as u64, policy) {
-        Some(reason) => reason.explain(last, lv.dims, h.brick_size as u64),
+    let plan = &r.header().plan;
+    let last = plan.levels().len() - 1;
+    let lv = &plan.levels()[last];
+    let b = plan.layout().edge();
+    match plan.stop_reason() {
+        Some(reason) => reason.explain(last, lv.dims, b),
         None => format!(
             "the container ends at level {last} before the builder's rule would stop it \
-             (its {}×{}×{} voxels do not fit in one {}³ brick)",
-            lv.dims[0], lv.dims[1], lv.dims[2], h.brick_size
+             (its {}×{}×{} voxels do not fit in one {b}³ brick)",
+            lv.dims[0], lv.dims[1], lv.dims[2]
         ),
     }
 }

@@ -1,8 +1,13 @@
 //! Typed voxel arithmetic for the pyramid: exact means with one rounding, NaN-aware min/max.
 use std::cmp::Ordering;
 
+/// [`Range::flags`] bit: a NaN was seen.
+pub const HAS_NAN: u8 = 2;
+/// [`Range::flags`] bit: an infinite value was seen.
+pub const HAS_INF: u8 = 4;
+
 /// Running per-component minimum and maximum of a brick's voxels (NaN excluded), with the
-/// NaN/Inf flags (`FLAG_HAS_NAN`, `FLAG_HAS_INF` of the pyramid module).
+/// NaN/Inf flags ([`HAS_NAN`], [`HAS_INF`]).
 #[derive(Debug, Clone, Copy)]
 pub struct Range<T> {
     /// Smallest value per component (valid where `seen`).
@@ -108,11 +113,11 @@ pub trait Scalar: Copy + Send + Sync + PartialEq + bytemuck::Pod + 'static {
     fn fold_range(seg: &[Self], c: usize, acc: &mut Range<Self>) {
         for (k, &v) in seg.iter().enumerate() {
             if v.is_nan() {
-                acc.flags |= 2;
+                acc.flags |= HAS_NAN;
                 continue;
             }
             if v.is_inf() {
-                acc.flags |= 4;
+                acc.flags |= HAS_INF;
             }
             acc.add(k % c, v);
         }

@@ -344,7 +344,7 @@ fn run_case(
     let mut films: Vec<Film> = Vec::new();
     for _ in 0..opts.repeat {
         let r = render_frames(
-            prepared.path(),
+            prepared,
             &args.input,
             &scene,
             threads,

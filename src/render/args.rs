@@ -1,8 +1,7 @@
 //! The flags of `volbrick render` (a clap parser shared by the CLI and `volbrick regress`, so
 //! a suite case's `args` are read and validated exactly as `render` reads them), and the
 //! library side of a render: scene file + flags → [`Scene`], input → container, frames → films.
-use crate::container::{Codec, ContainerReader, WriterOptions};
-use crate::convert::{convert, ConvertOptions};
+use crate::container::{ContainerReader, MemoryContainer};
 use crate::input::{InputFormat, InputOptions};
 use crate::pyramid::BuildOptions;
 use crate::render::container::{ContainerSource, SkippedBrick};
@@ -19,8 +18,8 @@ use std::path::{Path, PathBuf};
 #[derive(Args, Debug, Clone)]
 pub struct RenderArgs {
     /// The container (.vbk) to render, or any input `convert` reads by itself (NRRD, MetaImage,
-    /// NIfTI, TIFF, a DICOM series folder): that is first converted to a temporary container
-    /// (uncompressed, in the system temporary folder, removed afterwards); the image is the same.
+    /// NIfTI, TIFF, a DICOM series folder): that is first converted to a container held in
+    /// memory (uncompressed, nothing written to disk); the image is the same.
     pub input: PathBuf,
     /// Output image: .png (8-bit sRGB) or .exr (f32 linear premultiplied RGBA). With --frames N > 1,
     /// frames are written as NAME_0000.EXT, NAME_0001.EXT, …
@@ -441,18 +440,12 @@ impl RenderArgs {
         Ok(apply_flags(self, base))
     }
 
-    /// The container to render: the input itself, or a temporary conversion of it.
+    /// The container to render: the input itself, or a conversion of it held in memory.
     pub fn prepare_input(&self) -> Result<Prepared, String> {
         if is_container(&self.input) {
-            Ok(Prepared {
-                path: self.input.clone(),
-                scratch: None,
-            })
+            Ok(Prepared::File(self.input.clone()))
         } else {
-            temporary_container(self).map(|(dir, path)| Prepared {
-                path,
-                scratch: Some(dir),
-            })
+            in_memory_container(self).map(|c| Prepared::Memory(Box::new(c)))
         }
     }
 
@@ -462,50 +455,53 @@ impl RenderArgs {
     }
 }
 
-/// A container ready to render: the input itself, or a temporary conversion in a private
-/// folder (random name, mode 0700, created by `tempfile` so a name planted in the shared
-/// temporary folder is never reused), removed with its contents when this drops (and by the
-/// interrupt handler, which knows it from [`crate::tempfiles::register`]).
+/// A container ready to render: the input file itself, or a conversion held in memory.
 #[derive(Debug)]
-pub struct Prepared {
-    path: PathBuf,
-    /// The scratch folder holding `path`, when it is a temporary conversion.
-    scratch: Option<PathBuf>,
+pub enum Prepared {
+    /// A `.vbk` file.
+    File(PathBuf),
+    /// Any other input, converted with `convert`'s defaults.
+    Memory(Box<MemoryContainer>),
 }
 
-impl Prepared {
-    /// The container's path.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-}
-
-impl Drop for Prepared {
-    fn drop(&mut self) {
-        if let Some(dir) = &self.scratch {
-            crate::tempfiles::unregister(dir);
-            let _ = std::fs::remove_dir_all(dir);
-        }
-    }
-}
-
-/// Renders every frame of `scene` from the container at `container` with `threads` workers
+/// Renders every frame of `scene` from the container `container` with `threads` workers
 /// (0 = all cores), one at a time, handing each film and its per-panel statistics to `each`.
 /// `input` names the file in error messages. With `skip_corrupt`, bricks whose checksum fails
 /// are left out (transparent) instead of failing the frame; the ones left out are returned.
 pub fn render_frames(
-    container: &Path,
+    container: &Prepared,
     input: &Path,
     scene: &Scene,
     threads: usize,
     skip_corrupt: bool,
-    mut each: impl FnMut(u32, Film, Vec<(&'static str, FrameStats)>) -> Result<(), RenderError>,
+    each: impl FnMut(u32, Film, Vec<(&'static str, FrameStats)>) -> Result<(), RenderError>,
 ) -> Result<Vec<SkippedBrick>, RenderError> {
-    let reader =
-        ContainerReader::open(container).map_err(|e| RenderError::Input(e.with_file(input)))?;
-    let src = ContainerSource::new(reader)?.skip_corrupt(skip_corrupt);
+    match container {
+        Prepared::File(path) => {
+            let reader =
+                ContainerReader::open(path).map_err(|e| RenderError::Input(e.with_file(input)))?;
+            let src = ContainerSource::new(reader)?.skip_corrupt(skip_corrupt);
+            render_source(&src, scene, threads, each)?;
+            Ok(src.corrupt_bricks())
+        }
+        Prepared::Memory(c) => {
+            // skipping changes how bricks are held (all f32), so it applies here too
+            let src = ContainerSource::new(&**c)?.skip_corrupt(skip_corrupt);
+            render_source(&src, scene, threads, each)?;
+            Ok(src.corrupt_bricks())
+        }
+    }
+}
+
+/// The frames of [`render_frames`] from an open source.
+fn render_source(
+    src: &dyn crate::render::source::BrickSource,
+    scene: &Scene,
+    threads: usize,
+    mut each: impl FnMut(u32, Film, Vec<(&'static str, FrameStats)>) -> Result<(), RenderError>,
+) -> Result<(), RenderError> {
     let cap = scene.cache_mb.unwrap_or(1024).saturating_mul(1 << 20);
-    let mut r = Renderer::new(&src, threads, cap)?;
+    let mut r = Renderer::new(src, threads, cap)?;
     let [w, h] = scene.size.unwrap_or([512, 512]);
     let frames = scene.frames.unwrap_or(1);
     if !(1..=crate::render::MAX_FRAMES).contains(&frames) {
@@ -528,11 +524,11 @@ pub fn render_frames(
         };
         each(i, film, stats)?;
     }
-    Ok(src.corrupt_bricks())
+    Ok(())
 }
 
 /// Whether `p` is a file that starts with the container magic (anything else goes through
-/// [`temporary_container`]; a damaged container still reports its own error).
+/// [`in_memory_container`]; a damaged container still reports its own error).
 pub fn is_container(p: &Path) -> bool {
     use std::io::Read;
     let mut magic = [0u8; 8];
@@ -543,11 +539,9 @@ pub fn is_container(p: &Path) -> bool {
 }
 
 /// Converts `a.input` with `convert`'s defaults ([`BuildOptions::default`]: bricks of 64, mean
-/// filter, automatic halving)
-/// but without compression into `scan.vbk` in a fresh private folder
-/// `volbrick-render-PID-RANDOM` in the system temporary folder, and returns the folder and the
-/// container's path. Errors name the input and say how to convert it by hand.
-fn temporary_container(a: &RenderArgs) -> Result<(PathBuf, PathBuf), String> {
+/// filter, automatic halving) into a container held in memory. Errors name the input and say
+/// how to convert it by hand.
+fn in_memory_container(a: &RenderArgs) -> Result<MemoryContainer, String> {
     let input = a.input.display();
     if !a.input.exists() {
         return Err(format!("{input}: no such file or folder"));
@@ -559,48 +553,17 @@ fn temporary_container(a: &RenderArgs) -> Result<(PathBuf, PathBuf), String> {
              X,Y,Z --type T -o X.vbk` and render that"
         ));
     }
-    // `volbrick-render-PID-RANDOM`: the random part makes the name unpredictable (and distinct
-    // for the several inputs one regress suite converts at once), the PID lets a later render
-    // remove what a killed one left
-    let tmp = std::env::temp_dir();
-    crate::tempfiles::remove_stale_scratch(&tmp, "volbrick-render-");
-    let dir = tempfile::Builder::new()
-        .prefix(&format!("volbrick-render-{}-", std::process::id()))
-        .tempdir_in(&tmp)
-        .map_err(|e| {
-            format!(
-                "{input}: cannot make a temporary folder in {}: {e}",
-                tmp.display()
-            )
-        })?
-        .keep();
-    crate::tempfiles::register(&dir);
-    let path = dir.join("scan.vbk");
     if !a.quiet {
         errln!(
-            "volbrick render: {input} is not a container; converting it to a temporary one \
+            "volbrick render: {input} is not a container; converting it in memory \
              (`volbrick convert {input} -o X.vbk` keeps it for later renders)"
         );
     }
-    let opts = ConvertOptions {
-        inputs: vec![a.input.clone()],
-        input: InputOptions {
-            format: a.format,
-            series: a.series.clone(),
-            timestep: a.timestep,
-            ..Default::default()
-        },
-        output: path.clone(),
-        build: BuildOptions::default(),
-        writer: WriterOptions {
-            codec: Codec::None,
-            fsync: false,
-            force: true,
-            direct_io: false,
-            shuffle: true,
-        },
-        command_line: std::env::args().collect(),
-        fingerprint: false,
+    let input_opts = InputOptions {
+        format: a.format,
+        series: a.series.clone(),
+        timestep: a.timestep,
+        ..Default::default()
     };
     // a plain line every 10 % (a large DICOM series takes a while); none with --quiet
     let last_decile = std::sync::atomic::AtomicU64::new(u64::MAX);
@@ -609,14 +572,11 @@ fn temporary_container(a: &RenderArgs) -> Result<(PathBuf, PathBuf), String> {
             crate::convert::progress_line(&last_decile, done, total);
         }
     };
-    match convert(&opts, &progress) {
-        Ok(_) => Ok((dir, path)),
-        Err(e) => {
-            crate::tempfiles::unregister(&dir);
-            let _ = std::fs::remove_dir_all(&dir);
-            Err(format!(
-                "{input}: not a container, and converting it failed: {e}"
-            ))
-        }
-    }
+    crate::convert::convert_to_memory(
+        std::slice::from_ref(&a.input),
+        &input_opts,
+        &BuildOptions::default(),
+        &progress,
+    )
+    .map_err(|e| format!("{input}: not a container, and converting it failed: {e}"))
 }

@@ -1,10 +1,10 @@
-//! [`BrickSource`] over a `.vbk` container ([`crate::container::ContainerReader`]).
+//! [`BrickSource`] over a container: a `.vbk` file ([`crate::container::ContainerReader`]) or
+//! one held in memory ([`crate::container::MemoryContainer`]), through
+//! [`crate::container::BrickStore`].
 
-use super::source::{
-    BrickMeta, BrickSource, Histogram1D, Histogram2D, LevelInfo, VolumeInfo, Voxels,
-};
+use super::source::{BrickMeta, BrickSource, VolumeInfo, Voxels};
 use super::RenderError;
-use crate::container::{ContainerError, ContainerReader, FLAG_HAS_NAN};
+use crate::container::{BrickStore, ContainerError, ContainerReader, FLAG_HAS_NAN};
 use std::sync::{Arc, Mutex};
 use volbrick_source::VoxelType;
 
@@ -12,18 +12,18 @@ use volbrick_source::VoxelType;
 pub type SkippedBrick = (usize, [u32; 3], String);
 
 /// A container opened for rendering: component 0 of every brick, converted to f32.
-pub struct ContainerSource {
-    reader: ContainerReader,
+pub struct ContainerSource<R = ContainerReader> {
+    reader: R,
     info: VolumeInfo,
     skip_corrupt: bool,
     skipped: Mutex<Vec<SkippedBrick>>,
 }
 
-impl ContainerSource {
-    /// Wraps an open reader.
-    pub fn new(reader: ContainerReader) -> Result<ContainerSource, RenderError> {
+impl<R: BrickStore> ContainerSource<R> {
+    /// Wraps an open reader (or an in-memory container).
+    pub fn new(reader: R) -> Result<ContainerSource<R>, RenderError> {
         let h = reader.header();
-        let name = reader.path().display().to_string();
+        let name = reader.name();
         if h.components == 0 {
             return Err(RenderError::Invalid(format!(
                 "{name}: header field components is 0"
@@ -41,28 +41,11 @@ impl ContainerSource {
             dims: h.dims,
             direction: h.direction,
             value_range: vr,
-            brick_size: h.brick_size,
-            ghost: h.ghost,
-            levels: h
-                .levels
-                .iter()
-                .map(|l| LevelInfo {
-                    dims: l.dims,
-                    spacing: l.spacing,
-                    origin: l.origin,
-                    brick_grid: l.brick_grid,
-                })
-                .collect(),
-            histogram: Some(Histogram1D {
-                range: h.histogram.range,
-                counts: h.histogram.counts.clone(),
-            }),
-            histogram2d: Some(Histogram2D {
-                value_range: h.histogram2d.value_range,
-                grad_range: h.histogram2d.grad_range,
-                bins: h.histogram2d.bins,
-                counts: h.histogram2d.counts.clone(),
-            }),
+            brick_size: h.plan.layout().brick_size().get(),
+            ghost: h.plan.layout().ghost(),
+            levels: h.plan.levels().to_vec(),
+            histogram: Some(h.histogram.clone()),
+            histogram2d: Some(h.histogram2d.clone()),
         };
         Ok(ContainerSource {
             reader,
@@ -75,7 +58,7 @@ impl ContainerSource {
     /// With `on`, a brick whose checksum or decoding fails is rendered as NaN voxels
     /// (transparent in every mode; all bricks are then held as f32) and recorded ([`ContainerSource::corrupt_bricks`]) instead of
     /// failing the frame.
-    pub fn skip_corrupt(mut self, on: bool) -> ContainerSource {
+    pub fn skip_corrupt(mut self, on: bool) -> ContainerSource<R> {
         self.skip_corrupt = on;
         self
     }
@@ -100,24 +83,24 @@ impl ContainerSource {
             }
             Err(e) => Err(RenderError::Read(format!(
                 "{}: level {level} brick {grid:?}: {e}",
-                self.reader.path().display()
+                self.reader.name()
             ))),
         }
     }
 
     /// A brick of NaN voxels with the dims of `(level, grid)` (ghosts included).
     fn nan_brick(&self, level: usize, grid: [u32; 3]) -> Vec<f32> {
-        let d = crate::container::reader::brick_dims(self.reader.header(), level, grid);
+        let d = self.reader.brick_dims(level, grid);
         vec![f32::NAN; (d[0] * d[1] * d[2]) as usize]
     }
 
     /// The underlying reader.
-    pub fn reader(&self) -> &ContainerReader {
+    pub fn reader(&self) -> &R {
         &self.reader
     }
 }
 
-impl BrickSource for ContainerSource {
+impl<R: BrickStore> BrickSource for ContainerSource<R> {
     fn info(&self) -> &VolumeInfo {
         &self.info
     }

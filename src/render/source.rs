@@ -45,40 +45,7 @@ impl Voxels {
     }
 }
 
-/// Geometry and bricking of one pyramid level.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LevelInfo {
-    /// Voxel dims.
-    pub dims: [u64; 3],
-    /// Voxel spacing.
-    pub spacing: [f64; 3],
-    /// World position of the first voxel centre.
-    pub origin: [f64; 3],
-    /// Number of bricks per axis.
-    pub brick_grid: [u32; 3],
-}
-
-/// Equal-width histogram of component 0 at level 0.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Histogram1D {
-    /// Value range covered by the bins.
-    pub range: [f64; 2],
-    /// Counts per bin.
-    pub counts: Vec<u64>,
-}
-
-/// Value × gradient-magnitude histogram (value bin fastest; gradient in world units).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Histogram2D {
-    /// Value range.
-    pub value_range: [f64; 2],
-    /// Gradient magnitude range.
-    pub grad_range: [f64; 2],
-    /// Bins along value, gradient.
-    pub bins: [u32; 2],
-    /// Counts, value bin fastest.
-    pub counts: Vec<u64>,
-}
+pub use crate::pyramid::{Histogram1D, Histogram2D, Level as LevelInfo};
 
 /// Everything the renderer needs to know about a volume before reading bricks.
 #[derive(Debug, Clone, PartialEq)]
@@ -207,11 +174,16 @@ impl MemoryVolume {
         for l in 0..data.len() {
             let d = ldims[l];
             let grid: [u32; 3] = std::array::from_fn(|a| d[a].div_ceil(brick_size as u64) as u32);
+            let first_brick = infos
+                .last()
+                .map_or(0, |p: &LevelInfo| p.first_brick + p.brick_count());
             infos.push(LevelInfo {
                 dims: d,
                 spacing: lsp[l],
                 origin: lor[l],
+                factor: [1 << l; 3],
                 brick_grid: grid,
+                first_brick,
             });
             let mut m = Vec::new();
             for k in 0..grid[2] {

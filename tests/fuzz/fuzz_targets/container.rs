@@ -12,7 +12,7 @@ fuzz_target!(|data: &[u8]| {
     }
     if let Ok(r) = ContainerReader::open(&p) {
         let r = Arc::new(r);
-        for l in 0..r.header().levels.len() {
+        for l in 0..r.header().plan.levels().len() {
             if let Ok(mut src) = RegionSource::level(r.clone(), l) {
                 volbrick_fuzz::drain(&mut src);
             }

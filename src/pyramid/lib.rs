@@ -7,17 +7,22 @@
 //! `(brick_size + 2·ghost) × nx × ny × voxel size × 4/3` plus one row of bricks in flight, and
 //! does not depend on nz (see docs/architecture.md for the full bound).
 //!
+//! The [`Plan`] (brick layout and every level) is made once from the options; the builder and
+//! its sink both take it, so the container's levels are the builder's by construction.
+//!
 //! Levels follow the contract in docs/cli-contract.md: level 0 is the input unchanged; a halved axis of
 //! size n becomes ceil(n/2); blocks at an odd edge combine only the voxels that exist.
+#![deny(missing_docs)]
 pub mod downsample;
 pub mod plan;
 pub mod scalar;
 pub mod stats;
 
-use plan::{plan_levels, Halving, LevelPlan};
+pub use plan::{BrickLayout, BrickSize, BuildOptions, Halving, Level, Plan, PlanError, StopReason};
 use rayon::prelude::*;
 use scalar::{Range, Scalar};
-use stats::{Histogram1D, Histogram2D, StatsAccumulator, ValueHistogram};
+pub use stats::{Histogram1D, Histogram2D};
+use stats::{StatsAccumulator, ValueHistogram};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -35,7 +40,7 @@ pub static PHASE_NS: [AtomicU64; 5] = [
 fn phase(i: usize, t: Instant) {
     PHASE_NS[i].fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
 }
-use volbrick_source::{Header, SourceError, VolumeSource, VoxelType};
+use volbrick_source::{SourceError, VolumeSource, VoxelType};
 
 /// The downsampling filter (`--filter`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -82,12 +87,16 @@ impl std::str::FromStr for Filter {
     }
 }
 
-/// Brick flag: every stored voxel (ghosts included) has the same bit pattern.
-pub const FLAG_CONSTANT: u8 = 1;
-/// Brick flag: the brick contains at least one NaN.
-pub const FLAG_HAS_NAN: u8 = 2;
-/// Brick flag: the brick contains at least one ±Inf.
-pub const FLAG_HAS_INF: u8 = 4;
+/// What a brick holds, beyond its voxels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BrickFlags {
+    /// Every stored voxel (ghosts included) has the same bit pattern.
+    pub constant: bool,
+    /// The brick contains at least one NaN.
+    pub has_nan: bool,
+    /// The brick contains at least one ±Inf.
+    pub has_inf: bool,
+}
 
 /// A finished brick: voxels of one level including the ghost layer, little-endian.
 #[derive(Debug, Clone)]
@@ -104,48 +113,25 @@ pub struct Brick {
     pub min: [f64; 4],
     /// Per-component maximum over the stored voxels, NaN excluded.
     pub max: [f64; 4],
-    /// `FLAG_*` bits.
-    pub flags: u8,
+    /// Constant, NaN, Inf.
+    pub flags: BrickFlags,
 }
 
-/// Where finished bricks go. The container writer is one; tests use an in-memory one.
+/// Where finished bricks go: the container writer, the in-memory container, test sinks.
 pub trait BrickSink {
+    /// What the sink fails with.
+    type Error: std::error::Error + Send + Sync + 'static;
+    /// Called once before the first brick with the plan every brick follows.
+    fn begin(&mut self, plan: &Plan) -> Result<(), Self::Error>;
     /// Receives one row of bricks (same level and grid z), in grid order (x fastest).
-    fn put_bricks(
-        &mut self,
-        bricks: Vec<Brick>,
-    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>>;
-}
-
-/// Options of the pyramid builder.
-#[derive(Debug, Clone, Copy)]
-pub struct BuildOptions {
-    /// Brick core edge (power of two, 16 to 512).
-    pub brick_size: u32,
-    /// Ghost layer width on each side.
-    pub ghost: u32,
-    /// Downsampling filter.
-    pub filter: Filter,
-    /// Which axes each step halves.
-    pub halving: Halving,
-}
-
-impl Default for BuildOptions {
-    fn default() -> Self {
-        BuildOptions {
-            brick_size: 64,
-            ghost: 2,
-            filter: Filter::Mean,
-            halving: Halving::Auto,
-        }
-    }
+    fn put_bricks(&mut self, bricks: Vec<Brick>) -> Result<(), Self::Error>;
+    /// Called once after the last brick with what the pass learned.
+    fn finish(&mut self, summary: &Summary) -> Result<(), Self::Error>;
 }
 
 /// What the builder learned in its pass.
 #[derive(Debug, Clone)]
-pub struct BuildSummary {
-    /// The level plan.
-    pub levels: Vec<LevelPlan>,
+pub struct Summary {
     /// Range of all non-NaN values (all components) at level 0; `[NaN, NaN]` if none.
     pub value_range: [f64; 2],
     /// Histogram of component 0 at level 0.
@@ -160,83 +146,59 @@ pub struct BuildSummary {
     pub bricks: u64,
 }
 
-/// Errors of the pyramid builder.
+/// Errors of the pyramid builder; `E` is the sink's error.
 #[derive(Debug, thiserror::Error)]
-pub enum BuildError {
+pub enum BuildError<E: std::error::Error + 'static> {
     /// The source failed.
     #[error(transparent)]
     Source(#[from] SourceError),
     /// The sink failed.
-    #[error("{0}")]
-    Sink(Box<dyn std::error::Error + Send + Sync>),
-    /// Invalid options.
-    #[error("{0}")]
-    Options(String),
-}
-
-/// Checks the brick size and ghost width.
-pub fn check_options(opts: &BuildOptions) -> Result<(), BuildError> {
-    if !(16..=512).contains(&opts.brick_size) || !opts.brick_size.is_power_of_two() {
-        return Err(BuildError::Options(format!(
-            "brick size {} is not a power of two from 16 to 512",
-            opts.brick_size
-        )));
-    }
-    if opts.ghost > 8 {
-        return Err(BuildError::Options(format!(
-            "ghost width {} is larger than 8",
-            opts.ghost
-        )));
-    }
-    Ok(())
-}
-
-/// Plans the levels of `header` under `opts`.
-pub fn plan_for(header: &Header, opts: &BuildOptions) -> Vec<LevelPlan> {
-    plan_levels(
-        header.dims,
-        header.spacing,
-        header.origin,
-        header.direction,
-        opts.brick_size as u64,
-        opts.halving,
-        opts.filter,
-    )
-}
-
-/// Number of bricks along each axis of a level with `dims`.
-pub fn brick_grid(dims: [u64; 3], brick_size: u32) -> [u32; 3] {
-    let b = brick_size as u64;
-    [
-        dims[0].div_ceil(b) as u32,
-        dims[1].div_ceil(b) as u32,
-        dims[2].div_ceil(b) as u32,
-    ]
+    #[error(transparent)]
+    Sink(E),
+    /// The plan was made for another volume.
+    #[error("the plan is for {plan:?} voxels, the source has {source_dims:?}")]
+    PlanMismatch {
+        /// Level-0 dims of the plan.
+        plan: [u64; 3],
+        /// Dims of the source.
+        source_dims: [u64; 3],
+    },
+    /// The statistics thread failed ("stopped", "panicked").
+    #[error("the statistics thread {0}")]
+    Stats(&'static str),
 }
 
 /// Reads `src` once and pushes every brick of every level into `sink`.
 ///
 /// `progress` is called with the number of level-0 slices consumed so far.
-pub fn build(
+pub fn build<E: std::error::Error + Send + Sync + 'static>(
     src: &mut dyn VolumeSource,
-    sink: &mut dyn BrickSink,
-    opts: &BuildOptions,
+    sink: &mut dyn BrickSink<Error = E>,
+    plan: &Plan,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<BuildSummary, BuildError> {
-    check_options(opts)?;
-    let t = src.header().voxel_type;
-    match t {
-        VoxelType::U8 => build_typed::<u8>(src, sink, opts, progress),
-        VoxelType::I8 => build_typed::<i8>(src, sink, opts, progress),
-        VoxelType::U16 => build_typed::<u16>(src, sink, opts, progress),
-        VoxelType::I16 => build_typed::<i16>(src, sink, opts, progress),
-        VoxelType::U32 => build_typed::<u32>(src, sink, opts, progress),
-        VoxelType::I32 => build_typed::<i32>(src, sink, opts, progress),
-        VoxelType::U64 => build_typed::<u64>(src, sink, opts, progress),
-        VoxelType::I64 => build_typed::<i64>(src, sink, opts, progress),
-        VoxelType::F32 => build_typed::<f32>(src, sink, opts, progress),
-        VoxelType::F64 => build_typed::<f64>(src, sink, opts, progress),
+) -> Result<Summary, BuildError<E>> {
+    let h = src.header();
+    if h.dims != plan.levels()[0].dims {
+        return Err(BuildError::PlanMismatch {
+            plan: plan.levels()[0].dims,
+            source_dims: h.dims,
+        });
     }
+    sink.begin(plan).map_err(BuildError::Sink)?;
+    let summary = match h.voxel_type {
+        VoxelType::U8 => build_typed::<u8, E>(src, sink, plan, progress),
+        VoxelType::I8 => build_typed::<i8, E>(src, sink, plan, progress),
+        VoxelType::U16 => build_typed::<u16, E>(src, sink, plan, progress),
+        VoxelType::I16 => build_typed::<i16, E>(src, sink, plan, progress),
+        VoxelType::U32 => build_typed::<u32, E>(src, sink, plan, progress),
+        VoxelType::I32 => build_typed::<i32, E>(src, sink, plan, progress),
+        VoxelType::U64 => build_typed::<u64, E>(src, sink, plan, progress),
+        VoxelType::I64 => build_typed::<i64, E>(src, sink, plan, progress),
+        VoxelType::F32 => build_typed::<f32, E>(src, sink, plan, progress),
+        VoxelType::F64 => build_typed::<f64, E>(src, sink, plan, progress),
+    }?;
+    sink.finish(&summary).map_err(BuildError::Sink)?;
+    Ok(summary)
 }
 
 /// One z-plane of a level: a window into a shared buffer (level-0 planes share the slab they
@@ -293,20 +255,22 @@ impl<T> std::ops::Deref for Plane<T> {
 }
 
 struct LevelState<T> {
-    plan: LevelPlan,
+    dims: [u64; 3],
+    halve_next: [bool; 3],
     ring: VecDeque<Plane<T>>,
     ring_z0: u64,
     next_row: u64,
     pending: Option<Plane<T>>,
 }
 
-struct Ctx<'a> {
-    opts: BuildOptions,
+struct Ctx<'a, E> {
+    layout: BrickLayout,
+    filter: Filter,
     c: usize,
     /// Exact level-0 value counts of 8/16-bit data, made by the brick cutter: key (mask, flip)
     /// and the table (see `ValueHistogram::direct_key`).
     counts: Option<((u64, u64), Vec<u64>)>,
-    sink: &'a mut dyn BrickSink,
+    sink: &'a mut dyn BrickSink<Error = E>,
     bricks: u64,
     vmin: f64,
     vmax: f64,
@@ -317,22 +281,24 @@ fn slab_height(slice_bytes: u64, nz: u64) -> u64 {
     (volbrick_source::aligned::BULK_ALIGN / slice_bytes.max(1)).clamp(1, nz.max(1))
 }
 
-fn build_typed<T: Scalar>(
+fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
     src: &mut dyn VolumeSource,
-    sink: &mut dyn BrickSink,
-    opts: &BuildOptions,
+    sink: &mut dyn BrickSink<Error = E>,
+    plan: &Plan,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<BuildSummary, BuildError> {
+) -> Result<Summary, BuildError<E>> {
     let h = src.header().clone();
-    let levels = plan_for(&h, opts);
+    let levels = plan.levels();
     let c = h.components as usize;
     let [nx, ny, nz] = h.dims;
     let (nxu, nyu) = (nx as usize, ny as usize);
     let plane_len = nxu * nyu * c;
     let mut states: Vec<LevelState<T>> = levels
         .iter()
-        .map(|p| LevelState {
-            plan: p.clone(),
+        .enumerate()
+        .map(|(l, p)| LevelState {
+            dims: p.dims,
+            halve_next: plan.halves(l),
             ring: VecDeque::new(),
             ring_z0: 0,
             next_row: 0,
@@ -341,11 +307,14 @@ fn build_typed<T: Scalar>(
         .collect();
     let values = ValueHistogram::new(h.voxel_type, c);
     let mut ctx = Ctx {
-        opts: *opts,
+        layout: plan.layout(),
+        filter: plan.filter(),
         c,
         counts: values
             .direct_key()
-            .filter(|_| (nx as u128) * (ny as u128) * (opts.brick_size as u128) < u32::MAX as u128)
+            .filter(|_| {
+                (nx as u128) * (ny as u128) * (plan.layout().edge() as u128) < u32::MAX as u128
+            })
             .map(|(m, f)| ((m, f), vec![0u64; m as usize + 1])),
         sink,
         bricks: 0,
@@ -370,7 +339,7 @@ fn build_typed<T: Scalar>(
     let hz = slab_height(sb, nz);
     // A reader thread keeps one slab in flight while this thread computes; a statistics thread
     // folds level-0 planes into the histograms in z order, overlapped with the pyramid.
-    let stats_out = std::thread::scope(|scope| -> Result<_, BuildError> {
+    let stats_out = std::thread::scope(|scope| -> Result<_, BuildError<E>> {
         let (stx, srx) = std::sync::mpsc::sync_channel::<(usize, Plane<T>)>(4);
         let stats_thread = scope.spawn(move || {
             let mut window: VecDeque<Vec<f32>> = VecDeque::new(); // planes z-1, z for gradients
@@ -460,7 +429,7 @@ fn build_typed<T: Scalar>(
                 };
                 phase(0, t);
                 if stx.send((0, plane.clone())).is_err() {
-                    return Err(BuildError::Options("the statistics thread stopped".into()));
+                    return Err(BuildError::Stats("stopped"));
                 }
                 push_plane(&mut states, &mut ctx, 0, z, plane, &stx, l2d)?;
             }
@@ -472,7 +441,7 @@ fn build_typed<T: Scalar>(
         drop(stx);
         let out = stats_thread
             .join()
-            .map_err(|_| BuildError::Options("the statistics thread panicked".into()))?;
+            .map_err(|_| BuildError::Stats("panicked"))?;
         if done != nz {
             return Err(BuildError::Source(SourceError::BadRequest(format!(
                 "the reader stopped after {done} of {nz} slices"
@@ -498,8 +467,7 @@ fn build_typed<T: Scalar>(
     } else {
         [f64::NAN, f64::NAN]
     };
-    Ok(BuildSummary {
-        levels,
+    Ok(Summary {
         value_range,
         histogram,
         histogram2d,
@@ -510,24 +478,24 @@ fn build_typed<T: Scalar>(
 }
 
 /// Adds plane `z` to level `level`, emitting finished brick rows and feeding the next level.
-fn push_plane<T: Scalar>(
+fn push_plane<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
     states: &mut [LevelState<T>],
-    ctx: &mut Ctx<'_>,
+    ctx: &mut Ctx<'_, E>,
     level: usize,
     z: u64,
     plane: Plane<T>,
     stats: &std::sync::mpsc::SyncSender<(usize, Plane<T>)>,
     stats_level: usize,
-) -> Result<(), BuildError> {
+) -> Result<(), BuildError<E>> {
     let mut work = vec![(level, z, plane)];
     while let Some((l, z, plane)) = work.pop() {
         if l == stats_level && l != 0 && stats.send((l, plane.clone())).is_err() {
-            return Err(BuildError::Options("the statistics thread stopped".into()));
+            return Err(BuildError::Stats("stopped"));
         }
-        let b = ctx.opts.brick_size as u64;
-        let g = ctx.opts.ghost as u64;
+        let b = ctx.layout.edge();
+        let g = ctx.layout.ghost() as u64;
         let st = &mut states[l];
-        let [nx, ny, nz] = st.plan.dims;
+        let [nx, ny, nz] = st.dims;
         debug_assert_eq!(st.ring_z0 + st.ring.len() as u64, z);
         st.ring.push_back(plane.clone());
         loop {
@@ -565,7 +533,7 @@ fn push_plane<T: Scalar>(
         }
         let t = Instant::now();
         if l + 1 < states.len() {
-            let hn = states[l].plan.halve_next;
+            let hn = states[l].halve_next;
             // The planes that make the next level's plane: this one alone, or (z halved) the
             // pending even plane and this odd one; an even plane with a partner to come waits.
             let (first, zn) = if !hn[2] {
@@ -582,7 +550,7 @@ fn push_plane<T: Scalar>(
             };
             let inputs: Vec<&[T]> = first.as_deref().into_iter().chain([&plane[..]]).collect();
             let out = downsample::downsample_plane(
-                ctx.opts.filter,
+                ctx.filter,
                 &inputs,
                 nx as usize,
                 ny as usize,
@@ -600,7 +568,12 @@ fn push_plane<T: Scalar>(
 /// Cuts brick row `k` (grid z = k) of a level out of its plane ring, in parallel; at level 0
 /// it also counts each brick's core voxels into `ctx.counts` (integer sums: the same for any
 /// split of the work).
-fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &mut Ctx<'_>, level: u32, k: u64) -> Vec<Brick> {
+fn cut_row<T: Scalar, E>(
+    st: &LevelState<T>,
+    ctx: &mut Ctx<'_, E>,
+    level: u32,
+    k: u64,
+) -> Vec<Brick> {
     let key = if level == 0 {
         ctx.counts.as_ref().map(|(key, _)| *key)
     } else {
@@ -615,29 +588,26 @@ fn cut_row<T: Scalar>(st: &LevelState<T>, ctx: &mut Ctx<'_>, level: u32, k: u64)
     bricks
 }
 
-fn cut_row_counting<T: Scalar>(
+fn cut_row_counting<T: Scalar, E>(
     st: &LevelState<T>,
-    ctx: &Ctx<'_>,
+    ctx: &Ctx<'_, E>,
     level: u32,
     k: u64,
     key: Option<(u64, u64)>,
 ) -> (Vec<Brick>, Option<Vec<u32>>) {
-    let b = ctx.opts.brick_size as u64;
-    let g = ctx.opts.ghost as i64;
+    let layout = ctx.layout;
+    let b = layout.edge();
+    let g = layout.ghost() as i64;
     let c = ctx.c;
-    let [nx, ny, nz] = st.plan.dims;
-    let grid = brick_grid(st.plan.dims, ctx.opts.brick_size);
+    let [nx, ny, nz] = st.dims;
+    let grid = layout.grid(st.dims);
     let count = grid[0] as usize * grid[1] as usize;
     // u32 counts per row cannot overflow: `counts` exists only when a row's core voxels
     // (nx · ny · B) are fewer than 2^32.
     let cut = |idx: usize, table: &mut Option<Vec<u32>>| {
         let i = (idx % grid[0] as usize) as u64;
         let j = (idx / grid[0] as usize) as u64;
-        let core = [
-            (nx - i * b).min(b),
-            (ny - j * b).min(b),
-            (nz - k * b).min(b),
-        ];
+        let core = layout.core_dims(st.dims, [i as u32, j as u32, k as u32]);
         let dims = [
             core[0] + 2 * g as u64,
             core[1] + 2 * g as u64,
@@ -682,7 +652,6 @@ fn cut_row_counting<T: Scalar>(
         }
         debug_assert_eq!(data.len(), n * T::SIZE);
         let (min, max) = range.to_f64(c);
-        let mut flags = range.flags;
         let same_range = (0..c).all(|ch| T::total_cmp(&range.lo[ch], &range.hi[ch]).is_eq());
         let constant = if T::RANGE_DECIDES_CONSTANT {
             same_range && (0..c).all(|ch| range.seen[ch])
@@ -691,9 +660,11 @@ fn cut_row_counting<T: Scalar>(
             let first = &data[..vb];
             data.chunks_exact(vb).all(|v| v == first)
         };
-        if constant {
-            flags |= FLAG_CONSTANT;
-        }
+        let flags = BrickFlags {
+            constant,
+            has_nan: range.flags & scalar::HAS_NAN != 0,
+            has_inf: range.flags & scalar::HAS_INF != 0,
+        };
         Brick {
             level,
             grid: [i as u32, j as u32, k as u32],

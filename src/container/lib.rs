@@ -5,12 +5,21 @@
 //! through 16 MiB aligned requests, then the header block (geometry, levels), the brick index
 //! (fixed-size entries, so any brick is found with O(1) arithmetic) and a JSON metadata block
 //! (provenance, histograms). Checksums are xxHash3-64 over stored bytes.
+//!
+//! This crate owns every wire code ([`format`]) and encodes and decodes the blocks side by side
+//! ([`header`]). The writer and the reader share the pyramid's [`Plan`] (one level type, one
+//! histogram type) and take nothing else from the builder.
+#![deny(missing_docs)]
 pub mod format;
+pub mod header;
+pub mod memory;
 pub mod reader;
 pub mod writer;
 
-pub use crate::pyramid::stats::{Histogram1D, Histogram2D};
+pub use format::{FLAG_CONSTANT, FLAG_HAS_INF, FLAG_HAS_NAN};
+pub use memory::{MemoryContainer, MemoryWriter};
 pub use reader::{ContainerReader, RegionSource, VerifyReport};
+pub use volbrick_pyramid::{Histogram1D, Histogram2D, Level, Plan};
 pub use writer::{ContainerWriter, WriteStats, WriterOptions};
 
 use volbrick_source::VoxelType;
@@ -57,37 +66,6 @@ impl std::str::FromStr for Codec {
     }
 }
 
-/// Brick flag: constant brick (no payload).
-pub const FLAG_CONSTANT: u32 = crate::pyramid::FLAG_CONSTANT as u32;
-/// Brick flag: contains NaN.
-pub const FLAG_HAS_NAN: u32 = crate::pyramid::FLAG_HAS_NAN as u32;
-/// Brick flag: contains ±Inf.
-pub const FLAG_HAS_INF: u32 = crate::pyramid::FLAG_HAS_INF as u32;
-
-/// One level of a container.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LevelInfo {
-    /// Voxels along x, y, z.
-    pub dims: [u64; 3],
-    /// Spacing of this level.
-    pub spacing: [f64; 3],
-    /// World position of this level's first voxel centre.
-    pub origin: [f64; 3],
-    /// Bricks along x, y, z.
-    pub brick_grid: [u32; 3],
-    /// Downsampling factor relative to level 0.
-    pub factor: [u32; 3],
-    /// Index of this level's first entry in the brick index.
-    pub first_entry: u64,
-}
-
-impl LevelInfo {
-    /// Number of bricks of this level.
-    pub fn brick_count(&self) -> u64 {
-        self.brick_grid.iter().map(|&g| g as u64).product()
-    }
-}
-
 /// The decoded header block plus the metadata the renderer needs.
 #[derive(Debug, Clone)]
 pub struct ContainerHeader {
@@ -109,20 +87,14 @@ pub struct ContainerHeader {
     pub direction: [f64; 9],
     /// Range of non-NaN values over all components (may be infinite; NaN if all are NaN).
     pub value_range: [f64; 2],
-    /// Brick core edge.
-    pub brick_size: u32,
-    /// Ghost layer width.
-    pub ghost: u32,
+    /// `format::VALUE_FLAG_*` bits (some voxel is NaN, some is infinite).
+    pub value_flags: u16,
     /// Default codec the writer used.
     pub codec: Codec,
     /// Whether the writer byte-shuffled multi-byte scalars before zstd (codec 3 bricks).
     pub shuffle: bool,
-    /// Downsampling filter name.
-    pub filter: String,
-    /// Halving policy name.
-    pub halving: String,
-    /// Levels, finest first.
-    pub levels: Vec<LevelInfo>,
+    /// Brick layout, filter, halving policy and levels (finest first).
+    pub plan: Plan,
     /// Histogram of level 0, component 0.
     pub histogram: Histogram1D,
     /// Value × gradient magnitude histogram of level 1 (level 0 if it is the only one), component 0.
@@ -162,6 +134,15 @@ pub struct BrickEntry {
 }
 
 impl BrickEntry {
+    /// The voxels of a constant brick: its voxel (`voxel_bytes` long) repeated `raw_len` bytes.
+    pub fn constant_voxels(&self, voxel_bytes: usize) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.raw_len as usize);
+        for _ in 0..self.raw_len as usize / voxel_bytes.max(1) {
+            out.extend_from_slice(&self.constant[..voxel_bytes]);
+        }
+        out
+    }
+
     /// The codec name of this brick (`none`, `zstd`, `constant`).
     pub fn codec_name(&self) -> &'static str {
         match self.codec {
@@ -171,6 +152,38 @@ impl BrickEntry {
             format::CODEC_CONSTANT => "constant",
             _ => "unknown",
         }
+    }
+}
+
+/// Random access to the bricks of a container: the file reader ([`ContainerReader`]) and the
+/// in-memory container ([`MemoryContainer`]) answer alike.
+pub trait BrickStore: Sync {
+    /// The header (plan, histograms, value range, metadata).
+    fn header(&self) -> &ContainerHeader;
+    /// The index entry of a brick, `None` outside the plan.
+    fn brick(&self, level: usize, grid: [u32; 3]) -> Option<&BrickEntry>;
+    /// Decoded voxels of a brick (ghosts included, x fastest, little-endian).
+    fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<u8>, ContainerError>;
+    /// Stored voxel dims of a brick, ghost layer included.
+    fn brick_dims(&self, level: usize, grid: [u32; 3]) -> [u64; 3] {
+        self.header().plan.brick_dims(level, grid)
+    }
+    /// The container in messages (its path, or that it is in memory).
+    fn name(&self) -> String;
+}
+
+impl<T: BrickStore + ?Sized> BrickStore for &T {
+    fn header(&self) -> &ContainerHeader {
+        (**self).header()
+    }
+    fn brick(&self, level: usize, grid: [u32; 3]) -> Option<&BrickEntry> {
+        (**self).brick(level, grid)
+    }
+    fn read_brick(&self, level: usize, grid: [u32; 3]) -> Result<Vec<u8>, ContainerError> {
+        (**self).read_brick(level, grid)
+    }
+    fn name(&self) -> String {
+        (**self).name()
     }
 }
 

@@ -1,3 +1,4 @@
+#![deny(missing_docs)]
 //! Temporary output files: creating, publishing and cleaning them up, in one place.
 //!
 //! Every output (container, extracted volume, rendered image, diff image) is written to a hidden
