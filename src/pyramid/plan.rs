@@ -222,16 +222,20 @@ impl BrickLayout {
 
     /// Core voxels (without ghosts) of brick `grid` of a level with `dims`.
     pub fn core_dims(self, dims: [u64; 3], grid: [u32; 3]) -> [u64; 3] {
-        let b = self.edge();
-        std::array::from_fn(|a| dims[a].saturating_sub(grid[a] as u64 * b).min(b))
+        stored_dims(dims, self.edge(), 0, grid)
     }
 
     /// Stored voxels (core plus the ghost layer on both sides) of brick `grid` of a level with
     /// `dims`.
     pub fn brick_dims(self, dims: [u64; 3], grid: [u32; 3]) -> [u64; 3] {
-        self.core_dims(dims, grid)
-            .map(|c| c + 2 * self.ghost as u64)
+        stored_dims(dims, self.edge(), self.ghost as u64, grid)
     }
+}
+
+/// Stored voxels of brick `grid` of a level with `dims`, for core edge `edge` and `ghost` voxels
+/// on each side (0 for the core alone): the one rule behind [`BrickLayout::brick_dims`].
+pub fn stored_dims(dims: [u64; 3], edge: u64, ghost: u64, grid: [u32; 3]) -> [u64; 3] {
+    std::array::from_fn(|a| dims[a].saturating_sub(grid[a] as u64 * edge).min(edge) + 2 * ghost)
 }
 
 /// One level of a pyramid, as planned by the builder and as recorded in a container.

@@ -1,19 +1,67 @@
 //! Analytic scenes with closed-form answers.
 
+use super::container::ContainerSource;
 use super::scene::*;
-use super::source::{BrickSource, MemoryVolume};
+use super::source::BrickSource;
 use super::tf::ControlPoint;
 use super::*;
+use crate::container::MemoryContainer;
+use crate::pyramid::{BrickLayout, BrickSize, BuildOptions, Plan};
+use volbrick_source::{Header, SourceError, VolumeSource, VoxelType};
 
 const ID: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
 
-fn vol(
+/// A test volume, built the way `convert` builds one: f32 voxels through the pyramid (mean
+/// filter, automatic halving, ghost 2) into an in-memory container, so the renderer sees only
+/// layouts the format can produce.
+type Vol = ContainerSource<MemoryContainer>;
+
+/// Dense f32 voxels as a [`VolumeSource`].
+struct Dense {
+    h: Header,
+    bytes: Vec<u8>,
+}
+
+impl VolumeSource for Dense {
+    fn header(&self) -> &Header {
+        &self.h
+    }
+    fn read_slab(&mut self, z: std::ops::Range<u64>, buf: &mut [u8]) -> Result<(), SourceError> {
+        volbrick_source::check_slab_request(&self.h, &z, buf.len())?;
+        let sb = self.h.slice_bytes() as usize;
+        buf.copy_from_slice(&self.bytes[z.start as usize * sb..z.end as usize * sb]);
+        Ok(())
+    }
+    fn format_name(&self) -> &'static str {
+        "dense"
+    }
+}
+
+/// The pyramid of dense level-0 voxels (x fastest) with bricks of edge `b`.
+fn memory_volume(
     dims: [u64; 3],
-    sp: [f64; 3],
+    voxels: &[f32],
+    spacing: [f64; 3],
+    origin: [f64; 3],
+    direction: [f64; 9],
     b: u32,
-    levels: usize,
-    f: impl Fn(f64, f64, f64) -> f32,
-) -> MemoryVolume {
+) -> Vol {
+    let mut h = Header::new(dims, VoxelType::F32, 1);
+    h.spacing = spacing;
+    h.origin = origin;
+    h.direction = direction;
+    let opts = BuildOptions {
+        layout: BrickLayout::new(BrickSize::new(b).unwrap(), 2).unwrap(),
+        ..Default::default()
+    };
+    let plan = Plan::new(&h, &opts);
+    let bytes = voxels.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let mut src = Dense { h, bytes };
+    let c = MemoryContainer::build(&mut src, &plan, Default::default(), &|_| {}).unwrap();
+    ContainerSource::new(c).unwrap()
+}
+
+fn vol(dims: [u64; 3], sp: [f64; 3], b: u32, f: impl Fn(f64, f64, f64) -> f32) -> Vol {
     let mut v = Vec::new();
     for z in 0..dims[2] {
         for y in 0..dims[1] {
@@ -22,7 +70,7 @@ fn vol(
             }
         }
     }
-    MemoryVolume::new(dims, v, sp, [0.0; 3], ID, b, levels).unwrap()
+    memory_volume(dims, &v, sp, [0.0; 3], ID, b)
 }
 
 fn render(src: &dyn BrickSource, scene: &Scene, threads: usize) -> (Film, FrameStats) {
@@ -62,7 +110,7 @@ fn const_tf(c: [f64; 3], a: f64) -> TfDesc {
 fn constant_cube_matches_closed_form_and_converges_first_order() {
     let n = 20u64;
     let s = 1.5;
-    let v = vol([n; 3], [s; 3], 16, 1, |_, _, _| 1.0);
+    let v = vol([n; 3], [s; 3], 16, |_, _, _| 1.0);
     let (a0, c) = (0.05, [0.9, 0.6, 0.3]);
     let kappa = -(1.0f64 - a0).ln() / s;
     let w = 32u32;
@@ -148,7 +196,7 @@ fn constant_cube_matches_closed_form_and_converges_first_order() {
 #[test]
 fn constant_cube_oblique_chord() {
     let n = 24u64;
-    let v = vol([n; 3], [1.0; 3], 16, 1, |_, _, _| 1.0);
+    let v = vol([n; 3], [1.0; 3], 16, |_, _, _| 1.0);
     let a0 = 0.02;
     let mut sc = ortho(33, 40.0);
     sc.camera.azimuth = Some(45.0);
@@ -163,9 +211,9 @@ fn constant_cube_oblique_chord() {
     assert!((got - exact).abs() < 2e-3, "{got} vs {exact}");
 }
 
-fn sphere_vol(n: u64, r: f64, b: u32) -> MemoryVolume {
+fn sphere_vol(n: u64, r: f64, b: u32) -> Vol {
     let c = (n as f64 - 1.0) / 2.0;
-    vol([n; 3], [1.0; 3], b, 4, move |x, y, z| {
+    vol([n; 3], [1.0; 3], b, move |x, y, z| {
         (r - ((x - c).powi(2) + (y - c).powi(2) + (z - c).powi(2)).sqrt()) as f32
     })
 }
@@ -226,7 +274,7 @@ fn sphere_isosurface_silhouette_depth_normal() {
 #[test]
 fn mip_of_linear_field() {
     let n = 24u64;
-    let v = vol([n; 3], [1.0; 3], 16, 1, |x, y, z| {
+    let v = vol([n; 3], [1.0; 3], 16, |x, y, z| {
         (x + 2.0 * y + 3.0 * z) as f32
     });
     let mut sc = ortho(n as u32, n as f64);
@@ -259,16 +307,7 @@ fn slice_values_exact_at_voxel_centres() {
     }
     let (c, sn) = (0.6, 0.8);
     let dir = [c, -sn, 0.0, sn, c, 0.0, 0.0, 0.0, 1.0];
-    let v = MemoryVolume::new(
-        dims,
-        vals.clone(),
-        [0.7, 1.3, 2.1],
-        [5.0, -3.0, 2.0],
-        dir,
-        16,
-        2,
-    )
-    .unwrap();
+    let v = memory_volume(dims, &vals, [0.7, 1.3, 2.1], [5.0, -3.0, 2.0], dir, 16);
     let at = |x: u64, y: u64, z: u64| vals[(x + dims[0] * (y + dims[1] * z)) as usize];
     for interp in ["linear", "nearest"] {
         for (ori, idx) in [
@@ -367,8 +406,8 @@ fn max_diff(a: &Film, b: &Film) -> f32 {
 #[test]
 fn brick_size_16_vs_64_no_seams() {
     let d = [70u64, 66, 58];
-    let a = vol(d, [1.0; 3], 16, 1, blob);
-    let b = vol(d, [1.0; 3], 64, 1, blob);
+    let a = vol(d, [1.0; 3], 16, blob);
+    let b = vol(d, [1.0; 3], 64, blob);
     for mode in [Mode::Dvr, Mode::Iso, Mode::Mip, Mode::Tf2d] {
         let mut sc = dvr_scene();
         sc.mode = Some(mode);
@@ -384,7 +423,7 @@ fn brick_size_16_vs_64_no_seams() {
 /// Empty-space skipping gives the identical image while reading fewer bricks.
 #[test]
 fn empty_space_skipping_identical_and_reads_less() {
-    let v = vol([80, 80, 64], [1.0; 3], 16, 1, blob);
+    let v = vol([80, 80, 64], [1.0; 3], 16, blob);
     for mode in [Mode::Dvr, Mode::Iso, Mode::Mip, Mode::Tf2d, Mode::Clearview] {
         let mut sc = dvr_scene();
         sc.mode = Some(mode);
@@ -418,7 +457,7 @@ fn empty_space_skipping_identical_and_reads_less() {
 /// perspective and orthographic cameras, in every mode that culls tiles.
 #[test]
 fn untraced_tiles_change_no_pixel() {
-    let v = vol([96, 80, 64], [1.0, 1.0, 1.2], 16, 1, |x, y, z| {
+    let v = vol([96, 80, 64], [1.0, 1.0, 1.2], 16, |x, y, z| {
         let r2 = (x - 30.0).powi(2) + (y - 52.0).powi(2) + (z - 40.0).powi(2);
         (100.0 * (-r2 / 60.0).exp()) as f32
     });
@@ -475,7 +514,7 @@ fn untraced_tiles_change_no_pixel() {
 /// early-termination threshold outside [0, 1), a negative window width or shading coefficient.
 #[test]
 fn bad_scene_values_are_refused_naming_the_field() {
-    let v = vol([8, 8, 8], [1.0; 3], 16, 1, |x, _, _| x as f32);
+    let v = vol([8, 8, 8], [1.0; 3], 16, |x, _, _| x as f32);
     type Edit = fn(&mut Scene);
     let cases: [(&str, Edit); 14] = [
         ("camera.fov", |s| s.camera.fov = Some(0.0)),
@@ -519,7 +558,7 @@ fn bad_scene_values_are_refused_naming_the_field() {
 /// Every mode renders bit-identically for 1, 2 and 3 threads.
 #[test]
 fn thread_count_determinism_every_mode() {
-    let v = vol([40, 36, 33], [1.0, 1.2, 0.9], 16, 3, blob);
+    let v = vol([40, 36, 33], [1.0, 1.2, 0.9], 16, blob);
     for mode in [
         Mode::Dvr,
         Mode::Tf2d,
@@ -553,7 +592,7 @@ fn thread_count_determinism_every_mode() {
 /// Early termination at ε changes no channel by more than ε (the remaining transmittance).
 #[test]
 fn early_termination_error_bound() {
-    let v = vol([40; 3], [1.0; 3], 16, 1, |_, _, _| 1.0);
+    let v = vol([40; 3], [1.0; 3], 16, |_, _, _| 1.0);
     let mut sc = ortho(16, 50.0);
     sc.tf = const_tf([1.0; 3], 0.3);
     sc.early_termination = Some(0.0);
@@ -567,7 +606,7 @@ fn early_termination_error_bound() {
 /// NaN voxels are transparent; a constant volume (zero gradient) shades without NaN.
 #[test]
 fn nan_voxels_and_zero_gradient_give_finite_pixels() {
-    let v = vol([24; 3], [1.0; 3], 16, 1, |x, y, _| {
+    let v = vol([24; 3], [1.0; 3], 16, |x, y, _| {
         if (x as u64 + y as u64) % 5 == 0 {
             f32::NAN
         } else {
@@ -597,7 +636,7 @@ fn nan_voxels_and_zero_gradient_give_finite_pixels() {
 /// partly from memory and evicts least recently used bricks under a small cap.
 #[test]
 fn lod_and_cache_policy() {
-    let v = vol([64; 3], [1.0; 3], 16, 4, blob);
+    let v = vol([64; 3], [1.0; 3], 16, blob);
     let mut sc = dvr_scene();
     sc.lod = None;
     sc.size = Some([16, 16]);
@@ -677,7 +716,7 @@ fn clearview_lens_reveals_focus() {
     // nested spheres: value 1 inside r=15 (context), 2 inside r=7 (focus), smoothed ramps
     let n = 48u64;
     let c = (n as f64 - 1.0) / 2.0;
-    let v = vol([n; 3], [1.0; 3], 16, 1, move |x, y, z| {
+    let v = vol([n; 3], [1.0; 3], 16, move |x, y, z| {
         let r = ((x - c).powi(2) + (y - c).powi(2) + (z - c).powi(2)).sqrt();
         ((15.0 - r).clamp(-1.0, 1.0) * 0.5 + 0.5 + (7.0 - r).clamp(-1.0, 1.0) * 0.5 + 0.5) as f32
     });
@@ -781,7 +820,7 @@ fn png_and_exr_outputs() {
 #[test]
 fn arbitrary_slice_through_voxel_centres() {
     let dims = [13u64, 11, 7];
-    let v = vol(dims, [1.0; 3], 16, 1, |x, y, z| {
+    let v = vol(dims, [1.0; 3], 16, |x, y, z| {
         (x * 1.5 + y * 100.0 + z * 10000.0) as f32
     });
     let mut sc = Scene {
@@ -801,9 +840,9 @@ fn arbitrary_slice_through_voxel_centres() {
     }
 }
 
-/// A source that serves a MemoryVolume's (integral, 0..255) voxels as u8 bricks, the way the
+/// A source that serves another source's (integral, 0..255) voxels as u8 bricks, the way the
 /// container serves u8 volumes.
-struct AsU8<'a>(&'a MemoryVolume);
+struct AsU8<'a>(&'a dyn BrickSource);
 
 impl BrickSource for AsU8<'_> {
     fn info(&self) -> &super::source::VolumeInfo {
@@ -835,7 +874,7 @@ impl BrickSource for AsU8<'_> {
 /// test); the cache holds a quarter of the bytes.
 #[test]
 fn u8_bricks_render_like_their_f32_copy() {
-    let v = vol([40, 36, 33], [1.0, 1.2, 0.9], 16, 2, |x, y, z| {
+    let v = vol([40, 36, 33], [1.0, 1.2, 0.9], 16, |x, y, z| {
         blob(x, y, z).round()
     });
     let u = AsU8(&v);
@@ -860,14 +899,14 @@ fn u8_bricks_render_like_their_f32_copy() {
     }
 }
 
-/// Brick sizes that are not a multiple of the 8³ cell (one skipping cell per brick) render
-/// the same image as brick 64, with skipping on and off.
+/// Smaller bricks (several, and with 16 two skipping cells per axis; the partial bricks at the
+/// odd edges differ per size) render the same image as brick 64, with skipping on and off.
 #[test]
-fn odd_brick_sizes_match_and_skip_exactly() {
+fn brick_sizes_match_and_skip_exactly() {
     let d = [50u64, 44, 38];
-    let r = vol(d, [1.0; 3], 64, 1, blob);
-    for b in [12u32, 20] {
-        let v = vol(d, [1.0; 3], b, 1, blob);
+    let r = vol(d, [1.0; 3], 64, blob);
+    for b in [16u32, 32] {
+        let v = vol(d, [1.0; 3], b, blob);
         for mode in [Mode::Dvr, Mode::Iso, Mode::Mip] {
             let mut sc = dvr_scene();
             sc.mode = Some(mode);
@@ -894,7 +933,7 @@ fn odd_brick_sizes_match_and_skip_exactly() {
 /// from inside the volume and for an orthographic view, and the cache never exceeds its cap.
 #[test]
 fn paged_frames_are_bit_identical_and_stay_under_the_cap() {
-    let v = vol([80, 72, 64], [1.0; 3], 16, 1, blob);
+    let v = vol([80, 72, 64], [1.0; 3], 16, blob);
     let mut cams = Vec::new();
     cams.push(dvr_scene().camera);
     cams.push(CameraDesc {
@@ -966,7 +1005,7 @@ fn tuvok_paging_policy_keeps_early_bricks_across_frames() {
             "this frame, pass 40"
         ]
     );
-    let v = vol([80, 72, 64], [1.0; 3], 16, 1, blob);
+    let v = vol([80, 72, 64], [1.0; 3], 16, blob);
     let mut sc = dvr_scene();
     sc.size = Some([96, 96]);
     let ws = render(&v, &sc, 1).1.cache_bytes;
@@ -991,10 +1030,10 @@ fn tuvok_paging_policy_keeps_early_bricks_across_frames() {
     );
 }
 
-/// A source that serves `a·v + b` of a MemoryVolume's voxels, rounded, as u8, u16 or i16
+/// A source that serves `a·v + b` of another source's voxels, rounded, as u8, u16 or i16
 /// bricks (the way the container serves integer volumes).
 struct AsInt<'a> {
-    v: &'a MemoryVolume,
+    v: &'a dyn BrickSource,
     kind: VoxelKind,
     a: f32,
     b: f32,
@@ -1072,7 +1111,7 @@ fn batch_dvr_equals_scalar_dvr_to_the_bit() {
     ];
     let mut batched = 0;
     for b in [16u32, 32] {
-        let v = vol(d, [1.0, 0.9, 1.1], b, 1, blob);
+        let v = vol(d, [1.0, 0.9, 1.1], b, blob);
         for &(kind, a, off) in &cases {
             let src = AsInt {
                 v: &v,
@@ -1140,7 +1179,7 @@ fn batch_dvr_equals_scalar_dvr_at_the_extremes() {
     ];
     for (kind, a, off, d, rate) in cases {
         // a field over the whole type range: 0..100 mapped by a·v + off
-        let v = vol(d, [1.0, 1.3, 0.7], 16, 1, |x, y, z| {
+        let v = vol(d, [1.0, 1.3, 0.7], 16, |x, y, z| {
             let c = [d[0] as f64 / 2.0, d[1] as f64 / 2.0, d[2] as f64 / 2.0];
             let r2 = (x - c[0]).powi(2) + (y - c[1]).powi(2) + (z - c[2]).powi(2);
             (100.0 * (-r2 / (0.2 * (d[0] * d[0]) as f64)).exp()) as f32
@@ -1235,7 +1274,7 @@ fn batch_equals_scalar_on_f32_with_nan_and_inf() {
     let mut checked = 0;
     // (scale, brick): values up to 3.4e38 (near f32::MAX) and down to 1e-30
     for (scale, b) in [(1.0f32, 16u32), (3.4e36, 32), (1e-32, 16)] {
-        let v = vol(d, [1.0, 1.3, 0.7], b, 1, field(scale));
+        let v = vol(d, [1.0, 1.3, 0.7], b, field(scale));
         let s = |x: f64| x * scale as f64;
         for rate in [0.05, 1.0, 40.0] {
             for variant in 0..5 {
@@ -1307,7 +1346,7 @@ fn batch_equals_scalar_on_f32_with_nan_and_inf() {
 /// background, and an odd image size splits without a gap.
 #[test]
 fn four_view_panels_equal_their_own_renders() {
-    let v = vol([40, 36, 20], [1.0, 1.0, 2.5], 16, 1, |x, y, z| {
+    let v = vol([40, 36, 20], [1.0, 1.0, 2.5], 16, |x, y, z| {
         let r2 = (x - 19.5).powi(2) + (y - 17.5).powi(2) + (2.5 * (z - 9.5)).powi(2);
         (100.0 * (-r2 / 150.0).exp()) as f32
     });
@@ -1402,8 +1441,8 @@ fn four_view_panels_equal_their_own_renders() {
 fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
     let d = [45u64, 38, 31];
     let vols = [
-        vol(d, [1.0, 1.0, 1.0], 16, 1, blob),
-        vol(d, [0.8, 1.1, 1.7], 32, 1, blob),
+        vol(d, [1.0, 1.0, 1.0], 16, blob),
+        vol(d, [0.8, 1.1, 1.7], 32, blob),
     ];
     let mut seed = 2026u64;
     let mut rnd = move || {

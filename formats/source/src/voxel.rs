@@ -27,7 +27,7 @@ pub enum VoxelType {
 }
 
 impl VoxelType {
-    /// All ten types, in container code order.
+    /// All ten types (the container numbers them in this order, see its `format` module).
     pub const ALL: [VoxelType; 10] = [
         VoxelType::U8,
         VoxelType::I8,
@@ -83,16 +83,6 @@ impl VoxelType {
                 | VoxelType::F32
                 | VoxelType::F64
         )
-    }
-
-    /// The one-byte code used in the container header (0..=9, the order of [`VoxelType::ALL`]).
-    pub fn code(self) -> u8 {
-        VoxelType::ALL.iter().position(|&t| t == self).unwrap_or(0) as u8
-    }
-
-    /// The inverse of [`VoxelType::code`].
-    pub fn from_code(code: u8) -> Option<VoxelType> {
-        VoxelType::ALL.get(code as usize).copied()
     }
 
     /// Decodes one little-endian scalar from the start of `b` as f64 (64-bit integers beyond 2^53
