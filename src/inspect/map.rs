@@ -312,7 +312,7 @@ pub fn render(r: &ContainerReader, opts: &MapOptions) -> Result<MapImage, Inspec
     let src = source_level(r, opts.level, opts.axis, mw, mh);
     let slv = &h.plan.levels()[src];
     // Slice of the source level holding the mapped slice (block edges line up: factor ratios).
-    let fr = |a: usize| (slv.factor[a] / lv.factor[a].max(1)).max(1) as u64;
+    let fr = |a: usize| (slv.factor[a] / lv.factor[a].max(1)).max(1);
     let src_slice = (slice / fr(aw)).min(slv.dims[aw] - 1);
     let plane = read_plane(r, src, opts.axis, src_slice)?;
 
