@@ -47,9 +47,8 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
         (_, Some(n)) => format!("budget={n}"),
         _ => String::new(),
     };
-    let (scene, choice) =
-        volbrick::tradeoff::target::resolve_file(prepared.path(), &scene, a.threads)
-            .map_err(|e| super::failed(format!("volbrick render: {e}")))?;
+    let (scene, choice) = volbrick::tradeoff::target::resolve_file(&prepared, &scene, a.threads)
+        .map_err(|e| super::failed(format!("volbrick render: {e}")))?;
     if let Some(c) = &choice {
         if a.stats {
             errln!("{}", c.stats_line(&goal));

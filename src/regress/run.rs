@@ -337,7 +337,7 @@ fn run_case(
         Ok(p) => p,
         Err(msg) => return error_result(c, msg.clone(), t0.elapsed().as_secs_f64()),
     };
-    let scene = match crate::tradeoff::target::resolve_file(prepared.path(), &scene, threads) {
+    let scene = match crate::tradeoff::target::resolve_file(prepared, &scene, threads) {
         Ok((s, _)) => s,
         Err(e) => return error_result(c, format!("render: {e}"), t0.elapsed().as_secs_f64()),
     };

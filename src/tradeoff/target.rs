@@ -247,17 +247,23 @@ pub fn resolve(
     ))
 }
 
-/// [`resolve`] on a container file.
+/// [`resolve`] on a prepared container (a file, or a scan converted in memory).
 pub fn resolve_file(
-    container: &std::path::Path,
+    container: &crate::render::args::Prepared,
     scene: &Scene,
     threads: usize,
 ) -> Result<(Scene, Option<Choice>), RenderError> {
     if scene.max_error.is_none() && scene.budget.is_none() {
         return Ok((scene.clone(), None));
     }
-    let reader = crate::container::ContainerReader::open(container)
-        .map_err(|e| RenderError::Input(e.with_file(container)))?;
-    let src = ContainerSource::new(reader)?;
-    resolve(&src, scene, threads)
+    match container {
+        crate::render::args::Prepared::File(path) => {
+            let reader = crate::container::ContainerReader::open(path)
+                .map_err(|e| RenderError::Input(e.with_file(path)))?;
+            resolve(&ContainerSource::new(reader)?, scene, threads)
+        }
+        crate::render::args::Prepared::Memory(c) => {
+            resolve(&ContainerSource::new(&**c)?, scene, threads)
+        }
+    }
 }
