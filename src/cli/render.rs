@@ -34,8 +34,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
             )));
         }
     }
-    // anything but a container is converted to a temporary one first (in a private folder,
-    // removed on return, and by the interrupt handler)
+    // anything but a container is converted to one held in memory first
     let prepared = match a.prepare_input() {
         Ok(p) => p,
         Err(msg) => {
@@ -48,9 +47,8 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
         (_, Some(n)) => format!("budget={n}"),
         _ => String::new(),
     };
-    let (scene, choice) =
-        volbrick::tradeoff::target::resolve_file(prepared.path(), &scene, a.threads)
-            .map_err(|e| super::failed(format!("volbrick render: {e}")))?;
+    let (scene, choice) = volbrick::tradeoff::target::resolve_file(&prepared, &scene, a.threads)
+        .map_err(|e| super::failed(format!("volbrick render: {e}")))?;
     if let Some(c) = &choice {
         if a.stats {
             errln!("{}", c.stats_line(&goal));
@@ -66,7 +64,7 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
         }
     }
     let result = volbrick::render::args::render_frames(
-        prepared.path(),
+        &prepared,
         &a.input,
         &scene,
         a.threads,
