@@ -1,43 +1,7 @@
 //! End to end: a synthetic raw volume → `volbrick convert` → `volbrick render`.
 mod common;
-use common::{ok, s, volbrick};
+use common::{ok, s, sphere, volbrick};
 use std::path::Path;
-
-/// u8 sphere (value 200 inside radius 14 of the centre of a 40³ grid, 20 outside, a 2-voxel
-/// linear ramp between), so the 110 isosurface lies at radius 14.
-fn make(dir: &Path, brick: u32) -> std::path::PathBuf {
-    let n = 40usize;
-    let c = (n as f64 - 1.0) / 2.0;
-    let mut v = Vec::with_capacity(n * n * n);
-    for z in 0..n {
-        for y in 0..n {
-            for x in 0..n {
-                let r = ((x as f64 - c).powi(2) + (y as f64 - c).powi(2) + (z as f64 - c).powi(2))
-                    .sqrt();
-                let t = ((14.0 - r) / 2.0 + 0.5).clamp(0.0, 1.0);
-                v.push((20.0 + 180.0 * t).round() as u8);
-            }
-        }
-    }
-    let raw = dir.join("sphere.raw");
-    std::fs::write(&raw, &v).unwrap();
-    let out = dir.join(format!("sphere{brick}.vbk"));
-    ok(&[
-        "convert",
-        s(&raw),
-        "-o",
-        s(&out),
-        "--dims",
-        "40,40,40",
-        "--type",
-        "u8",
-        "--brick-size",
-        &brick.to_string(),
-        "--quiet",
-        "--no-fsync",
-    ]);
-    out
-}
 
 fn png(p: &Path) -> image::RgbaImage {
     image::open(p).unwrap().to_rgba8()
@@ -46,7 +10,7 @@ fn png(p: &Path) -> image::RgbaImage {
 #[test]
 fn every_mode_renders_a_picture_from_defaults() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = make(d.path(), 16);
+    let vbk = sphere(d.path(), 16);
     for mode in ["dvr", "tf2d", "iso", "clearview", "mip", "slice"] {
         let out = d.path().join(format!("{mode}.png"));
         let o = volbrick(&[
@@ -114,7 +78,7 @@ fn every_mode_renders_a_picture_from_defaults() {
 #[test]
 fn exr_files_are_byte_identical_across_runs_and_threads() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = make(d.path(), 16);
+    let vbk = sphere(d.path(), 16);
     let run = |name: &str, threads: &str| -> Vec<u8> {
         let out = d.path().join(name);
         ok(&[
@@ -144,8 +108,8 @@ fn exr_files_are_byte_identical_across_runs_and_threads() {
 #[test]
 fn iso_depth_from_container_and_brick_size_and_threads_do_not_matter() {
     let d = tempfile::tempdir().unwrap();
-    let a = make(d.path(), 16);
-    let b = make(d.path(), 32);
+    let a = sphere(d.path(), 16);
+    let b = sphere(d.path(), 32);
     let args = |vbk: &Path, out: &Path, threads: &str| {
         ok(&[
             "render",
@@ -198,7 +162,7 @@ fn iso_depth_from_container_and_brick_size_and_threads_do_not_matter() {
 #[test]
 fn turntable_frames_use_the_cache() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = make(d.path(), 16);
+    let vbk = sphere(d.path(), 16);
     let out = d.path().join("turn.png");
     let o = volbrick(&[
         "render",
@@ -227,7 +191,7 @@ fn turntable_frames_use_the_cache() {
 #[test]
 fn scene_file_with_flag_overrides_and_auto_lod() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = make(d.path(), 16);
+    let vbk = sphere(d.path(), 16);
     let scene = d.path().join("s.toml");
     std::fs::write(
         &scene,
@@ -276,7 +240,7 @@ fn scene_file_with_flag_overrides_and_auto_lod() {
 #[test]
 fn four_view_layout_from_the_command_line() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = make(d.path(), 16);
+    let vbk = sphere(d.path(), 16);
     let four = d.path().join("four.png");
     let o = volbrick(&[
         "render",

@@ -1,46 +1,13 @@
 //! `render --tf-file` (ParaView colour map JSON, 3D Slicer `.vp`) against the same transfer
 //! function given as `--tf-point` flags, `--tf-colors linear|display`, and bad files.
 mod common;
-use common::{ok, s, volbrick};
+use common::{ok, s, sphere, volbrick};
 use std::path::{Path, PathBuf};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("fixtures/tf")
         .join(name)
-}
-
-/// The 40³ u8 sphere of render_e2e (200 inside radius 14, 20 outside).
-fn sphere(dir: &Path) -> PathBuf {
-    let n = 40usize;
-    let c = (n as f64 - 1.0) / 2.0;
-    let mut v = Vec::with_capacity(n * n * n);
-    for z in 0..n {
-        for y in 0..n {
-            for x in 0..n {
-                let r = ((x as f64 - c).powi(2) + (y as f64 - c).powi(2) + (z as f64 - c).powi(2))
-                    .sqrt();
-                let t = ((14.0 - r) / 2.0 + 0.5).clamp(0.0, 1.0);
-                v.push((20.0 + 180.0 * t).round() as u8);
-            }
-        }
-    }
-    let raw = dir.join("sphere.raw");
-    std::fs::write(&raw, &v).unwrap();
-    let out = dir.join("sphere.vbk");
-    ok(&[
-        "convert",
-        s(&raw),
-        "-o",
-        s(&out),
-        "--dims",
-        "40,40,40",
-        "--type",
-        "u8",
-        "--quiet",
-        "--no-fsync",
-    ]);
-    out
 }
 
 fn render(vbk: &Path, out: &Path, args: &[&str]) {
@@ -95,7 +62,7 @@ fn with_points(points: &[&str]) -> Vec<String> {
 #[test]
 fn paraview_json_renders_like_its_tf_points() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = sphere(d.path());
+    let vbk = sphere(d.path(), 64);
     let pv = fixture("paraview_sphere.json");
     let pts = with_points(&PARAVIEW_POINTS);
     let pts: Vec<&str> = pts.iter().map(String::as_str).collect();
@@ -120,7 +87,7 @@ fn paraview_json_renders_like_its_tf_points() {
 #[test]
 fn slicer_vp_renders_like_its_tf_points_with_vtk_unit_distance() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = sphere(d.path());
+    let vbk = sphere(d.path(), 64);
     let vp = fixture("slicer_sphere.vp");
     let a = d.path().join("vp.exr");
     let b = d.path().join("flags.exr");
@@ -137,7 +104,7 @@ fn slicer_vp_renders_like_its_tf_points_with_vtk_unit_distance() {
 #[test]
 fn display_colours_show_as_their_own_8_bit_value() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = sphere(d.path());
+    let vbk = sphere(d.path(), 64);
     // opaque grey 0.5 everywhere: every pixel that meets the volume is that colour
     let grey = |colors: &str| {
         let out = d.path().join(format!("grey-{colors}.png"));
@@ -167,7 +134,7 @@ fn display_colours_show_as_their_own_8_bit_value() {
 #[test]
 fn malformed_tf_files_are_errors_naming_file_and_field() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = sphere(d.path());
+    let vbk = sphere(d.path(), 64);
     let cases: [(&str, &str, &str); 5] = [
         (
             "bad_count.vp",

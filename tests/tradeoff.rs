@@ -1,44 +1,9 @@
 //! `volbrick tradeoff`: rows, reference search, error ordering, Pareto front, plot, and usage
 //! errors, on small volumes.
 mod common;
-use common::{ok, s, volbrick};
+use common::{ok, s, sphere, volbrick};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-
-/// A 40³ u8 sphere (200 inside radius 14, 20 outside, a 2-voxel ramp), 16³ bricks.
-fn sphere(dir: &Path) -> PathBuf {
-    let n = 40usize;
-    let c = (n as f64 - 1.0) / 2.0;
-    let mut v = Vec::with_capacity(n * n * n);
-    for z in 0..n {
-        for y in 0..n {
-            for x in 0..n {
-                let r = ((x as f64 - c).powi(2) + (y as f64 - c).powi(2) + (z as f64 - c).powi(2))
-                    .sqrt();
-                let t = ((14.0 - r) / 2.0 + 0.5).clamp(0.0, 1.0);
-                v.push((20.0 + 180.0 * t).round() as u8);
-            }
-        }
-    }
-    let raw = dir.join("sphere.raw");
-    std::fs::write(&raw, &v).unwrap();
-    let out = dir.join("sphere.vbk");
-    ok(&[
-        "convert",
-        s(&raw),
-        "-o",
-        s(&out),
-        "--dims",
-        "40,40,40",
-        "--type",
-        "u8",
-        "--brick-size",
-        "16",
-        "--quiet",
-        "--no-fsync",
-    ]);
-    out
-}
+use std::path::Path;
 
 fn json(args: &[&str]) -> Value {
     serde_json::from_str(&ok(args)).unwrap()
@@ -55,7 +20,7 @@ fn rmse_of(rows: &[Value], knob: &str, value: &str) -> f64 {
 #[test]
 fn error_falls_with_the_sampling_rate_against_a_converged_reference() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = sphere(d.path());
+    let vbk = sphere(d.path(), 16);
     let plot = d.path().join("plot.png");
     let j = json(&[
         "tradeoff",
@@ -131,7 +96,7 @@ fn error_falls_with_the_sampling_rate_against_a_converged_reference() {
 #[test]
 fn a_given_reference_of_the_same_scene_has_zero_error() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = sphere(d.path());
+    let vbk = sphere(d.path(), 16);
     let reference = d.path().join("ref.exr");
     ok(&[
         "render",
@@ -225,7 +190,7 @@ fn codec_rows_convert_the_scan_and_do_not_change_the_image() {
 #[test]
 fn bad_knobs_are_usage_errors_naming_the_knob() {
     let d = tempfile::tempdir().unwrap();
-    let vbk = sphere(d.path());
+    let vbk = sphere(d.path(), 16);
     let cases: [(&[&str], &str); 5] = [
         (&["--knob", "speed=1,2"], "speed"),
         (&["--knob", "sampling-rate=1,x"], "sampling-rate"),

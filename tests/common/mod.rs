@@ -32,6 +32,44 @@ pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// A 40³ u8 sphere converted with bricks of `brick`: 200 inside radius 14 of the centre, 20
+/// outside, a 2-voxel linear ramp between (so the 110 isosurface lies at radius 14). Written as
+/// `sphere.raw` and `sphere{brick}.vbk` in `dir`.
+pub fn sphere(dir: &Path, brick: u32) -> std::path::PathBuf {
+    let n = 40usize;
+    let c = (n as f64 - 1.0) / 2.0;
+    let mut v = Vec::with_capacity(n * n * n);
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let r = ((x as f64 - c).powi(2) + (y as f64 - c).powi(2) + (z as f64 - c).powi(2))
+                    .sqrt();
+                let t = ((14.0 - r) / 2.0 + 0.5).clamp(0.0, 1.0);
+                v.push((20.0 + 180.0 * t).round() as u8);
+            }
+        }
+    }
+    let raw = dir.join("sphere.raw");
+    std::fs::write(&raw, &v).unwrap();
+    let out = dir.join(format!("sphere{brick}.vbk"));
+    let b = brick.to_string();
+    ok(&[
+        "convert",
+        s(&raw),
+        "-o",
+        s(&out),
+        "--dims",
+        "40,40,40",
+        "--type",
+        "u8",
+        "--brick-size",
+        &b,
+        "--quiet",
+        "--no-fsync",
+    ]);
+    out
+}
+
 /// A voxel value for the reference: integers as i128, floats as f64.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum V {
