@@ -121,20 +121,38 @@ pub fn png(t: &Tradeoff, title: &str) -> Vec<u8> {
     for w in front.windows(2) {
         c.line(w[0].0, w[0].1, w[1].0, w[1].1, FRONT, 2, clip);
     }
+    // front points are labelled with their values (the legend names the knobs), skipping a
+    // label that would overlap one already drawn
+    let names: Vec<&str> = t
+        .rows
+        .iter()
+        .find(|r| !r.default)
+        .map(|r| r.knobs.iter().map(|(k, _)| k.as_str()).collect())
+        .unwrap_or_default();
+    let legend = format!("labels: {}", names.join(" / "));
+    if !names.is_empty() {
+        c.text(x0 + 6, y0 + 6, &legend, Font::Small, FRONT, Anchor::Left);
+    }
+    let mut taken: Vec<[i32; 4]> = vec![[x0, y0, x0 + 12 + Font::Small.width(&legend), y0 + 18]];
     for r in &t.rows {
         let (x, y) = (px(r.frame_ms), py(r.rmse));
         let col = if r.pareto { FRONT } else { POINT };
         c.fill(x - 3, y - 3, x + 3, y + 3, col);
         if r.pareto && !r.default {
-            let label: Vec<String> = r.knobs.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            c.text(
-                x + 6,
-                y - 12,
-                &label.join(" "),
-                Font::Small,
-                FRONT,
-                Anchor::Left,
-            );
+            let values: Vec<&str> = r.knobs.iter().map(|(_, v)| v.as_str()).collect();
+            let label = values.join(" / ");
+            let h = Font::Small.height();
+            let w = Font::Small.width(&label);
+            // to the left of the point where it would run past the frame
+            let lx = if x + 6 + w > x1 { x - 6 - w } else { x + 6 };
+            let bx = [lx, y - 12, lx + w, y - 12 + h];
+            let free = taken
+                .iter()
+                .all(|o| bx[2] < o[0] || bx[0] > o[2] || bx[3] < o[1] || bx[1] > o[3]);
+            if free {
+                c.text(bx[0], bx[1], &label, Font::Small, FRONT, Anchor::Left);
+                taken.push(bx);
+            }
         }
         if r.default {
             c.frame(x - 6, y - 6, x + 6, y + 6, DEFAULT);
