@@ -540,9 +540,9 @@ fn render_source(
     threads: usize,
     mut each: impl FnMut(u32, Film, Vec<(&'static str, FrameStats)>) -> Result<(), RenderError>,
 ) -> Result<(), RenderError> {
-    let cap = scene.cache_mb.unwrap_or(1024).saturating_mul(1 << 20);
+    let cap = scene.cache_bytes();
     let mut r = Renderer::new(src, threads, cap)?;
-    let [w, h] = scene.size.unwrap_or([512, 512]);
+    let [w, h] = scene.image_size();
     let frames = scene.frames.unwrap_or(1);
     if !(1..=crate::render::MAX_FRAMES).contains(&frames) {
         return Err(RenderError::Scene(format!(

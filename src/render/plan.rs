@@ -8,7 +8,7 @@ use super::geometry::{add, dot, length, normalize, scale, sub, V3};
 use super::integrators::{
     clearview::ClearView, dvr::Dvr, iso::Iso, mip::Mip, tf2d::Tf2d, RayIntegrator,
 };
-use super::scene::{Lod, Mode, Projection, Scene};
+use super::scene::{Lod, Mode, Projection, Scene, DEFAULT_SIZE};
 use super::shading::{Light, Shading};
 use super::slice::{self, Slice};
 use super::source::BrickSource;
@@ -201,7 +201,7 @@ pub fn resolve(
         size = Some(size.unwrap_or(dflt));
         slice_plane = Some(plane);
     }
-    let [w, h] = size.unwrap_or([512, 512]);
+    let [w, h] = size.unwrap_or(DEFAULT_SIZE);
     film::check_size(w, h).map_err(serr)?;
     let camera = Camera::look_at(eye, target, up, projection, fov, ortho_h, w, h).map_err(serr)?;
 

@@ -321,7 +321,20 @@ pub struct Scene {
     pub budget: Option<f64>,
 }
 
+/// Image size without `size` (and, for slices, without a size from the plane).
+pub const DEFAULT_SIZE: [u32; 2] = [512, 512];
+
 impl Scene {
+    /// Image width and height: `size`, else [`DEFAULT_SIZE`].
+    pub fn image_size(&self) -> [u32; 2] {
+        self.size.unwrap_or(DEFAULT_SIZE)
+    }
+
+    /// Brick cache cap in bytes: `cache_mb`, else 1024 MiB.
+    pub fn cache_bytes(&self) -> u64 {
+        self.cache_mb.unwrap_or(1024).saturating_mul(1 << 20)
+    }
+
     /// Reads a scene from `.json` or `.toml` (by extension; other names are tried as JSON).
     /// Reads at most [`MAX_SCENE_BYTES`] (a larger file, or an endless one such as
     /// `/dev/zero`, is an error naming the limit); a UTF-8 byte-order mark is skipped.

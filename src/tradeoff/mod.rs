@@ -296,7 +296,7 @@ fn render_once(
     let reader =
         ContainerReader::open(container).map_err(|e| RenderError::Input(e.with_file(container)))?;
     let src = ContainerSource::new(reader)?;
-    let cap = scene.cache_mb.unwrap_or(1024).saturating_mul(1 << 20);
+    let cap = scene.cache_bytes();
     let mut r = Renderer::new(&src, threads, cap)?;
     let t = Instant::now();
     let (mut film, first) = r.render(scene, 0, 1)?;
@@ -604,8 +604,8 @@ pub fn run(opts: &Options, progress: &dyn Fn(&str)) -> Result<Tradeoff, Tradeoff
             )?);
         }
         // the reference for this row's size
-        let size = scene.size.unwrap_or([512, 512]);
-        let ref_img = if opts.reference.is_some() || size == opts.scene.size.unwrap_or([512, 512]) {
+        let size = scene.image_size();
+        let ref_img = if opts.reference.is_some() || size == opts.scene.image_size() {
             reference.image.clone()
         } else if let Some((_, p)) = size_refs.iter().find(|(s, _)| *s == size) {
             p.clone()

@@ -141,9 +141,9 @@ pub fn resolve(
         return Ok((scene.clone(), None));
     };
     let info = src.info();
-    let cap = scene.cache_mb.unwrap_or(1024).saturating_mul(1 << 20);
+    let cap = scene.cache_bytes();
     let mut r = Renderer::new(src, threads, cap)?;
-    let [w, h] = scene.size.unwrap_or([512, 512]);
+    let [w, h] = scene.image_size();
     let mut probe = scene.clone();
     probe.max_error = None;
     probe.budget = None;
