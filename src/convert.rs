@@ -192,6 +192,10 @@ fn open(
     if let Some(fp) = fingerprint {
         provenance["fingerprint"] = fp.to_json();
     }
+    // A reader that resampled (DICOM gantry tilt) says how.
+    if let Some(r) = header.metadata.get("volbrick.resampled") {
+        provenance["resampled"] = json!(r);
+    }
     // The writer appends the builder's counts and histograms to these fields.
     let mut fields = serde_json::Map::new();
     fields.insert("provenance".into(), provenance);

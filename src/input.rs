@@ -93,6 +93,7 @@ pub const FORMATS: &[Format] = &[
             let opts = volbrick_dicom::DicomOptions {
                 series: o.series.clone(),
                 keep_phi: o.keep_phi,
+                resample_tilt: o.resample_tilt,
             };
             Ok(Box::new(volbrick_dicom::open(&p[0], &opts)?))
         },
@@ -209,6 +210,8 @@ pub struct InputOptions {
     pub series: Option<String>,
     /// DICOM `--keep-phi`.
     pub keep_phi: bool,
+    /// DICOM `--resample-tilt`.
+    pub resample_tilt: bool,
     /// 4D inputs: `--timestep`.
     pub timestep: Option<u64>,
 }

@@ -77,6 +77,10 @@ pub struct ConvertFlags {
     /// `batch`, allow them in output names).
     #[arg(long)]
     pub keep_phi: bool,
+    /// DICOM: resample a gantry-tilted (sheared) CT series onto an orthogonal grid
+    /// (trilinear, recorded in the provenance) instead of refusing it.
+    #[arg(long)]
+    pub resample_tilt: bool,
     /// 4D NRRD input (a time axis): the time step to convert (a usage error for any other
     /// input; NIfTI time series are refused).
     #[arg(long)]
@@ -173,6 +177,7 @@ impl ConvertFlags {
                 origin: self.origin,
                 series: self.series.clone(),
                 keep_phi: self.keep_phi,
+                resample_tilt: self.resample_tilt,
                 timestep: self.timestep,
             },
             build: BuildOptions {
@@ -243,6 +248,9 @@ impl ConvertFlags {
         }
         if self.keep_phi {
             v.push("--keep-phi".into());
+        }
+        if self.resample_tilt {
+            v.push("--resample-tilt".into());
         }
         if self.no_shuffle {
             v.push("--no-shuffle".into());

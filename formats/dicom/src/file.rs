@@ -84,6 +84,8 @@ pub struct FileHeader {
     pub high_bit: u16,
     pub signed: bool,
     pub photometric: String,
+    /// The colour lookup tables of a PALETTE COLOR image.
+    pub palette: Option<std::sync::Arc<Palette>>,
     pub planar: u16,
     pub frames: u32,
     /// Which frame of the file this slice is (0 for single-frame files).
@@ -95,12 +97,169 @@ pub struct FileHeader {
     pub orientation: Option<[f64; 6]>,
     pub pixel_spacing: Option<[f64; 2]>,
     pub spacing_between_slices: Option<f64>,
+    /// SliceThickness (positive), the slice step of a mosaic without SpacingBetweenSlices.
+    pub slice_thickness: Option<f64>,
+    /// InstanceNumber, orders the volumes (files) of a mosaic time series.
+    pub instance: Option<i64>,
+    /// The tiling of a Siemens mosaic image (and, after `mosaic::expand`, which tile).
+    pub mosaic: Option<crate::mosaic::Mosaic>,
     pub slope: f64,
     pub intercept: f64,
     /// Non-identifying attributes (kept by default), keyed `dicom.*`.
     pub public: BTreeMap<String, String>,
     /// Identifying attributes (kept only with `keep_phi`), keyed `dicom.*`.
     pub phi: BTreeMap<String, String>,
+}
+
+/// The red, green and blue lookup tables of a PALETTE COLOR image (PS3.3 C.7.6.3.1.5).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Palette {
+    /// The stored value mapped to the first entry; lower values map to it too, values past the
+    /// last entry map to the last.
+    pub first: i64,
+    /// Bits per entry: 8 (output u8) or 16 (output u16).
+    pub bits: u16,
+    /// Red, green and blue entries (each the same length, 1 to 65536).
+    pub lut: [Vec<u16>; 3],
+}
+
+impl Palette {
+    /// The red, green and blue values of stored value `v`.
+    pub fn rgb(&self, v: i64) -> [u16; 3] {
+        let n = self.lut[0].len() as i64;
+        let i = (v - self.first).clamp(0, n - 1) as usize;
+        [self.lut[0][i], self.lut[1][i], self.lut[2][i]]
+    }
+}
+
+/// Reads the three palette colour lookup tables (descriptor and data). Segmented palettes are
+/// `Unsupported`; descriptors that disagree or data shorter than declared are errors naming the
+/// field.
+fn palette(path: &Path, obj: &InMemDicomObject) -> Result<Palette, SourceError> {
+    const DESC: [(Tag, &str); 3] = [
+        (Tag(0x0028, 0x1101), "RedPaletteColorLookupTableDescriptor"),
+        (Tag(0x0028, 0x1102), "GreenPaletteColorLookupTableDescriptor"),
+        (Tag(0x0028, 0x1103), "BluePaletteColorLookupTableDescriptor"),
+    ];
+    const DATA: [(Tag, &str); 3] = [
+        (Tag(0x0028, 0x1201), "RedPaletteColorLookupTableData"),
+        (Tag(0x0028, 0x1202), "GreenPaletteColorLookupTableData"),
+        (Tag(0x0028, 0x1203), "BluePaletteColorLookupTableData"),
+    ];
+    if obj.get(Tag(0x0028, 0x1221)).is_some() {
+        return Err(SourceError::unsupported(
+            path,
+            "PALETTE COLOR with segmented lookup tables (SegmentedRedPaletteColorLookupTableData)",
+        ));
+    }
+    let mut desc = Vec::new();
+    for (tag, name) in DESC {
+        let e = obj
+            .get(tag)
+            .ok_or_else(|| SourceError::field(path, name, "missing (PALETTE COLOR needs it)"))?;
+        let v = e.value().to_multi_int::<i64>().map_err(|err| {
+            SourceError::field(path, name, format!("not three numbers: {err}"))
+        })?;
+        if v.len() != 3 {
+            return Err(SourceError::field(
+                path,
+                name,
+                format!("{v:?}: three numbers (entries, first mapped value, bits) expected"),
+            ));
+        }
+        desc.push(v);
+    }
+    if desc[1] != desc[0] || desc[2] != desc[0] {
+        return Err(SourceError::field(
+            path,
+            "PaletteColorLookupTableDescriptor",
+            format!(
+                "red {:?}, green {:?} and blue {:?} differ",
+                desc[0], desc[1], desc[2]
+            ),
+        ));
+    }
+    // Entries 0 means 65536; the first mapped value may be written as unsigned (US) for an SS.
+    let entries = match desc[0][0] {
+        0 => 65536usize,
+        n if (1..=65535).contains(&n) => n as usize,
+        n if (-32768..0).contains(&n) => (n + 65536) as usize,
+        n => {
+            return Err(SourceError::field(
+                path,
+                DESC[0].1,
+                format!("{n} entries"),
+            ))
+        }
+    };
+    let first = desc[0][1];
+    let bits = match desc[0][2] {
+        8 => 8u16,
+        16 => 16u16,
+        b => {
+            return Err(SourceError::field(
+                path,
+                DESC[0].1,
+                format!("{b} bits per entry (8 or 16 exist)"),
+            ))
+        }
+    };
+    let mut lut: [Vec<u16>; 3] = Default::default();
+    for (k, (tag, name)) in DATA.into_iter().enumerate() {
+        let e = obj
+            .get(tag)
+            .ok_or_else(|| SourceError::field(path, name, "missing (PALETTE COLOR needs it)"))?;
+        let b = e
+            .value()
+            .to_bytes()
+            .map_err(|err| SourceError::field(path, name, format!("not binary: {err}")))?;
+        // 16-bit entries are words; 8-bit entries are bytes, or the low bytes of words where
+        // the data holds two bytes per entry.
+        let v: Vec<u16> = if bits == 16 {
+            b.chunks_exact(2)
+                .map(|w| u16::from_le_bytes([w[0], w[1]]))
+                .collect()
+        } else if b.len() >= 2 * entries {
+            b.chunks_exact(2).map(|w| w[0] as u16).collect()
+        } else {
+            b.iter().map(|&x| x as u16).collect()
+        };
+        if v.len() < entries {
+            return Err(SourceError::field(
+                path,
+                name,
+                format!(
+                    "{} entries of {bits} bits, the descriptor declares {entries}",
+                    v.len()
+                ),
+            ));
+        }
+        lut[k] = v[..entries].to_vec();
+    }
+    Ok(Palette { first, bits, lut })
+}
+
+impl FileHeader {
+    /// Components of one output voxel: 3 for PALETTE COLOR, else SamplesPerPixel.
+    pub fn out_components(&self) -> u16 {
+        if self.palette.is_some() {
+            3
+        } else {
+            self.samples
+        }
+    }
+    /// Rows of one output slice (a mosaic's tile rows, else Rows).
+    pub fn slice_rows(&self) -> u32 {
+        self.mosaic.as_ref().map_or(self.rows, |m| m.tile_rows)
+    }
+    /// Columns of one output slice (a mosaic's tile columns, else Columns).
+    pub fn slice_columns(&self) -> u32 {
+        self.mosaic.as_ref().map_or(self.columns, |m| m.tile_columns)
+    }
+    /// Slices this file holds: the tiles of a mosaic, else NumberOfFrames.
+    pub fn slices_in_file(&self) -> u32 {
+        self.mosaic.as_ref().map_or(self.frames, |m| m.count)
+    }
 }
 
 /// What the functional groups say about one frame of a multi-frame file.
@@ -494,6 +653,24 @@ pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
     } else {
         None
     };
+    let slice_thickness = floats(&obj, tags::SLICE_THICKNESS)
+        .and_then(|v| v.first().copied())
+        .filter(|v| v.is_finite() && *v > 0.0);
+    let instance = text(&obj, tags::INSTANCE_NUMBER).and_then(|s| s.parse::<i64>().ok());
+    let mosaic = crate::mosaic::detect(
+        path,
+        &obj,
+        text(&obj, tags::IMAGE_TYPE).as_deref(),
+        rows,
+        columns,
+        frames,
+    )?;
+    let photometric = text(&obj, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default();
+    let palette = if photometric == "PALETTE COLOR" && samples == 1 {
+        Some(std::sync::Arc::new(palette(path, &obj)?))
+    } else {
+        None
+    };
     let mut public = BTreeMap::new();
     for &(tag, key) in PUBLIC_ATTRIBUTES {
         if let Some(v) = text(&obj, tag).filter(|s| !s.is_empty()) {
@@ -522,7 +699,8 @@ pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
         bits_stored,
         high_bit,
         signed,
-        photometric: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default(),
+        photometric,
+        palette,
         planar,
         frames,
         frame: 0,
@@ -531,6 +709,9 @@ pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
         orientation,
         pixel_spacing,
         spacing_between_slices,
+        slice_thickness,
+        instance,
+        mosaic,
         slope,
         intercept,
         public,

@@ -96,6 +96,25 @@ pub struct Geometry {
     pub origin: V3,
     /// Row-major direction, columns = axes.
     pub direction: [f64; 9],
+    /// Set where a gantry-tilted (sheared) series is resampled (`resample_tilt`).
+    pub tilt: Option<Tilt>,
+}
+
+/// How a sheared stack is resampled onto an orthogonal grid: output voxel `(i, j)` of slice `k`
+/// is input pixel `(i + shift[k][0], j + shift[k][1])` of that slice, interpolated (bilinear in
+/// the slice plane: trilinear interpolation at points that lie in the slice planes).
+#[derive(Debug, Clone)]
+pub struct Tilt {
+    /// Per slice, the input column and row (fractional) of output voxel (0, 0).
+    pub shift: Vec<[f64; 2]>,
+    /// Output columns and rows (the input's, grown to hold every shifted slice).
+    pub dims: [u32; 2],
+    /// Input columns and rows.
+    pub input_dims: [u32; 2],
+    /// The largest in-plane offset of a slice from the normal through the first, in mm.
+    pub max_offset_mm: f64,
+    /// The tilt angle in degrees (between the stacking direction and the slice normal).
+    pub angle_deg: f64,
 }
 
 fn fmt3(p: V3) -> String {
@@ -103,7 +122,7 @@ fn fmt3(p: V3) -> String {
 }
 
 /// Sorts, drops exact duplicates, and checks positions (uniform step, no gaps, no tilt).
-pub fn layout(mut files: Vec<FileHeader>) -> Result<Geometry, SourceError> {
+pub fn layout(mut files: Vec<FileHeader>, resample_tilt: bool) -> Result<Geometry, SourceError> {
     let first = files[0].clone();
     let ps = first.pixel_spacing.unwrap_or([1.0, 1.0]);
     // In-plane spacing: PixelSpacing is (row spacing, column spacing) = (y, x).
@@ -122,6 +141,7 @@ pub fn layout(mut files: Vec<FileHeader>) -> Result<Geometry, SourceError> {
             spacing: [sx, sy, sz],
             origin,
             direction,
+            tilt: None,
         });
     }
     if files.iter().all(|f| f.position.is_none()) && files.iter().all(|f| f.path == first.path) {
@@ -138,6 +158,7 @@ pub fn layout(mut files: Vec<FileHeader>) -> Result<Geometry, SourceError> {
             origin: [0.0; 3],
             direction,
             files,
+            tilt: None,
         });
     }
     let o = first.orientation.ok_or_else(|| {
@@ -206,19 +227,23 @@ pub fn layout(mut files: Vec<FileHeader>) -> Result<Geometry, SourceError> {
             origin: pos(&files[0]),
             direction: direction(r, c, n),
             files,
+            tilt: None,
         });
     }
     let p0 = pos(&files[0]);
     let d: Vec<f64> = files.iter().map(|f| dot(sub(pos(f), p0), n)).collect();
     // Gantry tilt / shear: every position must lie on the normal through the first.
+    let mut sheared = false;
     for (f, &di) in files.iter().zip(&d) {
         let off = sub(sub(pos(f), p0), scale(n, di));
         let tol = 1e-3 + 1e-4 * di.abs();
-        if norm(off) > tol {
+        if norm(off) > tol && resample_tilt {
+            sheared = true;
+        } else if norm(off) > tol {
             return Err(SourceError::malformed(
                 &f.path,
                 format!(
-                    "gantry tilt or sheared stack: position {} is {:.4} mm off the slice normal {} through the first slice's position {} ({}); such series cannot be stored on a grid without resampling",
+                    "gantry tilt or sheared stack: position {} is {:.4} mm off the slice normal {} through the first slice's position {} ({}); such series cannot be stored on a grid without resampling (convert --resample-tilt does that)",
                     fmt3(pos(f)),
                     norm(off),
                     fmt3(n),
@@ -269,12 +294,151 @@ pub fn layout(mut files: Vec<FileHeader>) -> Result<Geometry, SourceError> {
         ));
     }
     let sz = d[d.len() - 1] / (d.len() - 1) as f64;
+    let mut origin = p0;
+    let tilt = if sheared {
+        let t = tilt(&files, p0, (r, c, n), (sx, sy), &d)?;
+        // Output voxel (0, 0) of slice 0 is input pixel shift[0] of slice 0.
+        let s0 = t.shift[0];
+        origin = [0, 1, 2].map(|i| p0[i] + s0[0] * sx * r[i] + s0[1] * sy * c[i]);
+        Some(t)
+    } else {
+        None
+    };
     Ok(Geometry {
         spacing: [sx, sy, sz],
-        origin: p0,
+        origin,
         direction: direction(r, c, n),
         files,
+        tilt,
     })
+}
+
+/// The resampling of a sheared stack (see [`Tilt`]). Each slice's position, less its distance
+/// `d` along the normal, leaves an in-plane offset `(u, v)` (in pixels along the row and column
+/// cosines). The output grid spans every slice's shifted footprint: per axis it grows by
+/// `ceil(max − min)` pixels and is anchored, as dcm2niix's tilt correction is, so that the
+/// slice with the largest offset lands on whole output pixels.
+fn tilt(
+    files: &[FileHeader],
+    p0: V3,
+    (r, c, n): (V3, V3, V3),
+    (sx, sy): (f64, f64),
+    d: &[f64],
+) -> Result<Tilt, SourceError> {
+    let first = &files[0];
+    let uv: Vec<[f64; 2]> = files
+        .iter()
+        .zip(d)
+        .map(|(f, &di)| {
+            let off = sub(sub(f.position.unwrap_or_default(), p0), scale(n, di));
+            [dot(off, r) / sx, dot(off, c) / sy]
+        })
+        .collect();
+    let mut grow = [0u32; 2];
+    let mut anchor = [0f64; 2];
+    let input_dims = [first.slice_columns(), first.slice_rows()];
+    for a in 0..2 {
+        let lo = uv.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min);
+        let hi = uv.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max);
+        let range = hi - lo;
+        if range < 1e-6 {
+            anchor[a] = lo;
+            continue;
+        }
+        let g = (range - 1e-6).ceil();
+        if g > 4.0 * input_dims[a] as f64 {
+            return Err(SourceError::malformed(
+                &first.path,
+                format!(
+                    "gantry tilt: the slices are offset by up to {range:.1} pixels in-plane, more than 4× the image size; not resampled"
+                ),
+            ));
+        }
+        grow[a] = g as u32;
+        anchor[a] = hi - g;
+    }
+    let shift = uv
+        .iter()
+        .map(|p| [anchor[0] - p[0], anchor[1] - p[1]])
+        .collect();
+    let max_offset_mm = uv
+        .iter()
+        .map(|p| ((p[0] * sx).powi(2) + (p[1] * sy).powi(2)).sqrt())
+        .fold(0.0, f64::max);
+    let last = files.len() - 1;
+    let stack = sub(files[last].position.unwrap_or_default(), p0);
+    let angle_deg = (dot(stack, n) / norm(stack)).clamp(-1.0, 1.0).acos().to_degrees();
+    Ok(Tilt {
+        shift,
+        dims: [input_dims[0] + grow[0], input_dims[1] + grow[1]],
+        input_dims,
+        max_offset_mm,
+        angle_deg,
+    })
+}
+
+/// Resamples one slice (`input`: `tilt.input_dims` pixels of `vt`, `comps` components) into
+/// `out` (`tilt.dims` pixels) at `shift` (see [`Tilt`]), bilinearly; output pixels whose
+/// sample point lies outside the input slice get `fill`. Integer types are rounded to nearest
+/// and clamped to the type.
+pub fn resample_slice(
+    tilt: &Tilt,
+    shift: [f64; 2],
+    vt: volbrick_source::VoxelType,
+    comps: usize,
+    fill: f64,
+    input: &[u8],
+    out: &mut [u8],
+) {
+    let [w, h] = tilt.input_dims.map(|v| v as usize);
+    let [ow, oh] = tilt.dims.map(|v| v as usize);
+    let vs = vt.size();
+    let get = |x: usize, y: usize, ch: usize| {
+        let at = ((y * w + x) * comps + ch) * vs;
+        vt.read_f64_le(&input[at..at + vs])
+    };
+    let eps = 1e-6;
+    for j in 0..oh {
+        let y = j as f64 + shift[1];
+        for i in 0..ow {
+            let x = i as f64 + shift[0];
+            for ch in 0..comps {
+                let inside = x >= -eps && y >= -eps && x <= (w - 1) as f64 + eps && y <= (h - 1) as f64 + eps;
+                let v = if inside {
+                    let x = x.clamp(0.0, (w - 1) as f64);
+                    let y = y.clamp(0.0, (h - 1) as f64);
+                    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+                    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+                    let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+                    let top = get(x0, y0, ch) * (1.0 - fx) + get(x1, y0, ch) * fx;
+                    let bot = get(x0, y1, ch) * (1.0 - fx) + get(x1, y1, ch) * fx;
+                    top * (1.0 - fy) + bot * fy
+                } else {
+                    fill
+                };
+                let at = ((j * ow + i) * comps + ch) * vs;
+                write_f64_le(vt, v, &mut out[at..at + vs]);
+            }
+        }
+    }
+}
+
+/// Writes `v` as one little-endian `vt` (integers rounded to nearest, clamped).
+fn write_f64_le(vt: volbrick_source::VoxelType, v: f64, o: &mut [u8]) {
+    use volbrick_source::VoxelType as T;
+    let r = v.round();
+    match vt {
+        T::U8 => o[0] = r.clamp(0.0, u8::MAX as f64) as u8,
+        T::I8 => o[0] = r.clamp(i8::MIN as f64, i8::MAX as f64) as i8 as u8,
+        T::U16 => o.copy_from_slice(&(r.clamp(0.0, u16::MAX as f64) as u16).to_le_bytes()),
+        T::I16 => o.copy_from_slice(&(r.clamp(i16::MIN as f64, i16::MAX as f64) as i16).to_le_bytes()),
+        T::U32 => o.copy_from_slice(&(r.clamp(0.0, u32::MAX as f64) as u32).to_le_bytes()),
+        T::I32 => o.copy_from_slice(&(r.clamp(i32::MIN as f64, i32::MAX as f64) as i32).to_le_bytes()),
+        T::U64 => o.copy_from_slice(&(r.max(0.0) as u64).to_le_bytes()),
+        T::I64 => o.copy_from_slice(&(r as i64).to_le_bytes()),
+        T::F32 => o.copy_from_slice(&(v as f32).to_le_bytes()),
+        T::F64 => o.copy_from_slice(&v.to_le_bytes()),
+    }
 }
 
 fn direction(r: V3, c: V3, n: V3) -> [f64; 9] {

@@ -15,6 +15,7 @@
 mod file;
 mod geometry;
 mod lengths;
+mod mosaic;
 mod pixels;
 
 use file::FileHeader;
@@ -35,6 +36,9 @@ pub struct DicomOptions {
     /// Keep patient-identifying attributes (names, IDs, dates, institution, comments, UIDs) in
     /// `Header::metadata`. Off by default.
     pub keep_phi: bool,
+    /// Resample a gantry-tilted (sheared) series onto an orthogonal grid, trilinearly, instead
+    /// of refusing it (`convert --resample-tilt`).
+    pub resample_tilt: bool,
 }
 
 /// One series found by [`scan`].
@@ -198,6 +202,50 @@ fn split_reason(uid: &str, n: usize, k: usize, key: &PartKey, main_key: &PartKey
     )
 }
 
+/// The files of one part, one volume per mosaic file: a Siemens mosaic series (fMRI, DTI) is
+/// a time series of volumes, one per file, in InstanceNumber order (then path). Any other part
+/// is returned as it is.
+fn mosaic_volumes<T>(
+    mut files: Vec<T>,
+    is_mosaic: impl Fn(&T) -> bool,
+    instance: impl Fn(&T) -> Option<i64>,
+    path: impl Fn(&T) -> &Path,
+) -> Vec<Vec<T>> {
+    if files.len() < 2 || !files.iter().all(&is_mosaic) {
+        return vec![files];
+    }
+    files.sort_by(|a, b| {
+        instance(a)
+            .cmp(&instance(b))
+            .then_with(|| path(a).cmp(path(b)))
+    });
+    files.into_iter().map(|f| vec![f]).collect()
+}
+
+/// The `id` of the `k`-th (from 0) series made of one SeriesInstanceUID.
+fn part_id(uid: &str, k: usize) -> String {
+    if k == 0 {
+        uid.to_string()
+    } else {
+        format!("{uid}#{}", k + 1)
+    }
+}
+
+/// The split reason of volume `v` of `nv` of a mosaic series, added to that of its part.
+fn volume_reason(part: Option<String>, v: usize, nv: usize) -> Option<String> {
+    if nv < 2 {
+        return part;
+    }
+    let r = format!(
+        "volume {} of {nv} of a Siemens mosaic series (one file per volume, in InstanceNumber order)",
+        v + 1
+    );
+    Some(match part {
+        Some(p) => format!("{p}; {r}"),
+        None => r,
+    })
+}
+
 /// Groups by SeriesInstanceUID, then by orientation and Rows/Columns; sorts each group.
 fn group(headers: Vec<FileHeader>) -> Vec<Group> {
     let mut by_uid: BTreeMap<String, Vec<FileHeader>> = BTreeMap::new();
@@ -213,19 +261,20 @@ fn group(headers: Vec<FileHeader>) -> Vec<Group> {
         );
         let n = parts.len();
         let main_key = parts[0].0.clone();
-        for (k, (key, mut files)) in parts.into_iter().enumerate() {
-            geometry::sort_files(&mut files);
-            let id = if n == 1 || k == 0 {
-                uid.clone()
-            } else {
-                format!("{uid}#{}", k + 1)
-            };
-            let split_reason = (n > 1).then(|| split_reason(&uid, n, k, &key, &main_key));
-            out.push(Group {
-                id,
-                files,
-                split_reason,
-            });
+        let mut emitted = 0;
+        for (k, (key, files)) in parts.into_iter().enumerate() {
+            let vols = mosaic_volumes(files, |h| h.mosaic.is_some(), |h| h.instance, |h| &h.path);
+            let nv = vols.len();
+            for (v, mut files) in vols.into_iter().enumerate() {
+                geometry::sort_files(&mut files);
+                let split_reason = (n > 1).then(|| split_reason(&uid, n, k, &key, &main_key));
+                out.push(Group {
+                    id: part_id(&uid, emitted),
+                    files,
+                    split_reason: volume_reason(split_reason, v, nv),
+                });
+                emitted += 1;
+            }
         }
     }
     out
@@ -240,7 +289,7 @@ fn info(g: &Group) -> SeriesInfo {
         .filter(|f| f.sop_instance_uid.is_empty() || seen.insert(f.sop_instance_uid.clone()))
         .count() as u64;
     let slices = if g.files.len() == 1 {
-        h.frames as u64
+        h.slices_in_file() as u64
     } else {
         distinct
     };
@@ -250,8 +299,8 @@ fn info(g: &Group) -> SeriesInfo {
         description: h.description.clone(),
         modality: h.modality.clone(),
         slices,
-        dims: [h.columns as u64, h.rows as u64, slices],
-        components: h.samples as u32,
+        dims: [h.slice_columns() as u64, h.slice_rows() as u64, slices],
+        components: h.out_components() as u32,
         series_number: h.series_number.clone(),
         image_type: h
             .public
@@ -287,6 +336,8 @@ struct Slim {
     position: Option<[f64; 3]>,
     /// 64-bit hash of SOPInstanceUID (`None` where it is empty), to count copies once.
     sop: Option<u64>,
+    /// InstanceNumber (orders the volumes of a mosaic series).
+    instance: Option<i64>,
     /// Index into the scanner's facts.
     facts: u32,
 }
@@ -302,7 +353,10 @@ struct Facts {
     rows: u32,
     columns: u32,
     samples: u16,
-    frames: u32,
+    slice_rows: u32,
+    slice_columns: u32,
+    slices_in_file: u32,
+    mosaic: bool,
     orientation: Option<[f64; 6]>,
 }
 
@@ -320,8 +374,11 @@ impl Facts {
                 .unwrap_or_default(),
             rows: h.rows,
             columns: h.columns,
-            samples: h.samples,
-            frames: h.frames,
+            samples: h.out_components(),
+            slice_rows: h.slice_rows(),
+            slice_columns: h.slice_columns(),
+            slices_in_file: h.slices_in_file(),
+            mosaic: h.mosaic.is_some(),
             orientation: h.orientation,
         }
     }
@@ -361,6 +418,7 @@ impl SeriesScanner {
                                 path: h.path,
                                 position: h.position,
                                 sop,
+                                instance: h.instance,
                                 facts: 0,
                             },
                             facts,
@@ -414,7 +472,20 @@ impl SeriesScanner {
             );
             let n = parts.len();
             let main_key = parts[0].0.clone();
-            for (k, (key, mut fs)) in parts.into_iter().enumerate() {
+            let mut emitted = 0;
+            let vols = parts.into_iter().enumerate().flat_map(|(k, (key, fs))| {
+                let vs = mosaic_volumes(
+                    fs,
+                    |f| facts[f.facts as usize].mosaic,
+                    |f| f.instance,
+                    |f| &f.path,
+                );
+                let nv = vs.len();
+                vs.into_iter()
+                    .enumerate()
+                    .map(move |(v, fs)| (k, key.clone(), v, nv, fs))
+            });
+            for (k, key, v, nv, mut fs) in vols.collect::<Vec<_>>() {
                 // The same order as geometry::sort_files.
                 let normal = facts[fs[0].facts as usize]
                     .orientation
@@ -427,12 +498,13 @@ impl SeriesScanner {
                     }),
                     _ => fs.sort_by(|a, b| a.path.cmp(&b.path)),
                 }
-                let id = if n == 1 || k == 0 {
-                    uid.to_string()
-                } else {
-                    format!("{uid}#{}", k + 1)
-                };
-                let split_reason = (n > 1).then(|| split_reason(uid, n, k, &key, &main_key));
+                let id = part_id(uid, emitted);
+                emitted += 1;
+                let split_reason = volume_reason(
+                    (n > 1).then(|| split_reason(uid, n, k, &key, &main_key)),
+                    v,
+                    nv,
+                );
                 let h = &facts[fs[0].facts as usize];
                 let mut seen = std::collections::HashSet::new();
                 let distinct = fs
@@ -440,7 +512,7 @@ impl SeriesScanner {
                     .filter(|f| f.sop.is_none_or(|s| seen.insert(s)))
                     .count() as u64;
                 let slices = if fs.len() == 1 {
-                    h.frames as u64
+                    h.slices_in_file as u64
                 } else {
                     distinct
                 };
@@ -450,7 +522,7 @@ impl SeriesScanner {
                     description: h.description.clone(),
                     modality: h.modality.clone(),
                     slices,
-                    dims: [h.columns as u64, h.rows as u64, slices],
+                    dims: [h.slice_columns as u64, h.slice_rows as u64, slices],
                     components: h.samples as u32,
                     series_number: h.series_number.clone(),
                     image_type: h.image_type.clone(),
@@ -494,8 +566,12 @@ pub struct DicomSource {
     header: Header,
     slices: Vec<Slice>,
     series: SeriesInfo,
-    /// All slices are frames of one file.
+    /// All slices are frames (or mosaic tiles) of one file.
     multiframe: bool,
+    /// Set where a gantry-tilted series is resampled.
+    tilt: Option<geometry::Tilt>,
+    /// The value outside a resampled slice's footprint.
+    fill: f64,
 }
 
 impl DicomSource {
@@ -555,7 +631,8 @@ fn build(
             && f.bits_allocated == first.bits_allocated
             && f.bits_stored == first.bits_stored
             && f.signed == first.signed
-            && f.photometric == first.photometric;
+            && f.photometric == first.photometric
+            && f.palette == first.palette;
         if !same {
             return Err(SourceError::field(
                 &f.path,
@@ -576,7 +653,7 @@ fn build(
                 ),
             ));
         }
-        if f.frames != 1 && files.len() > 1 {
+        if f.slices_in_file() != 1 && files.len() > 1 {
             return Err(SourceError::unsupported(
                 &f.path,
                 format!(
@@ -588,8 +665,8 @@ fn build(
         pixels::check_decodable(&f.path, &f.transfer_syntax, f.bits_allocated)?;
     }
     check_pixel_format(&first)?;
-    let multiframe = files.len() == 1 && first.frames > 1;
-    if multiframe {
+    let multiframe = files.len() == 1 && first.slices_in_file() > 1;
+    if multiframe && first.mosaic.is_none() {
         // Every frame takes bytes of the file: a NumberOfFrames beyond that is a lie, caught
         // before one header per frame is made.
         let len = std::fs::metadata(&first.path)
@@ -611,7 +688,9 @@ fn build(
             ));
         }
     }
-    let files = if multiframe {
+    let files = if multiframe && first.mosaic.is_some() {
+        mosaic::expand(first.clone())?
+    } else if multiframe {
         // Bounded by the file: frames × frame bytes must be in it (checked when reading), and
         // the header limits below are checked before any voxel buffer exists.
         volbrick_source::limits::check_volume(
@@ -623,11 +702,12 @@ fn build(
     } else {
         files
     };
-    let geo = geometry::layout(files)?;
+    let geo = geometry::layout(files, opts.resample_tilt)?;
     let files = geo.files;
+    let tilt = geo.tilt;
 
     // Output type: the narrowest type that holds every rescaled value exactly.
-    let components = first.samples as u32;
+    let components = first.out_components() as u32;
     let bits = first.bits_stored as u32;
     let (lo, hi) = if first.signed {
         (-(1i64 << (bits - 1)), (1i64 << (bits - 1)) - 1)
@@ -654,7 +734,13 @@ fn build(
         .iter()
         .all(|r| r.slope == resc[0].slope && r.intercept == resc[0].intercept);
     let integral = |v: f64| v.fract() == 0.0 && v.abs() < (1u64 << 53) as f64;
-    let voxel_type = if uniform && integral(resc[0].slope) && integral(resc[0].intercept) {
+    let voxel_type = if let Some(p) = &first.palette {
+        if p.bits == 8 {
+            VoxelType::U8
+        } else {
+            VoxelType::U16
+        }
+    } else if uniform && integral(resc[0].slope) && integral(resc[0].intercept) {
         let (s, c) = (resc[0].slope as i128, resc[0].intercept as i128);
         let a = lo as i128 * s + c;
         let b = hi as i128 * s + c;
@@ -670,8 +756,11 @@ fn build(
         VoxelType::F64
     };
 
+    let [cols, rows] = tilt
+        .as_ref()
+        .map_or([first.slice_columns(), first.slice_rows()], |t| t.dims);
     let mut header = Header::new(
-        [first.columns as u64, first.rows as u64, files.len() as u64],
+        [cols as u64, rows as u64, files.len() as u64],
         voxel_type,
         components,
     );
@@ -697,6 +786,25 @@ fn build(
         md.insert("dicom.rescale_slope".into(), "varies by slice".into());
         md.insert("dicom.rescale_intercept".into(), "varies by slice".into());
     }
+    // Outside a resampled slice's footprint: the lowest value the stored bits can give.
+    let fill = {
+        let (s, c) = (resc[0].slope, resc[0].intercept);
+        (lo as f64 * s + c).min(hi as f64 * s + c)
+    };
+    if let Some(t) = &tilt {
+        md.insert(
+            "volbrick.resampled".into(),
+            format!(
+                "gantry tilt {:.3} degrees: slices resampled onto an orthogonal grid by trilinear interpolation (bilinear within each slice plane), shifted by up to {:.3} mm; {}x{} pixels grown to {}x{}; outside the acquired field: {fill}",
+                t.angle_deg,
+                t.max_offset_mm,
+                t.input_dims[0],
+                t.input_dims[1],
+                t.dims[0],
+                t.dims[1]
+            ),
+        );
+    }
     header.metadata = md;
     header.validate(&first.path)?;
     let _ = path;
@@ -714,6 +822,8 @@ fn build(
         slices,
         series,
         multiframe,
+        tilt,
+        fill,
     })
 }
 
@@ -752,11 +862,12 @@ fn check_pixel_format(f: &FileHeader) -> Result<(), SourceError> {
     match (f.samples, f.photometric.as_str()) {
         (1, "MONOCHROME1" | "MONOCHROME2") => {}
         (3, "RGB") => {}
+        (1, "PALETTE COLOR") if f.palette.is_some() => {}
         (3, pi) if pi.starts_with("YBR") && !pixels::is_native(&f.transfer_syntax) => {}
         (s, pi) => {
             return Err(SourceError::unsupported(
                 p,
-                format!("SamplesPerPixel {s} with PhotometricInterpretation `{pi}` (MONOCHROME1/2 and RGB are supported)"),
+                format!("SamplesPerPixel {s} with PhotometricInterpretation `{pi}` (MONOCHROME1/2, PALETTE COLOR and RGB are supported)"),
             ))
         }
     }
@@ -780,7 +891,42 @@ impl VolumeSource for DicomSource {
         if z.is_empty() {
             return Ok(());
         }
+        let Some(tilt) = &self.tilt else {
+            let sb = self.header.slice_bytes() as usize;
+            return self.decode(z, sb, buf);
+        };
+        let vt = self.header.voxel_type;
+        let comps = self.header.components as usize;
+        let [w, h] = tilt.input_dims;
+        let in_sb = w as usize * h as usize * comps * vt.size();
+        let mut tmp = vec![0u8; in_sb * (z.end - z.start) as usize];
+        self.decode(z.clone(), in_sb, &mut tmp)?;
+        let tilt = self.tilt.as_ref().expect("checked above");
+        let fill = self.fill;
         let sb = self.header.slice_bytes() as usize;
+        buf.par_chunks_mut(sb)
+            .zip(tmp.par_chunks(in_sb))
+            .enumerate()
+            .for_each(|(k, (out, input))| {
+                let shift = tilt.shift[z.start as usize + k];
+                geometry::resample_slice(tilt, shift, vt, comps, fill, input, out);
+            });
+        Ok(())
+    }
+
+    fn format_name(&self) -> &'static str {
+        "dicom"
+    }
+    fn input_files(&self) -> Vec<PathBuf> {
+        let mut v = self.series.files.clone();
+        v.dedup();
+        v
+    }
+}
+
+impl DicomSource {
+    /// Decodes slices `z` as stored (before any tilt resampling), `sb` bytes each, into `buf`.
+    fn decode(&mut self, z: Range<u64>, sb: usize, buf: &mut [u8]) -> Result<(), SourceError> {
         let vt = self.header.voxel_type;
         let slices = &self.slices[z.start as usize..z.end as usize];
         if !self.multiframe {
@@ -811,15 +957,6 @@ impl VolumeSource for DicomSource {
                     pixels::convert(&s.header, &raw, codec, vt, s.rescale, out)
                 }),
         }
-    }
-
-    fn format_name(&self) -> &'static str {
-        "dicom"
-    }
-    fn input_files(&self) -> Vec<PathBuf> {
-        let mut v = self.series.files.clone();
-        v.dedup();
-        v
     }
 }
 

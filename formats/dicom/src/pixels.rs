@@ -70,7 +70,7 @@ pub fn check_decodable(path: &Path, ts: &str, bits_allocated: u16) -> Result<(),
         Some(t) => Err(SourceError::unsupported(
             path,
             format!(
-                "transfer syntax {ts} ({}): no pure-Rust decoder is built in (JPEG-LS needs CharLS, which needs cmake)",
+                "transfer syntax {ts} ({}): no decoder for it is built in",
                 t.name()
             ),
         )),
@@ -342,8 +342,17 @@ pub fn convert(
     out: &mut [u8],
 ) -> Result<(), SourceError> {
     let bps = bytes_per_sample(fh);
+    let tile;
+    let raw = match &fh.mosaic {
+        Some(m) if raw.len() as u64 == frame_bytes(fh) => {
+            tile = crate::mosaic::crop(m, fh.columns, bps * fh.samples as usize, raw);
+            &tile[..]
+        }
+        _ => raw,
+    };
     let n = raw.len() / bps;
-    if out.len() != n * out_type.size() {
+    let comps = fh.out_components() as usize / fh.samples.max(1) as usize;
+    if out.len() != n * comps * out_type.size() {
         return Err(SourceError::malformed(
             &fh.path,
             format!(
@@ -384,6 +393,20 @@ pub fn convert(
             .map(|b| fix(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64))
             .collect(),
     };
+    // PALETTE COLOR: each stored value becomes its red, green and blue entries.
+    if let Some(p) = &fh.palette {
+        for (o, &v) in out.chunks_exact_mut(3 * out_type.size()).zip(&vals) {
+            let rgb = p.rgb(v);
+            if out_type == VoxelType::U8 {
+                o.copy_from_slice(&rgb.map(|x| x as u8));
+            } else {
+                for (c, x) in rgb.iter().enumerate() {
+                    o[2 * c..2 * c + 2].copy_from_slice(&x.to_le_bytes());
+                }
+            }
+        }
+        return Ok(());
+    }
     // Stage 2: rescale into the output type.
     let os = out_type.size();
     let outs = out.chunks_exact_mut(os);
@@ -416,9 +439,16 @@ pub fn convert(
     Ok(())
 }
 
-/// Decodes the stored samples of two files and says whether they are identical.
+/// Decodes the stored samples of two slices and says whether they are identical.
 pub fn same_pixels(a: &FileHeader, b: &FileHeader) -> Result<bool, SourceError> {
-    Ok(stored_samples(a)?.0 == stored_samples(b)?.0)
+    let samples = |f: &FileHeader| -> Result<Vec<u8>, SourceError> {
+        let raw = stored_samples(f)?.0;
+        Ok(match &f.mosaic {
+            Some(m) => crate::mosaic::crop(m, f.columns, bytes_per_sample(f) * f.samples as usize, &raw),
+            None => raw,
+        })
+    };
+    Ok(samples(a)? == samples(b)?)
 }
 
 /// The narrowest integer type holding `lo..=hi`, if any.

@@ -47,6 +47,7 @@ fn opts(case: &Value) -> DicomOptions {
     DicomOptions {
         series: case["series"].as_str().map(String::from),
         keep_phi: false,
+        ..Default::default()
     }
 }
 
@@ -217,6 +218,7 @@ fn scan_lists_both_series_from_headers() {
         &DicomOptions {
             series: Some(s[1].id.clone()),
             keep_phi: false,
+            ..Default::default()
         },
     )
     .unwrap();
@@ -227,6 +229,7 @@ fn scan_lists_both_series_from_headers() {
         &DicomOptions {
             series: Some("1.2.3".into()),
             keep_phi: false,
+            ..Default::default()
         },
     )
     .unwrap_err()
@@ -274,6 +277,7 @@ fn metadata_has_no_phi_by_default() {
         &DicomOptions {
             series: None,
             keep_phi: true,
+            ..Default::default()
         },
     )
     .unwrap();
@@ -416,6 +420,7 @@ fn one_uid_with_two_sizes_is_split() {
         &DicomOptions {
             series: Some(s[1].id.clone()),
             keep_phi: false,
+            ..Default::default()
         },
     )
     .unwrap();
