@@ -718,3 +718,29 @@ pub fn read_header(path: &Path) -> Result<Option<FileHeader>, SourceError> {
         phi,
     }))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Palette;
+
+    #[test]
+    fn palette_clamps_below_the_first_and_past_the_last_entry() {
+        let p = Palette {
+            first: 100,
+            bits: 8,
+            lut: [vec![1, 2, 3], vec![4, 5, 6], vec![7, 8, 9]],
+        };
+        assert_eq!(p.rgb(0), [1, 4, 7]);
+        assert_eq!(p.rgb(100), [1, 4, 7]);
+        assert_eq!(p.rgb(101), [2, 5, 8]);
+        assert_eq!(p.rgb(102), [3, 6, 9]);
+        assert_eq!(p.rgb(60000), [3, 6, 9]);
+        let neg = Palette {
+            first: -2,
+            bits: 16,
+            lut: [vec![10, 20], vec![0, 0], vec![0, 0]],
+        };
+        assert_eq!(neg.rgb(-2)[0], 10);
+        assert_eq!(neg.rgb(-1)[0], 20);
+    }
+}
