@@ -44,8 +44,18 @@ fn reference(name: &str) -> (Value, Vec<f64>) {
 }
 
 fn close(a: &Value, b: &Value, tol: f64, what: &str) {
-    let a: Vec<f64> = a.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-    let b: Vec<f64> = b.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let a: Vec<f64> = a
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let b: Vec<f64> = b
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
     assert_eq!(a.len(), b.len(), "{what}");
     for (x, y) in a.iter().zip(&b) {
         assert!((x - y).abs() <= tol, "{what}: {a:?} vs reference {b:?}");
@@ -66,9 +76,19 @@ fn check(name: &str, input: &Path, extra: &[&str], dir: &Path) -> Value {
     let (r, want) = reference(name);
     assert_eq!(j["dims"], r["dims"], "{name}: dims");
     assert_eq!(j["components"], r["components"], "{name}: components");
-    close(&j["spacing"], &r["spacing"], 1e-4, &format!("{name} spacing"));
+    close(
+        &j["spacing"],
+        &r["spacing"],
+        1e-4,
+        &format!("{name} spacing"),
+    );
     close(&j["origin"], &r["origin"], 1e-4, &format!("{name} origin"));
-    close(&j["direction"], &r["direction"], 1e-4, &format!("{name} direction"));
+    close(
+        &j["direction"],
+        &r["direction"],
+        1e-4,
+        &format!("{name} direction"),
+    );
     let t = j["voxel_type"].as_str().unwrap().to_string();
     let got: Vec<f64> = decode(&t, &std::fs::read(&raw).unwrap())
         .iter()
@@ -80,7 +100,10 @@ fn check(name: &str, input: &Path, extra: &[&str], dir: &Path) -> Value {
     assert_eq!(got.len(), want.len(), "{name}: voxel count");
     let tol = r["tolerance"].as_f64().unwrap();
     for (i, (a, b)) in got.iter().zip(&want).enumerate() {
-        assert!(b.is_nan() || (a - b).abs() <= tol, "{name}: voxel {i}: {a} vs {b}");
+        assert!(
+            b.is_nan() || (a - b).abs() <= tol,
+            "{name}: voxel {i}: {a} vs {b}"
+        );
     }
     j
 }
@@ -97,7 +120,7 @@ fn mosaic_volume_converts_like_dcm2niix() {
         s(&dir.path().join("x.vbk")),
         "-q",
     ]);
-    assert_eq!(o.status.code(), Some(2), "two volumes: a usage error");
+    assert_eq!(o.status.code(), Some(1), "two volumes: one must be picked");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("volume 2 of 2") || err.contains("#2"), "{err}");
     let cases: Value =
@@ -119,10 +142,19 @@ fn mosaic_volume_converts_like_dcm2niix() {
 fn tilted_ct_resamples_only_when_asked() {
     let dir = tempfile::tempdir().unwrap();
     let tilt = scanner().join("tilt");
-    let o = volbrick(&["convert", s(&tilt), "-o", s(&dir.path().join("x.vbk")), "-q"]);
+    let o = volbrick(&[
+        "convert",
+        s(&tilt),
+        "-o",
+        s(&dir.path().join("x.vbk")),
+        "-q",
+    ]);
     assert_ne!(o.status.code(), Some(0));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("gantry tilt") && err.contains("--resample-tilt"), "{err}");
+    assert!(
+        err.contains("gantry tilt") && err.contains("--resample-tilt"),
+        "{err}"
+    );
     let j = check("tilt", &tilt, &["--resample-tilt"], dir.path());
     let p = j.to_string();
     assert!(p.contains("trilinear"), "the resampling is stated: {p}");
@@ -131,9 +163,29 @@ fn tilted_ct_resamples_only_when_asked() {
 #[test]
 fn palette_color_and_jpegls_convert_to_the_reference_voxels() {
     let dir = tempfile::tempdir().unwrap();
-    let j = check("palette_series", &scanner().join("palette_series"), &[], dir.path());
+    let j = check(
+        "palette_series",
+        &scanner().join("palette_series"),
+        &[],
+        dir.path(),
+    );
     assert_eq!(j["voxel_type"], "u16");
-    check("palette16_lut8", &scanner().join("palette16_lut8.dcm"), &[], dir.path());
-    check("jpegls_ct_near2", &scanner().join("jpegls/ct_near2.dcm"), &[], dir.path());
-    check("jpegls_mr_lossless", &scanner().join("jpegls/mr_lossless.dcm"), &[], dir.path());
+    check(
+        "palette16_lut8",
+        &scanner().join("palette16_lut8.dcm"),
+        &[],
+        dir.path(),
+    );
+    check(
+        "jpegls_ct_near2",
+        &scanner().join("jpegls/ct_near2.dcm"),
+        &[],
+        dir.path(),
+    );
+    check(
+        "jpegls_mr_lossless",
+        &scanner().join("jpegls/mr_lossless.dcm"),
+        &[],
+        dir.path(),
+    );
 }

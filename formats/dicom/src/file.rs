@@ -138,7 +138,10 @@ impl Palette {
 fn palette(path: &Path, obj: &InMemDicomObject) -> Result<Palette, SourceError> {
     const DESC: [(Tag, &str); 3] = [
         (Tag(0x0028, 0x1101), "RedPaletteColorLookupTableDescriptor"),
-        (Tag(0x0028, 0x1102), "GreenPaletteColorLookupTableDescriptor"),
+        (
+            Tag(0x0028, 0x1102),
+            "GreenPaletteColorLookupTableDescriptor",
+        ),
         (Tag(0x0028, 0x1103), "BluePaletteColorLookupTableDescriptor"),
     ];
     const DATA: [(Tag, &str); 3] = [
@@ -157,9 +160,10 @@ fn palette(path: &Path, obj: &InMemDicomObject) -> Result<Palette, SourceError> 
         let e = obj
             .get(tag)
             .ok_or_else(|| SourceError::field(path, name, "missing (PALETTE COLOR needs it)"))?;
-        let v = e.value().to_multi_int::<i64>().map_err(|err| {
-            SourceError::field(path, name, format!("not three numbers: {err}"))
-        })?;
+        let v = e
+            .value()
+            .to_multi_int::<i64>()
+            .map_err(|err| SourceError::field(path, name, format!("not three numbers: {err}")))?;
         if v.len() != 3 {
             return Err(SourceError::field(
                 path,
@@ -184,13 +188,7 @@ fn palette(path: &Path, obj: &InMemDicomObject) -> Result<Palette, SourceError> 
         0 => 65536usize,
         n if (1..=65535).contains(&n) => n as usize,
         n if (-32768..0).contains(&n) => (n + 65536) as usize,
-        n => {
-            return Err(SourceError::field(
-                path,
-                DESC[0].1,
-                format!("{n} entries"),
-            ))
-        }
+        n => return Err(SourceError::field(path, DESC[0].1, format!("{n} entries"))),
     };
     let first = desc[0][1];
     let bits = match desc[0][2] {
@@ -254,7 +252,9 @@ impl FileHeader {
     }
     /// Columns of one output slice (a mosaic's tile columns, else Columns).
     pub fn slice_columns(&self) -> u32 {
-        self.mosaic.as_ref().map_or(self.columns, |m| m.tile_columns)
+        self.mosaic
+            .as_ref()
+            .map_or(self.columns, |m| m.tile_columns)
     }
     /// Slices this file holds: the tiles of a mosaic, else NumberOfFrames.
     pub fn slices_in_file(&self) -> u32 {

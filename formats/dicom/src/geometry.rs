@@ -367,7 +367,10 @@ fn tilt(
         .fold(0.0, f64::max);
     let last = files.len() - 1;
     let stack = sub(files[last].position.unwrap_or_default(), p0);
-    let angle_deg = (dot(stack, n) / norm(stack)).clamp(-1.0, 1.0).acos().to_degrees();
+    let angle_deg = (dot(stack, n) / norm(stack))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees();
     Ok(Tilt {
         shift,
         dims: [input_dims[0] + grow[0], input_dims[1] + grow[1]],
@@ -403,7 +406,10 @@ pub fn resample_slice(
         for i in 0..ow {
             let x = i as f64 + shift[0];
             for ch in 0..comps {
-                let inside = x >= -eps && y >= -eps && x <= (w - 1) as f64 + eps && y <= (h - 1) as f64 + eps;
+                let inside = x >= -eps
+                    && y >= -eps
+                    && x <= (w - 1) as f64 + eps
+                    && y <= (h - 1) as f64 + eps;
                 let v = if inside {
                     let x = x.clamp(0.0, (w - 1) as f64);
                     let y = y.clamp(0.0, (h - 1) as f64);
@@ -431,9 +437,13 @@ fn write_f64_le(vt: volbrick_source::VoxelType, v: f64, o: &mut [u8]) {
         T::U8 => o[0] = r.clamp(0.0, u8::MAX as f64) as u8,
         T::I8 => o[0] = r.clamp(i8::MIN as f64, i8::MAX as f64) as i8 as u8,
         T::U16 => o.copy_from_slice(&(r.clamp(0.0, u16::MAX as f64) as u16).to_le_bytes()),
-        T::I16 => o.copy_from_slice(&(r.clamp(i16::MIN as f64, i16::MAX as f64) as i16).to_le_bytes()),
+        T::I16 => {
+            o.copy_from_slice(&(r.clamp(i16::MIN as f64, i16::MAX as f64) as i16).to_le_bytes())
+        }
         T::U32 => o.copy_from_slice(&(r.clamp(0.0, u32::MAX as f64) as u32).to_le_bytes()),
-        T::I32 => o.copy_from_slice(&(r.clamp(i32::MIN as f64, i32::MAX as f64) as i32).to_le_bytes()),
+        T::I32 => {
+            o.copy_from_slice(&(r.clamp(i32::MIN as f64, i32::MAX as f64) as i32).to_le_bytes())
+        }
         T::U64 => o.copy_from_slice(&(r.max(0.0) as u64).to_le_bytes()),
         T::I64 => o.copy_from_slice(&(r as i64).to_le_bytes()),
         T::F32 => o.copy_from_slice(&(v as f32).to_le_bytes()),

@@ -77,7 +77,10 @@ pub fn csa_items(b: &[u8], name: &str) -> Option<Vec<String>> {
             };
             let v = b.get(p..p.checked_add(len)?)?;
             let s = String::from_utf8_lossy(v);
-            items.push(s.trim_matches(|c: char| c == '\0' || c.is_whitespace()).to_string());
+            items.push(
+                s.trim_matches(|c: char| c == '\0' || c.is_whitespace())
+                    .to_string(),
+            );
             p += len.div_ceil(4) * 4;
         }
         if tag_name == name {

@@ -444,7 +444,9 @@ pub fn same_pixels(a: &FileHeader, b: &FileHeader) -> Result<bool, SourceError> 
     let samples = |f: &FileHeader| -> Result<Vec<u8>, SourceError> {
         let raw = stored_samples(f)?.0;
         Ok(match &f.mosaic {
-            Some(m) => crate::mosaic::crop(m, f.columns, bytes_per_sample(f) * f.samples as usize, &raw),
+            Some(m) => {
+                crate::mosaic::crop(m, f.columns, bytes_per_sample(f) * f.samples as usize, &raw)
+            }
             None => raw,
         })
     };
