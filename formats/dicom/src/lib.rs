@@ -472,7 +472,6 @@ impl SeriesScanner {
             );
             let n = parts.len();
             let main_key = parts[0].0.clone();
-            let mut emitted = 0;
             let vols = parts.into_iter().enumerate().flat_map(|(k, (key, fs))| {
                 let vs = mosaic_volumes(
                     fs,
@@ -485,7 +484,8 @@ impl SeriesScanner {
                     .enumerate()
                     .map(move |(v, fs)| (k, key.clone(), v, nv, fs))
             });
-            for (k, key, v, nv, mut fs) in vols.collect::<Vec<_>>() {
+            let vols: Vec<_> = vols.collect();
+            for (emitted, (k, key, v, nv, mut fs)) in vols.into_iter().enumerate() {
                 // The same order as geometry::sort_files.
                 let normal = facts[fs[0].facts as usize]
                     .orientation
@@ -499,7 +499,6 @@ impl SeriesScanner {
                     _ => fs.sort_by(|a, b| a.path.cmp(&b.path)),
                 }
                 let id = part_id(uid, emitted);
-                emitted += 1;
                 let split_reason = volume_reason(
                     (n > 1).then(|| split_reason(uid, n, k, &key, &main_key)),
                     v,
