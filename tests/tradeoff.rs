@@ -215,3 +215,44 @@ fn bad_knobs_are_usage_errors_naming_the_knob() {
         assert!(err.contains(word), "{args:?}: {err}");
     }
 }
+
+/// The `preintegrate` knob: on the sphere's 2-voxel shell a TF peak 20 values wide (of 180) is
+/// crossed in one step at half a sample per voxel; pre-integration brings the error against the
+/// converged image far down.
+#[test]
+fn preintegrate_knob_lowers_the_error_of_a_thin_peak() {
+    let d = tempfile::tempdir().unwrap();
+    let vbk = sphere(d.path(), 16);
+    let j = json(&[
+        "tradeoff",
+        s(&vbk),
+        "--knob",
+        "preintegrate=off,on",
+        "--runs",
+        "1",
+        "--json",
+        "--quiet",
+        "--lod",
+        "0",
+        "--size",
+        "48x48",
+        "--sampling-rate",
+        "0.5",
+        "--tf-point",
+        "0:1,1,1:0",
+        "--tf-point",
+        "100:1,1,1:0",
+        "--tf-point",
+        "110:1,1,1:0.5",
+        "--tf-point",
+        "120:1,1,1:0",
+        "--tf-point",
+        "255:1,1,1:0",
+    ]);
+    let rows = j["rows"].as_array().unwrap();
+    let (off, on) = (
+        rmse_of(rows, "preintegrate", "off"),
+        rmse_of(rows, "preintegrate", "on"),
+    );
+    assert!(on * 3.0 < off, "pre-integrated {on}, plain {off}");
+}

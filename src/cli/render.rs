@@ -34,6 +34,10 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
             )));
         }
     }
+    if let Some(dir) = &a.progressive {
+        check_progressive_dir(dir, a.force)
+            .map_err(|m| super::failed(format!("volbrick render: --progressive {m}")))?;
+    }
     // anything but a container is converted to one held in memory first
     let prepared = match a.prepare_input() {
         Ok(p) => p,
@@ -62,6 +66,9 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
                 c.predicted
             );
         }
+    }
+    if let Some(dir) = &a.progressive {
+        return progressive(a, &prepared, &scene, dir);
     }
     let result = volbrick::render::args::render_frames(
         &prepared,
@@ -108,6 +115,99 @@ pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
         for (level, g, m) in &skipped {
             errln!("  level {level} brick [{},{},{}]: {m}", g[0], g[1], g[2]);
         }
+    }
+    Ok(0)
+}
+
+/// An output folder for `--progressive`: created when missing; an existing one must be an
+/// empty folder unless `force`.
+fn check_progressive_dir(dir: &std::path::Path, force: bool) -> Result<(), String> {
+    match std::fs::read_dir(dir) {
+        Ok(mut entries) => {
+            if entries.next().is_some() && !force {
+                return Err(format!(
+                    "{} exists and is not empty (--force writes into it)",
+                    dir.display()
+                ));
+            }
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => std::fs::create_dir_all(dir)
+            .map_err(|e| format!("{}: cannot create the folder: {e}", dir.display())),
+        Err(_) if dir.exists() => Err(format!("{} is not a folder", dir.display())),
+        Err(e) => Err(format!("{}: {e}", dir.display())),
+    }
+}
+
+/// `render --progressive DIR`: the subframes into DIR, the final one also to -o, the log on
+/// stdout.
+fn progressive(
+    a: &RenderArgs,
+    prepared: &volbrick::render::args::Prepared,
+    scene: &volbrick::render::scene::Scene,
+    dir: &std::path::Path,
+) -> anyhow::Result<i32> {
+    use volbrick::render::progressive;
+    let ext = a
+        .output
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let n = a.subframes.unwrap_or(progressive::DEFAULT_SUBFRAMES);
+    let name = |i: u32| dir.join(format!("subframe_{i}.{ext}"));
+    let result = volbrick::render::args::with_source(prepared, &a.input, a.skip_corrupt, |src| {
+        progressive::render(src, scene, a.threads, n, |i, film, _| {
+            film.write(&name(i), a.depth, a.force)?;
+            if i + 1 == n {
+                film.write(&a.output, a.depth, a.force)?;
+            }
+            Ok(())
+        })
+    });
+    let (subs, skipped) = match result {
+        Ok(r) => r,
+        Err(e) => return Err(super::failed(format!("volbrick render: {e}"))),
+    };
+    if a.json {
+        let rows: Vec<serde_json::Value> = subs
+            .iter()
+            .map(|s| {
+                serde_json::json!({
+                    "index": s.index,
+                    "file": name(s.index),
+                    "size": s.size,
+                    "level": s.level,
+                    "sampling_rate": s.sampling_rate,
+                    "frame_ms": s.millis,
+                    "rmse_vs_final": s.rmse_vs_final,
+                })
+            })
+            .collect();
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "subframes": rows }))?
+        );
+    } else {
+        for s in &subs {
+            outln!(
+                "subframe {} {} size={}x{} level={} sampling_rate={} ms={} rmse_vs_final={:.4e}",
+                s.index,
+                name(s.index).display(),
+                s.size[0],
+                s.size[1],
+                s.level,
+                s.sampling_rate,
+                s.millis,
+                s.rmse_vs_final
+            );
+        }
+    }
+    if !skipped.is_empty() {
+        errln!(
+            "volbrick render: --skip-corrupt: rendered without {} corrupt brick(s) of {}",
+            skipped.len(),
+            a.input.display()
+        );
     }
     Ok(0)
 }

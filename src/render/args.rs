@@ -84,6 +84,11 @@ pub struct RenderArgs {
     /// Reference distance Δ0 of TF opacities, world units [default: level-0 smallest spacing].
     #[arg(long)]
     pub opacity_unit: Option<f64>,
+    /// dvr: pre-integrated transfer function, on | off: each segment between two samples
+    /// integrates the TF over the values it spans, so thin TF peaks are not missed at low
+    /// sampling rates [default: off].
+    #[arg(long, value_parser = parse_onoff)]
+    pub preintegrate: Option<bool>,
     /// Shading of dvr/tf2d samples: on | off [default: on].
     #[arg(long, value_parser = parse_onoff)]
     pub shading: Option<bool>,
@@ -149,6 +154,10 @@ pub struct RenderArgs {
     /// rate × level diagonal in voxels; deterministic, never wall-clock).
     #[arg(long, value_name = "N")]
     pub budget: Option<f64>,
+    /// dvr: sample every 4th step in cells where the TF can make at most DELTA opacity over
+    /// the cell (a bound on the change to each pixel, docs/render.md) [default: 0 = off].
+    #[arg(long, value_name = "DELTA")]
+    pub adaptive_step: Option<f64>,
     /// Render every brick in view, even those that cannot contribute.
     #[arg(long)]
     pub no_skip: bool,
@@ -183,6 +192,19 @@ pub struct RenderArgs {
     /// an error naming it.
     #[arg(long)]
     pub skip_corrupt: bool,
+    /// Also write a progressive sequence into this folder: subframes from coarse (smaller
+    /// image, lower sampling rate, coarser level) to final (`subframe_0.EXT` …; the last is the
+    /// image -o gets), each with its estimated error on stdout. An existing folder must be
+    /// empty unless --force.
+    #[arg(long, value_name = "OUT_DIR")]
+    pub progressive: Option<PathBuf>,
+    /// Subframes of --progressive, 1 to 8, the last being the final image [default: 4].
+    #[arg(long, value_name = "N", requires = "progressive",
+          value_parser = clap::value_parser!(u32).range(1..=crate::render::progressive::MAX_SUBFRAMES as i64))]
+    pub subframes: Option<u32>,
+    /// With --progressive: the subframe log on stdout as one JSON object.
+    #[arg(long, requires = "progressive")]
+    pub json: bool,
     /// Print per-frame statistics (bricks touched, read, decoded, cache hits, bytes read) to stderr.
     #[arg(long)]
     pub stats: bool,
@@ -335,6 +357,7 @@ pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
         s.tf.points = Some(a.tf_point.clone());
     }
     set!(a.opacity_unit, s.tf.opacity_unit);
+    set!(a.preintegrate, s.tf.preintegrate);
     set!(a.shading, s.shading.enabled);
     if !a.light.is_empty() {
         s.lights = Some(
@@ -367,6 +390,7 @@ pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
     set!(a.lod, s.lod);
     set!(a.lod_bias, s.lod_bias);
     set!(a.early_termination, s.early_termination);
+    set!(a.adaptive_step, s.adaptive_step);
     if a.no_skip {
         s.empty_space_skipping = Some(false);
     }
@@ -516,19 +540,33 @@ pub fn render_frames(
     skip_corrupt: bool,
     each: impl FnMut(u32, Film, Vec<(&'static str, FrameStats)>) -> Result<(), RenderError>,
 ) -> Result<Vec<SkippedBrick>, RenderError> {
+    with_source(container, input, skip_corrupt, |src| {
+        render_source(src, scene, threads, each)
+    })
+    .map(|r| r.1)
+}
+
+/// Runs `f` on the brick source of `container` (`input` names the file in error messages;
+/// `skip_corrupt` as for [`render_frames`]); returns its result and the bricks left out.
+pub fn with_source<R>(
+    container: &Prepared,
+    input: &Path,
+    skip_corrupt: bool,
+    f: impl FnOnce(&dyn crate::render::source::BrickSource) -> Result<R, RenderError>,
+) -> Result<(R, Vec<SkippedBrick>), RenderError> {
     match container {
         Prepared::File(path) => {
             let reader =
                 ContainerReader::open(path).map_err(|e| RenderError::Input(e.with_file(input)))?;
             let src = ContainerSource::new(reader)?.skip_corrupt(skip_corrupt);
-            render_source(&src, scene, threads, each)?;
-            Ok(src.corrupt_bricks())
+            let r = f(&src)?;
+            Ok((r, src.corrupt_bricks()))
         }
         Prepared::Memory(c) => {
             // skipping changes how bricks are held (all f32), so it applies here too
             let src = ContainerSource::new(&**c)?.skip_corrupt(skip_corrupt);
-            render_source(&src, scene, threads, each)?;
-            Ok(src.corrupt_bricks())
+            let r = f(&src)?;
+            Ok((r, src.corrupt_bricks()))
         }
     }
 }

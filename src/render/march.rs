@@ -62,6 +62,7 @@ pub fn march<T: Voxel, K: Kernel<T>>(
     // whether sample k must go through the one-sample tests first (ray start, brick change, or
     // a batch that lay wholly in skipped cells, where a jump may follow)
     let mut head = true;
+    let adaptive = !view.faint.is_empty();
     loop {
         if head {
             // sample k ends the ray, starts a jump or enters a new brick
@@ -118,6 +119,18 @@ pub fn march<T: Voxel, K: Kernel<T>>(
                     i64::MAX / 2
                 };
             }
+            if adaptive && view.is_faint(c) {
+                if let Some(cb) = cur.as_ref() {
+                    match super::adaptive::long_batch(kern, &r, k, c, cb, &mut b, &mut f) {
+                        Some(Some(next)) => {
+                            k = next;
+                            continue;
+                        }
+                        Some(None) => return,
+                        None => {}
+                    }
+                }
+            }
         }
         let Some(cb) = cur.as_ref() else { return };
         let sure = k_sure.saturating_sub(k).saturating_add(1);
@@ -145,6 +158,7 @@ pub fn march<T: Voxel, K: Kernel<T>>(
             return;
         }
         k += n as i64;
-        head = n < 8;
+        // with faint cells every batch starts with the one-sample tests (a faint cell may follow)
+        head = n < 8 || adaptive;
     }
 }

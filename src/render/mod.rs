@@ -20,6 +20,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
+pub mod adaptive;
 pub mod args;
 pub mod cache;
 pub mod camera;
@@ -33,6 +34,8 @@ pub mod kernel;
 pub mod layout;
 pub mod march;
 pub mod plan;
+pub mod preintegrate;
+pub mod progressive;
 pub mod renderer;
 pub mod sampler;
 pub mod scene;

@@ -8,6 +8,7 @@ use super::geometry::{add, dot, length, normalize, scale, sub, V3};
 use super::integrators::{
     clearview::ClearView, dvr::Dvr, iso::Iso, mip::Mip, tf2d::Tf2d, RayIntegrator,
 };
+use super::preintegrate::PreTf;
 use super::scene::{Lod, Mode, Projection, Scene, DEFAULT_SIZE};
 use super::shading::{Light, Shading};
 use super::slice::{self, Slice};
@@ -38,6 +39,8 @@ pub struct FramePlan {
     pub jitter: bool,
     /// Use the 8-wide sampling path where available.
     pub simd: bool,
+    /// Bound δ on the opacity of a cell sampled with long steps (0: off; [`super::adaptive`]).
+    pub adaptive_step: f64,
     /// Background.
     pub background: [f64; 4],
     /// Image size.
@@ -300,11 +303,20 @@ pub fn resolve(
         return Err(serr("tf.opacity_unit must be > 0".into()));
     }
     let ratio = step / d0;
+    let adaptive_step = scene.adaptive_step.unwrap_or(0.0);
+    if !(0.0..1.0).contains(&adaptive_step) {
+        return Err(serr(format!(
+            "adaptive_step {adaptive_step} must be in [0, 1) (0: off)"
+        )));
+    }
     let integrator = match mode {
         Mode::Dvr => {
             let tf = tf1d.ok_or_else(|| serr("dvr transfer function".into()))?;
             Integrator::Dvr(Dvr {
                 lut: TfLut::new(&tf, ratio),
+                pre: (scene.tf.preintegrate == Some(true)).then(|| PreTf::new(&tf, ratio)),
+                long: (adaptive_step > 0.0)
+                    .then(|| TfLut::new(&tf, ratio * super::adaptive::LONG_STEP as f64)),
                 tf,
                 shading: shade_opt,
             })
@@ -357,6 +369,7 @@ pub fn resolve(
         skip: scene.empty_space_skipping.unwrap_or(true),
         jitter: scene.jitter.unwrap_or(true),
         simd: scene.simd.unwrap_or(true),
+        adaptive_step,
         background,
         size: [w, h],
     })

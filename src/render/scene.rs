@@ -144,6 +144,9 @@ pub struct TfDesc {
     pub points: Option<Vec<ControlPoint>>,
     /// Reference distance Δ0 for opacities, world units (default level-0 smallest spacing).
     pub opacity_unit: Option<f64>,
+    /// dvr: integrate the TF over each segment between two samples instead of looking it up
+    /// at the samples (pre-integration; default false).
+    pub preintegrate: Option<bool>,
 }
 
 /// A clip plane: points with `(x − point)·normal > 0` are removed.
@@ -309,6 +312,9 @@ pub struct Scene {
     /// Sample eight at a time with AVX2 where the CPU has it (default true). The image is the
     /// same to the bit either way; false is for checking that.
     pub simd: Option<bool>,
+    /// dvr: long steps in cells whose possible opacity is at most this (0 = off, the
+    /// default; docs/render.md, "Adaptive step size").
+    pub adaptive_step: Option<f64>,
     /// `single` (default) or `four`: 3D view, MIP, axial and coronal slice in one 2×2 image.
     pub layout: Option<Layout>,
     /// Turntable frames (default 1).

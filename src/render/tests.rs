@@ -1565,3 +1565,183 @@ fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
         assert_eq!(batched, 36);
     }
 }
+
+/// A thin white TF peak (opacity `a` at `at`, zero `half` either side) and zero elsewhere.
+fn thin_peak(at: f64, half: f64, a: f64) -> TfDesc {
+    let cp = |value, opacity| ControlPoint {
+        value,
+        color: [1.0, 1.0, 1.0],
+        opacity,
+    };
+    TfDesc {
+        points: Some(vec![
+            cp(0.0, 0.0),
+            cp(at - half, 0.0),
+            cp(at, a),
+            cp(at + half, 0.0),
+            cp(255.0, 0.0),
+        ]),
+        ..Default::default()
+    }
+}
+
+/// RMS over pixels of the difference in premultiplied RGBA.
+fn rmse(a: &Film, b: &Film) -> f64 {
+    let (w, h) = (a.width, a.height);
+    let mut e2 = 0.0;
+    for y in 0..h {
+        for x in 0..w {
+            let (p, q) = (a.at(x, y), b.at(x, y));
+            for k in 0..4 {
+                e2 += (p[k] as f64 - q[k] as f64).powi(2);
+            }
+        }
+    }
+    (e2 / (4 * w * h) as f64).sqrt()
+}
+
+/// Pre-integration along a linear ramp: the ray's opacity through a thin triangular TF peak has
+/// the closed form `1 − exp(−(1/g)·∫τ ds)` (g the value slope per unit length,
+/// `∫τ = 2w·φ(A)/A` with `φ(a) = (1 − a)·ln(1 − a) + a` for a triangle of height A and
+/// half-width w). At one sample per voxel the peak is 1/4 of a step wide: plain sampling hits it
+/// by the luck of the jitter, the pre-integrated render matches the closed form in every pixel,
+/// and a converged plain render (64 samples per voxel) agrees with the closed form too.
+#[test]
+fn preintegrated_ramp_matches_closed_form_where_plain_sampling_misses() {
+    let g = 4.0;
+    let v = vol([8, 64, 8], [1.0; 3], 16, |_, y, _| (g * y) as f32);
+    let (at, half, a) = (110.0, 0.5, 0.9);
+    let phi = |a: f64| (1.0 - a) * (-a).ln_1p() + a;
+    let exact = 1.0 - (-(2.0 * half * phi(a) / a) / g).exp();
+    let scene = |rate: f64, pre: bool| {
+        let mut sc = ortho(16, 6.0);
+        sc.tf = thin_peak(at, half, a);
+        sc.tf.preintegrate = Some(pre);
+        sc.shading.enabled = Some(false);
+        sc.sampling_rate = Some(rate);
+        sc
+    };
+    let (pre, _) = render(&v, &scene(1.0, true), 2);
+    let (plain, _) = render(&v, &scene(1.0, false), 2);
+    let (conv, _) = render(&v, &scene(64.0, false), 2);
+    let mut e = [0.0f64; 3];
+    for y in 0..16 {
+        for x in 0..16 {
+            for (i, f) in [&pre, &plain, &conv].iter().enumerate() {
+                let p = f.at(x, y);
+                e[i] = e[i].max((p[3] as f64 - exact).abs());
+                assert!((p[0] - p[3]).abs() < 1e-6, "white: colour = opacity");
+            }
+        }
+    }
+    assert!(e[0] < 1e-5, "pre-integrated vs closed form {exact}: {}", e[0]);
+    assert!(e[2] < 2e-3, "converged plain vs closed form {exact}: {}", e[2]);
+    assert!(e[1] > 0.05, "plain sampling at rate 1 should miss the peak: {}", e[1]);
+    // the plain render converges to the same image; the pre-integrated one is there already
+    assert!(rmse(&pre, &conv) * 20.0 < rmse(&plain, &conv));
+}
+
+/// Pre-integration on a sphere with a smooth radial profile, a thin shell of opacity, shading
+/// and a perspective camera: at low sampling rates its RMSE against the converged image
+/// (plain, 32 samples per voxel) is far below the plain render's; both renders are the same
+/// with 1 and 2 threads and with the scalar and 8-wide kernels.
+#[test]
+fn preintegrated_sphere_beats_plain_at_low_rates() {
+    let n = 48u64;
+    let c = (n as f64 - 1.0) / 2.0;
+    let v = vol([n; 3], [1.0; 3], 16, |x, y, z| {
+        let r = ((x - c).powi(2) + (y - c).powi(2) + (z - c).powi(2)).sqrt();
+        (250.0 * (1.0 - r / 24.0)).clamp(0.0, 250.0) as f32
+    });
+    let scene = |rate: f64, pre: bool| Scene {
+        size: Some([48, 48]),
+        camera: CameraDesc {
+            azimuth: Some(30.0),
+            elevation: Some(20.0),
+            ..Default::default()
+        },
+        tf: {
+            let mut t = thin_peak(120.0, 1.0, 0.8);
+            t.preintegrate = Some(pre);
+            t
+        },
+        sampling_rate: Some(rate),
+        lod: Some(Lod::Level(0)),
+        ..Default::default()
+    };
+    let (conv, _) = render(&v, &scene(32.0, false), 2);
+    for rate in [0.5, 1.0] {
+        let (pre, _) = render(&v, &scene(rate, true), 2);
+        let (plain, _) = render(&v, &scene(rate, false), 2);
+        let (ep, en) = (rmse(&pre, &conv), rmse(&plain, &conv));
+        assert!(ep * 4.0 < en, "rate {rate}: pre-integrated {ep}, plain {en}");
+        let (one, _) = render(&v, &scene(rate, true), 1);
+        let mut sc = scene(rate, true);
+        sc.simd = Some(false);
+        let (scalar, _) = render(&v, &sc, 2);
+        let bits = |f: &Film| f.rgba.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&pre), bits(&one), "threads");
+        assert_eq!(bits(&pre), bits(&scalar), "scalar kernel");
+    }
+}
+
+/// Adaptive step: a faint layer (TF opacity 0.002 per voxel, cells 0 and 1 along y) in front
+/// of an opaque one. With `adaptive_step` δ = 0.04 the faint cells (possible opacity
+/// `1 − (1 − α')^(ℓ/Δ + 4)` = 0.035 ≤ δ) take every 4th sample; a ray along y crosses two of
+/// them, so each pixel differs from the fixed-step render by at most 2·2·δ per channel
+/// (docs/render.md). It does differ (the long steps are taken), the opaque layer is sampled as
+/// before, and 1 and 2 threads and both kernels give the same bits.
+#[test]
+fn adaptive_step_stays_within_its_bound() {
+    let v = vol([32, 32, 32], [1.0; 3], 16, |x, y, _| {
+        let wave = 10.0 * (0.9 * y + 0.3 * x).sin();
+        if y < 2.0 {
+            0.0
+        } else if y < 17.0 {
+            (50.0 + wave) as f32
+        } else {
+            200.0
+        }
+    });
+    let cp = |value, color, opacity| ControlPoint {
+        value,
+        color,
+        opacity,
+    };
+    let scene = |delta: f64| {
+        let mut sc = ortho(24, 30.0);
+        sc.tf = TfDesc {
+            points: Some(vec![
+                cp(0.0, [0.0, 0.0, 0.0], 0.0),
+                cp(60.0, [1.0, 0.3, 0.1], 0.002),
+                cp(100.0, [1.0, 1.0, 1.0], 0.6),
+                cp(250.0, [1.0, 1.0, 1.0], 0.6),
+            ]),
+            ..Default::default()
+        };
+        sc.shading.enabled = Some(false);
+        sc.adaptive_step = Some(delta);
+        sc
+    };
+    let (fixed, _) = render(&v, &scene(0.0), 2);
+    let (adapt, _) = render(&v, &scene(0.04), 2);
+    let delta = 0.04;
+    let mut worst = 0.0f64;
+    for (p, q) in fixed.rgba.iter().zip(&adapt.rgba) {
+        for k in 0..4 {
+            worst = worst.max((p[k] as f64 - q[k] as f64).abs());
+        }
+    }
+    assert!(worst <= 2.0 * 2.0 * delta, "worst {worst}");
+    assert!(worst > 0.0, "no long steps were taken");
+    let (one, _) = render(&v, &scene(0.04), 1);
+    let mut sc = scene(0.04);
+    sc.simd = Some(false);
+    let (scalar, _) = render(&v, &sc, 2);
+    let bits = |f: &Film| f.rgba.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&adapt), bits(&one));
+    assert_eq!(bits(&adapt), bits(&scalar));
+    // with a δ no cell meets, the image is the fixed-step one to the bit
+    let (none, _) = render(&v, &scene(1e-9), 2);
+    assert_eq!(bits(&none), bits(&fixed));
+}

@@ -142,6 +142,9 @@ pub struct LevelView {
     /// a margin, and open towards a level border that such a cell touches (positions beyond
     /// the border clamp into it); `None` when no cell is sampled.
     pub occ_box: Option<(V3, V3)>,
+    /// Per cell (x fastest): sampled with long steps (`adaptive_step`, [`super::adaptive`]);
+    /// empty when the frame has no such cells.
+    pub faint: Vec<bool>,
     /// Per axis: brick coordinate of each cell coordinate.
     cell_brick: [Vec<u32>; 3],
     /// Per axis: `n − 1` (largest voxel centre index).
@@ -190,6 +193,7 @@ impl LevelView {
             cdims,
             occ: Vec::new(),
             occ_box: None,
+            faint: Vec::new(),
             cell_brick,
         };
         v.build_occupancy(None);

@@ -60,10 +60,14 @@ pub enum Setting {
     Size([u32; 2]),
     /// Brick codec of the conversion (scan inputs only).
     Codec(Codec),
+    /// Pre-integrated transfer function (dvr) on or off.
+    Preintegrate(bool),
+    /// Adaptive step bound δ (dvr; 0 = off).
+    AdaptiveStep(f64),
 }
 
 /// The knob names `--knob NAME=V1,V2,…` accepts, with what each value means.
-pub const KNOBS: [(&str, &str); 7] = [
+pub const KNOBS: [(&str, &str); 9] = [
     (
         "sampling-rate",
         "samples per voxel along a ray (render --sampling-rate)",
@@ -82,6 +86,14 @@ pub const KNOBS: [(&str, &str); 7] = [
     (
         "codec",
         "brick codec of the conversion: none, zstd:LEVEL (convert --codec)",
+    ),
+    (
+        "preintegrate",
+        "pre-integrated transfer function (dvr): on or off (render --preintegrate)",
+    ),
+    (
+        "adaptive-step",
+        "long steps where a cell's opacity is at most DELTA, 0 = off (render --adaptive-step)",
     ),
 ];
 
@@ -138,11 +150,19 @@ impl std::str::FromStr for Knob {
                 "lod" => Setting::Lod(v.parse().map_err(|e| format!("--knob lod: {e}"))?),
                 "lod-bias" => Setting::LodBias(num(name, v)?),
                 "early-termination" => Setting::EarlyTermination(num(name, v)?),
-                "skip" => Setting::Skip(match v.as_str() {
-                    "on" | "true" => true,
-                    "off" | "false" => false,
-                    _ => return Err(format!("--knob skip: `{v}` (on or off)")),
-                }),
+                "adaptive-step" => Setting::AdaptiveStep(num(name, v)?),
+                "skip" | "preintegrate" => {
+                    let on = match v.as_str() {
+                        "on" | "true" => true,
+                        "off" | "false" => false,
+                        _ => return Err(format!("--knob {name}: `{v}` (on or off)")),
+                    };
+                    if name == "skip" {
+                        Setting::Skip(on)
+                    } else {
+                        Setting::Preintegrate(on)
+                    }
+                }
                 "size" => {
                     let (w, h) = v
                         .split_once('x')
@@ -174,6 +194,8 @@ impl Setting {
             Setting::EarlyTermination(e) => s.early_termination = Some(e),
             Setting::Skip(on) => s.empty_space_skipping = Some(on),
             Setting::Size(wh) => s.size = Some(wh),
+            Setting::Preintegrate(on) => s.tf.preintegrate = Some(on),
+            Setting::AdaptiveStep(d) => s.adaptive_step = Some(d),
             Setting::Codec(_) => {}
         }
     }

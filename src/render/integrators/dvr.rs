@@ -4,6 +4,7 @@
 use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator};
 use crate::render::geometry::mat_vec;
 use crate::render::kernel::{Batch, Cur, Kernel, Ray};
+use crate::render::preintegrate::PreTf;
 use crate::render::shading::{RayShading, Shading};
 use crate::render::tf::{Tf1d, TfLut};
 use crate::render::volume::LevelView;
@@ -18,19 +19,28 @@ pub struct Dvr {
     pub shading: Option<Shading>,
     /// The TF tabulated for the frame's step (opacity corrected for Δ/Δ0).
     pub lut: TfLut,
+    /// The TF pre-integrated for the frame's step (`tf.preintegrate`), used instead of `lut`.
+    pub pre: Option<PreTf>,
+    /// The TF tabulated for the long step of faint cells (`adaptive_step`).
+    pub long: Option<TfLut>,
 }
 
 /// One ray of [`Dvr`]: the accumulation and the ray's shading constants.
 pub struct DvrRay<'s> {
     acc: Accum,
     rs: Option<RayShading<'s>>,
+    /// The last kept sample (index, value): the front of the next pre-integrated segment.
+    prev: (i64, f32),
 }
 
 impl RayIntegrator for Dvr {
     type State<'s> = DvrRay<'s>;
 
     fn may_contribute(&self, min: f64, max: f64) -> bool {
-        self.lut.any_opacity(min, max)
+        match &self.pre {
+            Some(p) => p.any_opacity(min, max),
+            None => self.lut.any_opacity(min, max),
+        }
     }
 
     fn simd_eligible(&self, view: &LevelView) -> bool {
@@ -43,6 +53,7 @@ impl RayIntegrator for Dvr {
         DvrRay {
             acc: Accum::default(),
             rs: self.shading.as_ref().map(|s| s.for_ray(ray.d)),
+            prev: (i64::MIN, 0.0),
         }
     }
 
@@ -56,7 +67,14 @@ impl RayIntegrator for Dvr {
         c: &Cur<T>,
         r: &Ray,
     ) -> bool {
-        let e = kern.tf_rows(&self.lut, b);
+        let e = match &self.pre {
+            Some(p) => p.rows(&mut st.prev, b),
+            // a batch of long steps in faint cells (`adaptive_step`) has its own step
+            None => match &self.long {
+                Some(long) if r.step != ctx.step => kern.tf_rows(long, b),
+                _ => kern.tf_rows(&self.lut, b),
+            },
+        };
         let acc = &mut st.acc;
         let Some(s) = &st.rs else {
             for j in 0..b.n {
