@@ -193,8 +193,8 @@ impl<'a> Renderer<'a> {
         if plan.skip && plan.integrator.casts_rays() {
             let integ = &plan.integrator;
             view.build_occupancy(Some(&|mn, mx| integ.may_contribute(mn, mx)));
-            super::adaptive::mark_faint(&mut view, plan);
         }
+        super::adaptive::mark_faint(&mut view, plan);
         Ok(view)
     }
 }

@@ -1679,7 +1679,7 @@ fn preintegrated_sphere_beats_plain_at_low_rates() {
         let mut sc = scene(rate, true);
         sc.simd = Some(false);
         let (scalar, _) = render(&v, &sc, 2);
-        let bits = |f: &Film| f.rgba.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let bits = |f: &Film| f.rgba.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&pre), bits(&one), "threads");
         assert_eq!(bits(&pre), bits(&scalar), "scalar kernel");
     }
@@ -1738,7 +1738,7 @@ fn adaptive_step_stays_within_its_bound() {
     let mut sc = scene(0.04);
     sc.simd = Some(false);
     let (scalar, _) = render(&v, &sc, 2);
-    let bits = |f: &Film| f.rgba.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    let bits = |f: &Film| f.rgba.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&adapt), bits(&one));
     assert_eq!(bits(&adapt), bits(&scalar));
     // with a δ no cell meets, the image is the fixed-step one to the bit
