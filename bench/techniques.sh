@@ -13,7 +13,7 @@ cd "$root"
 n=${N:-160}
 size=${SIZE:-384x384}
 runs=${RUNS:-3}
-vb="$root/target/release/volbrick"
+vb=${VOLBRICK:-$root/target/release/volbrick}
 [ -x "$vb" ] || cargo build --release --locked --quiet
 [ -x target/release/examples/gen_ct ] || cargo build --release --locked --quiet --example gen_ct
 [ -f "$work/ct.raw" ] || target/release/examples/gen_ct "$work/ct.raw" "$n" "$n" "$n"

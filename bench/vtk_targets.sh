@@ -10,7 +10,7 @@
 #   bench/vtk_targets.sh WORKDIR VTK_PYTHON     (release build; VTK_PYTHON: python with vtk, numpy)
 set -euo pipefail
 W=${1:?workdir}; PY=${2:?python with vtk}
-B=$(pwd)/target/release/volbrick
+B=${VOLBRICK:-$(pwd)/target/release/volbrick}
 mkdir -p "$W"
 [ -f "$W/u8_256.raw" ] || python3 bench/phantom.py 256 "$W/u8_256.raw" u8
 [ -f "$W/u8.vbk" ] || "$B" convert "$W/u8_256.raw" -o "$W/u8.vbk" --dims 256,256,256 --type u8 --brick-size 32 --quiet --no-fsync

@@ -58,15 +58,30 @@ fn progressive_subframes_are_deterministic_and_end_on_the_plain_render() {
     assert_eq!(read(out2), read(plain));
     // coarse to fine: sizes 12x10, 24x20, 48x40, 96x80; rates 0.25 … 2; errors fall to 0
     let sizes: Vec<_> = log1.iter().map(|r| r["size"].clone()).collect();
-    assert_eq!(sizes, vec![[12, 10], [24, 20], [48, 40], [96, 80]].into_iter().map(|s| serde_json::json!(s)).collect::<Vec<_>>());
-    let rates: Vec<f64> = log1.iter().map(|r| r["sampling_rate"].as_f64().unwrap()).collect();
+    assert_eq!(
+        sizes,
+        vec![[12, 10], [24, 20], [48, 40], [96, 80]]
+            .into_iter()
+            .map(|s| serde_json::json!(s))
+            .collect::<Vec<_>>()
+    );
+    let rates: Vec<f64> = log1
+        .iter()
+        .map(|r| r["sampling_rate"].as_f64().unwrap())
+        .collect();
     assert_eq!(rates, vec![0.25, 0.5, 1.0, 2.0]);
-    let e: Vec<f64> = log1.iter().map(|r| r["rmse_vs_final"].as_f64().unwrap()).collect();
+    let e: Vec<f64> = log1
+        .iter()
+        .map(|r| r["rmse_vs_final"].as_f64().unwrap())
+        .collect();
     assert_eq!(e[3], 0.0);
     assert!(e[0] > e[2] && e[2] > 0.0, "errors {e:?}");
     // levels get coarser (auto LoD: the smaller image's footprint)
     let lv: Vec<u64> = log1.iter().map(|r| r["level"].as_u64().unwrap()).collect();
-    assert!(lv[0] >= lv[3] && lv.windows(2).all(|w| w[0] >= w[1]), "levels {lv:?}");
+    assert!(
+        lv[0] >= lv[3] && lv.windows(2).all(|w| w[0] >= w[1]),
+        "levels {lv:?}"
+    );
 }
 
 #[test]
@@ -99,13 +114,29 @@ fn progressive_refuses_a_non_empty_folder_without_force() {
     let o = volbrick(&a.iter().map(String::as_str).collect::<Vec<_>>());
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("not empty") && err.contains("--force"), "{err}");
+    assert!(
+        err.contains("not empty") && err.contains("--force"),
+        "{err}"
+    );
     assert!(!out.exists() && !seq.join("subframe_0.png").exists());
     let a: Vec<String> = args(true);
     let text = ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
-    assert_eq!(text.lines().filter(|l| l.starts_with("subframe ")).count(), 2, "{text}");
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("subframe ")).count(),
+        2,
+        "{text}"
+    );
     assert!(seq.join("subframe_0.png").exists() && seq.join("subframe_1.png").exists());
     // a subframe count outside 1..=8 is a usage error
-    let o = volbrick(&["render", s(&vbk), "-o", s(&out), "--progressive", s(&seq), "--subframes", "9"]);
+    let o = volbrick(&[
+        "render",
+        s(&vbk),
+        "-o",
+        s(&out),
+        "--progressive",
+        s(&seq),
+        "--subframes",
+        "9",
+    ]);
     assert_eq!(o.status.code(), Some(2));
 }

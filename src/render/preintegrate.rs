@@ -81,7 +81,13 @@ impl PreTf {
         let above = density(tf, hi);
         let (inv, cum) = if hi > lo {
             let h = (hi - lo) / (NODES - 1) as f64;
-            let node = |i: usize| if i + 1 == NODES { hi } else { lo + i as f64 * h };
+            let node = |i: usize| {
+                if i + 1 == NODES {
+                    hi
+                } else {
+                    lo + i as f64 * h
+                }
+            };
             let mut cum = Vec::with_capacity(NODES);
             let mut acc = [0.0f64; 4];
             cum.push(acc);
@@ -205,8 +211,8 @@ impl PreTf {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use super::super::tf::{correct_opacity, ControlPoint};
+    use super::*;
 
     fn peak(at: f64, half: f64, opacity: f64) -> Tf1d {
         let cp = |value, opacity| ControlPoint {
@@ -239,7 +245,10 @@ mod tests {
         for (sf, sb) in [(90.0, 110.0), (110.0, 90.0), (99.0, 105.0), (0.0, 255.0)] {
             let (c, a) = p.segment(sf, sb);
             let want = 1.0 - (-0.5 * integral / (sb - sf as f64).abs()).exp();
-            assert!((a - want).abs() < 1e-9 * want.max(1e-3), "{sf}..{sb}: {a} vs {want}");
+            assert!(
+                (a - want).abs() < 1e-9 * want.max(1e-3),
+                "{sf}..{sb}: {a} vs {want}"
+            );
             assert!((c[0] - 1.0).abs() < 1e-9);
         }
         // beyond the span the TF is constant: zero here

@@ -1634,9 +1634,21 @@ fn preintegrated_ramp_matches_closed_form_where_plain_sampling_misses() {
             }
         }
     }
-    assert!(e[0] < 1e-5, "pre-integrated vs closed form {exact}: {}", e[0]);
-    assert!(e[2] < 2e-3, "converged plain vs closed form {exact}: {}", e[2]);
-    assert!(e[1] > 0.05, "plain sampling at rate 1 should miss the peak: {}", e[1]);
+    assert!(
+        e[0] < 1e-5,
+        "pre-integrated vs closed form {exact}: {}",
+        e[0]
+    );
+    assert!(
+        e[2] < 2e-3,
+        "converged plain vs closed form {exact}: {}",
+        e[2]
+    );
+    assert!(
+        e[1] > 0.05,
+        "plain sampling at rate 1 should miss the peak: {}",
+        e[1]
+    );
     // the plain render converges to the same image; the pre-integrated one is there already
     assert!(rmse(&pre, &conv) * 20.0 < rmse(&plain, &conv));
 }
@@ -1674,12 +1686,21 @@ fn preintegrated_sphere_beats_plain_at_low_rates() {
         let (pre, _) = render(&v, &scene(rate, true), 2);
         let (plain, _) = render(&v, &scene(rate, false), 2);
         let (ep, en) = (rmse(&pre, &conv), rmse(&plain, &conv));
-        assert!(ep * 4.0 < en, "rate {rate}: pre-integrated {ep}, plain {en}");
+        assert!(
+            ep * 4.0 < en,
+            "rate {rate}: pre-integrated {ep}, plain {en}"
+        );
         let (one, _) = render(&v, &scene(rate, true), 1);
         let mut sc = scene(rate, true);
         sc.simd = Some(false);
         let (scalar, _) = render(&v, &sc, 2);
-        let bits = |f: &Film| f.rgba.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let bits = |f: &Film| {
+            f.rgba
+                .iter()
+                .flatten()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>()
+        };
         assert_eq!(bits(&pre), bits(&one), "threads");
         assert_eq!(bits(&pre), bits(&scalar), "scalar kernel");
     }
@@ -1738,7 +1759,13 @@ fn adaptive_step_stays_within_its_bound() {
     let mut sc = scene(0.04);
     sc.simd = Some(false);
     let (scalar, _) = render(&v, &sc, 2);
-    let bits = |f: &Film| f.rgba.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+    let bits = |f: &Film| {
+        f.rgba
+            .iter()
+            .flatten()
+            .map(|v| v.to_bits())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(bits(&adapt), bits(&one));
     assert_eq!(bits(&adapt), bits(&scalar));
     // with a δ no cell meets, the image is the fixed-step one to the bit
