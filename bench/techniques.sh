@@ -15,8 +15,9 @@ size=${SIZE:-384x384}
 runs=${RUNS:-3}
 vb=${VOLBRICK:-$root/target/release/volbrick}
 [ -x "$vb" ] || cargo build --release --locked --quiet
-[ -x target/release/examples/gen_ct ] || cargo build --release --locked --quiet --example gen_ct
-[ -f "$work/ct.raw" ] || target/release/examples/gen_ct "$work/ct.raw" "$n" "$n" "$n"
+gen_ct=${GEN_CT:-target/release/examples/gen_ct}
+[ -x "$gen_ct" ] || cargo build --release --locked --quiet --example gen_ct
+[ -f "$work/ct.raw" ] || "$gen_ct" "$work/ct.raw" "$n" "$n" "$n"
 [ -f "$work/mr.raw" ] || python3 bench/accuracy_volumes.py mr "$n" "$work/mr.raw"
 [ -f "$work/thin.raw" ] || python3 bench/accuracy_volumes.py thin "$n" "$work/thin.raw"
 for s in ct:u16 mr:u16 thin:u8; do

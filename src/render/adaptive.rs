@@ -46,7 +46,7 @@ pub fn mark_faint(view: &mut LevelView, plan: &FramePlan) {
         return;
     };
     let delta = plan.adaptive_step;
-    if !(delta > 0.0) || d.pre.is_some() || d.long.is_none() {
+    if delta.is_nan() || delta <= 0.0 || d.pre.is_some() || d.long.is_none() {
         return;
     }
     let g = &view.geom;
@@ -65,7 +65,7 @@ pub fn mark_faint(view: &mut LevelView, plan: &FramePlan) {
             for ly in 0..br.cgrid[1] {
                 for lx in 0..br.cgrid[0] {
                     let [mn, mx] = br.cells[lx + br.cgrid[0] * (ly + br.cgrid[1] * lz)];
-                    if !(mn <= mx) {
+                    if mn.is_nan() || mx.is_nan() || mn > mx {
                         continue;
                     }
                     let a = d.lut.max_opacity(mn as f64, mx as f64) as f64;
@@ -122,7 +122,8 @@ pub(crate) fn long_batch<T: Voxel, K: Kernel<T>>(
         t1: te - (m - 1) as f64 * r.step,
         ..*r
     };
-    if !((k as f64 + r.u) * r.step <= r2.t1) {
+    let t = (k as f64 + r.u) * r.step;
+    if t.is_nan() || r2.t1.is_nan() || t > r2.t1 {
         return None;
     }
     kern.sample(&r2, k.div_euclid(m), cb, 0, b);

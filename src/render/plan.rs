@@ -314,9 +314,10 @@ pub fn resolve(
             let tf = tf1d.ok_or_else(|| serr("dvr transfer function".into()))?;
             Integrator::Dvr(Dvr {
                 lut: TfLut::new(&tf, ratio),
-                pre: (scene.tf.preintegrate == Some(true)).then(|| PreTf::new(&tf, ratio)),
+                pre: (scene.tf.preintegrate == Some(true))
+                    .then(|| Box::new(PreTf::new(&tf, ratio))),
                 long: (adaptive_step > 0.0)
-                    .then(|| TfLut::new(&tf, ratio * super::adaptive::LONG_STEP as f64)),
+                    .then(|| Box::new(TfLut::new(&tf, ratio * super::adaptive::LONG_STEP as f64))),
                 tf,
                 shading: shade_opt,
             })

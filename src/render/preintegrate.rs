@@ -151,14 +151,14 @@ impl PreTf {
     pub fn segment(&self, sf: f64, sb: f64) -> ([f64; 3], f64) {
         let d = sb - sf;
         let width = if self.inv > 0.0 { 1e-3 / self.inv } else { 0.0 };
-        if !(d.abs() > width) {
+        if d.is_nan() || d.abs() <= width {
             let (c, a) = self.tf.eval(0.5 * (sf + sb));
             let a = -(self.ratio * (-a.min(ALPHA_CAP)).ln_1p()).exp_m1();
             return (c, a);
         }
         let (f, b) = (self.cum_at(sf), self.cum_at(sb));
         let tau = (b[0] - f[0]) / d;
-        if !(tau > 0.0) {
+        if tau.is_nan() || tau <= 0.0 {
             return ([0.0; 3], 0.0);
         }
         let a = -(-self.ratio * tau).exp_m1();
@@ -244,7 +244,7 @@ mod tests {
         let integral = 2.0 * 0.5 * phi(0.6) / 0.6;
         for (sf, sb) in [(90.0, 110.0), (110.0, 90.0), (99.0, 105.0), (0.0, 255.0)] {
             let (c, a) = p.segment(sf, sb);
-            let want = 1.0 - (-0.5 * integral / (sb - sf as f64).abs()).exp();
+            let want = 1.0 - (-0.5 * integral / (sb - sf).abs()).exp();
             assert!(
                 (a - want).abs() < 1e-9 * want.max(1e-3),
                 "{sf}..{sb}: {a} vs {want}"

@@ -20,9 +20,9 @@ pub struct Dvr {
     /// The TF tabulated for the frame's step (opacity corrected for Δ/Δ0).
     pub lut: TfLut,
     /// The TF pre-integrated for the frame's step (`tf.preintegrate`), used instead of `lut`.
-    pub pre: Option<PreTf>,
+    pub pre: Option<Box<PreTf>>,
     /// The TF tabulated for the long step of faint cells (`adaptive_step`).
-    pub long: Option<TfLut>,
+    pub long: Option<Box<TfLut>>,
 }
 
 /// One ray of [`Dvr`]: the accumulation and the ray's shading constants.
