@@ -194,6 +194,7 @@ impl<'a> Renderer<'a> {
             let integ = &plan.integrator;
             view.build_occupancy(Some(&|mn, mx| integ.may_contribute(mn, mx)));
         }
+        super::adaptive::mark_faint(&mut view, plan);
         Ok(view)
     }
 }
