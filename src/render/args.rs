@@ -7,7 +7,7 @@ use crate::pyramid::BuildOptions;
 use crate::render::container::{ContainerSource, SkippedBrick};
 use crate::render::film::Film;
 use crate::render::scene::{
-    ClipPlane, Layout, LightDesc, Lod, Mode, Projection, Scene, SliceOrientation,
+    ClipPlane, ColourValues, Layout, LightDesc, Lod, Mode, Projection, Scene, SliceOrientation,
 };
 use crate::render::tf::ControlPoint;
 use crate::render::{FrameStats, RenderError, Renderer};
@@ -96,6 +96,10 @@ pub struct RenderArgs {
     /// Window LEVEL,WIDTH for mip and slice [default: the value range].
     #[arg(long, value_parser = parse2, allow_hyphen_values = true)]
     pub window: Option<[f64; 2]>,
+    /// What mip and slice greys are: `display` (PNG grey = (value − low) / width × 255, as in
+    /// radiology viewers) or `linear` (light, sRGB-encoded in the PNG) [default: display].
+    #[arg(long, value_name = "display|linear")]
+    pub window_greys: Option<ColourValues>,
     /// Slice orientation: axial | coronal | sagittal | arbitrary [default: axial].
     #[arg(long, value_parser = parse_orientation)]
     pub slice: Option<SliceOrientation>,
@@ -350,6 +354,7 @@ pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
     }
     set!(a.isovalue, s.isovalue);
     set!(a.window, s.window);
+    set!(a.window_greys, s.window_greys);
     set!(a.max_error, s.max_error);
     set!(a.budget, s.budget);
     set!(a.slice, s.slice.orientation);

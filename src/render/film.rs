@@ -1,6 +1,7 @@
 //! The film: premultiplied linear RGBA + depth + measured value per pixel, and its output as PNG
 //! (8-bit sRGB, straight alpha) or OpenEXR (f32 linear premultiplied RGBA, optional Z).
 
+use super::scene::ColourValues;
 use super::RenderError;
 use std::io::Write;
 use std::path::Path;
@@ -188,6 +189,26 @@ impl Film {
 fn composite_ulp_test_hook() -> bool {
     static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ON.get_or_init(|| std::env::var_os("VOLBRICK_TEST_COMPOSITE_ULP").is_some_and(|v| v == "1"))
+}
+
+/// The film light of a window's output `g` ∈ [0, 1] in `mip` and `slice`: with
+/// [`ColourValues::Display`] the linear light whose sRGB encoding is `g` (so the PNG grey is
+/// `round(255·g)` and an EXR holds light that displays as that grey), with
+/// [`ColourValues::Linear`] `g` itself.
+pub fn window_light(g: f64, greys: ColourValues) -> f32 {
+    match greys {
+        ColourValues::Display => srgb_decode(g) as f32,
+        ColourValues::Linear => g as f32,
+    }
+}
+
+/// sRGB → linear transfer curve (f64, the inverse of [`srgb_encode`]).
+pub fn srgb_decode(c: f64) -> f64 {
+    if c <= 0.040_45 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
 }
 
 /// Linear → sRGB transfer curve.

@@ -264,6 +264,7 @@ pub fn resolve(
         Some([l, wdt]) => [l - 0.5 * wdt, l + 0.5 * wdt],
         None => [vlo, vhi],
     };
+    let greys = scene.window_greys.unwrap_or_default();
     let iso_default = tf::default_isovalue(info);
     // the parts that can fail, in the order they are reported
     let tf1d = match mode {
@@ -337,11 +338,12 @@ pub fn resolve(
                 shading,
             })
         }
-        Mode::Mip => Integrator::Mip(Mip { window }),
+        Mode::Mip => Integrator::Mip(Mip { window, greys }),
         Mode::Slice => Integrator::Slice(Slice {
             plane: slice_plane.ok_or_else(|| serr("slice plane".into()))?,
             window,
             nearest,
+            greys,
         }),
     };
     let epsilon = scene.early_termination.unwrap_or(1e-3);

@@ -31,6 +31,31 @@ impl std::str::FromStr for Layout {
     }
 }
 
+/// What colour numbers in [0, 1] are: a window's output `g = (value − low) / width` in `mip`
+/// and `slice` (`window_greys`), the normalised colour of an RGB(A) volume (`volume_colors`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ColourValues {
+    /// Display values (sRGB-encoded): the PNG shows `round(255·g)`, as radiology viewers and
+    /// image files do; the film holds the linear light that encodes to it.
+    #[default]
+    Display,
+    /// Linear light, sRGB-encoded in the PNG (a window's midpoint shows as 188; volbrick's
+    /// greys before `window_greys`).
+    Linear,
+}
+
+impl std::str::FromStr for ColourValues {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "display" => Ok(ColourValues::Display),
+            "linear" => Ok(ColourValues::Linear),
+            _ => Err(format!("unknown colour values {s:?} (display, linear)")),
+        }
+    }
+}
+
 /// Rendering mode (one integrator each).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -286,6 +311,8 @@ pub struct Scene {
     pub clearview: ClearViewDesc,
     /// Window `[level, width]` for mip and slice (default the value range).
     pub window: Option<[f64; 2]>,
+    /// What the window's output is: display greys (default) or linear light.
+    pub window_greys: Option<ColourValues>,
     /// Slice.
     #[serde(default)]
     pub slice: SliceDesc,

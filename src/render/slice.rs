@@ -4,7 +4,7 @@
 use super::geometry::{add, cross, dot, normalize, scale, sub, LevelGeom, V3};
 use super::integrators::{FrameCtx, PixelOut};
 use super::kernel::scalar::{sample, sample_nearest};
-use super::scene::{Lod, Scene, SliceOrientation};
+use super::scene::{ColourValues, Lod, Scene, SliceOrientation};
 use super::RenderError;
 
 /// The slice plane: world position of image coordinate (0,0) and per-pixel steps.
@@ -27,6 +27,8 @@ pub struct Slice {
     pub window: [f64; 2],
     /// Nearest-voxel instead of trilinear.
     pub nearest: bool,
+    /// What the window's output is ([`super::film::window_light`]).
+    pub greys: ColourValues,
 }
 
 /// The level a slice samples: a fixed `lod` (clamped to the `levels` of the pyramid), else
@@ -164,7 +166,8 @@ impl Slice {
             Some(v) if !v.is_nan() => {
                 let window = self.window;
                 let ww = (window[1] - window[0]).max(f64::MIN_POSITIVE);
-                let gv = ((v as f64 - window[0]) / ww).clamp(0.0, 1.0) as f32;
+                let g = ((v as f64 - window[0]) / ww).clamp(0.0, 1.0);
+                let gv = super::film::window_light(g, self.greys);
                 PixelOut {
                     rgba: [gv, gv, gv, 1.0],
                     depth: f32::INFINITY,

@@ -290,7 +290,8 @@ fn mip_of_linear_field() {
             let want = i as f64 + 2.0 * (n - 1) as f64 + 3.0 * z;
             let got = f.value[(j * n as u32 + i) as usize] as f64;
             assert!((got - want).abs() < 1e-3, "{i},{j}: {got} vs {want}");
-            let g = (want / top).clamp(0.0, 1.0) as f32;
+            // the window's output is a display grey: the film holds the light that encodes to it
+            let g = super::film::srgb_decode((want / top).clamp(0.0, 1.0)) as f32;
             assert!((f.at(i, j)[0] - g).abs() < 1e-5);
         }
     }

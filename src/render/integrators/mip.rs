@@ -2,6 +2,7 @@
 
 use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator};
 use crate::render::kernel::{Batch, Cur, Kernel, Ray};
+use crate::render::scene::ColourValues;
 use crate::render::volume::LevelView;
 use crate::render::voxel::Voxel;
 
@@ -10,6 +11,8 @@ use crate::render::voxel::Voxel;
 pub struct Mip {
     /// Window.
     pub window: [f64; 2],
+    /// What the window's output is ([`crate::render::film::window_light`]).
+    pub greys: ColourValues,
 }
 
 /// One ray of [`Mip`]: the largest value so far and where it first occurred.
@@ -72,7 +75,7 @@ impl RayIntegrator for Mip {
         } else {
             0.0
         };
-        let g = gval as f32;
+        let g = crate::render::film::window_light(gval, self.greys);
         PixelOut {
             rgba: [g, g, g, 1.0],
             depth: if gval > 0.0 {
