@@ -3,7 +3,7 @@ use super::bytes;
 use clap::Args;
 use serde_json::json;
 use std::path::PathBuf;
-use volbrick::container::{ContainerReader, FLAG_CONSTANT, FLAG_HAS_INF, FLAG_HAS_NAN};
+use volbrick::container::{BrickStore, ContainerReader, FLAG_CONSTANT, FLAG_HAS_INF, FLAG_HAS_NAN};
 use volbrick::inspect::{self as pics, Axis, BrickClass, InspectError, Stat};
 
 /// Arguments of `inspect`.
@@ -136,6 +136,7 @@ pub fn inspect_json(r: &ContainerReader, with_bricks: bool) -> serde_json::Value
         "origin": h.origin,
         "direction": h.direction,
         "value_range": h.value_range,
+        "component_ranges": r.component_ranges(),
         "brick_size": h.plan.layout().brick_size().get(),
         "ghost": h.plan.layout().ghost(),
         "codec": h.codec.name(),
@@ -304,6 +305,11 @@ pub fn run(a: &InspectArgs) -> anyhow::Result<i32> {
         f3(&h.direction[6..9])
     );
     outln!("value range  {} .. {}", h.value_range[0], h.value_range[1]);
+    if h.components > 1 {
+        for (k, c) in r.component_ranges().iter().enumerate() {
+            outln!("component {k}  {} .. {}", c[0], c[1]);
+        }
+    }
     outln!(
         "bricks       {}³ core + {} ghost, codec {}{}, filter {}, halving {}",
         h.plan.layout().brick_size().get(),

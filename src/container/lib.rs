@@ -170,6 +170,36 @@ pub trait BrickStore: Sync {
     }
     /// The container in messages (its path, or that it is in memory).
     fn name(&self) -> String;
+    /// Level-0 range `[min, max]` of each component (NaN excluded; `[NaN, NaN]` for a
+    /// component that is NaN everywhere), from the index entries' per-component min/max.
+    fn component_ranges(&self) -> Vec<[f64; 2]> {
+        let h = self.header();
+        let n = (h.components as usize).clamp(1, 4);
+        let mut r = vec![[f64::INFINITY, f64::NEG_INFINITY]; n];
+        if let Some(l) = h.plan.levels().first() {
+            let [gx, gy, gz] = l.brick_grid;
+            for z in 0..gz {
+                for y in 0..gy {
+                    for x in 0..gx {
+                        let Some(e) = self.brick(0, [x, y, z]) else {
+                            continue;
+                        };
+                        for (k, rk) in r.iter_mut().enumerate() {
+                            // f64::min/max ignore a NaN operand (an all-NaN brick)
+                            rk[0] = rk[0].min(e.min[k]);
+                            rk[1] = rk[1].max(e.max[k]);
+                        }
+                    }
+                }
+            }
+        }
+        for rk in &mut r {
+            if rk[0] > rk[1] {
+                *rk = [f64::NAN, f64::NAN];
+            }
+        }
+        r
+    }
 }
 
 impl<T: BrickStore + ?Sized> BrickStore for &T {

@@ -6,7 +6,7 @@ use super::map::{self, MapOptions};
 use super::raster::{self, fmt_bytes, fmt_num, Canvas};
 use super::{brick_logical_bytes, grid_of, level_bytes, stop_explanation, Axis, BrickClass};
 use super::{InspectError, Stat};
-use crate::container::{ContainerReader, FLAG_HAS_INF, FLAG_HAS_NAN};
+use crate::container::{BrickStore, ContainerReader, FLAG_HAS_INF, FLAG_HAS_NAN};
 use base64::Engine;
 use serde_json::json;
 
@@ -231,6 +231,15 @@ pub fn page(r: &ContainerReader, opts: &PageOptions) -> Result<Page, InspectErro
                 fmt_num(h.value_range[0]),
                 fmt_num(h.value_range[1])
             ),
+        ),
+        (
+            "component ranges".into(),
+            r.component_ranges()
+                .iter()
+                .enumerate()
+                .map(|(k, c)| format!("{k}: {} .. {}", fmt_num(c[0]), fmt_num(c[1])))
+                .collect::<Vec<_>>()
+                .join("; "),
         ),
         (
             "bricks".into(),

@@ -100,6 +100,11 @@ pub struct RenderArgs {
     /// radiology viewers) or `linear` (light, sRGB-encoded in the PNG) [default: display].
     #[arg(long, value_name = "display|linear")]
     pub window_greys: Option<ColourValues>,
+    /// What an RGB or RGBA volume's colours are: `display` (sRGB-encoded, as images store
+    /// them; decoded to light, so an opaque colour shows as its own 8-bit value) or `linear`
+    /// (light) [default: display].
+    #[arg(long, value_name = "display|linear")]
+    pub volume_colors: Option<ColourValues>,
     /// Slice orientation: axial | coronal | sagittal | arbitrary [default: axial].
     #[arg(long, value_parser = parse_orientation)]
     pub slice: Option<SliceOrientation>,
@@ -355,6 +360,7 @@ pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
     set!(a.isovalue, s.isovalue);
     set!(a.window, s.window);
     set!(a.window_greys, s.window_greys);
+    set!(a.volume_colors, s.volume_colors);
     set!(a.max_error, s.max_error);
     set!(a.budget, s.budget);
     set!(a.slice, s.slice.orientation);

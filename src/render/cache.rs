@@ -234,12 +234,14 @@ impl BrickCache {
                             bd
                         )));
                     }
+                    let comps = src.read_components(level, g)?;
                     Ok(BrickData::new(
                         v,
                         [bd[0] as usize, bd[1] as usize, bd[2] as usize],
                         info.ghost as usize,
                         cell_edge(info.brick_size as i64) as usize,
-                    ))
+                    )
+                    .with_components(comps))
                 })
                 .collect()
         });

@@ -2,6 +2,7 @@
 //! one held in memory ([`crate::container::MemoryContainer`]), through
 //! [`crate::container::BrickStore`].
 
+use super::colour::{ChannelKind, Channels};
 use super::source::{BrickMeta, BrickSource, VolumeInfo, Voxels};
 use super::RenderError;
 use crate::container::{BrickStore, ContainerError, ContainerReader, FLAG_HAS_NAN};
@@ -37,6 +38,15 @@ impl<R: BrickStore> ContainerSource<R> {
                 vr = [0.0, 1.0];
             }
         }
+        let channels = Channels::of(h.voxel_type, h.components, reader.component_ranges());
+        if channels.kind != ChannelKind::Scalar {
+            let r = channels.scalar_range();
+            vr = if r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] {
+                r
+            } else {
+                [0.0, 1.0]
+            };
+        }
         let info = VolumeInfo {
             dims: h.dims,
             direction: h.direction,
@@ -46,6 +56,7 @@ impl<R: BrickStore> ContainerSource<R> {
             levels: h.plan.levels().to_vec(),
             histogram: Some(h.histogram.clone()),
             histogram2d: Some(h.histogram2d.clone()),
+            channels,
         };
         Ok(ContainerSource {
             reader,
@@ -106,7 +117,9 @@ impl<R: BrickStore> BrickSource for ContainerSource<R> {
     }
     fn brick_meta(&self, level: usize, grid: [u32; 3]) -> Option<BrickMeta> {
         let e = self.reader.brick(level, grid)?;
-        let (mut mn, mut mx) = (e.min[0], e.max[0]);
+        let ch = &self.info.channels;
+        let n = ch.count as usize;
+        let [mut mn, mut mx] = ch.scalar_bounds(&e.min[..n], &e.max[..n]);
         if mn.is_nan() || mx.is_nan() {
             // every voxel NaN: an empty range
             mn = f64::INFINITY;
@@ -146,6 +159,16 @@ impl<R: BrickStore> BrickSource for ContainerSource<R> {
                     .chunks_exact(4)
                     .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
             ),
+            _ if self.info.channels.is_colour() => {
+                let ch = &self.info.channels;
+                let mut v = [0f64; 4];
+                out.extend(bytes.chunks_exact(stride).map(|c| {
+                    for (k, x) in v.iter_mut().enumerate().take(ch.count as usize) {
+                        *x = t.read_f64_le(&c[k * sz..]);
+                    }
+                    ch.scalar_of(&v[..ch.count as usize]) as f32
+                }))
+            }
             _ => out.extend(bytes.chunks_exact(stride).map(|c| t.read_f64_le(c) as f32)),
         }
         Ok(out)
@@ -173,8 +196,35 @@ impl<R: BrickStore> BrickSource for ContainerSource<R> {
             _ => Voxels::I16(Arc::new(le_words(&bytes, i16::from_le_bytes))),
         })
     }
+    fn read_components(
+        &self,
+        level: usize,
+        grid: [u32; 3],
+    ) -> Result<Option<Arc<Vec<f32>>>, RenderError> {
+        let h = self.reader.header();
+        if !self.info.channels.needs_components() {
+            return Ok(None);
+        }
+        let n = h.components as usize;
+        let Some(bytes) = self.bytes(level, grid)? else {
+            let d = self.reader.brick_dims(level, grid);
+            return Ok(Some(Arc::new(vec![
+                f32::NAN;
+                (d[0] * d[1] * d[2]) as usize * n
+            ])));
+        };
+        let (t, sz) = (h.voxel_type, h.voxel_type.size());
+        let out = bytes
+            .chunks_exact(sz)
+            .map(|c| t.read_f64_le(c) as f32)
+            .collect();
+        Ok(Some(Arc::new(out)))
+    }
     fn resident_voxel_bytes(&self) -> u64 {
         let h = self.reader.header();
+        if self.info.channels.needs_components() {
+            return 4 + 4 * h.components as u64;
+        }
         if self.skip_corrupt {
             return 4;
         }

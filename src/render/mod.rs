@@ -23,6 +23,7 @@
 pub mod args;
 pub mod cache;
 pub mod camera;
+pub mod colour;
 pub mod container;
 pub mod cull;
 pub mod error;

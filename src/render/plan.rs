@@ -2,13 +2,20 @@
 //! with defaults from the data, every value validated once.
 
 use super::camera::Camera;
+use super::colour::{ChannelKind, ColourSlice};
 use super::film;
 use super::geometry::LevelGeom;
 use super::geometry::{add, dot, length, normalize, scale, sub, V3};
 use super::integrators::{
-    clearview::ClearView, dvr::Dvr, iso::Iso, mip::Mip, tf2d::Tf2d, RayIntegrator,
+    clearview::ClearView,
+    colour::{ColourDvr, Pair2d},
+    dvr::Dvr,
+    iso::Iso,
+    mip::Mip,
+    tf2d::Tf2d,
+    RayIntegrator,
 };
-use super::scene::{Lod, Mode, Projection, Scene, DEFAULT_SIZE};
+use super::scene::{ColourValues, Lod, Mode, Projection, Scene, DEFAULT_SIZE};
 use super::shading::{Light, Shading};
 use super::slice::{self, Slice};
 use super::source::BrickSource;
@@ -61,6 +68,10 @@ pub enum Integrator {
     Mip(Mip),
     /// A slice sampled on a plane.
     Slice(Slice),
+    /// Emission–absorption of an RGB(A) volume's own colour.
+    ColourDvr(ColourDvr),
+    /// Emission–absorption with a 2D TF over the two components of a pair.
+    Pair2d(Pair2d),
 }
 
 /// `for_each_mode!(integrator, i => ray_expr, s => slice_expr)`: `ray_expr` with `i` bound to
@@ -73,6 +84,8 @@ macro_rules! for_each_mode {
             $crate::render::plan::Integrator::Iso($i) => $ray,
             $crate::render::plan::Integrator::ClearView($i) => $ray,
             $crate::render::plan::Integrator::Mip($i) => $ray,
+            $crate::render::plan::Integrator::ColourDvr($i) => $ray,
+            $crate::render::plan::Integrator::Pair2d($i) => $ray,
             $crate::render::plan::Integrator::Slice($s) => $slice,
         }
     };
@@ -271,6 +284,7 @@ pub fn resolve(
         Mode::Dvr => Some(match (&scene.tf.points, &scene.tf.preset) {
             (Some(p), _) => tf::Tf1d::new(p.clone()).map_err(serr)?,
             (None, Some(name)) => tf::Tf1d::preset(name, info).map_err(serr)?,
+            (None, None) if info.channels.is_colour() => info.channels.default_tf(),
             (None, None) => tf::default_tf(info),
         }),
         _ => None,
@@ -301,7 +315,26 @@ pub fn resolve(
         return Err(serr("tf.opacity_unit must be > 0".into()));
     }
     let ratio = step / d0;
+    let display_colours = scene.volume_colors.unwrap_or_default() == ColourValues::Display;
     let integrator = match mode {
+        Mode::Dvr if info.channels.is_colour() => {
+            let tf = tf1d.ok_or_else(|| serr("dvr transfer function".into()))?;
+            Integrator::ColourDvr(ColourDvr {
+                lut: TfLut::new(&tf, ratio),
+                shading: shade_opt,
+                channels: info.channels.clone(),
+                display: display_colours,
+            })
+        }
+        Mode::Tf2d if info.channels.kind == ChannelKind::Pair => Integrator::Pair2d(Pair2d {
+            tf: tf::Tf2d {
+                widgets: match &scene.tf2d {
+                    Some(wg) => wg.clone(),
+                    None => info.channels.default_pair_widgets(),
+                },
+            },
+            shading: shade_opt,
+        }),
         Mode::Dvr => {
             let tf = tf1d.ok_or_else(|| serr("dvr transfer function".into()))?;
             Integrator::Dvr(Dvr {
@@ -344,6 +377,10 @@ pub fn resolve(
             window,
             nearest,
             greys,
+            colour: info.channels.is_colour().then(|| ColourSlice {
+                channels: info.channels.clone(),
+                display: display_colours,
+            }),
         }),
     };
     let epsilon = scene.early_termination.unwrap_or(1e-3);

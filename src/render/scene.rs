@@ -313,6 +313,8 @@ pub struct Scene {
     pub window: Option<[f64; 2]>,
     /// What the window's output is: display greys (default) or linear light.
     pub window_greys: Option<ColourValues>,
+    /// What an RGB(A) volume's colours are: display values (default) or linear light.
+    pub volume_colors: Option<ColourValues>,
     /// Slice.
     #[serde(default)]
     pub slice: SliceDesc,

@@ -29,6 +29,8 @@ pub struct Slice {
     pub nearest: bool,
     /// What the window's output is ([`super::film::window_light`]).
     pub greys: ColourValues,
+    /// An RGB(A) volume: its colour is shown (the window does not apply).
+    pub colour: Option<super::colour::ColourSlice>,
 }
 
 /// The level a slice samples: a fixed `lod` (clamped to the `levels` of the pyramid), else
@@ -156,6 +158,9 @@ impl Slice {
         let eps = 1e-9;
         if (0..3).any(|a| p[a] < -0.5 - eps || p[a] > g.dims[a] as f64 - 0.5 + eps) {
             return PixelOut::EMPTY;
+        }
+        if let Some(c) = &self.colour {
+            return c.pixel(ctx.view, p, self.nearest);
         }
         let s = if self.nearest {
             sample_nearest(ctx.view, p)

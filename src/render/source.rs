@@ -4,7 +4,8 @@
 use super::RenderError;
 use std::sync::Arc;
 
-/// Component-0 voxels of one brick (ghost layer included, x fastest) in the type the sampler
+/// The scalar channel of one brick (component 0, or the luminance or alpha of colour,
+/// [`super::colour`]) (ghost layer included, x fastest) in the type the sampler
 /// reads directly: u8/u16/i16 volumes stay in their own type (each value converts to f32
 /// exactly, so samples equal those of an f32 copy at a half or a quarter of the memory); every
 /// other type is converted to f32.
@@ -66,6 +67,9 @@ pub struct VolumeInfo {
     pub histogram: Option<Histogram1D>,
     /// 2D histogram, if known.
     pub histogram2d: Option<Histogram2D>,
+    /// What the components are ([`super::colour`]); `value_range` is that of the scalar
+    /// channel (luminance of RGB, alpha of RGBA, component 0 otherwise).
+    pub channels: super::colour::Channels,
 }
 
 /// Per-brick metadata (component 0).
@@ -95,9 +99,20 @@ pub trait BrickSource: Sync {
     fn read_voxels(&self, level: usize, grid: [u32; 3]) -> Result<Voxels, RenderError> {
         Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)))
     }
-    /// Bytes per voxel that [`BrickSource::read_voxels`] keeps resident (cache accounting).
+    /// Bytes per voxel that [`BrickSource::read_voxels`] and
+    /// [`BrickSource::read_components`] keep resident (cache accounting).
     fn resident_voxel_bytes(&self) -> u64 {
         4
+    }
+    /// Every component of the brick as f32, interleaved (ghosts included, x fastest), for
+    /// colour and two-component volumes ([`super::colour::Channels::needs_components`]);
+    /// `None` (the default) otherwise.
+    fn read_components(
+        &self,
+        _level: usize,
+        _grid: [u32; 3],
+    ) -> Result<Option<Arc<Vec<f32>>>, RenderError> {
+        Ok(None)
     }
 }
 

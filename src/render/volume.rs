@@ -31,6 +31,9 @@ pub struct BrickData {
     pub cells: Arc<[[f32; 2]]>,
     /// Cells per axis.
     pub cgrid: [usize; 3],
+    /// Every component as f32, interleaved, for colour and two-component volumes
+    /// ([`super::colour`]); `None` otherwise.
+    pub comps: Option<Arc<Vec<f32>>>,
 }
 
 impl BrickData {
@@ -45,12 +48,19 @@ impl BrickData {
             dims,
             cells: Arc::from(cells),
             cgrid,
+            comps: None,
         }
+    }
+
+    /// The same brick with its components (see [`BrickData::comps`]).
+    pub fn with_components(mut self, comps: Option<Arc<Vec<f32>>>) -> BrickData {
+        self.comps = comps;
+        self
     }
 
     /// Bytes of voxels held.
     pub fn bytes(&self) -> u64 {
-        self.voxels.bytes()
+        self.voxels.bytes() + self.comps.as_ref().map_or(0, |c| 4 * c.len() as u64)
     }
 }
 

@@ -4,6 +4,7 @@
 //! of kernel are shared ([`trace`]). Slices cast no rays ([`super::slice`]).
 
 pub mod clearview;
+pub mod colour;
 pub mod dvr;
 pub mod iso;
 pub mod mip;

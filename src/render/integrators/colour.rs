@@ -1,0 +1,204 @@
+//! Colour and two-component volumes along a ray (docs/render.md, "Colour and two-component
+//! volumes"):
+//! - [`ColourDvr`] (`dvr` of an RGB or RGBA volume): emission–absorption where a sample's colour
+//!   is the volume's own colour, trilinear per component, and its opacity comes from the 1D TF
+//!   over the scalar channel (luminance of RGB, alpha of RGBA); the TF's colours are not used.
+//! - [`Pair2d`] (`tf2d` of a two-component volume): the 2D TF's widgets over component 0
+//!   (`value`) and component 1 (the widgets' `gradient` axis).
+//!
+//! Both read the components at each sample by a point query
+//! ([`crate::render::colour::sample_components`]); the marcher, culling and skipping run on the
+//! scalar channel as in every mode.
+
+use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator};
+use crate::render::colour::{colour_light, sample_components, Channels};
+use crate::render::geometry::mat_vec;
+use crate::render::kernel::{Batch, Cur, Kernel, Ray};
+use crate::render::shading::{RayShading, Shading};
+use crate::render::tf::{correct_opacity, Tf2d as Tf, TfLut};
+use crate::render::volume::LevelView;
+use crate::render::voxel::Voxel;
+
+/// `dvr` of an RGB(A) volume.
+#[derive(Debug, Clone)]
+pub struct ColourDvr {
+    /// The opacity TF over the scalar channel, tabulated for the frame's step.
+    pub lut: TfLut,
+    /// Optional shading (gradient of the scalar channel).
+    pub shading: Option<Shading>,
+    /// The volume's channels.
+    pub channels: Channels,
+    /// Volume colours are sRGB display values (decoded to light before compositing).
+    pub display: bool,
+}
+
+/// One ray of [`ColourDvr`] or [`Pair2d`].
+pub struct ColourRay<'s> {
+    acc: Accum,
+    rs: Option<RayShading<'s>>,
+}
+
+/// The lanes of `b` that count and are not NaN.
+fn live<S>(b: &Batch<S>) -> u32 {
+    let mut lanes = 0u32;
+    for j in 0..b.n {
+        lanes |= ((b.kept(j) && !b.v[j].is_nan()) as u32) << j;
+    }
+    lanes
+}
+
+impl RayIntegrator for ColourDvr {
+    type State<'s> = ColourRay<'s>;
+
+    fn may_contribute(&self, min: f64, max: f64) -> bool {
+        self.lut.any_opacity(min, max)
+    }
+
+    fn simd_eligible(&self, _view: &LevelView) -> bool {
+        false
+    }
+
+    #[inline(always)]
+    fn start(&self, _ctx: &FrameCtx, ray: &PixelRay) -> ColourRay<'_> {
+        ColourRay {
+            acc: Accum::default(),
+            rs: self.shading.as_ref().map(|s| s.for_ray(ray.d)),
+        }
+    }
+
+    #[inline(always)]
+    fn fold<T: Voxel, K: Kernel<T>>(
+        &self,
+        st: &mut ColourRay<'_>,
+        ctx: &FrameCtx,
+        kern: &K,
+        b: &Batch<K::Stencil>,
+        c: &Cur<T>,
+        r: &Ray,
+    ) -> bool {
+        let mut lit = 0u32;
+        let mut alpha = [0f32; 8];
+        let lanes = live(b);
+        for j in 0..b.n {
+            if (lanes >> j) & 1 != 0 {
+                alpha[j] = self.lut.lookup(b.v[j]).1;
+                lit |= ((alpha[j] > 0.0) as u32) << j;
+            }
+        }
+        if lit == 0 {
+            return true;
+        }
+        let gi = match &st.rs {
+            Some(_) => Some(kern.gradients(r, c, b, lit)),
+            None => None,
+        };
+        let view = kern.view();
+        let n = self.channels.count as usize;
+        for j in 0..b.n {
+            if (lit >> j) & 1 == 0 {
+                continue;
+            }
+            let Some(comp) = sample_components(view, r.at(b.t[j]), n) else {
+                continue;
+            };
+            let mut col = colour_light(&comp, self.channels.full_scale, self.display);
+            if let (Some(s), Some(gi)) = (&st.rs, &gi) {
+                col = s.shade(
+                    col,
+                    mat_vec(&view.geom.grad_to_world, [gi[0][j], gi[1][j], gi[2][j]]),
+                );
+            }
+            st.acc.add(col, alpha[j] as f64, b.t[j]);
+            if st.acc.t < ctx.epsilon {
+                return false;
+            }
+        }
+        true
+    }
+
+    #[inline(always)]
+    fn finish(&self, st: ColourRay<'_>, _ctx: &FrameCtx, _ray: &PixelRay) -> PixelOut {
+        st.acc.out()
+    }
+}
+
+/// `tf2d` of a two-component volume: widgets over (component 0, component 1).
+#[derive(Debug, Clone)]
+pub struct Pair2d {
+    /// The 2D TF; a widget's `gradient` interval is over component 1.
+    pub tf: Tf,
+    /// Optional shading (gradient of component 0).
+    pub shading: Option<Shading>,
+}
+
+impl RayIntegrator for Pair2d {
+    type State<'s> = ColourRay<'s>;
+
+    fn may_contribute(&self, min: f64, max: f64) -> bool {
+        self.tf.may_be_visible(min, max)
+    }
+
+    fn simd_eligible(&self, _view: &LevelView) -> bool {
+        false
+    }
+
+    #[inline(always)]
+    fn start(&self, _ctx: &FrameCtx, ray: &PixelRay) -> ColourRay<'_> {
+        ColourRay {
+            acc: Accum::default(),
+            rs: self.shading.as_ref().map(|s| s.for_ray(ray.d)),
+        }
+    }
+
+    #[inline(always)]
+    fn fold<T: Voxel, K: Kernel<T>>(
+        &self,
+        st: &mut ColourRay<'_>,
+        ctx: &FrameCtx,
+        kern: &K,
+        b: &Batch<K::Stencil>,
+        c: &Cur<T>,
+        r: &Ray,
+    ) -> bool {
+        let lanes = live(b);
+        if lanes == 0 {
+            return true;
+        }
+        let view = kern.view();
+        let gi = match &st.rs {
+            Some(_) => Some(kern.gradients(r, c, b, lanes)),
+            None => None,
+        };
+        for j in 0..b.n {
+            if (lanes >> j) & 1 == 0 {
+                continue;
+            }
+            let Some(comp) = sample_components(view, r.at(b.t[j]), 2) else {
+                continue;
+            };
+            if comp[1].is_nan() {
+                continue;
+            }
+            let (mut col, a) = self.tf.eval(b.v[j] as f64, comp[1]);
+            if a > 0.0 {
+                let a = correct_opacity(a, ctx.ratio);
+                if let (Some(s), Some(gi)) = (&st.rs, &gi) {
+                    col = s.shade(
+                        col,
+                        mat_vec(&view.geom.grad_to_world, [gi[0][j], gi[1][j], gi[2][j]]),
+                    );
+                }
+                st.acc.add(col, a, b.t[j]);
+            }
+            if st.acc.t < ctx.epsilon {
+                return false;
+            }
+        }
+        true
+    }
+
+    #[inline(always)]
+    fn finish(&self, st: ColourRay<'_>, _ctx: &FrameCtx, _ray: &PixelRay) -> PixelOut {
+        st.acc.out()
+    }
+}
