@@ -15,7 +15,8 @@
 //! casts no rays ([`slice`]). Every pixel is computed independently with no reduction across
 //! threads, so images are bit-identical for any thread count.
 //!
-//! Voxel values are component 0 converted to f32. NaN voxels are transparent: a sample whose
+//! Voxel values are the scalar channel converted to f32: component 0, or the luminance of RGB
+//! and the alpha of RGBA volumes, whose colour [`colour`] adds. NaN voxels are transparent: a sample whose
 //! trilinear stencil has a NaN with non-zero weight is skipped by every mode.
 
 #![allow(clippy::needless_range_loop)]

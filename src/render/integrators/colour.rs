@@ -88,10 +88,7 @@ impl RayIntegrator for ColourDvr {
         if lit == 0 {
             return true;
         }
-        let gi = match &st.rs {
-            Some(_) => Some(kern.gradients(r, c, b, lit)),
-            None => None,
-        };
+        let gi = st.rs.as_ref().map(|_| kern.gradients(r, c, b, lit));
         let view = kern.view();
         let n = self.channels.count as usize;
         for j in 0..b.n {
@@ -165,10 +162,7 @@ impl RayIntegrator for Pair2d {
             return true;
         }
         let view = kern.view();
-        let gi = match &st.rs {
-            Some(_) => Some(kern.gradients(r, c, b, lanes)),
-            None => None,
-        };
+        let gi = st.rs.as_ref().map(|_| kern.gradients(r, c, b, lanes));
         for j in 0..b.n {
             if (lanes >> j) & 1 == 0 {
                 continue;
