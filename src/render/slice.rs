@@ -4,7 +4,7 @@
 use super::geometry::{add, cross, dot, normalize, scale, sub, LevelGeom, V3};
 use super::integrators::{FrameCtx, PixelOut};
 use super::kernel::scalar::{sample, sample_nearest};
-use super::scene::{Lod, Scene, SliceOrientation};
+use super::scene::{ColourValues, Lod, Scene, SliceOrientation};
 use super::RenderError;
 
 /// The slice plane: world position of image coordinate (0,0) and per-pixel steps.
@@ -27,6 +27,10 @@ pub struct Slice {
     pub window: [f64; 2],
     /// Nearest-voxel instead of trilinear.
     pub nearest: bool,
+    /// What the window's output is ([`super::film::window_light`]).
+    pub greys: ColourValues,
+    /// An RGB(A) volume: its colour is shown (the window does not apply).
+    pub colour: Option<super::colour::ColourSlice>,
 }
 
 /// The level a slice samples: a fixed `lod` (clamped to the `levels` of the pyramid), else
@@ -155,6 +159,9 @@ impl Slice {
         if (0..3).any(|a| p[a] < -0.5 - eps || p[a] > g.dims[a] as f64 - 0.5 + eps) {
             return PixelOut::EMPTY;
         }
+        if let Some(c) = &self.colour {
+            return c.pixel(ctx.view, p, self.nearest);
+        }
         let s = if self.nearest {
             sample_nearest(ctx.view, p)
         } else {
@@ -164,7 +171,8 @@ impl Slice {
             Some(v) if !v.is_nan() => {
                 let window = self.window;
                 let ww = (window[1] - window[0]).max(f64::MIN_POSITIVE);
-                let gv = ((v as f64 - window[0]) / ww).clamp(0.0, 1.0) as f32;
+                let g = ((v as f64 - window[0]) / ww).clamp(0.0, 1.0);
+                let gv = super::film::window_light(g, self.greys);
                 PixelOut {
                     rgba: [gv, gv, gv, 1.0],
                     depth: f32::INFINITY,
