@@ -19,7 +19,6 @@ macro_rules! errln {
 }
 
 pub mod batch;
-pub mod compare;
 pub mod convert;
 pub mod extract;
 pub mod input;
@@ -30,6 +29,7 @@ pub mod term;
 pub mod tradeoff;
 pub mod zarr_export;
 
+pub use volbrick_compare as compare;
 pub use volbrick_container as container;
 pub use volbrick_output as tempfiles;
 pub use volbrick_pyramid as pyramid;

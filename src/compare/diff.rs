@@ -93,8 +93,8 @@ pub fn write_png_atomic(
             }
         }
     };
-    crate::tempfiles::check_target(path, force).map_err(published)?;
-    crate::tempfiles::remove_stale(path);
+    volbrick_output::check_target(path, force).map_err(published)?;
+    volbrick_output::remove_stale(path);
     let (w, h) = match (u32::try_from(width), u32::try_from(height)) {
         (Ok(w), Ok(h)) => (w, h),
         _ => {
@@ -110,9 +110,9 @@ pub fn write_png_atomic(
             msg: "not a file name".into(),
         });
     }
-    let tmp = crate::tempfiles::beside(path, "tmp");
+    let tmp = volbrick_output::beside(path, "tmp");
     let result = (|| {
-        let file = crate::tempfiles::create(&tmp, 0).map_err(io)?;
+        let file = volbrick_output::create(&tmp, 0).map_err(io)?;
         let mut out = std::io::BufWriter::new(file);
         image::codecs::png::PngEncoder::new(&mut out)
             .write_image(rgb, w, h, image::ExtendedColorType::Rgb8)
@@ -124,10 +124,10 @@ pub fn write_png_atomic(
         let file = out.into_inner().map_err(|e| io(e.into_error()))?;
         file.sync_all().map_err(io)?;
         drop(file);
-        crate::tempfiles::publish(&tmp, path, force, false).map_err(published)
+        volbrick_output::publish(&tmp, path, force, false).map_err(published)
     })();
     if result.is_err() {
-        crate::tempfiles::discard(&tmp);
+        volbrick_output::discard(&tmp);
     }
     result
 }

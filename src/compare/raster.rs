@@ -275,17 +275,6 @@ fn load_exr(path: &Path) -> Result<Raster, CompareError> {
     Ok(r)
 }
 
-/// The sRGB decoding function (IEC 61966-2-1): encoded value in `[0,1]` → linear light.
-pub fn srgb_to_linear(v: f32) -> f32 {
-    let v = f64::from(v);
-    let l = if v <= 0.04045 {
-        v / 12.92
-    } else {
-        ((v + 0.055) / 1.055).powf(2.4)
-    };
-    l as f32
-}
-
 /// The value domain in which two rasters are compared.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Domain {
@@ -381,7 +370,9 @@ pub fn harmonize(
         for r in [reference, test] {
             if matches!(r.kind, FileKind::Png { .. }) {
                 for c in r.channels.iter_mut().filter(|c| c.name != "A") {
-                    c.data.iter_mut().for_each(|v| *v = srgb_to_linear(*v));
+                    c.data
+                        .iter_mut()
+                        .for_each(|v| *v = volbrick_render::srgb::to_linear(*v));
                 }
             }
         }

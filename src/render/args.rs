@@ -472,7 +472,7 @@ impl RenderArgs {
             if let Some(points) = &mut s.tf.points {
                 for p in points {
                     for c in &mut p.color {
-                        *c = f64::from(crate::compare::raster::srgb_to_linear(*c as f32));
+                        *c = f64::from(crate::render::srgb::to_linear(*c as f32));
                     }
                 }
             }

@@ -1,11 +1,11 @@
-//! [`BrickSource`] over a container: a `.vbk` file ([`crate::container::ContainerReader`]) or
-//! one held in memory ([`crate::container::MemoryContainer`]), through
-//! [`crate::container::BrickStore`].
+//! [`BrickSource`] over a container: a `.vbk` file ([`volbrick_container::ContainerReader`]) or
+//! one held in memory ([`volbrick_container::MemoryContainer`]), through
+//! [`volbrick_container::BrickStore`].
 
 use super::source::{BrickMeta, BrickSource, VolumeInfo, Voxels};
 use super::RenderError;
-use crate::container::{BrickStore, ContainerError, ContainerReader, FLAG_HAS_NAN};
 use std::sync::{Arc, Mutex};
+use volbrick_container::{BrickStore, ContainerError, ContainerReader, FLAG_HAS_NAN};
 use volbrick_source::VoxelType;
 
 /// A corrupt brick left out of a render: level, grid position, what failed.

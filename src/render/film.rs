@@ -84,7 +84,7 @@ impl Film {
     }
 
     /// Writes PNG or EXR by the extension of `path` (through a temporary file published by
-    /// [`crate::tempfiles::publish`], so nothing partial is left and, without `force`, an output
+    /// [`volbrick_output::publish`], so nothing partial is left and, without `force`, an output
     /// that appeared meanwhile is not replaced). `depth` adds a Z channel to EXR.
     pub fn write(&self, path: &Path, depth: bool, force: bool) -> Result<(), RenderError> {
         let ext = path
@@ -99,20 +99,20 @@ impl Film {
             )));
         }
         let out_err = |e: std::io::Error| RenderError::Output(format!("{}: {e}", path.display()));
-        crate::tempfiles::check_target(path, force).map_err(out_err)?;
-        crate::tempfiles::remove_stale(path);
-        let tmp = crate::tempfiles::beside(path, "tmp");
-        let file = crate::tempfiles::create(&tmp, 0).map_err(out_err)?;
+        volbrick_output::check_target(path, force).map_err(out_err)?;
+        volbrick_output::remove_stale(path);
+        let tmp = volbrick_output::beside(path, "tmp");
+        let file = volbrick_output::create(&tmp, 0).map_err(out_err)?;
         let res = if ext == "png" {
             self.write_png(file, &tmp)
         } else {
             self.write_exr(file, &tmp, depth)
         };
-        match res.and_then(|_| crate::tempfiles::publish(&tmp, path, force, false).map_err(out_err))
+        match res.and_then(|_| volbrick_output::publish(&tmp, path, force, false).map_err(out_err))
         {
             Ok(()) => Ok(()),
             Err(e) => {
-                crate::tempfiles::discard(&tmp);
+                volbrick_output::discard(&tmp);
                 Err(e)
             }
         }
@@ -129,7 +129,7 @@ impl Film {
                 } else {
                     0.0
                 };
-                out.push((srgb_encode(s) * 255.0 + 0.5) as u8);
+                out.push((crate::srgb::encode(s) * 255.0 + 0.5) as u8);
             }
             out.push((a * 255.0 + 0.5) as u8);
         }
@@ -188,13 +188,4 @@ impl Film {
 fn composite_ulp_test_hook() -> bool {
     static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ON.get_or_init(|| std::env::var_os("VOLBRICK_TEST_COMPOSITE_ULP").is_some_and(|v| v == "1"))
-}
-
-/// Linear → sRGB transfer curve.
-pub fn srgb_encode(c: f32) -> f32 {
-    if c <= 0.003_130_8 {
-        12.92 * c
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    }
 }

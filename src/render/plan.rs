@@ -68,12 +68,12 @@ pub enum Integrator {
 macro_rules! for_each_mode {
     ($integ:expr, $i:ident => $ray:expr, $s:ident => $slice:expr) => {
         match $integ {
-            $crate::render::plan::Integrator::Dvr($i) => $ray,
-            $crate::render::plan::Integrator::Tf2d($i) => $ray,
-            $crate::render::plan::Integrator::Iso($i) => $ray,
-            $crate::render::plan::Integrator::ClearView($i) => $ray,
-            $crate::render::plan::Integrator::Mip($i) => $ray,
-            $crate::render::plan::Integrator::Slice($s) => $slice,
+            $crate::plan::Integrator::Dvr($i) => $ray,
+            $crate::plan::Integrator::Tf2d($i) => $ray,
+            $crate::plan::Integrator::Iso($i) => $ray,
+            $crate::plan::Integrator::ClearView($i) => $ray,
+            $crate::plan::Integrator::Mip($i) => $ray,
+            $crate::plan::Integrator::Slice($s) => $slice,
         }
     };
 }

@@ -45,7 +45,7 @@ impl Voxels {
     }
 }
 
-use crate::pyramid::{Histogram1D, Histogram2D, Level};
+use volbrick_pyramid::{Histogram1D, Histogram2D, Level};
 
 /// Everything the renderer needs to know about a volume before reading bricks.
 #[derive(Debug, Clone, PartialEq)]
@@ -102,7 +102,7 @@ pub trait BrickSource: Sync {
 }
 
 /// Voxel dims (incl. ghost) of brick `grid` on a level of `dims` (the plan's rule,
-/// [`crate::pyramid::plan::stored_dims`]).
+/// [`volbrick_pyramid::plan::stored_dims`]).
 pub fn brick_dims(dims: [u64; 3], b: u32, ghost: u32, grid: [u32; 3]) -> [u64; 3] {
-    crate::pyramid::plan::stored_dims(dims, b as u64, ghost as u64, grid)
+    volbrick_pyramid::plan::stored_dims(dims, b as u64, ghost as u64, grid)
 }

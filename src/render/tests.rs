@@ -6,8 +6,8 @@ use super::scene::*;
 use super::source::BrickSource;
 use super::tf::ControlPoint;
 use super::*;
-use crate::container::MemoryContainer;
-use crate::pyramid::{BrickLayout, BrickSize, BuildOptions, Plan};
+use volbrick_container::MemoryContainer;
+use volbrick_pyramid::{BrickLayout, BrickSize, BuildOptions, Plan};
 use volbrick_source::{Header, SourceError, VolumeSource, VoxelType};
 
 const ID: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
@@ -1447,7 +1447,7 @@ fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
     ];
     let mut seed = 2026u64;
     let mut rnd = move || {
-        seed = crate::render::splitmix(seed);
+        seed = crate::splitmix(seed);
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
     let mut batched = 0;

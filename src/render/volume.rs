@@ -495,7 +495,7 @@ mod tests {
         let mut s = 99u64;
         let mut d: Vec<u8> = (0..n)
             .map(|_| {
-                s = crate::render::splitmix(s);
+                s = crate::splitmix(s);
                 if s % 11 == 0 {
                     0
                 } else {
@@ -546,7 +546,7 @@ mod tests {
         let mut s = 7u64;
         let raw: Vec<u8> = (0..n)
             .map(|_| {
-                s = crate::render::splitmix(s);
+                s = crate::splitmix(s);
                 (s % 251) as u8
             })
             .collect();

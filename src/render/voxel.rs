@@ -107,22 +107,22 @@ impl Voxel for f32 {
 macro_rules! with_voxel_type {
     ($voxels:expr, $T:ident, $v:ident => $body:expr) => {
         match $voxels {
-            $crate::render::voxel::Voxels::U8($v) => {
+            $crate::voxel::Voxels::U8($v) => {
                 #[allow(dead_code)]
                 type $T = u8;
                 $body
             }
-            $crate::render::voxel::Voxels::U16($v) => {
+            $crate::voxel::Voxels::U16($v) => {
                 #[allow(dead_code)]
                 type $T = u16;
                 $body
             }
-            $crate::render::voxel::Voxels::I16($v) => {
+            $crate::voxel::Voxels::I16($v) => {
                 #[allow(dead_code)]
                 type $T = i16;
                 $body
             }
-            $crate::render::voxel::Voxels::F32($v) => {
+            $crate::voxel::Voxels::F32($v) => {
                 #[allow(dead_code)]
                 type $T = f32;
                 $body

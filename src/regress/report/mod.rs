@@ -40,7 +40,7 @@ pub fn thumbnail(path: &Path, max_side: usize) -> Option<Vec<u8>> {
                 let v = p[sy * r.width + sx];
                 let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
                 let v = if exr {
-                    crate::render::film::srgb_encode(v)
+                    crate::render::srgb::encode(v)
                 } else {
                     v
                 };

@@ -3,12 +3,12 @@
 
 use super::iso::FirstHit;
 use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator};
-use crate::render::geometry::{dot, length, normalize, scale, sub, V3};
-use crate::render::kernel::scalar::gradient;
-use crate::render::kernel::{Batch, Cur, Kernel, Ray};
-use crate::render::shading::Shading;
-use crate::render::volume::LevelView;
-use crate::render::voxel::Voxel;
+use crate::geometry::{dot, length, normalize, scale, sub, V3};
+use crate::kernel::scalar::gradient;
+use crate::kernel::{Batch, Cur, Kernel, Ray};
+use crate::shading::Shading;
+use crate::volume::LevelView;
+use crate::voxel::Voxel;
 
 /// Context + focus isosurfaces.
 #[derive(Debug, Clone)]

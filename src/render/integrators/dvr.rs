@@ -2,12 +2,12 @@
 //! optionally shaded.
 
 use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator};
-use crate::render::geometry::mat_vec;
-use crate::render::kernel::{Batch, Cur, Kernel, Ray};
-use crate::render::shading::{RayShading, Shading};
-use crate::render::tf::{Tf1d, TfLut};
-use crate::render::volume::LevelView;
-use crate::render::voxel::Voxel;
+use crate::geometry::mat_vec;
+use crate::kernel::{Batch, Cur, Kernel, Ray};
+use crate::shading::{RayShading, Shading};
+use crate::tf::{Tf1d, TfLut};
+use crate::volume::LevelView;
+use crate::voxel::Voxel;
 
 /// Emission–absorption with a 1D TF.
 #[derive(Debug, Clone)]

@@ -2,13 +2,13 @@
 //! search ([`FirstHit`]) is shared with `clearview`.
 
 use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator};
-use crate::render::geometry::{add, ceil_i64, scale, V3};
-use crate::render::kernel::scalar::{gradient, sample};
-use crate::render::kernel::{Batch, Kernel};
-use crate::render::kernel::{Cur, Ray};
-use crate::render::shading::Shading;
-use crate::render::volume::LevelView;
-use crate::render::voxel::Voxel;
+use crate::geometry::{add, ceil_i64, scale, V3};
+use crate::kernel::scalar::{gradient, sample};
+use crate::kernel::{Batch, Kernel};
+use crate::kernel::{Cur, Ray};
+use crate::shading::Shading;
+use crate::volume::LevelView;
+use crate::voxel::Voxel;
 
 /// First hit of `iso` (values ≥ iso are inside).
 #[derive(Debug, Clone)]

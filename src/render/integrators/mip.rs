@@ -1,9 +1,9 @@
 //! `mip`: maximum intensity projection through a window.
 
 use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator};
-use crate::render::kernel::{Batch, Cur, Kernel, Ray};
-use crate::render::volume::LevelView;
-use crate::render::voxel::Voxel;
+use crate::kernel::{Batch, Cur, Kernel, Ray};
+use crate::volume::LevelView;
+use crate::voxel::Voxel;
 
 /// Maximum intensity projection with a window `[lo, hi]`.
 #[derive(Debug, Clone)]

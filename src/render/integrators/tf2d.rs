@@ -2,12 +2,12 @@
 //! optionally shaded.
 
 use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator};
-use crate::render::geometry::{length, mat_vec};
-use crate::render::kernel::{Batch, Cur, Kernel, Ray};
-use crate::render::shading::{RayShading, Shading};
-use crate::render::tf::{correct_opacity, Tf2d as Tf};
-use crate::render::volume::LevelView;
-use crate::render::voxel::Voxel;
+use crate::geometry::{length, mat_vec};
+use crate::kernel::{Batch, Cur, Kernel, Ray};
+use crate::shading::{RayShading, Shading};
+use crate::tf::{correct_opacity, Tf2d as Tf};
+use crate::volume::LevelView;
+use crate::voxel::Voxel;
 
 /// Emission–absorption with a 2D TF.
 #[derive(Debug, Clone)]

@@ -10,10 +10,10 @@
 
 use super::scalar::lookup_gradients;
 use super::{Batch, Cur, Kernel, Ray};
-use crate::render::shading::RayShading;
-use crate::render::tf::TfLut;
-use crate::render::volume::LevelView;
-use crate::render::voxel::{PairKind, Voxel};
+use crate::shading::RayShading;
+use crate::tf::TfLut;
+use crate::volume::LevelView;
+use crate::voxel::{PairKind, Voxel};
 use std::arch::x86_64::*;
 
 /// Whether this CPU runs the 8-wide kernel.

@@ -3,11 +3,11 @@
 //! iso shading and slices use.
 
 use super::{Batch, Cur, Kernel, Ray};
-use crate::render::geometry::{mat_vec, V3};
-use crate::render::shading::RayShading;
-use crate::render::tf::TfLut;
-use crate::render::volume::{LevelView, Loc};
-use crate::render::voxel::{with_voxel_type, Voxel};
+use crate::geometry::{mat_vec, V3};
+use crate::shading::RayShading;
+use crate::tf::TfLut;
+use crate::volume::{LevelView, Loc};
+use crate::voxel::{with_voxel_type, Voxel};
 
 /// The scalar kernel over one level view.
 #[derive(Clone, Copy)]

@@ -18,9 +18,9 @@
 //! Voxel values are component 0 converted to f32. NaN voxels are transparent: a sample whose
 //! trilinear stencil has a NaN with non-zero weight is skipped by every mode.
 
+#![deny(missing_docs)]
 #![allow(clippy::needless_range_loop)]
 
-pub mod args;
 pub mod cache;
 pub mod camera;
 pub mod container;
@@ -39,6 +39,7 @@ pub mod scene;
 pub mod shading;
 pub mod slice;
 pub mod source;
+pub mod srgb;
 pub mod stats;
 pub mod tf;
 pub mod tf_file;

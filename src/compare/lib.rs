@@ -5,6 +5,8 @@
 //! domain, computes the metrics the checks need plus the cheap ones) → optionally
 //! [`diff::render`] + [`diff::write_png_atomic`] from [`Comparison::stats`]. See
 //! `docs/compare.md` for the rules (domains, alpha, NaN, SSIM window).
+#![deny(missing_docs)]
+
 pub mod diff;
 pub mod flip;
 pub mod metrics;
