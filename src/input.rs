@@ -5,30 +5,12 @@ use std::path::{Path, PathBuf};
 use volbrick_raw::{RawOptions, RawSource};
 use volbrick_source::{Header, SourceError, VolumeSource};
 
-/// Input formats `convert` understands (`--format`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum InputFormat {
-    /// Headerless raw voxels described by flags.
-    Raw,
-    /// NRRD (`.nrrd`, `.nhdr`).
-    Nrrd,
-    /// MetaImage (`.mha`, `.mhd`).
-    MetaImage,
-    /// A DICOM series (a directory) or one DICOM file.
-    Dicom,
-    /// NIfTI-1 (`.nii`, `.nii.gz`, `.hdr`/`.img`).
-    Nifti,
-    /// Multi-page TIFF or a folder of TIFF slices.
-    Tiff,
-    /// OME-Zarr (NGFF 0.4/0.5, level 0) or a plain 3D Zarr array (a directory).
-    Zarr,
-}
-
 /// Opens the inputs of one format with the user's options.
 pub type OpenFn = fn(&[PathBuf], &InputOptions) -> Result<Box<dyn VolumeSource>, SourceError>;
 
 /// One reader in the format table: its names, how it is recognised and how it is opened. A new
-/// reader is one crate plus one entry in [`FORMATS`].
+/// reader is one crate plus one entry in the `formats!` list (which also makes its
+/// [`InputFormat`]).
 pub struct Format {
     /// Which format this entry is.
     pub id: InputFormat,
@@ -49,11 +31,25 @@ pub struct Format {
     pub open: OpenFn,
 }
 
-/// Every reader. Detection tries each entry in this order: directories by `sniff_dir`, files by
-/// content (`sniff`) first and by name (`extensions`, `also_opens`) second.
-pub const FORMATS: &[Format] = &[
-    Format {
-        id: InputFormat::Zarr,
+/// `InputFormat` and [`FORMATS`] from one list of entries `Id { field: value, … }` (the fields
+/// of [`Format`] but `id`).
+macro_rules! formats {
+    ($($(#[$doc:meta])* $id:ident { $($field:ident: $value:expr),* $(,)? })*) => {
+        /// Input formats `convert` understands (`--format`): one per entry of [`FORMATS`].
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum InputFormat {
+            $($(#[$doc])* $id,)*
+        }
+
+        /// Every reader. Detection tries each entry in this order: directories by `sniff_dir`,
+        /// files by content (`sniff`) first and by name (`extensions`, `also_opens`) second.
+        pub const FORMATS: &[Format] = &[$(Format { id: InputFormat::$id, $($field: $value),* },)*];
+    };
+}
+
+formats! {
+    /// OME-Zarr (NGFF 0.4/0.5, level 0) or a plain 3D Zarr array (a directory).
+    Zarr {
         name: "zarr",
         aliases: &["ome-zarr"],
         extensions: &[],
@@ -61,9 +57,9 @@ pub const FORMATS: &[Format] = &[
         sniff: None,
         sniff_dir: Some(volbrick_zarr::looks_like_zarr),
         open: |p, _| Ok(Box::new(volbrick_zarr::open(&p[0])?)),
-    },
-    Format {
-        id: InputFormat::Nrrd,
+    }
+    /// NRRD (`.nrrd`, `.nhdr`).
+    Nrrd {
         name: "nrrd",
         aliases: &[],
         extensions: &[".nrrd", ".nhdr"],
@@ -75,10 +71,10 @@ pub const FORMATS: &[Format] = &[
                 timestep: o.timestep,
             };
             Ok(Box::new(volbrick_nrrd::open(&p[0], &opts)?))
-        },
-    },
-    Format {
-        id: InputFormat::Dicom,
+        }
+    }
+    /// A DICOM series (a directory) or one DICOM file.
+    Dicom {
         name: "dicom",
         aliases: &[],
         // one file is usually a slice: batch discovery groups DICOM files into series by content
@@ -95,10 +91,10 @@ pub const FORMATS: &[Format] = &[
                 keep_phi: o.keep_phi,
             };
             Ok(Box::new(volbrick_dicom::open(&p[0], &opts)?))
-        },
-    },
-    Format {
-        id: InputFormat::Tiff,
+        }
+    }
+    /// Multi-page TIFF or a folder of TIFF slices.
+    Tiff {
         name: "tiff",
         aliases: &[],
         extensions: &[".tif", ".tiff"],
@@ -112,10 +108,10 @@ pub const FORMATS: &[Format] = &[
             } else {
                 Box::new(volbrick_tiff::open(&p[0], &o)?)
             })
-        },
-    },
-    Format {
-        id: InputFormat::Nifti,
+        }
+    }
+    /// NIfTI-1 (`.nii`, `.nii.gz`, `.hdr`/`.img`).
+    Nifti {
         name: "nifti",
         aliases: &[],
         extensions: &[".nii", ".nii.gz", ".hdr"],
@@ -125,10 +121,10 @@ pub const FORMATS: &[Format] = &[
         open: |p, _| {
             let o = volbrick_nifti::NiftiOptions::default();
             Ok(Box::new(volbrick_nifti::open(&p[0], &o)?))
-        },
-    },
-    Format {
-        id: InputFormat::MetaImage,
+        }
+    }
+    /// MetaImage (`.mha`, `.mhd`).
+    MetaImage {
         name: "metaimage",
         aliases: &["mha", "mhd"],
         extensions: &[".mha", ".mhd"],
@@ -138,10 +134,10 @@ pub const FORMATS: &[Format] = &[
         open: |p, _| {
             let o = volbrick_metaimage::MetaImageOptions::default();
             Ok(Box::new(volbrick_metaimage::open(&p[0], &o)?))
-        },
-    },
-    Format {
-        id: InputFormat::Raw,
+        }
+    }
+    /// Headerless raw voxels described by flags.
+    Raw {
         name: "raw",
         aliases: &[],
         extensions: &[],
@@ -151,9 +147,9 @@ pub const FORMATS: &[Format] = &[
         open: |p, o| {
             let raw = o.raw.as_ref().ok_or_else(|| raw_needs_flags(&p[0]))?;
             Ok(Box::new(RawSource::open(&p[0], raw)?))
-        },
-    },
-];
+        }
+    }
+}
 
 fn raw_needs_flags(path: &Path) -> SourceError {
     SourceError::Usage(format!(

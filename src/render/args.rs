@@ -28,8 +28,8 @@ pub struct RenderArgs {
     /// Scene description (.json or .toml); flags override its fields.
     #[arg(long)]
     pub scene: Option<PathBuf>,
-    /// Mode: dvr | tf2d | iso | clearview | mip | slice [default: dvr].
-    #[arg(long)]
+    /// The mode; `--help` shows [`Mode::HELP`], generated from the mode registry.
+    #[arg(long, help = Mode::HELP)]
     pub mode: Option<Mode>,
     /// Image size WxH, each side 1 to 16384 and at most 2^26 pixels (8192x8192; the film holds
     /// 24 bytes per pixel) [default: 512x512; slice: the plane's voxel dims].

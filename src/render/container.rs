@@ -157,53 +157,25 @@ impl<R: BrickStore> BrickSource for ContainerSource<R> {
         if h.components != 1 || self.skip_corrupt {
             return Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)));
         }
-        let native = matches!(
-            h.voxel_type,
-            VoxelType::U8 | VoxelType::U16 | VoxelType::I16
-        );
-        if !native {
+        if Voxels::resident_size(h.voxel_type).is_none() {
             return Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?)));
         }
         let Some(bytes) = self.bytes(level, grid)? else {
             return Ok(Voxels::F32(Arc::new(self.nan_brick(level, grid))));
         };
-        Ok(match h.voxel_type {
-            VoxelType::U8 => Voxels::U8(Arc::new(bytes)),
-            VoxelType::U16 => Voxels::U16(Arc::new(le_words(&bytes, u16::from_le_bytes))),
-            _ => Voxels::I16(Arc::new(le_words(&bytes, i16::from_le_bytes))),
-        })
+        match Voxels::from_le(h.voxel_type, bytes) {
+            Some(v) => Ok(v),
+            None => Ok(Voxels::F32(Arc::new(self.read_brick(level, grid)?))),
+        }
     }
     fn resident_voxel_bytes(&self) -> u64 {
         let h = self.reader.header();
         if self.skip_corrupt {
             return 4;
         }
-        match (h.voxel_type, h.components) {
-            (VoxelType::U8, 1) => 1,
-            (VoxelType::U16 | VoxelType::I16, 1) => 2,
+        match h.components {
+            1 => Voxels::resident_size(h.voxel_type).unwrap_or(4),
             _ => 4,
         }
-    }
-}
-
-/// The little-endian 16-bit words of `bytes` (an odd last byte is ignored), written once without
-/// a zero fill first: one copy on a little-endian host, a byte swap per word elsewhere.
-fn le_words<T: bytemuck::Pod>(bytes: &[u8], from_le: fn([u8; 2]) -> T) -> Vec<T> {
-    const { assert!(std::mem::size_of::<T>() == 2) };
-    let n = bytes.len() / 2;
-    if cfg!(target_endian = "little") {
-        let mut v: Vec<T> = Vec::with_capacity(n);
-        // SAFETY: the allocation holds n elements of 2 bytes; the copy initialises all 2·n bytes
-        // before the length is set, and T is plain data with the host (= file) byte order
-        unsafe {
-            std::ptr::copy_nonoverlapping(bytes.as_ptr(), v.as_mut_ptr() as *mut u8, 2 * n);
-            v.set_len(n);
-        }
-        v
-    } else {
-        bytes
-            .chunks_exact(2)
-            .map(|c| from_le([c[0], c[1]]))
-            .collect()
     }
 }

@@ -32,6 +32,7 @@ pub mod integrators;
 pub mod kernel;
 pub mod layout;
 pub mod march;
+pub mod modes;
 pub mod plan;
 pub mod renderer;
 pub mod sampler;

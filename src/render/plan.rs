@@ -5,14 +5,11 @@ use super::camera::Camera;
 use super::film;
 use super::geometry::LevelGeom;
 use super::geometry::{add, dot, length, normalize, scale, sub, V3};
-use super::integrators::{
-    clearview::ClearView, dvr::Dvr, iso::Iso, mip::Mip, tf2d::Tf2d, RayIntegrator,
-};
+use super::integrators::{RayIntegrator, Setup};
 use super::scene::{Lod, Mode, Projection, Scene, DEFAULT_SIZE};
 use super::shading::{Light, Shading};
 use super::slice::{self, Slice};
 use super::source::BrickSource;
-use super::tf::{self, TfLut};
 use super::volume::LevelView;
 use super::RenderError;
 
@@ -44,39 +41,55 @@ pub struct FramePlan {
     pub size: [u32; 2],
 }
 
-/// The frame's mode: a ray integrator ([`super::integrators`], one file each) or the slice
-/// ([`super::slice`], no rays). A new ray mode is its file plus one variant here and its line
-/// in [`for_each_mode!`].
-#[derive(Debug, Clone)]
-pub enum Integrator {
-    /// Emission–absorption with a 1D TF.
-    Dvr(Dvr),
-    /// Emission–absorption with a 2D TF.
-    Tf2d(Tf2d),
-    /// First hit of an isovalue.
-    Iso(Iso),
-    /// Context + focus isosurfaces.
-    ClearView(ClearView),
-    /// Maximum intensity projection.
-    Mip(Mip),
-    /// A slice sampled on a plane.
-    Slice(Slice),
-}
+/// `Integrator`, `for_each_mode!` and the construction of a frame's integrator, from the
+/// registry ([`crate::modes`]).
+macro_rules! integrator_enum {
+    ($d:tt $($file:ident => $variant:ident($ty:ident),)*) => {
+        /// The frame's mode: a ray integrator ([`super::integrators`], one file each, listed in
+        /// [`crate::modes`]) or the slice ([`super::slice`], no rays).
+        #[derive(Debug, Clone)]
+        pub enum Integrator {
+            $(
+                #[doc = concat!("`", stringify!($file), "`.")]
+                $variant(crate::integrators::$file::$ty),
+            )*
+            /// A slice sampled on a plane.
+            Slice(Slice),
+        }
 
-/// `for_each_mode!(integrator, i => ray_expr, s => slice_expr)`: `ray_expr` with `i` bound to
-/// the ray integrator (a different type in each arm), or `slice_expr` with `s` the slice.
-macro_rules! for_each_mode {
-    ($integ:expr, $i:ident => $ray:expr, $s:ident => $slice:expr) => {
-        match $integ {
-            $crate::plan::Integrator::Dvr($i) => $ray,
-            $crate::plan::Integrator::Tf2d($i) => $ray,
-            $crate::plan::Integrator::Iso($i) => $ray,
-            $crate::plan::Integrator::ClearView($i) => $ray,
-            $crate::plan::Integrator::Mip($i) => $ray,
-            $crate::plan::Integrator::Slice($s) => $slice,
+        /// `for_each_mode!(integrator, i => ray_expr, s => slice_expr)`: `ray_expr` with `i`
+        /// bound to the ray integrator (a different type in each arm), or `slice_expr` with `s`
+        /// the slice.
+        macro_rules! for_each_mode {
+            ($d integ:expr, $d i:ident => $d ray:expr, $d s:ident => $d slice:expr) => {
+                match $d integ {
+                    $($crate::plan::Integrator::$variant($d i) => $d ray,)*
+                    $crate::plan::Integrator::Slice($d s) => $d slice,
+                }
+            };
+        }
+
+        /// The ray integrator of `mode` ([`RayIntegrator::setup`]); `None` for `slice`.
+        fn ray_integrator(mode: Mode, s: &Setup) -> Option<Result<Integrator, RenderError>> {
+            match mode {
+                $(Mode::$variant => Some(
+                    <crate::integrators::$file::$ty as RayIntegrator>::setup(s)
+                        .map(Integrator::$variant),
+                ),)*
+                Mode::Slice => None,
+            }
+        }
+
+        /// Whether layout four shows `mode` as its 3D view ([`RayIntegrator::VIEW_3D`]).
+        pub fn view_3d(mode: Mode) -> bool {
+            match mode {
+                $(Mode::$variant => <crate::integrators::$file::$ty as RayIntegrator>::VIEW_3D,)*
+                Mode::Slice => false,
+            }
         }
     };
 }
+crate::modes::ray_modes!(integrator_enum $);
 pub(crate) use for_each_mode;
 
 /// [`RayIntegrator::EMPTY_WITHOUT_SAMPLES`] of `I`.
@@ -254,25 +267,10 @@ pub fn resolve(
         shininess: sd.shininess.unwrap_or(32.0),
         lights,
     };
-    let shade_opt = if sd.enabled.unwrap_or(true) {
-        Some(shading.clone())
-    } else {
-        None
-    };
     let [vlo, vhi] = info.value_range;
     let window = match scene.window {
         Some([l, wdt]) => [l - 0.5 * wdt, l + 0.5 * wdt],
         None => [vlo, vhi],
-    };
-    let iso_default = tf::default_isovalue(info);
-    // the parts that can fail, in the order they are reported
-    let tf1d = match mode {
-        Mode::Dvr => Some(match (&scene.tf.points, &scene.tf.preset) {
-            (Some(p), _) => tf::Tf1d::new(p.clone()).map_err(serr)?,
-            (None, Some(name)) => tf::Tf1d::preset(name, info).map_err(serr)?,
-            (None, None) => tf::default_tf(info),
-        }),
-        _ => None,
     };
     let nearest = match scene.slice.interpolation.as_deref() {
         None | Some("linear") => false,
@@ -300,45 +298,18 @@ pub fn resolve(
         return Err(serr("tf.opacity_unit must be > 0".into()));
     }
     let ratio = step / d0;
-    let integrator = match mode {
-        Mode::Dvr => {
-            let tf = tf1d.ok_or_else(|| serr("dvr transfer function".into()))?;
-            Integrator::Dvr(Dvr {
-                lut: TfLut::new(&tf, ratio),
-                tf,
-                shading: shade_opt,
-            })
-        }
-        Mode::Tf2d => Integrator::Tf2d(Tf2d {
-            tf: match &scene.tf2d {
-                Some(wg) => tf::Tf2d {
-                    widgets: wg.clone(),
-                },
-                None => tf::Tf2d::from_histogram(info),
-            },
-            shading: shade_opt,
-        }),
-        Mode::Iso => Integrator::Iso(Iso {
-            iso: scene.isovalue.unwrap_or(iso_default),
-            color: scene.iso_color.unwrap_or([0.85, 0.85, 0.8]),
-            shading,
-        }),
-        Mode::Clearview => {
-            let cv = &scene.clearview;
-            let (dc, df) = tf::default_clearview_isos(info);
-            Integrator::ClearView(ClearView {
-                context_iso: cv.context_iso.unwrap_or(dc),
-                focus_iso: cv.focus_iso.unwrap_or(df),
-                focus_point: cv.focus_point.unwrap_or(centre),
-                lens_radius: cv.lens_radius.unwrap_or(0.5 * radius),
-                curvature_weight: cv.curvature_weight.unwrap_or(0.3),
-                context_color: cv.context_color.unwrap_or([0.9, 0.7, 0.6]),
-                focus_color: cv.focus_color.unwrap_or([0.95, 0.95, 0.85]),
-                shading,
-            })
-        }
-        Mode::Mip => Integrator::Mip(Mip { window }),
-        Mode::Slice => Integrator::Slice(Slice {
+    let setup = Setup {
+        scene,
+        info,
+        centre,
+        radius,
+        window,
+        shading: &shading,
+        ratio,
+    };
+    let integrator = match ray_integrator(mode, &setup) {
+        Some(integrator) => integrator?,
+        None => Integrator::Slice(Slice {
             plane: slice_plane.ok_or_else(|| serr("slice plane".into()))?,
             window,
             nearest,

@@ -31,41 +31,54 @@ impl std::str::FromStr for Layout {
     }
 }
 
-/// Rendering mode (one integrator each).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    /// Emission–absorption direct volume rendering with a 1D TF.
-    #[default]
-    Dvr,
-    /// DVR with a 2D (value × gradient magnitude) TF.
-    Tf2d,
-    /// First-hit isosurface.
-    Iso,
-    /// ClearView focus + context (Krüger et al. 2006).
-    Clearview,
-    /// Maximum intensity projection.
-    Mip,
-    /// A planar slice.
-    Slice,
+/// `Mode`, its names and help text, from the registry ([`crate::modes`]).
+macro_rules! mode_enum {
+    ($file0:ident => $variant0:ident($ty0:ident), $($file:ident => $variant:ident($ty:ident),)*) => {
+        /// Rendering mode: one per line of the registry ([`crate::modes`]; the fold is
+        /// [`crate::integrators`]`::<name>`), then `slice` ([`crate::slice`]).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+        #[serde(rename_all = "lowercase")]
+        pub enum Mode {
+            #[doc = concat!("`", stringify!($file0), "` (the default).")]
+            #[default]
+            $variant0,
+            $(#[doc = concat!("`", stringify!($file), "`.")] $variant,)*
+            /// `slice`: a planar slice, no rays.
+            Slice,
+        }
+
+        impl Mode {
+            /// Every mode, registry order, `slice` last.
+            pub const ALL: &'static [Mode] = &[Mode::$variant0, $(Mode::$variant,)* Mode::Slice];
+            /// The help line of `--mode`.
+            pub const HELP: &'static str = concat!(
+                "Mode: ", stringify!($file0), $(" | ", stringify!($file),)*
+                " | slice [default: ", stringify!($file0), "]."
+            );
+            /// The mode's name in scenes and on the command line.
+            pub fn name(self) -> &'static str {
+                match self {
+                    Mode::$variant0 => stringify!($file0),
+                    $(Mode::$variant => stringify!($file),)*
+                    Mode::Slice => "slice",
+                }
+            }
+        }
+    };
 }
+crate::modes::ray_modes!(mode_enum);
 
 impl std::str::FromStr for Mode {
     type Err = String;
     fn from_str(s: &str) -> Result<Mode, String> {
-        Ok(match s {
-            "dvr" => Mode::Dvr,
-            "tf2d" => Mode::Tf2d,
-            "iso" => Mode::Iso,
-            "clearview" => Mode::Clearview,
-            "mip" => Mode::Mip,
-            "slice" => Mode::Slice,
-            o => {
-                return Err(format!(
-                    "unknown mode `{o}` (dvr|tf2d|iso|clearview|mip|slice)"
-                ))
-            }
-        })
+        Mode::ALL
+            .iter()
+            .copied()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Mode::ALL.iter().map(|m| m.name()).collect();
+                format!("unknown mode `{s}` ({})", names.join("|"))
+            })
     }
 }
 

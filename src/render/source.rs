@@ -4,46 +4,7 @@
 use super::RenderError;
 use std::sync::Arc;
 
-/// Component-0 voxels of one brick (ghost layer included, x fastest) in the type the sampler
-/// reads directly: u8/u16/i16 volumes stay in their own type (each value converts to f32
-/// exactly, so samples equal those of an f32 copy at a half or a quarter of the memory); every
-/// other type is converted to f32.
-#[derive(Debug, Clone)]
-pub enum Voxels {
-    /// Unsigned 8-bit.
-    U8(Arc<Vec<u8>>),
-    /// Unsigned 16-bit.
-    U16(Arc<Vec<u16>>),
-    /// Signed 16-bit.
-    I16(Arc<Vec<i16>>),
-    /// 32-bit float (also the conversion target of every other type).
-    F32(Arc<Vec<f32>>),
-}
-
-impl Voxels {
-    /// Number of voxels.
-    pub fn len(&self) -> usize {
-        match self {
-            Voxels::U8(v) => v.len(),
-            Voxels::U16(v) => v.len(),
-            Voxels::I16(v) => v.len(),
-            Voxels::F32(v) => v.len(),
-        }
-    }
-    /// True when there are no voxels.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// Bytes held.
-    pub fn bytes(&self) -> u64 {
-        let per = match self {
-            Voxels::U8(_) => 1,
-            Voxels::U16(_) | Voxels::I16(_) => 2,
-            Voxels::F32(_) => 4,
-        };
-        self.len() as u64 * per
-    }
-}
+pub use super::voxel::Voxels;
 
 use volbrick_pyramid::{Histogram1D, Histogram2D, Level};
 

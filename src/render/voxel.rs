@@ -1,10 +1,104 @@
 //! The voxel types the renderer samples directly (component 0 of a brick, each value exact in
 //! f32), and the one place a frame dispatches on them ([`with_voxel_type!`]).
 //!
-//! A new voxel type is one `impl Voxel` here plus its arm in [`with_voxel_type!`] (and its
-//! [`Voxels`] variant in the source).
+//! A new voxel type is one `impl Voxel` here plus its line in [`resident_voxels!`], from which
+//! [`Voxels`], the decoding of a container's bricks ([`Voxels::from_le`]) and
+//! [`with_voxel_type!`] are generated.
 
-pub use super::source::Voxels;
+use std::sync::Arc;
+use volbrick_source::VoxelType;
+
+/// The registry of the voxel types the renderer keeps resident: one line per type,
+/// `Variant(type)`, the variant of [`Voxels`] and of the container's [`VoxelType`] (bricks of
+/// that type with one component are kept in it; every other type is converted to f32).
+/// `resident_voxels!(generator)` invokes `generator! { Variant(type), … }` (tokens after the
+/// generator's name come first).
+macro_rules! resident_voxels {
+    ($generator:ident $($pre:tt)*) => {
+        $generator! { $($pre)*
+            U8(u8),
+            U16(u16),
+            I16(i16),
+            F32(f32),
+        }
+    };
+}
+
+/// [`Voxels`] and [`with_voxel_type!`] from the registry.
+macro_rules! voxels_enum {
+    ($d:tt $($variant:ident($ty:ident),)*) => {
+        /// Component-0 voxels of one brick (ghost layer included, x fastest) in the type the
+        /// sampler reads directly: the types of [`resident_voxels!`] stay in their own type
+        /// (each value converts to f32 exactly, so samples equal those of an f32 copy at a
+        /// fraction of the memory); every other type is converted to f32.
+        #[derive(Debug, Clone)]
+        pub enum Voxels {
+            $(
+                #[doc = concat!("`", stringify!($ty), "` voxels.")]
+                $variant(Arc<Vec<$ty>>),
+            )*
+        }
+
+        impl Voxels {
+            /// Number of voxels.
+            pub fn len(&self) -> usize {
+                match self {
+                    $(Voxels::$variant(v) => v.len(),)*
+                }
+            }
+            /// Bytes held.
+            pub fn bytes(&self) -> u64 {
+                match self {
+                    $(Voxels::$variant(v) => (v.len() * std::mem::size_of::<$ty>()) as u64,)*
+                }
+            }
+            /// Bytes per voxel when bricks of type `t` (one component) are kept resident in
+            /// their own type; `None` when they are converted to f32.
+            pub fn resident_size(t: VoxelType) -> Option<u64> {
+                match t {
+                    $(VoxelType::$variant => Some(std::mem::size_of::<$ty>() as u64),)*
+                    #[allow(unreachable_patterns)]
+                    _ => None,
+                }
+            }
+            /// The little-endian voxels `bytes` of type `t` (one component), kept in their own
+            /// type; `None` when `t` is not resident ([`Voxels::resident_size`]).
+            pub fn from_le(t: VoxelType, bytes: Vec<u8>) -> Option<Voxels> {
+                match t {
+                    $(VoxelType::$variant => Some(Voxels::$variant(Arc::new(<$ty as Voxel>::from_le(bytes)))),)*
+                    #[allow(unreachable_patterns)]
+                    _ => None,
+                }
+            }
+        }
+
+        /// `with_voxel_type!(voxels, T, v => expr)`: evaluates `expr` with the type alias `T`
+        /// set to the voxel type `voxels` (a [`Voxels`]) holds and `v` bound to its slice — the
+        /// one dispatch on voxel type; everything below it is generic.
+        macro_rules! with_voxel_type {
+            ($d voxels:expr, $d T:ident, $d v:ident => $d body:expr) => {
+                match $d voxels {
+                    $(
+                        $crate::voxel::Voxels::$variant($d v) => {
+                            #[allow(dead_code)]
+                            type $d T = $ty;
+                            $d body
+                        }
+                    )*
+                }
+            };
+        }
+    };
+}
+resident_voxels!(voxels_enum $);
+pub(crate) use with_voxel_type;
+
+impl Voxels {
+    /// True when there are no voxels.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
 
 /// How the 8-wide kernel cuts a voxel and its x-neighbour from one gathered dword.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -39,10 +133,12 @@ pub trait Voxel: Copy + Send + Sync + 'static {
     fn vmin(a: Self, b: Self) -> Self;
     /// Maximum ignoring NaN.
     fn vmax(a: Self, b: Self) -> Self;
+    /// The voxels of little-endian `bytes` (a partial last voxel is ignored).
+    fn from_le(bytes: Vec<u8>) -> Vec<Self>;
 }
 
 macro_rules! int_voxel {
-    ($t:ty, $var:ident, $pair:ident) => {
+    ($t:ty, $var:ident, $pair:ident, $from_le:expr) => {
         impl Voxel for $t {
             const FINITE: bool = true;
             const PAIR: PairKind = PairKind::$pair;
@@ -67,12 +163,15 @@ macro_rules! int_voxel {
             fn vmax(a: Self, b: Self) -> Self {
                 a.max(b)
             }
+            fn from_le(bytes: Vec<u8>) -> Vec<Self> {
+                $from_le(bytes)
+            }
         }
     };
 }
-int_voxel!(u8, U8, U8);
-int_voxel!(u16, U16, U16);
-int_voxel!(i16, I16, I16);
+int_voxel!(u8, U8, U8, |b| b);
+int_voxel!(u16, U16, U16, |b: Vec<u8>| le_words(&b, u16::from_le_bytes));
+int_voxel!(i16, I16, I16, |b: Vec<u8>| le_words(&b, i16::from_le_bytes));
 
 impl Voxel for f32 {
     const FINITE: bool = false;
@@ -99,35 +198,32 @@ impl Voxel for f32 {
     fn vmax(a: Self, b: Self) -> Self {
         a.max(b)
     }
+    fn from_le(bytes: Vec<u8>) -> Vec<Self> {
+        bytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
+    }
 }
 
-/// `with_voxel_type!(voxels, T, v => expr)`: evaluates `expr` with the type alias `T` set to
-/// the voxel type `voxels` (a [`Voxels`]) holds and `v` bound to its slice — the one dispatch
-/// on voxel type; everything below it is generic.
-macro_rules! with_voxel_type {
-    ($voxels:expr, $T:ident, $v:ident => $body:expr) => {
-        match $voxels {
-            $crate::voxel::Voxels::U8($v) => {
-                #[allow(dead_code)]
-                type $T = u8;
-                $body
-            }
-            $crate::voxel::Voxels::U16($v) => {
-                #[allow(dead_code)]
-                type $T = u16;
-                $body
-            }
-            $crate::voxel::Voxels::I16($v) => {
-                #[allow(dead_code)]
-                type $T = i16;
-                $body
-            }
-            $crate::voxel::Voxels::F32($v) => {
-                #[allow(dead_code)]
-                type $T = f32;
-                $body
-            }
+/// The little-endian 16-bit words of `bytes` (an odd last byte is ignored), written once without
+/// a zero fill first: one copy on a little-endian host, a byte swap per word elsewhere.
+fn le_words<T: bytemuck::Pod>(bytes: &[u8], from_le: fn([u8; 2]) -> T) -> Vec<T> {
+    const { assert!(std::mem::size_of::<T>() == 2) };
+    let n = bytes.len() / 2;
+    if cfg!(target_endian = "little") {
+        let mut v: Vec<T> = Vec::with_capacity(n);
+        // SAFETY: the allocation holds n elements of 2 bytes; the copy initialises all 2·n bytes
+        // before the length is set, and T is plain data with the host (= file) byte order
+        unsafe {
+            std::ptr::copy_nonoverlapping(bytes.as_ptr(), v.as_mut_ptr() as *mut u8, 2 * n);
+            v.set_len(n);
         }
-    };
+        v
+    } else {
+        bytes
+            .chunks_exact(2)
+            .map(|c| from_le([c[0], c[1]]))
+            .collect()
+    }
 }
-pub(crate) use with_voxel_type;

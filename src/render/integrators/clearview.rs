@@ -2,13 +2,14 @@
 //! focus line, and where it is flat.
 
 use super::iso::FirstHit;
-use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator};
+use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
 use crate::geometry::{dot, length, normalize, scale, sub, V3};
 use crate::kernel::scalar::gradient;
 use crate::kernel::{Batch, Cur, Kernel, Ray};
 use crate::shading::Shading;
 use crate::volume::LevelView;
 use crate::voxel::Voxel;
+use crate::RenderError;
 
 /// Context + focus isosurfaces.
 #[derive(Debug, Clone)]
@@ -39,6 +40,21 @@ pub struct ClearViewRay {
 
 impl RayIntegrator for ClearView {
     type State<'s> = ClearViewRay;
+
+    fn setup(s: &Setup) -> Result<ClearView, RenderError> {
+        let cv = &s.scene.clearview;
+        let (dc, df) = crate::tf::default_clearview_isos(s.info);
+        Ok(ClearView {
+            context_iso: cv.context_iso.unwrap_or(dc),
+            focus_iso: cv.focus_iso.unwrap_or(df),
+            focus_point: cv.focus_point.unwrap_or(s.centre),
+            lens_radius: cv.lens_radius.unwrap_or(0.5 * s.radius),
+            curvature_weight: cv.curvature_weight.unwrap_or(0.3),
+            context_color: cv.context_color.unwrap_or([0.9, 0.7, 0.6]),
+            focus_color: cv.focus_color.unwrap_or([0.95, 0.95, 0.85]),
+            shading: s.shading.clone(),
+        })
+    }
 
     fn may_contribute(&self, _min: f64, max: f64) -> bool {
         max >= self.context_iso.min(self.focus_iso)

@@ -1,13 +1,14 @@
 //! `dvr`: emission–absorption with a 1D transfer function (tabulated for the frame's step),
 //! optionally shaded.
 
-use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator};
+use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
 use crate::geometry::mat_vec;
 use crate::kernel::{Batch, Cur, Kernel, Ray};
 use crate::shading::{RayShading, Shading};
 use crate::tf::{Tf1d, TfLut};
 use crate::volume::LevelView;
 use crate::voxel::Voxel;
+use crate::RenderError;
 
 /// Emission–absorption with a 1D TF.
 #[derive(Debug, Clone)]
@@ -28,6 +29,19 @@ pub struct DvrRay<'s> {
 
 impl RayIntegrator for Dvr {
     type State<'s> = DvrRay<'s>;
+
+    fn setup(s: &Setup) -> Result<Dvr, RenderError> {
+        let tf = match (&s.scene.tf.points, &s.scene.tf.preset) {
+            (Some(p), _) => Tf1d::new(p.clone()).map_err(RenderError::Scene)?,
+            (None, Some(name)) => Tf1d::preset(name, s.info).map_err(RenderError::Scene)?,
+            (None, None) => crate::tf::default_tf(s.info),
+        };
+        Ok(Dvr {
+            lut: TfLut::new(&tf, s.ratio),
+            tf,
+            shading: s.sample_shading(),
+        })
+    }
 
     fn may_contribute(&self, min: f64, max: f64) -> bool {
         self.lut.any_opacity(min, max)

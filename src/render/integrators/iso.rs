@@ -1,7 +1,7 @@
 //! `iso`: the first crossing into `v ≥ iso` along the ray, refined and shaded. The first-hit
 //! search ([`FirstHit`]) is shared with `clearview`.
 
-use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator};
+use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
 use crate::geometry::{add, ceil_i64, scale, V3};
 use crate::kernel::scalar::{gradient, sample};
 use crate::kernel::{Batch, Kernel};
@@ -9,6 +9,7 @@ use crate::kernel::{Cur, Ray};
 use crate::shading::Shading;
 use crate::volume::LevelView;
 use crate::voxel::Voxel;
+use crate::RenderError;
 
 /// First hit of `iso` (values ≥ iso are inside).
 #[derive(Debug, Clone)]
@@ -79,6 +80,17 @@ impl FirstHit {
 
 impl RayIntegrator for Iso {
     type State<'s> = FirstHit;
+
+    fn setup(s: &Setup) -> Result<Iso, RenderError> {
+        Ok(Iso {
+            iso: s
+                .scene
+                .isovalue
+                .unwrap_or_else(|| crate::tf::default_isovalue(s.info)),
+            color: s.scene.iso_color.unwrap_or([0.85, 0.85, 0.8]),
+            shading: s.shading.clone(),
+        })
+    }
 
     fn may_contribute(&self, _min: f64, max: f64) -> bool {
         max >= self.iso

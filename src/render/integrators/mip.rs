@@ -1,9 +1,10 @@
 //! `mip`: maximum intensity projection through a window.
 
-use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator};
+use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
 use crate::kernel::{Batch, Cur, Kernel, Ray};
 use crate::volume::LevelView;
 use crate::voxel::Voxel;
+use crate::RenderError;
 
 /// Maximum intensity projection with a window `[lo, hi]`.
 #[derive(Debug, Clone)]
@@ -22,6 +23,12 @@ impl RayIntegrator for Mip {
     type State<'s> = MipRay;
     /// A ray through the level box gives opaque black even without samples.
     const EMPTY_WITHOUT_SAMPLES: bool = false;
+    /// A projection: layout four shows it in its own panel.
+    const VIEW_3D: bool = false;
+
+    fn setup(s: &Setup) -> Result<Mip, RenderError> {
+        Ok(Mip { window: s.window })
+    }
 
     fn may_contribute(&self, _min: f64, max: f64) -> bool {
         max > self.window[0]

@@ -3,19 +3,54 @@
 //! ([`super::march`]) yields, plus what it makes of the result; the ray set-up and the choice
 //! of kernel are shared ([`trace`]). Slices cast no rays ([`super::slice`]).
 
-pub mod clearview;
-pub mod dvr;
-pub mod iso;
-pub mod mip;
-pub mod tf2d;
+/// One `pub mod <file>;` per line of the registry ([`crate::modes`]).
+macro_rules! declare_modes {
+    ($($file:ident => $variant:ident($ty:ident),)*) => {
+        $(pub mod $file;)*
+    };
+}
+crate::modes::ray_modes!(declare_modes);
 
 use super::camera::Camera;
 use super::geometry::{dot, ray_box, V3};
 use super::kernel::{Batch, Cur, Kernel, Ray};
 use super::march::march;
-use super::scene::Projection;
+use super::scene::{Projection, Scene};
+use super::shading::Shading;
+use super::source::VolumeInfo;
 use super::volume::LevelView;
 use super::voxel::Voxel;
+use super::RenderError;
+
+/// What a ray mode is made from ([`RayIntegrator::setup`]): the scene, the volume and what the
+/// frame plan has resolved and validated before the mode ([`crate::plan::resolve`]).
+pub struct Setup<'a> {
+    /// The scene (the mode reads its own fields; unset ones take defaults from the data).
+    pub scene: &'a Scene,
+    /// The volume.
+    pub info: &'a VolumeInfo,
+    /// Volume centre (level 0, world).
+    pub centre: V3,
+    /// Bounding-sphere radius (level 0, world).
+    pub radius: f64,
+    /// Value window `[lo, hi]` (`--window`, default the value range).
+    pub window: [f64; 2],
+    /// Blinn-Phong parameters and lights.
+    pub shading: &'a Shading,
+    /// Step over the TF's reference distance, Δ/Δ0 (opacity correction).
+    pub ratio: f64,
+}
+
+impl Setup<'_> {
+    /// The shading of emission–absorption samples: `None` when the scene turns shading off.
+    pub fn sample_shading(&self) -> Option<Shading> {
+        self.scene
+            .shading
+            .enabled
+            .unwrap_or(true)
+            .then(|| self.shading.clone())
+    }
+}
 
 /// Result for one pixel: premultiplied linear RGBA, depth (world distance from the eye, +inf
 /// when nothing was hit) and the scalar the mode measured (mip maximum, slice value; NaN else).
@@ -149,7 +184,13 @@ pub struct PixelRay {
 }
 
 /// A mode that integrates along rays: its fold over the marcher's sample batches.
-pub trait RayIntegrator: Sync {
+pub trait RayIntegrator: Sync + Sized {
+    /// The mode for one frame, from the scene and what the plan resolved; errors name the
+    /// scene field.
+    fn setup(s: &Setup) -> Result<Self, RenderError>;
+    /// Whether layout four shows this mode as its 3D view (`false`: a projection, shown there
+    /// as `dvr` beside the MIP panel).
+    const VIEW_3D: bool = true;
     /// What the fold carries along one ray.
     type State<'s>
     where

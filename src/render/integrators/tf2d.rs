@@ -1,13 +1,14 @@
 //! `tf2d`: emission–absorption with a 2D transfer function over value and gradient magnitude,
 //! optionally shaded.
 
-use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator};
+use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
 use crate::geometry::{length, mat_vec};
 use crate::kernel::{Batch, Cur, Kernel, Ray};
 use crate::shading::{RayShading, Shading};
 use crate::tf::{correct_opacity, Tf2d as Tf};
 use crate::volume::LevelView;
 use crate::voxel::Voxel;
+use crate::RenderError;
 
 /// Emission–absorption with a 2D TF.
 #[derive(Debug, Clone)]
@@ -26,6 +27,18 @@ pub struct Tf2dRay<'s> {
 
 impl RayIntegrator for Tf2d {
     type State<'s> = Tf2dRay<'s>;
+
+    fn setup(s: &Setup) -> Result<Tf2d, RenderError> {
+        Ok(Tf2d {
+            tf: match &s.scene.tf2d {
+                Some(wg) => Tf {
+                    widgets: wg.clone(),
+                },
+                None => Tf::from_histogram(s.info),
+            },
+            shading: s.sample_shading(),
+        })
+    }
 
     fn may_contribute(&self, min: f64, max: f64) -> bool {
         self.tf.may_be_visible(min, max)
