@@ -69,22 +69,9 @@ pub struct BatchArgs {
     /// Leave out DICOM localizer parts (one slice, or ImageType LOCALIZER).
     #[arg(long)]
     pub skip_localizers: bool,
-    /// Compute threads shared by all items (0 = all cores; at most 8 per core, and at least 64
-    /// are always allowed); outputs are identical for any value.
-    #[arg(long, default_value_t = 0, value_parser = super::parse_threads)]
-    pub threads: usize,
-    /// No progress and no summary.
-    #[arg(short, long)]
-    pub quiet: bool,
-    /// Draw the progress bar even when stderr is not a terminal.
-    #[arg(long)]
-    pub progress: bool,
-    /// Skip the fsync of each output before its rename (scratch outputs).
-    #[arg(long)]
-    pub no_fsync: bool,
-    /// Write through the page cache instead of O_DIRECT (same bytes).
-    #[arg(long)]
-    pub buffered_io: bool,
+    /// Threads, progress, fsync and O_DIRECT (shared with `convert`).
+    #[command(flatten)]
+    pub run: super::run_flags::RunFlags,
     /// Convert options for every item (a manifest item's own options win).
     #[command(flatten)]
     pub flags: ConvertFlags,
@@ -277,11 +264,11 @@ pub fn run(a: &BatchArgs) -> anyhow::Result<i32> {
         Ok(s) => s,
         Err(e) => return usage(e),
     };
-    if a.threads > 0 {
-        super::set_threads(a.threads);
+    if a.run.threads > 0 {
+        super::set_threads(a.run.threads);
     }
-    let threads = if a.threads > 0 {
-        a.threads
+    let threads = if a.run.threads > 0 {
+        a.run.threads
     } else {
         rayon::current_num_threads()
     };
@@ -311,15 +298,15 @@ pub fn run(a: &BatchArgs) -> anyhow::Result<i32> {
         on_exists: a.on_exists,
         fail_fast: a.fail_fast,
         verify_existing: a.verify_existing,
-        fsync: !a.no_fsync,
-        direct_io: !a.buffered_io,
+        fsync: !a.run.no_fsync,
+        direct_io: !a.run.buffered_io,
     };
     let tty = std::io::stderr().is_terminal();
-    let bar = !a.quiet && (tty || a.progress);
-    let plain = !a.quiet && !bar;
+    let bar = !a.run.quiet && (tty || a.run.progress);
+    let plain = !a.run.quiet && !bar;
     let total_bytes: u64 = mine.iter().map(|i| i.est_bytes).sum();
     let ui = Ui::new(bar, plain, mine.len() as u64, total_bytes);
-    if !a.quiet {
+    if !a.run.quiet {
         ui.println(&format!(
             "volbrick batch: {} items ({}) of {} in shard {}, {} skipped files; {} at once, {} \
              compute threads, --max-memory {}",
@@ -337,7 +324,7 @@ pub fn run(a: &BatchArgs) -> anyhow::Result<i32> {
     if let Some(o) = &ui.overall {
         o.finish_and_clear();
     }
-    if !a.quiet {
+    if !a.run.quiet {
         summary(&outcome.lines);
         if outcome.not_started > 0 {
             outln!(

@@ -1,5 +1,6 @@
 //! `volbrick convert`.
-use super::{bytes, parse_threads, set_threads};
+use super::run_flags::RunFlags;
+use super::{bytes, set_threads};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -23,24 +24,9 @@ pub struct ConvertArgs {
     /// Overwrite the output if it exists.
     #[arg(long)]
     pub force: bool,
-    /// Worker threads (0 = all cores; at most 8 per core, and at least 64 are always allowed);
-    /// the output is identical for any value.
-    #[arg(long, default_value_t = 0, value_parser = parse_threads)]
-    pub threads: usize,
-    /// No progress bar and no summary.
-    #[arg(short, long)]
-    pub quiet: bool,
-    /// Show progress even when stderr is not a terminal.
-    #[arg(long)]
-    pub progress: bool,
-    /// Skip the fsync before the final rename (for scratch outputs).
-    #[arg(long)]
-    pub no_fsync: bool,
-    /// Write through the page cache instead of with O_DIRECT. By default the bulk chunks bypass
-    /// the page cache where the file system allows it (no cache pollution, no dirty-page
-    /// throttling); the bytes written are the same either way.
-    #[arg(long)]
-    pub buffered_io: bool,
+    /// Threads, progress, fsync and O_DIRECT (shared with `batch`).
+    #[command(flatten)]
+    pub run: RunFlags,
     /// Record a completion fingerprint (sizes and modification times of every input file,
     /// and the options) in the container's provenance, as `batch` does, so that `batch`
     /// recognises the output as complete. Off by default: without it the output's bytes do not
@@ -51,7 +37,7 @@ pub struct ConvertArgs {
 
 /// Runs `convert`.
 pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
-    set_threads(a.threads);
+    set_threads(a.run.threads);
     let content = a.flags.resolve().map_err(|e| anyhow::anyhow!(e))?;
     let opts = ConvertOptions {
         inputs: a.inputs.clone(),
@@ -60,16 +46,16 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
         build: content.build,
         writer: WriterOptions {
             codec: content.codec,
-            fsync: !a.no_fsync,
+            fsync: !a.run.no_fsync,
             force: a.force,
-            direct_io: !a.buffered_io,
+            direct_io: !a.run.buffered_io,
             shuffle: content.shuffle,
         },
         command_line: std::env::args().collect(),
         fingerprint: a.fingerprint,
     };
     let tty = std::io::stderr().is_terminal();
-    let show = !a.quiet && (a.progress || tty);
+    let show = !a.run.quiet && (a.run.progress || tty);
     // Off a terminal, `--progress` prints a plain line every 10 %.
     let plain = show && !tty;
     let last_decile = std::sync::atomic::AtomicU64::new(u64::MAX);
@@ -99,7 +85,7 @@ pub fn run(a: &ConvertArgs) -> anyhow::Result<i32> {
         b.finish_and_clear();
     }
     let r = report?;
-    if !a.quiet {
+    if !a.run.quiet {
         let h = &r.header;
         outln!(
             "{} → {}: {} {}×{}×{} {}{} ({} reader)",

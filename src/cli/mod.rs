@@ -19,6 +19,7 @@ pub mod inspect;
 pub mod list_series;
 pub mod regress;
 pub mod render;
+pub mod run_flags;
 pub mod tradeoff;
 pub mod verify;
 

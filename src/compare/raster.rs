@@ -59,6 +59,25 @@ impl Raster {
         self.channels.iter().map(|c| c.name.clone()).collect()
     }
 
+    /// A rendered film's linear premultiplied RGBA as an EXR raster (what `render` writes to
+    /// an .exr), without the file.
+    pub fn from_film(f: &volbrick_render::film::Film) -> Raster {
+        let channels = ["R", "G", "B", "A"]
+            .iter()
+            .enumerate()
+            .map(|(c, name)| Channel {
+                name: (*name).to_string(),
+                data: f.rgba.iter().map(|p| p[c]).collect(),
+            })
+            .collect();
+        Raster {
+            width: f.width as usize,
+            height: f.height as usize,
+            channels,
+            kind: FileKind::Exr,
+        }
+    }
+
     fn sort_channels(&mut self) {
         self.channels.sort_by_key(|c| channel_rank(&c.name));
     }

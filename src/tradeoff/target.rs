@@ -12,6 +12,8 @@
 //! The cost model is deterministic work units, never wall-clock time: `pixels × r × d_L`, with
 //! `d_L` the level's diagonal in voxels (the most samples one ray can take there). Candidates
 //! are the levels the probes fitted and rates 2^(k/2) from 1/2 to 16.
+use crate::compare::metrics::diff_stats;
+use crate::compare::raster::Raster;
 use crate::render::container::ContainerSource;
 use crate::render::film::Film;
 use crate::render::scene::{Layout, Lod, Mode, Scene};
@@ -71,16 +73,11 @@ impl Choice {
     }
 }
 
-/// Root mean square difference of two films' linear premultiplied RGBA.
+/// Root mean square difference of two films' linear premultiplied RGBA: `compare`'s RMSE
+/// ([`diff_stats`]) of the EXR images `render` would write, so a target means what `tradeoff`
+/// and `compare` measure.
 pub fn film_rmse(a: &Film, b: &Film) -> f64 {
-    let mut sum = 0.0;
-    for (p, q) in a.rgba.iter().zip(&b.rgba) {
-        for c in 0..4 {
-            let d = p[c] as f64 - q[c] as f64;
-            sum += if d.is_nan() { 1.0 } else { d * d };
-        }
-    }
-    (sum / (a.rgba.len() * 4).max(1) as f64).sqrt()
+    diff_stats(&Raster::from_film(a), &Raster::from_film(b), 0.0).rmse()
 }
 
 /// Rates each level is probed at (× the base rate 1).

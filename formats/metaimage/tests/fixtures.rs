@@ -1,10 +1,9 @@
 //! Every fixture in fixtures/metaimage against the reference SimpleITK recorded when it was made,
 //! plus the bad files in fixtures/bad/metaimage-*.
-use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use volbrick_metaimage::{open, MetaImageOptions};
-use volbrick_source::conformance::{check_reference, Reference};
+use volbrick_source::conformance::{check_reference, json_references, reference_from_json};
 use volbrick_source::{SourceError, VolumeSource};
 
 fn dir() -> PathBuf {
@@ -13,16 +12,6 @@ fn dir() -> PathBuf {
 
 fn bad_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/bad")
-}
-
-fn nums<const N: usize>(v: &Value) -> [f64; N] {
-    let a = v.as_array().expect("array");
-    assert_eq!(a.len(), N);
-    let mut out = [0.0; N];
-    for (o, x) in out.iter_mut().zip(a) {
-        *o = x.as_f64().expect("number");
-    }
-    out
 }
 
 fn read_all(src: &mut dyn VolumeSource) -> Result<Vec<u8>, SourceError> {
@@ -42,21 +31,11 @@ fn opts() -> MetaImageOptions {
 
 #[test]
 fn every_fixture_matches_its_reference() {
-    let text = std::fs::read_to_string(dir().join("references.json")).expect("references.json");
-    let refs: serde_json::Map<String, Value> = serde_json::from_str(&text).expect("json");
+    let refs = json_references(&dir());
     assert!(refs.len() >= 40, "only {} fixtures", refs.len());
     for (name, r) in &refs {
         let path = dir().join(r["file"].as_str().unwrap());
-        let reference = Reference {
-            dims: nums(&r["dims"]).map(|v| v as u64),
-            components: r["components"].as_u64().unwrap() as u32,
-            voxel_type: r["voxel_type"].as_str().unwrap().parse().unwrap(),
-            spacing: nums(&r["spacing"]),
-            origin: nums(&r["origin"]),
-            direction: nums(&r["direction"]),
-            tol: 1e-9,
-            voxels: std::fs::read(dir().join(r["raw"].as_str().unwrap())).unwrap(),
-        };
+        let reference = reference_from_json(&dir(), name, r);
         check_reference(
             name,
             || Box::new(open(&path, &opts()).unwrap_or_else(|e| panic!("{name}: {e}"))),

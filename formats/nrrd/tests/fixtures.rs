@@ -4,7 +4,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use volbrick_nrrd::{open, NrrdOptions};
-use volbrick_source::conformance::{check_reference, Reference};
+use volbrick_source::conformance::{check_reference, json_references, reference_from_json};
 use volbrick_source::{SourceError, VolumeSource};
 
 fn dir() -> PathBuf {
@@ -13,24 +13,6 @@ fn dir() -> PathBuf {
 
 fn bad_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/bad")
-}
-
-fn nums<const N: usize>(v: &Value) -> [f64; N] {
-    let a = v.as_array().expect("array");
-    assert_eq!(a.len(), N);
-    let mut out = [0.0; N];
-    for (o, x) in out.iter_mut().zip(a) {
-        *o = x.as_f64().expect("number");
-    }
-    out
-}
-
-fn references() -> serde_json::Map<String, Value> {
-    let text = std::fs::read_to_string(dir().join("references.json")).expect("references.json");
-    match serde_json::from_str(&text).expect("json") {
-        Value::Object(m) => m,
-        _ => panic!("references.json is not an object"),
-    }
 }
 
 fn options(r: &Value) -> NrrdOptions {
@@ -52,21 +34,12 @@ fn read_all(src: &mut dyn VolumeSource) -> Result<Vec<u8>, SourceError> {
 
 #[test]
 fn every_fixture_matches_its_reference() {
-    let refs = references();
+    let refs = json_references(&dir());
     assert!(refs.len() >= 50, "only {} fixtures", refs.len());
     for (name, r) in &refs {
         let path = dir().join(r["file"].as_str().unwrap());
         let opts = options(r);
-        let reference = Reference {
-            dims: nums(&r["dims"]).map(|v| v as u64),
-            components: r["components"].as_u64().unwrap() as u32,
-            voxel_type: r["voxel_type"].as_str().unwrap().parse().unwrap(),
-            spacing: nums(&r["spacing"]),
-            origin: nums(&r["origin"]),
-            direction: nums(&r["direction"]),
-            tol: 1e-9,
-            voxels: std::fs::read(dir().join(r["raw"].as_str().unwrap())).unwrap(),
-        };
+        let reference = reference_from_json(&dir(), name, r);
         check_reference(
             name,
             || Box::new(open(&path, &opts).unwrap_or_else(|e| panic!("{name}: {e}"))),

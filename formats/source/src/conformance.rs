@@ -155,3 +155,52 @@ where
     assert!(all == r.voxels, "{label}: voxels differ from the reference");
     check_source(label, open, &r.voxels);
 }
+
+/// The records of `dir/references.json`: an object from fixture name to what the reference
+/// tool recorded (`file`, `dims`, `components`, `voxel_type`, `spacing`, `origin`, `direction`,
+/// `raw`: the voxels, paths relative to `dir`; reader options as each reader's tests read them).
+pub fn json_references(dir: &std::path::Path) -> serde_json::Map<String, serde_json::Value> {
+    let path = dir.join("references.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    match serde_json::from_str(&text) {
+        Ok(serde_json::Value::Object(m)) => m,
+        Ok(_) => panic!("{}: not a JSON object", path.display()),
+        Err(e) => panic!("{}: {e}", path.display()),
+    }
+}
+
+/// The [`Reference`] one record of [`json_references`] describes (fixture `name`, files
+/// relative to `dir`), with a geometry tolerance of 1e-9.
+pub fn reference_from_json(dir: &std::path::Path, name: &str, r: &serde_json::Value) -> Reference {
+    fn nums<const N: usize>(name: &str, key: &str, r: &serde_json::Value) -> [f64; N] {
+        let a = r[key]
+            .as_array()
+            .filter(|a| a.len() == N)
+            .unwrap_or_else(|| panic!("{name}: `{key}` is not an array of {N} numbers"));
+        std::array::from_fn(|i| {
+            a[i].as_f64()
+                .unwrap_or_else(|| panic!("{name}: `{key}`[{i}] is not a number"))
+        })
+    }
+    let text = |key: &str| {
+        r[key]
+            .as_str()
+            .unwrap_or_else(|| panic!("{name}: `{key}` is not a string"))
+    };
+    let raw = dir.join(text("raw"));
+    Reference {
+        dims: nums::<3>(name, "dims", r).map(|v| v as u64),
+        components: r["components"]
+            .as_u64()
+            .and_then(|c| u32::try_from(c).ok())
+            .unwrap_or_else(|| panic!("{name}: `components` is not a count")),
+        voxel_type: text("voxel_type")
+            .parse()
+            .unwrap_or_else(|e| panic!("{name}: `voxel_type`: {e}")),
+        spacing: nums(name, "spacing", r),
+        origin: nums(name, "origin", r),
+        direction: nums(name, "direction", r),
+        tol: 1e-9,
+        voxels: std::fs::read(&raw).unwrap_or_else(|e| panic!("{}: {e}", raw.display())),
+    }
+}
