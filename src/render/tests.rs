@@ -6,8 +6,8 @@ use super::scene::*;
 use super::source::BrickSource;
 use super::tf::ControlPoint;
 use super::*;
-use crate::container::MemoryContainer;
-use crate::pyramid::{BrickLayout, BrickSize, BuildOptions, Plan};
+use volbrick_container::MemoryContainer;
+use volbrick_pyramid::{BrickLayout, BrickSize, BuildOptions, Plan};
 use volbrick_source::{Header, SourceError, VolumeSource, VoxelType};
 
 const ID: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
@@ -291,7 +291,7 @@ fn mip_of_linear_field() {
             let got = f.value[(j * n as u32 + i) as usize] as f64;
             assert!((got - want).abs() < 1e-3, "{i},{j}: {got} vs {want}");
             // the window's output is a display grey: the film holds the light that encodes to it
-            let g = super::film::srgb_decode((want / top).clamp(0.0, 1.0)) as f32;
+            let g = crate::srgb::decode((want / top).clamp(0.0, 1.0)) as f32;
             assert!((f.at(i, j)[0] - g).abs() < 1e-5);
         }
     }
@@ -1448,7 +1448,7 @@ fn batch_dvr_equals_scalar_dvr_on_random_scenes() {
     ];
     let mut seed = 2026u64;
     let mut rnd = move || {
-        seed = crate::render::splitmix(seed);
+        seed = crate::splitmix(seed);
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
     let mut batched = 0;

@@ -7,17 +7,19 @@
 //!   (`value`) and component 1 (the widgets' `gradient` axis).
 //!
 //! Both read the components at each sample by a point query
-//! ([`crate::render::colour::sample_components`]); the marcher, culling and skipping run on the
+//! ([`crate::colour::sample_components`]); the marcher, culling and skipping run on the
 //! scalar channel as in every mode.
 
-use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator};
-use crate::render::colour::{colour_light, sample_components, Channels};
-use crate::render::geometry::mat_vec;
-use crate::render::kernel::{Batch, Cur, Kernel, Ray};
-use crate::render::shading::{RayShading, Shading};
-use crate::render::tf::{correct_opacity, Tf2d as Tf, TfLut};
-use crate::render::volume::LevelView;
-use crate::render::voxel::Voxel;
+use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
+use crate::colour::{colour_light, sample_components, Channels};
+use crate::geometry::mat_vec;
+use crate::kernel::{Batch, Cur, Kernel, Ray};
+use crate::scene::ColourValues;
+use crate::shading::{RayShading, Shading};
+use crate::tf::{correct_opacity, Tf2d as Tf, TfLut};
+use crate::volume::LevelView;
+use crate::voxel::Voxel;
+use crate::RenderError;
 
 /// `dvr` of an RGB(A) volume.
 #[derive(Debug, Clone)]
@@ -49,6 +51,16 @@ fn live<S>(b: &Batch<S>) -> u32 {
 
 impl RayIntegrator for ColourDvr {
     type State<'s> = ColourRay<'s>;
+
+    fn setup(s: &Setup) -> Result<ColourDvr, RenderError> {
+        let tf = s.tf1d()?;
+        Ok(ColourDvr {
+            lut: TfLut::new(&tf, s.ratio),
+            shading: s.sample_shading(),
+            channels: s.info.channels.clone(),
+            display: s.scene.volume_colors.unwrap_or_default() == ColourValues::Display,
+        })
+    }
 
     fn may_contribute(&self, min: f64, max: f64) -> bool {
         self.lut.any_opacity(min, max)
@@ -130,6 +142,18 @@ pub struct Pair2d {
 
 impl RayIntegrator for Pair2d {
     type State<'s> = ColourRay<'s>;
+
+    fn setup(s: &Setup) -> Result<Pair2d, RenderError> {
+        Ok(Pair2d {
+            tf: Tf {
+                widgets: match &s.scene.tf2d {
+                    Some(wg) => wg.clone(),
+                    None => s.info.channels.default_pair_widgets(),
+                },
+            },
+            shading: s.sample_shading(),
+        })
+    }
 
     fn may_contribute(&self, min: f64, max: f64) -> bool {
         self.tf.may_be_visible(min, max)
