@@ -393,7 +393,8 @@ fn extreme_anisotropy_renders_and_slices_exactly() {
         &["--spacing", "0.01,0.01,10"],
     );
     every_mode(&vbk, d.path(), &[]);
-    // an axial slice through voxel centres of z = 3 holds the value 120 everywhere
+    // an axial slice through voxel centres of z = 3 holds the value 120 everywhere; the window
+    // gives the display grey g = 120/255, which the EXR holds as linear light (sRGB decoded)
     let r = render_ok(
         &vbk,
         &d.path().join("slice.exr"),
@@ -413,11 +414,12 @@ fn extreme_anisotropy_renders_and_slices_exactly() {
     let red = r.channel("R").unwrap();
     let inside: Vec<f32> = red.data.iter().copied().filter(|&x| x > 0.0).collect();
     assert!(!inside.is_empty());
+    let g: f64 = 120.0 / 255.0;
+    let want = ((g + 0.055) / 1.055).powf(2.4) as f32;
     for x in &inside {
         assert!(
-            (x - 120.0 / 255.0).abs() < 1e-5,
-            "slice value {x}, expected {}",
-            120.0 / 255.0
+            (x - want).abs() < 1e-5,
+            "slice value {x}, expected {want} (the light of grey {g})"
         );
     }
 }
