@@ -142,5 +142,38 @@ done
 run_both sample16 .vbk convert "$fx/sample/ct_phantom.nrrd" --brick-size 16 -o %OUT% --quiet
 run_both render-sample16 .png render "$(vbk sample16)" --mode dvr "${r[@]}" -o %OUT%
 
+# Rendering features: pre-integrated TF, adaptive step, window greys, colour and two-component
+# volumes (the colour folds), progressive subframes.
+run_both render-preint .png render "$(vbk sample)" --mode dvr --preintegrate on --sampling-rate 0.5 \
+  "${r[@]}" -o %OUT%
+run_both render-preint-shaded .png render "$(vbk raw-f32)" --mode dvr --preintegrate on --shading on \
+  "${r[@]}" -o %OUT%
+run_both render-adaptive .png render "$(vbk sample)" --mode dvr --adaptive-step 0.02 "${r[@]}" -o %OUT%
+run_both render-adaptive-scalar .png render "$(vbk sample)" --mode dvr --adaptive-step 0.02 --no-simd \
+  "${r[@]}" -o %OUT%
+for m in mip slice; do
+  run_both "render-greys-linear-$m" .exr render "$(vbk sample)" --mode $m --window-greys linear \
+    "${r[@]}" -o %OUT%
+done
+for c in constant_rgba_u8.nrrd constant_rgb_u16.mha gradient_rgb_u8.tif quadrants_pair_u8.nrrd; do
+  run_both "colour-${c%%.*}" .vbk convert "$fx/colour/$c" --brick-size 16 -o %OUT% --quiet
+  for m in dvr tf2d mip slice; do
+    run_both "render-colour-${c%%.*}-$m" .exr render "$(vbk "colour-${c%%.*}")" --mode $m "${r[@]}" -o %OUT%
+  done
+  run_both "render-colour-${c%%.*}-linear" .png render "$(vbk "colour-${c%%.*}")" --mode dvr \
+    --volume-colors linear "${r[@]}" -o %OUT%
+done
+run_both render-progressive .png render "$(vbk sample)" --progressive %OUT%.d --subframes 3 \
+  "${r[@]}" -o %OUT%
+list() { (cd "$work/$1" && find render-progressive.png.d -type f | sort); }
+[ "$(list old)" = "$(list new)" ] || { echo "DIFFERS  render-progressive.png.d (files)"; fail=$((fail + 1)); }
+for f in $(list old); do
+  if cmp -s "$work/old/$f" "$work/new/$f"; then
+    echo "same     $f"; same=$((same + 1))
+  else
+    echo "DIFFERS  $f"; fail=$((fail + 1))
+  fi
+done
+
 echo "identity: $same outputs identical, $fail differ (old $old, new $new, work $work)"
 [ "$fail" = 0 ]
