@@ -62,10 +62,10 @@ macro_rules! integrator_enum {
             /// A slice sampled on a plane.
             Slice(Slice),
             /// `dvr` of an RGB(A) volume: emission–absorption of the volume's own colour (not
-            /// a mode of its own: chosen by the channel kind, [`colour_integrator`]).
+            /// a mode of its own: chosen by the channel kind, `colour_integrator`).
             ColourDvr(ColourDvr),
             /// `tf2d` of a two-component volume: a 2D TF over the two components (chosen by
-            /// the channel kind, [`colour_integrator`]).
+            /// the channel kind, `colour_integrator`).
             Pair2d(Pair2d),
         }
 

@@ -11,8 +11,8 @@ macro_rules! declare_modes {
 }
 crate::modes::ray_modes!(declare_modes);
 
-/// The integrators of colour and two-component volumes, which the channel kind chooses for
-/// `dvr` and `tf2d` ([`crate::plan`]); not modes of their own.
+// the folds of colour and two-component volumes, which the channel kind chooses for `dvr` and
+// `tf2d` (`plan::colour_integrator`); not modes of their own
 pub mod colour;
 
 use super::camera::Camera;
