@@ -1165,6 +1165,86 @@ fn batch_dvr_equals_scalar_dvr_to_the_bit() {
     }
 }
 
+/// The 8-wide `tf2d` path gives the scalar path's image to the bit: u8, u16 and i16 voxels,
+/// shaded and unshaded, bricks of 16 and 32, rates below and above one sample per voxel, and
+/// cameras outside, inside and orthographic. Two overlapping widgets, so that both the value
+/// and the gradient-magnitude edges of the TF cut through the data.
+#[test]
+fn batch_tf2d_equals_scalar_tf2d_to_the_bit() {
+    let d = [70u64, 66, 58];
+    let cams = [
+        dvr_scene().camera,
+        CameraDesc {
+            distance: Some(12.0),
+            azimuth: Some(30.0),
+            elevation: Some(20.0),
+            ..Default::default()
+        },
+        CameraDesc {
+            projection: Some(Projection::Orthographic),
+            ortho_height: Some(90.0),
+            azimuth: Some(-50.0),
+            ..Default::default()
+        },
+    ];
+    let cases = [
+        (VoxelKind::U8, 2.0f32, 0.0f32),
+        (VoxelKind::U16, 300.0, 7.0),
+        (VoxelKind::I16, 250.0, -12000.0),
+    ];
+    let mut batched = 0;
+    for b in [16u32, 32] {
+        let v = vol(d, [1.0, 0.9, 1.1], b, blob);
+        for &(kind, a, off) in &cases {
+            let src = AsInt {
+                v: &v,
+                kind,
+                a,
+                b: off,
+            };
+            let (a, off) = (a as f64, off as f64);
+            for (ci, cam) in cams.iter().enumerate() {
+                for shading in [false, true] {
+                    let mut sc = dvr_scene();
+                    sc.mode = Some(Mode::Tf2d);
+                    sc.camera = cam.clone();
+                    sc.tf2d = Some(vec![
+                        super::tf::Widget::Rectangle {
+                            value: [a * 30.0 + off, a * 200.0 + off],
+                            gradient: [0.0, a * 12.0],
+                            color: [1.0, 0.8, 0.5],
+                            opacity: 0.2,
+                        },
+                        super::tf::Widget::Rectangle {
+                            value: [a * 60.0 + off, a * 120.0 + off],
+                            gradient: [a * 4.0, a * 40.0],
+                            color: [0.3, 0.6, 1.0],
+                            opacity: 0.5,
+                        },
+                    ]);
+                    sc.shading.enabled = Some(shading);
+                    sc.sampling_rate = Some(if ci == 1 { 2.3 } else { 0.7 });
+                    let (fast, st) = render(&src, &sc, 2);
+                    sc.simd = Some(false);
+                    let (slow, st_slow) = render(&src, &sc, 2);
+                    let what = format!("brick {b} {kind:?} cam {ci} shading {shading}");
+                    assert!(
+                        same(&fast, &slow),
+                        "{what}: max diff {}",
+                        max_diff(&fast, &slow)
+                    );
+                    assert!(!st_slow.simd, "{what}");
+                    assert!(fast.rgba.iter().any(|p| p[3] > 0.05), "{what}: empty image");
+                    batched += st.simd as u32;
+                }
+            }
+        }
+    }
+    if super::batch_ok_on_this_cpu() {
+        assert_eq!(batched, 2 * 3 * 3 * 2, "every case took the 8-wide path");
+    }
+}
+
 /// The 8-wide path at the extremes (dvr unshaded and shaded, mip, iso, clearview), against the scalar path bit
 /// for bit: voxel values at the type limits (u16 up to 65 535, i16 from −32 768), prime-sized volumes (one partial brick
 /// per axis), a single-voxel-thick slab, very small and very large sampling rates, and a ray

@@ -10,12 +10,12 @@
 //! ([`crate::colour::sample_components`]); the marcher, culling and skipping run on the
 //! scalar channel as in every mode.
 
-use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
+use super::{live_lanes, FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup, ShadedRay};
 use crate::colour::{colour_light, sample_components, Channels};
 use crate::geometry::mat_vec;
 use crate::kernel::{Batch, Cur, Kernel, Ray};
 use crate::scene::ColourValues;
-use crate::shading::{RayShading, Shading};
+use crate::shading::Shading;
 use crate::tf::{correct_opacity, Tf2d as Tf, TfLut};
 use crate::volume::LevelView;
 use crate::voxel::Voxel;
@@ -34,23 +34,8 @@ pub struct ColourDvr {
     pub display: bool,
 }
 
-/// One ray of [`ColourDvr`] or [`Pair2d`].
-pub struct ColourRay<'s> {
-    acc: Accum,
-    rs: Option<RayShading<'s>>,
-}
-
-/// The lanes of `b` that count and are not NaN.
-fn live<S>(b: &Batch<S>) -> u32 {
-    let mut lanes = 0u32;
-    for j in 0..b.n {
-        lanes |= ((b.kept(j) && !b.v[j].is_nan()) as u32) << j;
-    }
-    lanes
-}
-
 impl RayIntegrator for ColourDvr {
-    type State<'s> = ColourRay<'s>;
+    type State<'s> = ShadedRay<'s>;
 
     fn setup(s: &Setup) -> Result<ColourDvr, RenderError> {
         let tf = s.tf1d()?;
@@ -71,17 +56,14 @@ impl RayIntegrator for ColourDvr {
     }
 
     #[inline(always)]
-    fn start(&self, _ctx: &FrameCtx, ray: &PixelRay) -> ColourRay<'_> {
-        ColourRay {
-            acc: Accum::default(),
-            rs: self.shading.as_ref().map(|s| s.for_ray(ray.d)),
-        }
+    fn start(&self, _ctx: &FrameCtx, ray: &PixelRay) -> ShadedRay<'_> {
+        ShadedRay::start(self.shading.as_ref(), ray)
     }
 
     #[inline(always)]
     fn fold<T: Voxel, K: Kernel<T>>(
         &self,
-        st: &mut ColourRay<'_>,
+        st: &mut ShadedRay<'_>,
         ctx: &FrameCtx,
         kern: &K,
         b: &Batch<K::Stencil>,
@@ -90,7 +72,7 @@ impl RayIntegrator for ColourDvr {
     ) -> bool {
         let mut lit = 0u32;
         let mut alpha = [0f32; 8];
-        let lanes = live(b);
+        let lanes = live_lanes(b);
         for j in 0..b.n {
             if (lanes >> j) & 1 != 0 {
                 alpha[j] = self.lut.lookup(b.v[j]).1;
@@ -126,7 +108,7 @@ impl RayIntegrator for ColourDvr {
     }
 
     #[inline(always)]
-    fn finish(&self, st: ColourRay<'_>, _ctx: &FrameCtx, _ray: &PixelRay) -> PixelOut {
+    fn finish(&self, st: ShadedRay<'_>, _ctx: &FrameCtx, _ray: &PixelRay) -> PixelOut {
         st.acc.out()
     }
 }
@@ -141,7 +123,7 @@ pub struct Pair2d {
 }
 
 impl RayIntegrator for Pair2d {
-    type State<'s> = ColourRay<'s>;
+    type State<'s> = ShadedRay<'s>;
 
     fn setup(s: &Setup) -> Result<Pair2d, RenderError> {
         Ok(Pair2d {
@@ -164,24 +146,21 @@ impl RayIntegrator for Pair2d {
     }
 
     #[inline(always)]
-    fn start(&self, _ctx: &FrameCtx, ray: &PixelRay) -> ColourRay<'_> {
-        ColourRay {
-            acc: Accum::default(),
-            rs: self.shading.as_ref().map(|s| s.for_ray(ray.d)),
-        }
+    fn start(&self, _ctx: &FrameCtx, ray: &PixelRay) -> ShadedRay<'_> {
+        ShadedRay::start(self.shading.as_ref(), ray)
     }
 
     #[inline(always)]
     fn fold<T: Voxel, K: Kernel<T>>(
         &self,
-        st: &mut ColourRay<'_>,
+        st: &mut ShadedRay<'_>,
         ctx: &FrameCtx,
         kern: &K,
         b: &Batch<K::Stencil>,
         c: &Cur<T>,
         r: &Ray,
     ) -> bool {
-        let lanes = live(b);
+        let lanes = live_lanes(b);
         if lanes == 0 {
             return true;
         }
@@ -216,7 +195,7 @@ impl RayIntegrator for Pair2d {
     }
 
     #[inline(always)]
-    fn finish(&self, st: ColourRay<'_>, _ctx: &FrameCtx, _ray: &PixelRay) -> PixelOut {
+    fn finish(&self, st: ShadedRay<'_>, _ctx: &FrameCtx, _ray: &PixelRay) -> PixelOut {
         st.acc.out()
     }
 }

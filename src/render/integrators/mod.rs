@@ -20,7 +20,7 @@ use super::geometry::{dot, ray_box, V3};
 use super::kernel::{Batch, Cur, Kernel, Ray};
 use super::march::march;
 use super::scene::{Projection, Scene};
-use super::shading::Shading;
+use super::shading::{RayShading, Shading};
 use super::source::VolumeInfo;
 use super::tf::Tf1d;
 use super::volume::LevelView;
@@ -181,6 +181,35 @@ impl Accum {
             value: f32::NAN,
         }
     }
+}
+
+/// The state of one emission–absorption ray: its accumulation and, when the mode shades, the
+/// ray's shading constants (`tf2d`, and `dvr` and `tf2d` of colour and two-component volumes).
+pub struct ShadedRay<'s> {
+    /// Accumulation so far.
+    pub acc: Accum,
+    /// Shading constants for this ray's direction.
+    pub rs: Option<RayShading<'s>>,
+}
+
+impl<'s> ShadedRay<'s> {
+    /// A fresh ray along `ray` (nothing accumulated), shaded with `shading` when set.
+    pub fn start(shading: Option<&'s Shading>, ray: &PixelRay) -> ShadedRay<'s> {
+        ShadedRay {
+            acc: Accum::default(),
+            rs: shading.map(|s| s.for_ray(ray.d)),
+        }
+    }
+}
+
+/// The lanes of `b` that count (kept by the marcher) and are not NaN, as a bit mask.
+#[inline(always)]
+pub fn live_lanes<S>(b: &Batch<S>) -> u32 {
+    let mut lanes = 0u32;
+    for j in 0..b.n {
+        lanes |= ((b.kept(j) && !b.v[j].is_nan()) as u32) << j;
+    }
+    lanes
 }
 
 /// One ray of a pixel: world origin and direction, the same in index space, the pixel's jitter

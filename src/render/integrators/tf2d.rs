@@ -1,10 +1,10 @@
 //! `tf2d`: emission–absorption with a 2D transfer function over value and gradient magnitude,
 //! optionally shaded.
 
-use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
+use super::{live_lanes, FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup, ShadedRay};
 use crate::geometry::{length, mat_vec};
 use crate::kernel::{Batch, Cur, Kernel, Ray};
-use crate::shading::{RayShading, Shading};
+use crate::shading::Shading;
 use crate::tf::{correct_opacity, Tf2d as Tf};
 use crate::volume::LevelView;
 use crate::voxel::Voxel;
@@ -19,14 +19,8 @@ pub struct Tf2d {
     pub shading: Option<Shading>,
 }
 
-/// One ray of [`Tf2d`]: the accumulation and the ray's shading constants.
-pub struct Tf2dRay<'s> {
-    acc: Accum,
-    rs: Option<RayShading<'s>>,
-}
-
 impl RayIntegrator for Tf2d {
-    type State<'s> = Tf2dRay<'s>;
+    type State<'s> = ShadedRay<'s>;
 
     fn setup(s: &Setup) -> Result<Tf2d, RenderError> {
         Ok(Tf2d {
@@ -44,32 +38,27 @@ impl RayIntegrator for Tf2d {
         self.tf.may_be_visible(min, max)
     }
 
-    fn simd_eligible(&self, _view: &LevelView) -> bool {
-        false
+    fn simd_eligible(&self, view: &LevelView) -> bool {
+        // every sample needs its gradient, whose stencil needs a ghost layer of 2
+        view.voxel_kind().is_some() && view.ghost >= 2
     }
 
     #[inline(always)]
-    fn start(&self, _ctx: &FrameCtx, ray: &PixelRay) -> Tf2dRay<'_> {
-        Tf2dRay {
-            acc: Accum::default(),
-            rs: self.shading.as_ref().map(|s| s.for_ray(ray.d)),
-        }
+    fn start(&self, _ctx: &FrameCtx, ray: &PixelRay) -> ShadedRay<'_> {
+        ShadedRay::start(self.shading.as_ref(), ray)
     }
 
     #[inline(always)]
     fn fold<T: Voxel, K: Kernel<T>>(
         &self,
-        st: &mut Tf2dRay<'_>,
+        st: &mut ShadedRay<'_>,
         ctx: &FrameCtx,
         kern: &K,
         b: &Batch<K::Stencil>,
         c: &Cur<T>,
         r: &Ray,
     ) -> bool {
-        let mut lanes = 0u32;
-        for j in 0..b.n {
-            lanes |= ((b.kept(j) && !b.v[j].is_nan()) as u32) << j;
-        }
+        let lanes = live_lanes(b);
         if lanes == 0 {
             return true;
         }
@@ -97,7 +86,7 @@ impl RayIntegrator for Tf2d {
     }
 
     #[inline(always)]
-    fn finish(&self, st: Tf2dRay<'_>, _ctx: &FrameCtx, _ray: &PixelRay) -> PixelOut {
+    fn finish(&self, st: ShadedRay<'_>, _ctx: &FrameCtx, _ray: &PixelRay) -> PixelOut {
         st.acc.out()
     }
 }
