@@ -24,7 +24,7 @@ v.astype("<u2").tofile(sys.argv[1])
 PY
 fi
 [ -f "$W/ct256.vbk" ] || "$B" convert "$W/ct256.raw" --dims 256,256,256 --type u16 -o "$W/ct256.vbk" --quiet
-ms() { local t0 t1; t0=$(date +%s%N); "$@" >/dev/null; t1=$(date +%s%N); echo $(( (t1 - t0) / 1000000 )); }
+ms() { local t0 t1; t0=$(date +%s%N); "$@" >/dev/null 2>&1; t1=$(date +%s%N); echo $(( (t1 - t0) / 1000000 )); }
 declare -A T
 for _ in $(seq "$R"); do
   rm -rf "$W/o.nrrd" "$W/o4.ome.zarr" "$W/o5.ome.zarr"
