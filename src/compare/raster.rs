@@ -59,6 +59,25 @@ impl Raster {
         self.channels.iter().map(|c| c.name.clone()).collect()
     }
 
+    /// A rendered film's linear premultiplied RGBA as an EXR raster (what `render` writes to
+    /// an .exr), without the file.
+    pub fn from_film(f: &volbrick_render::film::Film) -> Raster {
+        let channels = ["R", "G", "B", "A"]
+            .iter()
+            .enumerate()
+            .map(|(c, name)| Channel {
+                name: (*name).to_string(),
+                data: f.rgba.iter().map(|p| p[c]).collect(),
+            })
+            .collect();
+        Raster {
+            width: f.width as usize,
+            height: f.height as usize,
+            channels,
+            kind: FileKind::Exr,
+        }
+    }
+
     fn sort_channels(&mut self) {
         self.channels.sort_by_key(|c| channel_rank(&c.name));
     }
@@ -275,17 +294,6 @@ fn load_exr(path: &Path) -> Result<Raster, CompareError> {
     Ok(r)
 }
 
-/// The sRGB decoding function (IEC 61966-2-1): encoded value in `[0,1]` → linear light.
-pub fn srgb_to_linear(v: f32) -> f32 {
-    let v = f64::from(v);
-    let l = if v <= 0.04045 {
-        v / 12.92
-    } else {
-        ((v + 0.055) / 1.055).powf(2.4)
-    };
-    l as f32
-}
-
 /// The value domain in which two rasters are compared.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Domain {
@@ -381,7 +389,9 @@ pub fn harmonize(
         for r in [reference, test] {
             if matches!(r.kind, FileKind::Png { .. }) {
                 for c in r.channels.iter_mut().filter(|c| c.name != "A") {
-                    c.data.iter_mut().for_each(|v| *v = srgb_to_linear(*v));
+                    c.data
+                        .iter_mut()
+                        .for_each(|v| *v = volbrick_render::srgb::to_linear(*v));
                 }
             }
         }

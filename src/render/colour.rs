@@ -193,7 +193,7 @@ pub fn colour_light(c: &[f64; 4], full_scale: f64, display: bool) -> [f64; 3] {
         if v.is_nan() {
             0.0
         } else if display {
-            super::film::srgb_decode(v)
+            crate::srgb::decode(v)
         } else {
             v
         }

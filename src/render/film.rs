@@ -85,7 +85,7 @@ impl Film {
     }
 
     /// Writes PNG or EXR by the extension of `path` (through a temporary file published by
-    /// [`crate::tempfiles::publish`], so nothing partial is left and, without `force`, an output
+    /// [`volbrick_output::publish`], so nothing partial is left and, without `force`, an output
     /// that appeared meanwhile is not replaced). `depth` adds a Z channel to EXR.
     pub fn write(&self, path: &Path, depth: bool, force: bool) -> Result<(), RenderError> {
         let ext = path
@@ -100,20 +100,20 @@ impl Film {
             )));
         }
         let out_err = |e: std::io::Error| RenderError::Output(format!("{}: {e}", path.display()));
-        crate::tempfiles::check_target(path, force).map_err(out_err)?;
-        crate::tempfiles::remove_stale(path);
-        let tmp = crate::tempfiles::beside(path, "tmp");
-        let file = crate::tempfiles::create(&tmp, 0).map_err(out_err)?;
+        volbrick_output::check_target(path, force).map_err(out_err)?;
+        volbrick_output::remove_stale(path);
+        let tmp = volbrick_output::beside(path, "tmp");
+        let file = volbrick_output::create(&tmp, 0).map_err(out_err)?;
         let res = if ext == "png" {
             self.write_png(file, &tmp)
         } else {
             self.write_exr(file, &tmp, depth)
         };
-        match res.and_then(|_| crate::tempfiles::publish(&tmp, path, force, false).map_err(out_err))
+        match res.and_then(|_| volbrick_output::publish(&tmp, path, force, false).map_err(out_err))
         {
             Ok(()) => Ok(()),
             Err(e) => {
-                crate::tempfiles::discard(&tmp);
+                volbrick_output::discard(&tmp);
                 Err(e)
             }
         }
@@ -130,7 +130,7 @@ impl Film {
                 } else {
                     0.0
                 };
-                out.push((srgb_encode(s) * 255.0 + 0.5) as u8);
+                out.push((crate::srgb::encode(s) * 255.0 + 0.5) as u8);
             }
             out.push((a * 255.0 + 0.5) as u8);
         }
@@ -197,25 +197,7 @@ fn composite_ulp_test_hook() -> bool {
 /// [`ColourValues::Linear`] `g` itself.
 pub fn window_light(g: f64, greys: ColourValues) -> f32 {
     match greys {
-        ColourValues::Display => srgb_decode(g) as f32,
+        ColourValues::Display => crate::srgb::decode(g) as f32,
         ColourValues::Linear => g as f32,
-    }
-}
-
-/// sRGB → linear transfer curve (f64, the inverse of [`srgb_encode`]).
-pub fn srgb_decode(c: f64) -> f64 {
-    if c <= 0.040_45 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-/// Linear → sRGB transfer curve.
-pub fn srgb_encode(c: f32) -> f32 {
-    if c <= 0.003_130_8 {
-        12.92 * c
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
     }
 }

@@ -1,14 +1,15 @@
 //! `dvr`: emission–absorption with a 1D transfer function (tabulated for the frame's step),
 //! optionally shaded.
 
-use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator};
-use crate::render::geometry::mat_vec;
-use crate::render::kernel::{Batch, Cur, Kernel, Ray};
-use crate::render::preintegrate::PreTf;
-use crate::render::shading::{RayShading, Shading};
-use crate::render::tf::{Tf1d, TfLut};
-use crate::render::volume::LevelView;
-use crate::render::voxel::Voxel;
+use super::{Accum, FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
+use crate::geometry::mat_vec;
+use crate::kernel::{Batch, Cur, Kernel, Ray};
+use crate::preintegrate::PreTf;
+use crate::shading::{RayShading, Shading};
+use crate::tf::{Tf1d, TfLut};
+use crate::volume::LevelView;
+use crate::voxel::Voxel;
+use crate::RenderError;
 
 /// Emission–absorption with a 1D TF.
 #[derive(Debug, Clone)]
@@ -35,6 +36,19 @@ pub struct DvrRay<'s> {
 
 impl RayIntegrator for Dvr {
     type State<'s> = DvrRay<'s>;
+
+    fn setup(s: &Setup) -> Result<Dvr, RenderError> {
+        let tf = s.tf1d()?;
+        Ok(Dvr {
+            lut: TfLut::new(&tf, s.ratio),
+            pre: (s.scene.tf.preintegrate == Some(true))
+                .then(|| Box::new(PreTf::new(&tf, s.ratio))),
+            long: (s.adaptive_step > 0.0)
+                .then(|| Box::new(TfLut::new(&tf, s.ratio * crate::adaptive::LONG_STEP as f64))),
+            tf,
+            shading: s.sample_shading(),
+        })
+    }
 
     fn may_contribute(&self, min: f64, max: f64) -> bool {
         match &self.pre {

@@ -1,17 +1,18 @@
 //! `mip`: maximum intensity projection through a window.
 
-use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator};
-use crate::render::kernel::{Batch, Cur, Kernel, Ray};
-use crate::render::scene::ColourValues;
-use crate::render::volume::LevelView;
-use crate::render::voxel::Voxel;
+use super::{FrameCtx, PixelOut, PixelRay, RayIntegrator, Setup};
+use crate::kernel::{Batch, Cur, Kernel, Ray};
+use crate::scene::ColourValues;
+use crate::volume::LevelView;
+use crate::voxel::Voxel;
+use crate::RenderError;
 
 /// Maximum intensity projection with a window `[lo, hi]`.
 #[derive(Debug, Clone)]
 pub struct Mip {
     /// Window.
     pub window: [f64; 2],
-    /// What the window's output is ([`crate::render::film::window_light`]).
+    /// What the window's output is ([`crate::film::window_light`]).
     pub greys: ColourValues,
 }
 
@@ -25,6 +26,15 @@ impl RayIntegrator for Mip {
     type State<'s> = MipRay;
     /// A ray through the level box gives opaque black even without samples.
     const EMPTY_WITHOUT_SAMPLES: bool = false;
+    /// A projection: layout four shows it in its own panel.
+    const VIEW_3D: bool = false;
+
+    fn setup(s: &Setup) -> Result<Mip, RenderError> {
+        Ok(Mip {
+            window: s.window,
+            greys: s.scene.window_greys.unwrap_or_default(),
+        })
+    }
 
     fn may_contribute(&self, _min: f64, max: f64) -> bool {
         max > self.window[0]
@@ -75,7 +85,7 @@ impl RayIntegrator for Mip {
         } else {
             0.0
         };
-        let g = crate::render::film::window_light(gval, self.greys);
+        let g = crate::film::window_light(gval, self.greys);
         PixelOut {
             rgba: [g, g, g, 1.0],
             depth: if gval > 0.0 {

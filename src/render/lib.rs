@@ -19,10 +19,10 @@
 //! and the alpha of RGBA volumes, whose colour [`colour`] adds. NaN voxels are transparent: a sample whose
 //! trilinear stencil has a NaN with non-zero weight is skipped by every mode.
 
+#![deny(missing_docs)]
 #![allow(clippy::needless_range_loop)]
 
 pub mod adaptive;
-pub mod args;
 pub mod cache;
 pub mod camera;
 pub mod colour;
@@ -35,6 +35,7 @@ pub mod integrators;
 pub mod kernel;
 pub mod layout;
 pub mod march;
+pub mod modes;
 pub mod plan;
 pub mod preintegrate;
 pub mod progressive;
@@ -44,6 +45,7 @@ pub mod scene;
 pub mod shading;
 pub mod slice;
 pub mod source;
+pub mod srgb;
 pub mod stats;
 pub mod tf;
 pub mod tf_file;
