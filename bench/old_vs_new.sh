@@ -6,8 +6,8 @@
 #   bench/old_vs_new.sh OLD_BINARY NEW_BINARY WORK_DIR [ROUNDS]   (ROUNDS default 5)
 #
 # Volume: 256³ u16 CT-like (an ellipsoid with a shell and a bone-like cylinder, ±20 noise),
-# 32 MiB, written once into WORK_DIR. Convert: `convert … --no-fsync -q`; render: dvr, iso and
-# mip at 1024x1024 from the container each binary wrote.
+# 32 MiB, written once into WORK_DIR. Convert: `convert … --no-fsync -q`; render: dvr, iso,
+# mip and tf2d at 1024x1024 from the container each binary wrote.
 set -euo pipefail
 old=${1:?usage: bench/old_vs_new.sh OLD NEW WORK_DIR [ROUNDS]}
 new=${2:?usage: bench/old_vs_new.sh OLD NEW WORK_DIR [ROUNDS]}
@@ -49,7 +49,7 @@ for ((r = 0; r < rounds; r++)); do
     "$bin" convert "$vol" --dims 256,256,256 --type u16 --no-fsync --force -q -o "$work/$who.vbk"
     t[convert,$who]+="$(echo "$(now) - $s" | bc) "
   done
-  for mode in dvr iso mip; do
+  for mode in dvr iso mip tf2d; do
     for who in old new; do
       bin=${!who}
       s=$(now)
@@ -59,7 +59,7 @@ for ((r = 0; r < rounds; r++)); do
     done
   done
 done
-for job in convert dvr iso mip; do
+for job in convert dvr iso mip tf2d; do
   python3 - "$job" "${t[$job,old]}" "${t[$job,new]}" <<'PY'
 import statistics, sys
 job, old, new = sys.argv[1], [float(x) for x in sys.argv[2].split()], [float(x) for x in sys.argv[3].split()]
