@@ -85,8 +85,9 @@ pub fn check_lengths(path: &Path, layout: Layout) -> Result<(), SourceError> {
     data_set(path, &mut r, entry, pos, size, "file")
 }
 
-/// Walks the file meta group (explicit VR little endian, group 0002) from just after "DICM".
-/// Returns the transfer syntax it names and the offset of the data set.
+/// Walks the file meta group (explicit VR little endian) from just after "DICM" the way
+/// dicom-object reads it: (0002,0000) first, then every element, of whatever group, until its
+/// group length is used up. Returns the transfer syntax it names and the offset of the data set.
 fn meta_group(
     path: &Path,
     r: &mut BufReader<File>,
@@ -94,15 +95,21 @@ fn meta_group(
 ) -> Result<Option<(String, u64)>, SourceError> {
     let dec = ExplicitVRLittleEndianDecoder::default();
     let mut pos = 132u64;
+    let Ok((h, n)) = Decode::decode_header(&dec, r) else {
+        return Ok(None);
+    };
+    if h.tag() != Tag(0x0002, 0x0000) || h.length().get() != Some(4) {
+        return Ok(None); // dicom-object refuses a meta group without its length first
+    }
+    let mut v = [0u8; 4];
+    if r.read_exact(&mut v).is_err() {
+        return Ok(None);
+    }
+    pos += n as u64 + 4;
+    let group_length = u64::from(u32::from_le_bytes(v));
+    let mut read = 0u64;
     let mut ts = None;
-    loop {
-        if size - pos.min(size) < 8 {
-            break;
-        }
-        let buf = std::io::BufRead::fill_buf(r).map_err(|e| SourceError::io(path, e))?;
-        if buf.len() < 2 || u16::from_le_bytes([buf[0], buf[1]]) != 0x0002 {
-            break;
-        }
+    while read < group_length {
         let Ok((h, n)) = Decode::decode_header(&dec, r) else {
             return Ok(None);
         };
@@ -124,6 +131,7 @@ fn meta_group(
             r.skip(len).map_err(|e| SourceError::io(path, e))?;
         }
         pos += len;
+        read += n as u64 + len;
     }
     Ok(ts.map(|t| (t, pos)))
 }

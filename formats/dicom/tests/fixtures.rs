@@ -556,6 +556,22 @@ fn dicom_huge_element_length_is_refused_naming_the_element() {
     }
 }
 
+/// Regression (fuzzing, `dicom_file`, out of memory): an element of another group inside the
+/// file meta group, (0082,0002) where (0002,0002) was, ended the length check's walk of the
+/// meta group before the transfer syntax, so the check let the file through; dicom-object reads
+/// the meta group to its group length, went on, and allocated the 3 GB that an element after
+/// the pixel data declares. The walk now reads the meta group as dicom-object does.
+#[test]
+fn dicom_off_group_meta_element_huge_length_is_refused() {
+    let name = "fuzz_dicom_meta_off_group_oom.dcm";
+    let e = open_and_read(&bad(name)).unwrap_err();
+    assert!(e.contains(name), "{e}");
+    // the header at offset 7374 (12 bytes); 9413 - 7386 bytes are left
+    assert!(e.contains("(670A,D80D)"), "{e}");
+    assert!(e.contains("3087409421"), "{e}");
+    assert!(e.contains("only 2027 bytes"), "{e}");
+}
+
 /// pydicom's image_dfl.dcm (deflated explicit VR little endian) with the PixelData length of
 /// its inflated data set set to 0xC0000000, deflated again.
 fn deflated_with_huge_pixel_length(dir: &Path) -> PathBuf {
