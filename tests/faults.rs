@@ -375,8 +375,11 @@ fn payload_start(name: &str, bytes: &[u8]) -> usize {
 /// the encoding carries a checksum (gzip CRC32 + ISIZE for NRRD gzip and NIfTI .nii.gz, zlib
 /// Adler-32 for MetaImage, bzip2 block and stream CRCs) a flip is always an error, unless it hit
 /// bits that do not change the decoded stream (then the voxels are the original ones). TIFF
-/// deflate, LZW and PackBits carry no checksum the reader can verify (docs/reliability.md): a
-/// flip never panics and is an error or a conversion whose voxels differ, counted here.
+/// deflate strips are zlib streams whose Adler-32 the reader verifies (every strip flip is an
+/// error: `deflate_strip_flips_are_errors` in formats/tiff/tests), but TIFF's tags (predictor,
+/// sample format, …) carry no checksum, and LZW and PackBits strips none at all
+/// (docs/reliability.md): a flip there never panics and is an error or a conversion whose
+/// voxels differ, counted here.
 #[test]
 fn compressed_payload_flips_are_errors() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures");

@@ -22,7 +22,7 @@
 
 use std::cmp::Ordering;
 use std::fs::File;
-use std::io::BufReader;
+use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use tiff::decoder::{Decoder, Limits};
@@ -549,11 +549,6 @@ impl std::fmt::Debug for TiffSource {
 }
 
 impl TiffSource {
-    /// Mutable access to the header (for geometry overrides after opening).
-    pub fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-
     /// The slice files in z order (empty for a multi-page file).
     pub fn slice_files(&self) -> &[PathBuf] {
         match &self.kind {
@@ -575,8 +570,67 @@ fn decode_page(
             .map_err(|e| tiff_err(path, place, e))?;
         dec.read_image_bytes(out)
             .map_err(|e| tiff_err(path, place, e))?;
-        Ok(())
+        verify_deflate(dec, path, place, out.len() as u64)
     })
+}
+
+/// TIFF `Compression` values whose strips and tiles are zlib streams (Adobe deflate, and the
+/// older code for the same).
+const DEFLATE: [u16; 2] = [8, 32946];
+
+/// Deflate strips and tiles are zlib streams with an Adler-32 trailer, which the `tiff` crate
+/// does not check: each is inflated again here, to its end, so that a corrupt strip is an
+/// error naming it instead of wrong voxels. `page_bytes` bounds what one stream may inflate to.
+fn verify_deflate(
+    dec: &mut Dec,
+    path: &Path,
+    place: &str,
+    page_bytes: u64,
+) -> Result<(), SourceError> {
+    let err = |e| tiff_err(path, place, e);
+    let compression = dec
+        .find_tag_unsigned::<u16>(Tag::Compression)
+        .map_err(err)?
+        .unwrap_or(1);
+    if !DEFLATE.contains(&compression) {
+        return Ok(());
+    }
+    let (what, offsets, counts) = match dec.find_tag_unsigned_vec::<u64>(Tag::TileOffsets) {
+        Ok(Some(o)) => (
+            "tile",
+            o,
+            dec.get_tag_u64_vec(Tag::TileByteCounts).map_err(err)?,
+        ),
+        _ => (
+            "strip",
+            dec.get_tag_u64_vec(Tag::StripOffsets).map_err(err)?,
+            dec.get_tag_u64_vec(Tag::StripByteCounts).map_err(err)?,
+        ),
+    };
+    let mut file = File::open(path).map_err(|e| SourceError::io(path, e))?;
+    let len = file.metadata().map_err(|e| SourceError::io(path, e))?.len();
+    for (i, (&off, &count)) in offsets.iter().zip(&counts).enumerate() {
+        let bad = |m: String| {
+            SourceError::malformed(
+                path,
+                format!("{place}: {what} {i} ({count} bytes at offset {off}): {m}"),
+            )
+        };
+        if off.checked_add(count).is_none_or(|end| end > len) {
+            return Err(bad(format!("lies past the end of the file ({len} bytes)")));
+        }
+        file.seek(SeekFrom::Start(off))
+            .map_err(|e| SourceError::io(path, e))?;
+        let z = flate2::read::ZlibDecoder::new(BufReader::new((&mut file).take(count)));
+        let inflated = std::io::copy(&mut z.take(page_bytes + 1), &mut std::io::sink())
+            .map_err(|e| bad(format!("the deflate stream is corrupt ({e})")))?;
+        if inflated > page_bytes {
+            return Err(bad(format!(
+                "inflates to more than the page's {page_bytes} bytes"
+            )));
+        }
+    }
+    Ok(())
 }
 
 impl VolumeSource for TiffSource {

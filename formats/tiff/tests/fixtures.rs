@@ -166,3 +166,68 @@ fn tiff_next_page_panic_is_an_error() {
     assert!(err.contains("fuzz_tiff_next_page_panic.tif"), "{err}");
     assert!(err.contains("page 1: malformed TIFF structure"), "{err}");
 }
+
+/// Deflate strips are zlib streams: a flip anywhere in a strip's bytes is an error naming the
+/// file and the strip (the Adler-32 trailer, the block structure or the header check catch
+/// it), unless it hit bits that do not take part in decoding (then the voxels are the
+/// original ones). Strip positions come from the tiff crate's reading of the tags.
+#[test]
+fn deflate_strip_flips_are_errors() {
+    use tiff::decoder::Decoder;
+    use tiff::tags::Tag;
+    let src = root().join("tiff/mp_i16_deflate.tif");
+    let bytes = std::fs::read(&src).unwrap();
+    let mut dec = Decoder::new(std::io::Cursor::new(&bytes)).unwrap();
+    let mut strips = Vec::new();
+    loop {
+        let o = dec.get_tag_u64_vec(Tag::StripOffsets).unwrap();
+        let c = dec.get_tag_u64_vec(Tag::StripByteCounts).unwrap();
+        assert_eq!(dec.get_tag_u32(Tag::Compression).unwrap(), 8);
+        strips.extend(o.into_iter().zip(c));
+        if !dec.more_images() {
+            break;
+        }
+        dec.next_image().unwrap();
+    }
+    let read = |p: &Path| -> Result<Vec<u8>, String> {
+        let mut s = open(p, &TiffOptions::default()).map_err(|e| e.to_string())?;
+        let h = s.header().clone();
+        let mut buf = vec![0u8; (h.slice_bytes() * h.dims[2]) as usize];
+        s.read_slab(0..h.dims[2], &mut buf)
+            .map_err(|e| e.to_string())?;
+        Ok(buf)
+    };
+    let want = read(&src).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let flipped = dir.path().join("flipped.tif");
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = |n: u64| {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed % n
+    };
+    let (mut errors, mut same) = (0, 0);
+    for t in 0..200 {
+        let (off, count) = strips[next(strips.len() as u64) as usize];
+        let at = (off + next(count)) as usize;
+        let mut b = bytes.clone();
+        b[at] ^= 1 << next(8);
+        std::fs::write(&flipped, &b).unwrap();
+        match read(&flipped) {
+            Err(e) => {
+                assert!(e.contains("flipped.tif"), "trial {t}: {e}");
+                errors += 1;
+            }
+            Ok(v) => {
+                assert!(
+                    v == want,
+                    "trial {t}: flip at {at} accepted with different voxels"
+                );
+                same += 1;
+            }
+        }
+    }
+    eprintln!("deflate strip flips: 200 trials, {errors} errors, {same} identical voxels");
+    assert!(errors >= 150, "{errors} errors");
+}
