@@ -1084,14 +1084,10 @@ impl BrickSource for AsInt<'_> {
     }
 }
 
-/// The 8-wide `dvr` path gives the scalar path's image to the bit: u8, u16 and i16 voxels,
-/// shaded and unshaded, skipping on and off, bricks of 16 and 32, rates below and above one
-/// sample per voxel, and cameras outside, inside and orthographic, one with a clip plane.
-/// On a CPU without AVX2 both renders take the scalar path (and `simd` stays false).
-#[test]
-fn batch_dvr_equals_scalar_dvr_to_the_bit() {
-    let d = [70u64, 66, 58];
-    let cams = [
+/// The cameras of the 8-wide identity tests: outside (the default), inside the volume, and
+/// orthographic.
+fn batch_cameras() -> [CameraDesc; 3] {
+    [
         dvr_scene().camera,
         CameraDesc {
             distance: Some(12.0),
@@ -1105,16 +1101,28 @@ fn batch_dvr_equals_scalar_dvr_to_the_bit() {
             azimuth: Some(-50.0),
             ..Default::default()
         },
-    ];
-    let cases = [
-        (VoxelKind::U8, 2.0f32, 0.0f32),
-        (VoxelKind::U16, 300.0, 7.0),
-        (VoxelKind::I16, 250.0, -12000.0),
-    ];
+    ]
+}
+
+/// Integer voxel kinds of the 8-wide identity tests, with the scale and offset that map the
+/// blob's values into each type's range.
+const BATCH_INT_CASES: [(VoxelKind, f32, f32); 3] = [
+    (VoxelKind::U8, 2.0, 0.0),
+    (VoxelKind::U16, 300.0, 7.0),
+    (VoxelKind::I16, 250.0, -12000.0),
+];
+
+/// The 8-wide `dvr` path gives the scalar path's image to the bit: u8, u16 and i16 voxels,
+/// shaded and unshaded, skipping on and off, bricks of 16 and 32, rates below and above one
+/// sample per voxel, and cameras outside, inside and orthographic, one with a clip plane.
+/// On a CPU without AVX2 both renders take the scalar path (and `simd` stays false).
+#[test]
+fn batch_dvr_equals_scalar_dvr_to_the_bit() {
+    let cams = batch_cameras();
     let mut batched = 0;
     for b in [16u32, 32] {
-        let v = vol(d, [1.0, 0.9, 1.1], b, blob);
-        for &(kind, a, off) in &cases {
+        let v = vol([70, 66, 58], [1.0, 0.9, 1.1], b, blob);
+        for &(kind, a, off) in &BATCH_INT_CASES {
             let src = AsInt {
                 v: &v,
                 kind,
@@ -1171,31 +1179,11 @@ fn batch_dvr_equals_scalar_dvr_to_the_bit() {
 /// and the gradient-magnitude edges of the TF cut through the data.
 #[test]
 fn batch_tf2d_equals_scalar_tf2d_to_the_bit() {
-    let d = [70u64, 66, 58];
-    let cams = [
-        dvr_scene().camera,
-        CameraDesc {
-            distance: Some(12.0),
-            azimuth: Some(30.0),
-            elevation: Some(20.0),
-            ..Default::default()
-        },
-        CameraDesc {
-            projection: Some(Projection::Orthographic),
-            ortho_height: Some(90.0),
-            azimuth: Some(-50.0),
-            ..Default::default()
-        },
-    ];
-    let cases = [
-        (VoxelKind::U8, 2.0f32, 0.0f32),
-        (VoxelKind::U16, 300.0, 7.0),
-        (VoxelKind::I16, 250.0, -12000.0),
-    ];
+    let cams = batch_cameras();
     let mut batched = 0;
     for b in [16u32, 32] {
-        let v = vol(d, [1.0, 0.9, 1.1], b, blob);
-        for &(kind, a, off) in &cases {
+        let v = vol([70, 66, 58], [1.0, 0.9, 1.1], b, blob);
+        for &(kind, a, off) in &BATCH_INT_CASES {
             let src = AsInt {
                 v: &v,
                 kind,
