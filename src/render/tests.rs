@@ -1104,6 +1104,23 @@ fn batch_cameras() -> [CameraDesc; 3] {
     ]
 }
 
+/// Renders `sc` with the 8-wide kernel allowed and with the scalar path forced, asserts the
+/// images are the same to the bit and that the forced render took the scalar path; returns the
+/// first image and whether it took the 8-wide path.
+fn render_both_paths(src: &dyn BrickSource, sc: &Scene, what: &str) -> (Film, bool) {
+    let (fast, st) = render(src, sc, 2);
+    let mut scalar = sc.clone();
+    scalar.simd = Some(false);
+    let (slow, st_slow) = render(src, &scalar, 2);
+    assert!(
+        same(&fast, &slow),
+        "{what}: max diff {}",
+        max_diff(&fast, &slow)
+    );
+    assert!(!st_slow.simd, "{what}");
+    (fast, st.simd)
+}
+
 /// Integer voxel kinds of the 8-wide identity tests, with the scale and offset that map the
 /// blob's values into each type's range.
 const BATCH_INT_CASES: [(VoxelKind, f32, f32); 3] = [
@@ -1146,19 +1163,11 @@ fn batch_dvr_equals_scalar_dvr_to_the_bit() {
                                 normal: [0.3, -1.0, 0.2],
                             });
                         }
-                        let (fast, st) = render(&src, &sc, 2);
-                        sc.simd = Some(false);
-                        let (slow, st_slow) = render(&src, &sc, 2);
                         let what =
                             format!("brick {b} {kind:?} cam {ci} shading {shading} skip {skip}");
-                        assert!(
-                            same(&fast, &slow),
-                            "{what}: max diff {}",
-                            max_diff(&fast, &slow)
-                        );
-                        assert!(!st_slow.simd, "{what}");
+                        let (fast, simd) = render_both_paths(&src, &sc, &what);
                         assert!(fast.rgba.iter().any(|p| p[0] > 0.05), "{what}: empty image");
-                        batched += st.simd as u32;
+                        batched += simd as u32;
                     }
                 }
             }
@@ -1212,18 +1221,10 @@ fn batch_tf2d_equals_scalar_tf2d_to_the_bit() {
                     ]);
                     sc.shading.enabled = Some(shading);
                     sc.sampling_rate = Some(if ci == 1 { 2.3 } else { 0.7 });
-                    let (fast, st) = render(&src, &sc, 2);
-                    sc.simd = Some(false);
-                    let (slow, st_slow) = render(&src, &sc, 2);
                     let what = format!("brick {b} {kind:?} cam {ci} shading {shading}");
-                    assert!(
-                        same(&fast, &slow),
-                        "{what}: max diff {}",
-                        max_diff(&fast, &slow)
-                    );
-                    assert!(!st_slow.simd, "{what}");
+                    let (fast, simd) = render_both_paths(&src, &sc, &what);
                     assert!(fast.rgba.iter().any(|p| p[3] > 0.05), "{what}: empty image");
-                    batched += st.simd as u32;
+                    batched += simd as u32;
                 }
             }
         }
