@@ -24,22 +24,7 @@ fn reference(name: &str) -> (Value, Vec<f64>) {
     );
     let mut b = Vec::new();
     gz.read_to_end(&mut b).unwrap();
-    let v = match j["dtype"].as_str().unwrap() {
-        "|u1" => b.iter().map(|&x| x as f64).collect(),
-        "<u2" => b
-            .chunks_exact(2)
-            .map(|c| u16::from_le_bytes([c[0], c[1]]) as f64)
-            .collect(),
-        "<i2" => b
-            .chunks_exact(2)
-            .map(|c| i16::from_le_bytes([c[0], c[1]]) as f64)
-            .collect(),
-        "<f8" => b
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-            .collect(),
-        t => panic!("{name}: dtype {t}"),
-    };
+    let v = volbrick_source::conformance::dtype_values(name, j["dtype"].as_str().unwrap(), &b);
     (j, v)
 }
 

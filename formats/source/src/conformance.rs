@@ -204,3 +204,23 @@ pub fn reference_from_json(dir: &std::path::Path, name: &str, r: &serde_json::Va
         voxels: std::fs::read(&raw).unwrap_or_else(|e| panic!("{}: {e}", raw.display())),
     }
 }
+
+/// Little-endian voxels a reference tool wrote, as f64, by their NumPy dtype string (`|u1`,
+/// `<u2`, `<i2`, `<i4`, `<f4`, `<f8`, …); `label` names the reference in a panic.
+pub fn dtype_values(label: &str, dtype: &str, b: &[u8]) -> Vec<f64> {
+    fn each<const N: usize>(b: &[u8], f: impl Fn([u8; N]) -> f64) -> Vec<f64> {
+        b.chunks_exact(N)
+            .map(|c| f(c.try_into().unwrap()))
+            .collect()
+    }
+    match dtype {
+        "|u1" | "<u1" => b.iter().map(|&v| v as f64).collect(),
+        "|i1" | "<i1" => b.iter().map(|&v| v as i8 as f64).collect(),
+        "<u2" => each(b, |c| u16::from_le_bytes(c) as f64),
+        "<i2" => each(b, |c| i16::from_le_bytes(c) as f64),
+        "<i4" => each(b, |c| i32::from_le_bytes(c) as f64),
+        "<f4" => each(b, |c| f32::from_le_bytes(c) as f64),
+        "<f8" => each(b, f64::from_le_bytes),
+        other => panic!("{label}: dtype {other}"),
+    }
+}
