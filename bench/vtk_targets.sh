@@ -3,8 +3,9 @@
 # (docs/performance.md, "Against VTK at equal error"): 256³ u8 phantom, 512², 1D TF, unshaded,
 # the same camera and TF in both, 2 threads. Each renderer's error is its RMSE (8-bit sRGB R, G, B
 # of the PNGs) against its own 16× supersampled image. volbrick's candidates: sampling rates
-# 1 … 1/16 at level 0 and 1, plain and pre-integrated; the cheapest whose RMSE is at most VTK's
-# is "equal error". Frame times: median of turntable frames 2–5 (bricks cached); process: wall
+# 1 … 1/16 at levels 0, 1 and 2, plain and pre-integrated; the cheapest whose RMSE is at most
+# VTK's is "equal error". The container has the converter's default bricks (64³; BRICK=N for
+# others). Frame times: median of turntable frames 2–5 (bricks cached); process: wall
 # time of one whole single-frame `volbrick render` (what a CI render costs).
 #
 #   bench/vtk_targets.sh WORKDIR VTK_PYTHON     (release build; VTK_PYTHON: python with vtk, numpy)
@@ -13,7 +14,10 @@ W=${1:?workdir}; PY=${2:?python with vtk}
 B=${VOLBRICK:-$(pwd)/target/release/volbrick}
 mkdir -p "$W"
 [ -f "$W/u8_256.raw" ] || python3 bench/phantom.py 256 "$W/u8_256.raw" u8
-[ -f "$W/u8.vbk" ] || "$B" convert "$W/u8_256.raw" -o "$W/u8.vbk" --dims 256,256,256 --type u8 --brick-size 32 --quiet --no-fsync
+BRICK=${BRICK:-}
+V="$W/u8${BRICK:+_b$BRICK}.vbk"
+# shellcheck disable=SC2086
+[ -f "$V" ] || "$B" convert "$W/u8_256.raw" -o "$V" --dims 256,256,256 --type u8 ${BRICK:+--brick-size $BRICK} --quiet --no-fsync
 TF="--tf-point 25.5:0.5,0.1,0.05:0 --tf-point 102:0.9,0.5,0.2:0.08 --tf-point 178.5:1,0.85,0.6:0.3 --tf-point 255:1,1,1:0.6"
 COMMON="--size 512x512 --shading off --threads 2 --distance 768 --fov 30 $TF --force --quiet"
 vtkrun() { env -u DISPLAY VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow "$PY" bench/vtk_fixedpoint.py "$W/u8_256.raw" 256 512 2 0 "$@"; }
@@ -28,28 +32,28 @@ PY
 }
 vbframe() { # median ms of turntable frames 2-5
   # shellcheck disable=SC2086
-  "$B" render "$W/u8.vbk" -o "$W/turn.png" --frames 5 $COMMON --stats "$@" 2>&1 \
+  "$B" render "$V" -o "$W/turn.png" --frames 5 $COMMON --stats "$@" 2>&1 \
     | grep -o " ms=[0-9]*" | tail -4 | cut -d= -f2 | sort -n | sed -n 2p
 }
 vbproc() { # wall ms of one whole render process
   local t0 t1; t0=$(date +%s%N)
   # shellcheck disable=SC2086
-  "$B" render "$W/u8.vbk" -o "$W/proc.png" $COMMON "$@"; t1=$(date +%s%N)
+  "$B" render "$V" -o "$W/proc.png" $COMMON "$@"; t1=$(date +%s%N)
   echo $(( (t1 - t0) / 1000000 ))
 }
 # references and the error of every candidate (deterministic: measured once)
 vtkrun 1 "$W/vtk_sd16.png" 0.0625 >/dev/null
 vtkrun 1 "$W/vtk_sd1.png" 1 >/dev/null
 # shellcheck disable=SC2086
-"$B" render "$W/u8.vbk" -o "$W/vb_ref.png" --lod 0 --sampling-rate 16 $COMMON
+"$B" render "$V" -o "$W/vb_ref.png" --lod 0 --sampling-rate 16 $COMMON
 vtk_err=$(rmse8 "$W/vtk_sd1.png" "$W/vtk_sd16.png")
 echo "vtk sample distance 1: rmse8 vs own 16x = $vtk_err"
 cands=()
-for lod in 0 1; do
+for lod in 0 1 2; do
   for pre in off on; do
     for r in 1 0.5 0.25 0.125 0.0625; do
       # shellcheck disable=SC2086
-      "$B" render "$W/u8.vbk" -o "$W/c.png" --lod $lod --sampling-rate $r --preintegrate $pre $COMMON
+      "$B" render "$V" -o "$W/c.png" --lod $lod --sampling-rate $r --preintegrate $pre $COMMON
       e=$(rmse8 "$W/c.png" "$W/vb_ref.png")
       echo "volbrick lod=$lod rate=$r preintegrate=$pre: rmse8 vs own 16x = $e"
       if python3 -c "import sys; sys.exit(0 if $e <= $vtk_err else 1)"; then

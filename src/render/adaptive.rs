@@ -112,7 +112,7 @@ pub(crate) fn long_batch<T: Voxel, K: Kernel<T>>(
         }
     });
     // the cell's exit (less a margin for rounding) or the ray's end
-    let te = (ray_box(r.oi, r.di, lo, hi).1 - 1e-3 * r.step).min(r.t1);
+    let te = (ray_box(r.oi, r.di, r.inv, lo, hi).1 - 1e-3 * r.step).min(r.t1);
     let m = LONG_STEP;
     let r2 = Ray {
         step: r.step * m as f64,

@@ -213,7 +213,7 @@ impl ColourSlice {
     /// The pixel at continuous index `p` (`nearest`: the voxel holding it).
     pub fn pixel(&self, view: &LevelView, p: V3, nearest: bool) -> PixelOut {
         let q = if nearest {
-            std::array::from_fn(|a| (p[a] + 0.5).floor())
+            crate::kernel::scalar::nearest_centre(p)
         } else {
             p
         };

@@ -122,9 +122,17 @@ impl LevelGeom {
     }
 }
 
-/// Slab intersection of the ray `o + t·d` (index space) with the box `[lo, hi]`; returns the
-/// parameter interval (possibly empty: t0 > t1).
-pub fn ray_box(o: V3, d: V3, lo: V3, hi: V3) -> (f64, f64) {
+/// `1/d` per axis, as [`ray_box`] takes it.
+#[inline(always)]
+pub fn inv_dir(d: V3) -> V3 {
+    std::array::from_fn(|a| 1.0 / d[a])
+}
+
+/// Slab intersection of the ray `o + t·d` (index space; `inv` = [`inv_dir`]`(d)`, computed
+/// once per ray) with the box `[lo, hi]`; returns the parameter interval (possibly empty:
+/// t0 > t1).
+#[inline(always)]
+pub fn ray_box(o: V3, d: V3, inv: V3, lo: V3, hi: V3) -> (f64, f64) {
     let mut t0 = f64::NEG_INFINITY;
     let mut t1 = f64::INFINITY;
     for a in 0..3 {
@@ -133,9 +141,8 @@ pub fn ray_box(o: V3, d: V3, lo: V3, hi: V3) -> (f64, f64) {
                 return (1.0, 0.0);
             }
         } else {
-            let inv = 1.0 / d[a];
-            let mut ta = (lo[a] - o[a]) * inv;
-            let mut tb = (hi[a] - o[a]) * inv;
+            let mut ta = (lo[a] - o[a]) * inv[a];
+            let mut tb = (hi[a] - o[a]) * inv[a];
             if ta > tb {
                 std::mem::swap(&mut ta, &mut tb);
             }

@@ -18,7 +18,8 @@ use super::geometry::{ceil_i64, ray_box, V3};
 use super::kernel::{Batch, Cur, Kernel, Ray};
 use super::voxel::Voxel;
 
-/// Marches `oi + t·di` (index space) with step `step` and jitter `u` over `(t0, t1)`, calling
+/// Marches `oi + t·di` (index space; `inv` = 1/di per axis) with step `step` and jitter `u`
+/// over `(t0, t1)`, calling
 /// `f(batch, brick, ray)` for every batch with a kept sample; `f` returns false to stop the
 /// ray. `T` is the voxel type every brick of the level holds (a brick of another type is never
 /// read).
@@ -28,6 +29,7 @@ pub fn march<T: Voxel, K: Kernel<T>>(
     kern: &K,
     oi: V3,
     di: V3,
+    inv: V3,
     u: f64,
     step: f64,
     (t0, t1): (f64, f64),
@@ -39,7 +41,7 @@ pub fn march<T: Voxel, K: Kernel<T>>(
     let Some((blo, bhi)) = view.occ_box else {
         return;
     };
-    let (b0, b1) = ray_box(oi, di, blo, bhi);
+    let (b0, b1) = ray_box(oi, di, inv, blo, bhi);
     let (t0, t1) = (t0.max(b0), t1.min(b1));
     if t0.is_nan() || t1.is_nan() || t0 > t1 {
         return;
@@ -47,11 +49,11 @@ pub fn march<T: Voxel, K: Kernel<T>>(
     let r = Ray {
         oi,
         di,
+        inv,
         u,
         step,
         t1,
     };
-    let inv: V3 = std::array::from_fn(|a| 1.0 / r.di[a]);
     let inv_step = 1.0 / r.step;
     let mut k = ceil_i64(t0 / r.step - u);
     let mut b = kern.batch();
@@ -81,8 +83,7 @@ pub fn march<T: Voxel, K: Kernel<T>>(
                 k = view.jump_landing(c, dist, r.oi, r.di, te, k, u, (r.step, inv_step));
                 continue;
             }
-            let (bi, off) = view.cell_brick(c);
-            let gb: [i64; 3] = std::array::from_fn(|a| (off[a] + view.ghost) / view.b);
+            let (bi, off, gb) = view.cell_brick(c);
             if gb != cur_g {
                 let Some((br, vox)) = view.bricks[bi]
                     .as_ref()
@@ -112,7 +113,7 @@ pub fn march<T: Voxel, K: Kernel<T>>(
                         e as f64
                     }
                 });
-                let te = ray_box(r.oi, r.di, lo, hi).1;
+                let te = ray_box(r.oi, r.di, inv, lo, hi).1;
                 k_sure = if te.is_finite() {
                     -ceil_i64(-((te - 1e-3 * r.step) * inv_step - u))
                 } else {

@@ -138,7 +138,7 @@ impl Integrator {
 
     /// Whether the 8-wide kernel may sample this mode on `view`.
     pub fn simd_eligible(&self, view: &LevelView) -> bool {
-        for_each_mode!(self, i => i.simd_eligible(view), _s => false)
+        for_each_mode!(self, i => i.simd_eligible(view), s => s.simd_eligible(view))
     }
 
     /// Whether the mode casts rays (every mode but `slice`).

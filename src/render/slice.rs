@@ -3,8 +3,10 @@
 
 use super::geometry::{add, cross, dot, normalize, scale, sub, LevelGeom, V3};
 use super::integrators::{FrameCtx, PixelOut};
-use super::kernel::scalar::{sample, sample_nearest};
+use super::kernel::scalar::{interp, nearest_centre, sample};
 use super::scene::{ColourValues, Lod, Scene, SliceOrientation};
+use super::volume::{LevelView, Loc};
+use super::voxel::{with_voxel_type, Voxel};
 use super::RenderError;
 
 /// The slice plane: world position of image coordinate (0,0) and per-pixel steps.
@@ -145,28 +147,35 @@ impl Slice {
         s.iter().all(|&x| x > 0.0) || s.iter().all(|&x| x < 0.0)
     }
 
-    /// The pixel with centre (px, py): the windowed sample there; empty outside the level box,
-    /// over a non-resident brick or at a NaN.
-    pub fn pixel(&self, ctx: &FrameCtx, px: f64, py: f64) -> PixelOut {
+    /// Index-space position of pixel centre (px, py); `None` outside the level box.
+    #[inline]
+    fn position(&self, g: &LevelGeom, px: f64, py: f64) -> Option<V3> {
         let plane = &self.plane;
         let w = add(
             plane.origin,
             add(scale(plane.du, px - 0.5), scale(plane.dv, py - 0.5)),
         );
-        let g = &ctx.view.geom;
         let p = g.index(w);
         let eps = 1e-9;
         if (0..3).any(|a| p[a] < -0.5 - eps || p[a] > g.dims[a] as f64 - 0.5 + eps) {
-            return PixelOut::EMPTY;
+            return None;
         }
-        if let Some(c) = &self.colour {
-            return c.pixel(ctx.view, p, self.nearest);
-        }
-        let s = if self.nearest {
-            sample_nearest(ctx.view, p)
+        Some(p)
+    }
+
+    /// Where a grey pixel at `p` samples: `p` itself, or its nearest voxel centre.
+    #[inline]
+    fn sample_point(&self, p: V3) -> V3 {
+        if self.nearest {
+            nearest_centre(p)
         } else {
-            sample(ctx.view, p)
-        };
+            p
+        }
+    }
+
+    /// The grey pixel of sample `s` (`None`: not resident; empty also at a NaN).
+    #[inline]
+    fn windowed(&self, s: Option<f32>) -> PixelOut {
         match s {
             Some(v) if !v.is_nan() => {
                 let window = self.window;
@@ -180,6 +189,105 @@ impl Slice {
                 }
             }
             _ => PixelOut::EMPTY,
+        }
+    }
+
+    /// The pixel with centre (px, py): the windowed sample there; empty outside the level box,
+    /// over a non-resident brick or at a NaN.
+    pub fn pixel(&self, ctx: &FrameCtx, px: f64, py: f64) -> PixelOut {
+        let Some(p) = self.position(&ctx.view.geom, px, py) else {
+            return PixelOut::EMPTY;
+        };
+        if let Some(c) = &self.colour {
+            return c.pixel(ctx.view, p, self.nearest);
+        }
+        self.windowed(sample(ctx.view, self.sample_point(p)))
+    }
+
+    /// Whether [`Slice::row`] takes the 8-wide kernel on `view` (a grey volume).
+    pub fn simd_eligible(&self, view: &LevelView) -> bool {
+        self.colour.is_none() && view.voxel_kind().is_some()
+    }
+
+    /// Pixels `x0..x1` of row `y` appended to `out`, each [`Slice::pixel`] of its centre: eight
+    /// at a time through the 8-wide kernel when the frame uses it (grey volumes), the same
+    /// values to the bit.
+    pub fn row(&self, ctx: &FrameCtx, x0: u32, x1: u32, y: u32, out: &mut Vec<PixelOut>) {
+        #[cfg(target_arch = "x86_64")]
+        if ctx.batch && self.simd_eligible(ctx.view) {
+            if let (Some(k), Some(v)) = (
+                super::kernel::avx2::Avx2::new(ctx.view),
+                ctx.view.voxel_kind(),
+            ) {
+                with_voxel_type!(v, T, _v => self.row8::<T>(&k, ctx, x0, x1, y, out));
+                return;
+            }
+        }
+        let py = y as f64 + 0.5;
+        out.extend((x0..x1).map(|x| self.pixel(ctx, x as f64 + 0.5, py)));
+    }
+
+    /// [`Slice::row`] eight pixels at a time: positions and stencils lane by lane (the scalar
+    /// operations), the trilinear reads of the lanes in the first lane's brick by the 8-wide
+    /// kernel, and any other lane by the scalar sample.
+    #[cfg(target_arch = "x86_64")]
+    fn row8<T: Voxel>(
+        &self,
+        k: &super::kernel::avx2::Avx2,
+        ctx: &FrameCtx,
+        x0: u32,
+        x1: u32,
+        y: u32,
+        out: &mut Vec<PixelOut>,
+    ) {
+        let view = ctx.view;
+        let py = y as f64 + 0.5;
+        let mut x = x0;
+        while x < x1 {
+            let n = (x1 - x).min(8) as usize;
+            // per lane: outside the level box (None), or its stencil (None: not resident)
+            let mut loc: [Option<Option<Loc>>; 8] = [None; 8];
+            for (j, l) in loc.iter_mut().enumerate().take(n) {
+                *l = self
+                    .position(&view.geom, (x + j as u32) as f64 + 0.5, py)
+                    .map(|p| view.locate(self.sample_point(p)));
+            }
+            let mut vals = [None; 8];
+            let first = loc.iter().flatten().flatten().next().map(|l| l.brick);
+            if let Some((br, vox)) = first
+                .and_then(|bi| view.bricks[bi].as_ref())
+                .and_then(|br| T::slice(&br.voxels).map(|v| (br, v)))
+            {
+                let [dx, dy, _] = br.dims;
+                let mut base = [0i32; 8];
+                let mut f = [[0f32; 8]; 3];
+                let mut lanes = 0u32;
+                for (j, l) in loc.iter().enumerate() {
+                    if let Some(Some(l)) = l {
+                        if Some(l.brick) == first {
+                            lanes |= 1 << j;
+                            base[j] = (l.i0[0] + dx * (l.i0[1] + dy * l.i0[2])) as i32;
+                            for a in 0..3 {
+                                f[a][j] = l.f[a];
+                            }
+                        }
+                    }
+                }
+                let (v, ok) = k.trilinear_lanes(vox, dx, dx * dy, &base, &f, lanes);
+                for (j, val) in vals.iter_mut().enumerate() {
+                    if (ok >> j) & 1 != 0 {
+                        *val = Some(v[j]);
+                    }
+                }
+            }
+            for j in 0..n {
+                out.push(match (loc[j], vals[j]) {
+                    (None, _) => PixelOut::EMPTY,
+                    (Some(_), Some(v)) => self.windowed(Some(v)),
+                    (Some(l), None) => self.windowed(l.map(|l| interp(view, &l))),
+                });
+            }
+            x += n as u32;
         }
     }
 }

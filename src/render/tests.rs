@@ -1129,6 +1129,88 @@ const BATCH_INT_CASES: [(VoxelKind, f32, f32); 3] = [
     (VoxelKind::I16, 250.0, -12000.0),
 ];
 
+/// The 8-wide slice path gives the scalar path's image (colour, depth and value) to the bit:
+/// f32 voxels with NaNs and ±Inf and u8, u16 and i16 voxels, bricks of 16 and 32, the three
+/// axis planes and an oblique one, linear and nearest, widths that are and are not multiples
+/// of eight and an image larger than the plane (pixels outside the level box).
+#[test]
+fn batch_slice_equals_scalar_slice_to_the_bit() {
+    let mut batched = 0;
+    for b in [16u32, 32] {
+        let dir = [0.8, -0.6, 0.0, 0.6, 0.8, 0.0, 0.0, 0.0, 1.0];
+        let dims = [70u64, 66, 58];
+        let mut vals = Vec::new();
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    let i = x + dims[0] * (y + dims[1] * z);
+                    vals.push(match i % 997 {
+                        0 => f32::NAN,
+                        1 => f32::INFINITY,
+                        2 => f32::NEG_INFINITY,
+                        _ => blob(x as f64, y as f64, z as f64),
+                    });
+                }
+            }
+        }
+        let fv = memory_volume(dims, &vals, [1.0, 0.9, 1.1], [3.0, -2.0, 1.0], dir, b);
+        let ints: Vec<AsInt> = BATCH_INT_CASES
+            .iter()
+            .map(|&(kind, a, off)| AsInt {
+                v: &fv,
+                kind,
+                a,
+                b: off,
+            })
+            .collect();
+        let mut srcs: Vec<(String, &dyn BrickSource)> = vec![("f32".into(), &fv)];
+        srcs.extend(
+            ints.iter()
+                .map(|s| (format!("{:?}", s.kind), s as &dyn BrickSource)),
+        );
+        for (name, src) in srcs {
+            for (ori, size) in [
+                (SliceOrientation::Axial, None),
+                (SliceOrientation::Coronal, Some([61u32, 45])),
+                (SliceOrientation::Sagittal, Some([133, 90])),
+                (SliceOrientation::Arbitrary, None),
+            ] {
+                for interp in ["linear", "nearest"] {
+                    let sc = Scene {
+                        mode: Some(Mode::Slice),
+                        size,
+                        slice: SliceDesc {
+                            orientation: Some(ori),
+                            normal: Some([0.3, -0.5, 0.8]),
+                            interpolation: Some(interp.into()),
+                            ..Default::default()
+                        },
+                        ..Default::default()
+                    };
+                    let what = format!("brick {b} {name} {ori:?} {interp}");
+                    let (fast, simd) = render_both_paths(src, &sc, &what);
+                    let mut scalar = sc.clone();
+                    scalar.simd = Some(false);
+                    let bits = |f: &Film| f.value.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(
+                        bits(&fast),
+                        bits(&render(src, &scalar, 1).0),
+                        "{what}: values"
+                    );
+                    assert!(
+                        fast.value.iter().filter(|v| !v.is_nan()).count() > fast.value.len() / 4,
+                        "{what}: mostly empty"
+                    );
+                    batched += simd as u32;
+                }
+            }
+        }
+    }
+    if super::renderer::simd_available() {
+        assert_eq!(batched, 2 * 4 * 4 * 2, "every slice took the 8-wide path");
+    }
+}
+
 /// The 8-wide `dvr` path gives the scalar path's image to the bit: u8, u16 and i16 voxels,
 /// shaded and unshaded, skipping on and off, bricks of 16 and 32, rates below and above one
 /// sample per voxel, and cameras outside, inside and orthographic, one with a clip plane.

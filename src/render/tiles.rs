@@ -52,18 +52,20 @@ fn sampled_screen_rect(integ: &Integrator, ctx: &FrameCtx) -> Option<[f64; 4]> {
     )
 }
 
-/// Renders the listed 16×16 tiles in parallel into `film`; each pixel depends only on its
-/// coordinates. Tiles wholly outside the screen rectangle of the sampled cells
+/// Appends the pixels `x0..x1` of row `y` to the vector (centres at +½).
+type RowFn<'a> = Box<dyn Fn(u32, u32, u32, &mut Vec<PixelOut>) + Sync + 'a>;
+
+/// Renders the listed 16×16 tiles in parallel into `film`, row by row through `row`; each
+/// pixel depends only on its coordinates. Tiles wholly outside the screen rectangle of the sampled cells
 /// ([`sampled_screen_rect`]) are not traced: they keep the empty pixel `film` starts with
 /// (every tile belongs to one pass), which is what their rays would give. Returns the number
 /// of pixels traced.
 fn render_tiles(
     pool: &rayon::ThreadPool,
     rect: Option<[f64; 4]>,
-    jitter: bool,
     tiles: &[u32],
     film: &mut Film,
-    pixel: impl Fn(f64, f64, f64) -> PixelOut + Sync,
+    row: RowFn,
 ) -> u64 {
     let (w, h) = (film.width, film.height);
     let tx = w.div_ceil(TILE);
@@ -90,10 +92,7 @@ fn render_tiles(
                 }
                 let mut out = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
                 for y in y0..y1 {
-                    for x in x0..x1 {
-                        let u = if jitter { pixel_jitter(x, y) } else { 0.5 };
-                        out.push(pixel(x as f64 + 0.5, y as f64 + 0.5, u));
-                    }
+                    row(x0, x1, y, &mut out);
                 }
                 Some(out)
             })
@@ -130,44 +129,53 @@ pub(super) fn render_pass(
     film: &mut Film,
 ) -> u64 {
     let rect = sampled_screen_rect(integ, ctx);
-    render_tiles(pool, rect, jitter, tiles, film, pixel_fn(integ, ctx))
+    render_tiles(pool, rect, tiles, film, row_fn(integ, ctx, jitter))
 }
 
-/// The frame's per-pixel function: dispatches once on the mode, the voxel type and the kernel.
-fn pixel_fn<'a>(
-    integ: &'a Integrator,
-    ctx: &'a FrameCtx<'a>,
-) -> Box<dyn Fn(f64, f64, f64) -> PixelOut + Sync + 'a> {
-    for_each_mode!(integ, i => ray_pixel_fn(i, ctx), s => Box::new(move |x, y, _| s.pixel(ctx, x, y)))
+/// The frame's row function: dispatches once on the mode, the voxel type and the kernel.
+fn row_fn<'a>(integ: &'a Integrator, ctx: &'a FrameCtx<'a>, jitter: bool) -> RowFn<'a> {
+    for_each_mode!(integ, i => ray_row_fn(i, ctx, jitter), s => Box::new(move |x0, x1, y, out| s.row(ctx, x0, x1, y, out)))
 }
 
-/// [`pixel_fn`] of a ray integrator: the voxel type every brick of the level holds (f32 when
+/// [`row_fn`] of a ray integrator: the voxel type every brick of the level holds (f32 when
 /// none is resident: such rays take no sample).
-fn ray_pixel_fn<'a, I: RayIntegrator>(
+fn ray_row_fn<'a, I: RayIntegrator>(
     integ: &'a I,
     ctx: &'a FrameCtx<'a>,
-) -> Box<dyn Fn(f64, f64, f64) -> PixelOut + Sync + 'a> {
+    jitter: bool,
+) -> RowFn<'a> {
     match ctx.view.voxel_kind() {
-        Some(v) => with_voxel_type!(v, T, _v => typed_pixel_fn::<T, I>(integ, ctx)),
-        None => typed_pixel_fn::<f32, I>(integ, ctx),
+        Some(v) => with_voxel_type!(v, T, _v => typed_row_fn::<T, I>(integ, ctx, jitter)),
+        None => typed_row_fn::<f32, I>(integ, ctx, jitter),
     }
 }
 
-/// [`pixel_fn`] for voxel type `T`: the 8-wide kernel when the frame uses it, else the scalar
-/// one.
-fn typed_pixel_fn<'a, T: Voxel, I: RayIntegrator>(
+/// [`row_fn`] for voxel type `T`: the 8-wide kernel when the frame uses it, else the scalar
+/// one; one ray per pixel centre, with the pixel's jitter when `jitter`.
+fn typed_row_fn<'a, T: Voxel, I: RayIntegrator>(
     integ: &'a I,
     ctx: &'a FrameCtx<'a>,
-) -> Box<dyn Fn(f64, f64, f64) -> PixelOut + Sync + 'a> {
+    jitter: bool,
+) -> RowFn<'a> {
+    fn rows<'a>(jitter: bool, pixel: impl Fn(f64, f64, f64) -> PixelOut + Sync + 'a) -> RowFn<'a> {
+        Box::new(move |x0, x1, y, out| {
+            for x in x0..x1 {
+                let u = if jitter { pixel_jitter(x, y) } else { 0.5 };
+                out.push(pixel(x as f64 + 0.5, y as f64 + 0.5, u));
+            }
+        })
+    }
     #[cfg(target_arch = "x86_64")]
     if ctx.batch {
         if let Some(k) = super::kernel::avx2::Avx2::new(ctx.view) {
-            return Box::new(move |x, y, u| {
+            return rows(jitter, move |x, y, u| {
                 // SAFETY: `k` exists only on a CPU with AVX2
                 unsafe { super::integrators::trace_avx2::<T, I>(&k, integ, ctx, x, y, u) }
             });
         }
     }
     let k = Scalar::new(ctx.view);
-    Box::new(move |x, y, u| trace::<T, _, I>(&k, integ, ctx, x, y, u))
+    rows(jitter, move |x, y, u| {
+        trace::<T, _, I>(&k, integ, ctx, x, y, u)
+    })
 }

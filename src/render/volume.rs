@@ -321,14 +321,15 @@ impl LevelView {
         self.occ[c[0] as usize + cx * (c[1] as usize + cy * c[2] as usize)]
     }
 
-    /// Brick index (into `bricks`) holding cell `c`, and that brick's local-index offset: the
-    /// local (ghost-inclusive) index of voxel `i` is `i − off`.
+    /// The brick holding cell `c`: its index into `bricks`, its local-index offset (the local,
+    /// ghost-inclusive index of voxel `i` is `i − off`) and its grid position.
     #[inline]
-    pub fn cell_brick(&self, c: [i64; 3]) -> (usize, [i64; 3]) {
+    pub fn cell_brick(&self, c: [i64; 3]) -> (usize, [i64; 3], [i64; 3]) {
         let g: [i64; 3] = std::array::from_fn(|a| self.cell_brick[a][c[a] as usize] as i64);
         (
             self.brick_index(g),
             std::array::from_fn(|a| g[a] * self.b - self.ghost),
+            g,
         )
     }
 

@@ -16,7 +16,7 @@ crate::modes::ray_modes!(declare_modes);
 pub mod colour;
 
 use super::camera::Camera;
-use super::geometry::{dot, ray_box, V3};
+use super::geometry::{dot, inv_dir, ray_box, V3};
 use super::kernel::{Batch, Cur, Kernel, Ray};
 use super::march::march;
 use super::scene::{Projection, Scene};
@@ -112,13 +112,16 @@ pub struct FrameCtx<'a> {
     pub batch: bool,
 }
 
-/// Ray parameter interval inside the level box and all clip half-spaces.
-pub(crate) fn ray_interval(ctx: &FrameCtx, o: V3, d: V3) -> (f64, f64) {
+/// Ray parameter interval inside the level box and all clip half-spaces of the world ray
+/// `o + t·d` (index space `oi + t·di`, `inv` = 1/di per axis).
+pub(crate) fn ray_interval(
+    ctx: &FrameCtx,
+    (o, d): (V3, V3),
+    (oi, di, inv): (V3, V3, V3),
+) -> (f64, f64) {
     let g = &ctx.view.geom;
-    let oi = g.index(o);
-    let di = g.index_dir(d);
     let hi: V3 = std::array::from_fn(|a| g.dims[a] as f64 - 0.5);
-    let (mut t0, mut t1) = ray_box(oi, di, [-0.5; 3], hi);
+    let (mut t0, mut t1) = ray_box(oi, di, inv, [-0.5; 3], hi);
     for &(n, off) in ctx.clips {
         let dn = dot(n, d);
         let on = dot(n, o) - off;
@@ -280,20 +283,22 @@ pub fn trace<T: Voxel, K: Kernel<T>, I: RayIntegrator>(
     u: f64,
 ) -> PixelOut {
     let (o, d) = ctx.camera.ray(px, py);
-    // the ray's interval, once for the whole pixel
-    let iv = ray_interval(ctx, o, d);
     let g = &ctx.view.geom;
+    let (oi, di) = (g.index(o), g.index_dir(d));
+    let inv = inv_dir(di);
+    // the ray's interval, once for the whole pixel
+    let iv = ray_interval(ctx, (o, d), (oi, di, inv));
     let ray = PixelRay {
         o,
         d,
-        oi: g.index(o),
-        di: g.index_dir(d),
+        oi,
+        di,
         u,
         iv,
     };
     let mut st = integ.start(ctx, &ray);
     if !(iv.0.is_nan() || iv.1.is_nan() || iv.0 > iv.1) {
-        march::<T, K>(kern, ray.oi, ray.di, u, ctx.step, iv, |b, c, r| {
+        march::<T, K>(kern, oi, di, inv, u, ctx.step, iv, |b, c, r| {
             integ.fold(&mut st, ctx, kern, b, c, r)
         });
     }

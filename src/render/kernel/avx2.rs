@@ -44,6 +44,69 @@ impl<'v> Avx2<'v> {
                 .all(|b| b.voxels.bytes() < (1 << 30));
         (ok && available()).then_some(Avx2 { view })
     }
+
+    /// Trilinear values of eight stencils in brick voxels `vox` (row stride `sy`, plane stride
+    /// `sz`): lane j at local index `base[j]` with fractions `f[a][j]`, the value of
+    /// [`super::scalar::trilinear`] to the bit. Only the lanes of `lanes` whose stencil lies
+    /// inside `vox` are read; the returned mask has those (other lanes hold 0).
+    pub fn trilinear_lanes<T: Voxel>(
+        &self,
+        vox: &[T],
+        sy: usize,
+        sz: usize,
+        base: &[i32; 8],
+        f: &[[f32; 8]; 3],
+        lanes: u32,
+    ) -> ([f32; 8], u32) {
+        // the kernel's view bounds every brick below 2^30 bytes, so these strides fit i32
+        let top = vox.len() as i64 - sy as i64 - sz as i64 - 1;
+        let mut ok = 0u32;
+        for (j, &i) in base.iter().enumerate() {
+            ok |= ((((lanes >> j) & 1 != 0) && i >= 2 && (i as i64) < top) as u32) << j;
+        }
+        if ok == 0 {
+            return ([0.0; 8], 0);
+        }
+        // SAFETY: AVX2 is available ([`Avx2::new`]); every lane read (mask `ok`) has
+        // 2 ≤ idx and idx + sy + sz + 1 < len, so the whole stencil and the U8 pair's
+        // 2-byte lead-in lie inside `vox`
+        let out = unsafe { trilinear_lanes8(vox, sy, sz, base, f, ok) };
+        (out, ok)
+    }
+}
+
+/// [`Avx2::trilinear_lanes`] of the lanes in `ok`.
+///
+/// # Safety
+/// AVX2; every lane of `ok` has 2 ≤ `base` and `base + sy + sz + 1 < vox.len()`.
+#[target_feature(enable = "avx2")]
+unsafe fn trilinear_lanes8<T: Voxel>(
+    vox: &[T],
+    sy: usize,
+    sz: usize,
+    base: &[i32; 8],
+    f: &[[f32; 8]; 3],
+    ok: u32,
+) -> [f32; 8] {
+    let m: [i32; 8] = std::array::from_fn(|j| -(((ok >> j) & 1) as i32));
+    let c = Cur {
+        vox,
+        sy,
+        sz,
+        off: [0; 3],
+        g: [0; 3],
+    };
+    let v = trilinear8(
+        &c,
+        _mm256_loadu_si256(base.as_ptr() as *const __m256i),
+        _mm256_loadu_si256(m.as_ptr() as *const __m256i),
+        _mm256_loadu_ps(f[0].as_ptr()),
+        _mm256_loadu_ps(f[1].as_ptr()),
+        _mm256_loadu_ps(f[2].as_ptr()),
+    );
+    let mut out = [0f32; 8];
+    _mm256_storeu_ps(out.as_mut_ptr(), v);
+    out
 }
 
 /// Per lane (in registers): stencil base index, trilinear fractions, and the lanes read.

@@ -26,6 +26,8 @@ pub struct Ray {
     pub oi: V3,
     /// Direction (index space).
     pub di: V3,
+    /// `1/di` per axis ([`super::geometry::inv_dir`]).
+    pub inv: V3,
     /// Jitter: samples sit at `t_k = (k + u)·step`.
     pub u: f64,
     /// Step (ray parameter).

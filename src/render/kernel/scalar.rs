@@ -242,10 +242,11 @@ pub fn sample(view: &LevelView, p: V3) -> Option<f32> {
     Some(interp(view, &loc))
 }
 
-/// Nearest-voxel sample (ties round half up).
-pub fn sample_nearest(view: &LevelView, p: V3) -> Option<f32> {
-    let q: V3 = std::array::from_fn(|a| (p[a] + 0.5).floor());
-    sample(view, q)
+/// The voxel centre nearest continuous index `p` (ties round half up), where nearest-voxel
+/// sampling reads.
+#[inline]
+pub fn nearest_centre(p: V3) -> V3 {
+    std::array::from_fn(|a| (p[a] + 0.5).floor())
 }
 
 /// World-space gradient by central differences of one voxel in index space (clamped at the
