@@ -30,10 +30,10 @@ def rd(p):
 a, b = rd(sys.argv[1]), rd(sys.argv[2]); print(f"{np.sqrt(np.mean((a - b) ** 2)):.3f}")
 PY
 }
-vbframe() { # median ms of turntable frames 2-5
+vbframe() { # median ms of turntable frames 2-9
   # shellcheck disable=SC2086
-  "$B" render "$V" -o "$W/turn.png" --frames 5 $COMMON --stats "$@" 2>&1 \
-    | grep -o " ms=[0-9]*" | tail -4 | cut -d= -f2 | sort -n | sed -n 2p
+  "$B" render "$V" -o "$W/turn.png" --frames 9 $COMMON --stats "$@" 2>&1 \
+    | grep -o " ms=[0-9]*" | tail -8 | cut -d= -f2 | sort -n | sed -n 4p
 }
 vbproc() { # wall ms of one whole render process
   local t0 t1; t0=$(date +%s%N)

@@ -122,6 +122,7 @@ impl Film {
     /// 8-bit sRGB with straight alpha.
     pub fn to_srgb8(&self) -> Vec<u8> {
         let mut out = Vec::with_capacity(self.rgba.len() * 4);
+        let enc = crate::srgb::Encoder8::get();
         for p in &self.rgba {
             let a = p[3].clamp(0.0, 1.0);
             for &c in &p[..3] {
@@ -130,7 +131,7 @@ impl Film {
                 } else {
                     0.0
                 };
-                out.push((crate::srgb::encode(s) * 255.0 + 0.5) as u8);
+                out.push(enc.code(s));
             }
             out.push((a * 255.0 + 0.5) as u8);
         }

@@ -204,30 +204,34 @@ impl Slice {
         self.windowed(sample(ctx.view, self.sample_point(p)))
     }
 
-    /// Whether [`Slice::row`] takes the 8-wide kernel on `view` (a grey volume).
+    /// Whether [`Slice::rows`] takes the 8-wide kernel on `view` (a grey volume).
     pub fn simd_eligible(&self, view: &LevelView) -> bool {
         self.colour.is_none() && view.voxel_kind().is_some()
     }
 
-    /// Pixels `x0..x1` of row `y` appended to `out`, each [`Slice::pixel`] of its centre: eight
-    /// at a time through the 8-wide kernel when the frame uses it (grey volumes), the same
-    /// values to the bit.
-    pub fn row(&self, ctx: &FrameCtx, x0: u32, x1: u32, y: u32, out: &mut Vec<PixelOut>) {
+    /// The frame's row function: appends pixels `x0..x1` of row `y` to the vector, each
+    /// [`Slice::pixel`] of its centre; eight at a time through the 8-wide kernel when the frame
+    /// uses it (grey volumes), the same values to the bit. Kernel and voxel type are chosen
+    /// here, once per frame.
+    pub fn rows<'a>(&'a self, ctx: &'a FrameCtx<'a>) -> super::tiles::RowFn<'a> {
         #[cfg(target_arch = "x86_64")]
         if ctx.batch && self.simd_eligible(ctx.view) {
             if let (Some(k), Some(v)) = (
                 super::kernel::avx2::Avx2::new(ctx.view),
                 ctx.view.voxel_kind(),
             ) {
-                with_voxel_type!(v, T, _v => self.row8::<T>(&k, ctx, x0, x1, y, out));
-                return;
+                return with_voxel_type!(v, T, _v => Box::new(move |x0, x1, y, out| {
+                    self.row8::<T>(&k, ctx, x0, x1, y, out)
+                }));
             }
         }
-        let py = y as f64 + 0.5;
-        out.extend((x0..x1).map(|x| self.pixel(ctx, x as f64 + 0.5, py)));
+        Box::new(move |x0, x1, y, out| {
+            let py = y as f64 + 0.5;
+            out.extend((x0..x1).map(|x| self.pixel(ctx, x as f64 + 0.5, py)));
+        })
     }
 
-    /// [`Slice::row`] eight pixels at a time: positions and stencils lane by lane (the scalar
+    /// [`Slice::rows`] eight pixels at a time: positions and stencils lane by lane (the scalar
     /// operations), the trilinear reads of the lanes in the first lane's brick by the 8-wide
     /// kernel, and any other lane by the scalar sample.
     #[cfg(target_arch = "x86_64")]

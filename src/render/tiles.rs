@@ -53,7 +53,7 @@ fn sampled_screen_rect(integ: &Integrator, ctx: &FrameCtx) -> Option<[f64; 4]> {
 }
 
 /// Appends the pixels `x0..x1` of row `y` to the vector (centres at +½).
-type RowFn<'a> = Box<dyn Fn(u32, u32, u32, &mut Vec<PixelOut>) + Sync + 'a>;
+pub(super) type RowFn<'a> = Box<dyn Fn(u32, u32, u32, &mut Vec<PixelOut>) + Sync + 'a>;
 
 /// Renders the listed 16×16 tiles in parallel into `film`, row by row through `row`; each
 /// pixel depends only on its coordinates. Tiles wholly outside the screen rectangle of the sampled cells
@@ -134,7 +134,7 @@ pub(super) fn render_pass(
 
 /// The frame's row function: dispatches once on the mode, the voxel type and the kernel.
 fn row_fn<'a>(integ: &'a Integrator, ctx: &'a FrameCtx<'a>, jitter: bool) -> RowFn<'a> {
-    for_each_mode!(integ, i => ray_row_fn(i, ctx, jitter), s => Box::new(move |x0, x1, y, out| s.row(ctx, x0, x1, y, out)))
+    for_each_mode!(integ, i => ray_row_fn(i, ctx, jitter), s => s.rows(ctx))
 }
 
 /// [`row_fn`] of a ray integrator: the voxel type every brick of the level holds (f32 when
