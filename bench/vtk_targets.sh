@@ -63,14 +63,23 @@ for lod in 0 1 2; do
   done
 done
 # time: every candidate that meets VTK's error, and rate 1 (equal sampling), interleaved with VTK
+log="$W/rounds.log"
+: >"$log"
 for round in 1 2 3; do
-  echo "round $round: $(vtkrun 5)"
-  echo "round $round: volbrick rate 1 lod 0: frame $(vbframe --lod 0 --sampling-rate 1) ms, process $(vbproc --lod 0 --sampling-rate 1) ms"
+  echo "round $round: $(vtkrun 5)" | tee -a "$log"
+  echo "round $round: volbrick rate 1 lod 0: frame $(vbframe --lod 0 --sampling-rate 1) ms, process $(vbproc --lod 0 --sampling-rate 1) ms" | tee -a "$log"
   for c in "${cands[@]}"; do
     # shellcheck disable=SC2086
-    echo "round $round: volbrick $c: frame $(vbframe $c) ms, process $(vbproc $c) ms"
+    echo "round $round: volbrick $c: frame $(vbframe $c) ms, process $(vbproc $c) ms" | tee -a "$log"
   done
 done
+# per round: VTK's median frame against volbrick's rate-1 frame and its fastest equal-error candidate
+awk '/vtk 9/ { split($0, m, "median="); vtk[$2] = m[2] + 0 }
+  /rate 1 lod 0:/ { split($0, f, "frame "); one[$2] = f[2] + 0 }
+  /volbrick --lod/ { split($0, f, "frame "); t = f[2] + 0; c = $0; sub(/^round [0-9]+: volbrick /, "", c); sub(/: frame.*/, "", c)
+                     if (!($2 in best) || t < best[$2]) { best[$2] = t; bc[$2] = c } }
+  END { for (r in vtk) printf "round %s summary: equal error %s %d ms vs VTK %d ms = %.1fx; equal sampling %d ms = %.1fx\n",
+        r, bc[r], best[r], vtk[r], vtk[r] / best[r], one[r], vtk[r] / one[r] }' "$log" | sort
 t0=$(date +%s%N); vtkrun 1 >/dev/null; t1=$(date +%s%N)
 echo "vtk single-frame process (python, import, 1 frame + 1 turntable frame): $(( (t1 - t0) / 1000000 )) ms"
 cut -d' ' -f1-3 /proc/loadavg | sed 's/^/load average: /'
