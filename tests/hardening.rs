@@ -382,6 +382,44 @@ fn dicom_huge_element_length_is_refused_before_allocating() {
     ok(&["convert", s(&good), "-o", s(&out), "-q"]);
 }
 
+/// Found by fuzzing (the `dicom_file` target's peak RSS of 1.2–1.7 GB): in the fuzzer's input,
+/// (0028,0011) Columns has VR SL and a length of 2. dicom-parser reads 2 / 4 = 0 values but
+/// counts 2 bytes, so its next header starts 2 bytes early and declares 774 897 672 bytes,
+/// which dicom-object allocated and zeroed (645 MB resident, 20 s in a debug build) although the
+/// length check had passed the file. A length that is not a whole number of its VR's values is
+/// now refused by the length check.
+#[test]
+fn dicom_misaligned_binary_value_is_refused_before_allocating() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/bad/fuzz_dicom_sl_short_value_rss.dcm");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.vbk");
+    let (code, kib, err) = peak_kib(&["convert", s(&p), "-o", s(&out), "-q"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(kib < 100 * 1024, "peak resident memory {kib} KiB");
+    assert!(err.contains("fuzz_dicom_sl_short_value_rss.dcm"), "{err}");
+    assert!(err.contains("(0028,0011) Columns"), "{err}");
+    assert!(err.contains("4-byte values of its VR SL"), "{err}");
+    assert!(others(dir.path(), &[]).is_empty());
+}
+
+/// Found by fuzzing (the same target): a JPEG 2000 frame of 64 × 64 whose codestream declares
+/// 1 376 320 × 64 made OpenJPEG allocate for the codestream's size (900 MB under the fuzzer).
+/// The SIZ marker is now checked against Columns × Rows × SamplesPerPixel before decoding.
+#[test]
+fn dicom_j2k_codestream_size_is_checked_before_decoding() {
+    let p =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/bad/fuzz_dicom_j2k_siz_size_rss.dcm");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.vbk");
+    let (code, kib, err) = peak_kib(&["convert", s(&p), "-o", s(&out), "-q"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(kib < 100 * 1024, "peak resident memory {kib} KiB");
+    assert!(err.contains("fuzz_dicom_j2k_siz_size_rss.dcm"), "{err}");
+    assert!(err.contains("1376320 × 64"), "{err}");
+    assert!(others(dir.path(), &[]).is_empty());
+}
+
 // ---- item 4 -------------------------------------------------------------------------------
 
 /// `convert --progress` whose stderr reader has gone (`2>&1 | head -c 20`) finishes, publishes a

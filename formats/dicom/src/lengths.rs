@@ -165,6 +165,7 @@ fn data_set<R: Skip>(
         };
         let len = u64::from(len);
         too_long(path, tag, len, pos, size, what)?;
+        not_whole_values(path, tag, h.vr(), len, pos)?;
         if tag == SEQUENCE_DELIMITATION {
             fragments = false;
         }
@@ -175,6 +176,46 @@ fn data_set<R: Skip>(
         }
     }
     Ok(())
+}
+
+/// The size of one value of the binary VRs that dicom-parser reads as whole values.
+fn value_size(vr: VR) -> Option<u64> {
+    match vr {
+        VR::US | VR::SS | VR::OW => Some(2),
+        VR::UL | VR::SL | VR::OL | VR::FL | VR::OF | VR::AT => Some(4),
+        VR::FD | VR::OD | VR::UV | VR::SV | VR::OV => Some(8),
+        _ => None,
+    }
+}
+
+/// The error for an element of a binary VR whose length is not a whole number of values.
+/// dicom-parser 0.10.1 reads `len / size` values but counts `len` bytes as read, so the bytes
+/// left over become the start of the next element header: the parser and this walk then see
+/// different elements, and a length this walk never saw can reach dicom-object's allocation
+/// (found by fuzzing: an FD of 2 bytes made it allocate 4 294 901 760 bytes).
+fn not_whole_values(path: &Path, tag: Tag, vr: VR, len: u64, pos: u64) -> Result<(), SourceError> {
+    let Some(unit) = value_size(vr) else {
+        return Ok(());
+    };
+    if len % unit == 0 {
+        return Ok(());
+    }
+    Err(SourceError::field(
+        path,
+        element_name(tag),
+        format!(
+            "declares a length of {len} bytes at offset {pos}, not a whole number of the {unit}-byte values of its VR {vr}"
+        ),
+    ))
+}
+
+/// `(gggg,eeee) Keyword` for a standard element, else the tag alone.
+fn element_name(tag: Tag) -> String {
+    use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry};
+    match StandardDataDictionary.by_tag(tag) {
+        Some(e) => format!("{tag} {}", e.alias()),
+        None => format!("{tag}"),
+    }
 }
 
 /// The error for an element of `len` bytes at `pos` when the file (or stream) ends at `size`.
@@ -190,14 +231,9 @@ fn too_long(
     if len <= left {
         return Ok(());
     }
-    use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry};
-    let name = match StandardDataDictionary.by_tag(tag) {
-        Some(e) => format!("{tag} {}", e.alias()),
-        None => format!("{tag}"),
-    };
     Err(SourceError::field(
         path,
-        name,
+        element_name(tag),
         format!(
             "declares a length of {len} bytes at offset {pos}, but only {left} bytes are left in the {what}"
         ),

@@ -251,6 +251,7 @@ pub fn frame_shared(fh: &FileHeader, access: &Access) -> Result<(Vec<u8>, bool),
             Ok((planar(frame, fh), false))
         }
         Access::Encapsulated(obj) => {
+            check_j2k_size(fh, obj)?;
             let what = format!(
                 "decoding frame {} of the pixel data ({}) failed",
                 fh.frame, fh.transfer_syntax
@@ -276,6 +277,94 @@ pub fn frame_shared(fh: &FileHeader, access: &Access) -> Result<(Vec<u8>, bool),
             Ok((data[..want as usize].to_vec(), true))
         }
     }
+}
+
+/// JPEG 2000 transfer syntaxes (Part 1 and High-Throughput, lossless or not).
+fn is_j2k(ts: &str) -> bool {
+    matches!(
+        ts,
+        "1.2.840.10008.1.2.4.90"
+            | "1.2.840.10008.1.2.4.91"
+            | "1.2.840.10008.1.2.4.92"
+            | "1.2.840.10008.1.2.4.93"
+            | "1.2.840.10008.1.2.4.201"
+            | "1.2.840.10008.1.2.4.202"
+            | "1.2.840.10008.1.2.4.203"
+    )
+}
+
+/// The first fragment of frame `k` of encapsulated pixel data: the one fragment of a
+/// single-frame file, fragment `k` where there is one per frame, else the fragment the basic
+/// offset table points at. `None` where the frame's fragment cannot be told.
+fn first_fragment<'a>(
+    frags: &'a [Vec<u8>],
+    table: &[u32],
+    frames: u32,
+    k: u32,
+) -> Option<&'a [u8]> {
+    if frames <= 1 {
+        return frags.first().map(|f| &f[..]);
+    }
+    if frags.len() == frames as usize {
+        return frags.get(k as usize).map(|f| &f[..]);
+    }
+    let want = u64::from(*table.get(k as usize)?);
+    let mut at = 0u64;
+    for f in frags {
+        if at == want {
+            return Some(f);
+        }
+        at += 8 + f.len() as u64;
+    }
+    None
+}
+
+/// Checks that the image size a JPEG 2000 codestream declares in its SIZ marker is the frame's
+/// Columns × Rows × SamplesPerPixel, before OpenJPEG allocates for the codestream's size (found
+/// by fuzzing: a 6 KiB file whose codestream declared 1 376 320 × 64 for a 64 × 64 frame made the
+/// decoder take 900 MB).
+fn check_j2k_size(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<(), SourceError> {
+    if !is_j2k(&fh.transfer_syntax) {
+        return Ok(());
+    }
+    let Some(e) = obj.get(tags::PIXEL_DATA) else {
+        return Ok(());
+    };
+    let (Some(frags), Some(table)) = (e.value().fragments(), e.value().offset_table()) else {
+        return Ok(());
+    };
+    let Some(frag) = first_fragment(frags, table, fh.frames, fh.frame) else {
+        return Ok(());
+    };
+    // SOC then SIZ: Lsiz Rsiz Xsiz Ysiz XOsiz YOsiz XTsiz YTsiz XTOsiz YTOsiz Csiz (big endian).
+    let Some(i) = frag.windows(4).position(|w| w == [0xFF, 0x4F, 0xFF, 0x51]) else {
+        return Ok(());
+    };
+    let siz = &frag[i + 4..];
+    if siz.len() < 38 {
+        return Ok(());
+    }
+    let u32_at = |o: usize| u32::from_be_bytes([siz[o], siz[o + 1], siz[o + 2], siz[o + 3]]);
+    let (x, y, xo, yo) = (u32_at(4), u32_at(8), u32_at(12), u32_at(16));
+    let c = u16::from_be_bytes([siz[36], siz[37]]);
+    let w = x.checked_sub(xo);
+    let h = y.checked_sub(yo);
+    if w != Some(fh.columns) || h != Some(fh.rows) || c != fh.samples {
+        return Err(SourceError::field(
+            &fh.path,
+            "PixelData",
+            format!(
+                "frame {}: the JPEG 2000 codestream declares an image of {} × {} with {c} components (SIZ: Xsiz {x}, Ysiz {y}, XOsiz {xo}, YOsiz {yo}); Columns × Rows × SamplesPerPixel are {} × {} × {}",
+                fh.frame,
+                i64::from(x) - i64::from(xo),
+                i64::from(y) - i64::from(yo),
+                fh.columns,
+                fh.rows,
+                fh.samples
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// One frame of `fh`, opening its file for it.

@@ -572,6 +572,34 @@ fn dicom_off_group_meta_element_huge_length_is_refused() {
     assert!(e.contains("only 2027 bytes"), "{e}");
 }
 
+/// The fuzzer's input (pydicom's SC_rgb_rle_2frame.dcm mutated): (0028,0107) LargestImagePixelValue
+/// has VR FD and a length of 2. dicom-parser reads 2 / 8 = 0 values, so its next header starts
+/// 2 bytes early and reads 0xFFFF0000 as a length, which dicom-object allocated (4 GiB).
+#[test]
+fn dicom_binary_value_of_partial_length_is_refused() {
+    let name = "fuzz_dicom_fd_short_value_oom.dcm";
+    let e = open_and_read(&bad(name)).unwrap_err();
+    assert!(e.contains(name), "{e}");
+    assert!(e.contains("(0028,0107) LargestImagePixelValue"), "{e}");
+    assert!(e.contains("length of 2 bytes"), "{e}");
+    assert!(e.contains("8-byte values of its VR FD"), "{e}");
+}
+
+/// The fuzzer's input (a JPEG 2000 MR file of the seed corpus mutated): its codestream's SIZ
+/// declares 1 376 320 × 64 samples for a 64 × 64 frame, which OpenJPEG allocated (900 MB).
+#[test]
+fn dicom_j2k_codestream_larger_than_frame_is_refused() {
+    let name = "fuzz_dicom_j2k_siz_size_rss.dcm";
+    let e = open_and_read(&bad(name)).unwrap_err();
+    assert!(e.contains(name), "{e}");
+    assert!(e.contains("PixelData"), "{e}");
+    assert!(
+        e.contains("declares an image of 1376320 × 64 with 1 components"),
+        "{e}"
+    );
+    assert!(e.contains("are 64 × 64 × 1"), "{e}");
+}
+
 /// pydicom's image_dfl.dcm (deflated explicit VR little endian) with the PixelData length of
 /// its inflated data set set to 0xC0000000, deflated again.
 fn deflated_with_huge_pixel_length(dir: &Path) -> PathBuf {
