@@ -210,13 +210,8 @@ pub struct ColourSlice {
 }
 
 impl ColourSlice {
-    /// The pixel at continuous index `p` (`nearest`: the voxel holding it).
-    pub fn pixel(&self, view: &LevelView, p: V3, nearest: bool) -> PixelOut {
-        let q = if nearest {
-            crate::kernel::scalar::nearest_centre(p)
-        } else {
-            p
-        };
+    /// The pixel sampled at continuous index `q`.
+    pub fn pixel(&self, view: &LevelView, q: V3) -> PixelOut {
         match sample_components(view, q, self.channels.count as usize) {
             Some(c) if c[..3].iter().all(|v| !v.is_nan()) => {
                 let l = colour_light(&c, self.channels.full_scale, self.display);

@@ -163,7 +163,7 @@ impl Slice {
         Some(p)
     }
 
-    /// Where a grey pixel at `p` samples: `p` itself, or its nearest voxel centre.
+    /// Where the pixel at `p` samples: `p` itself, or its nearest voxel centre.
     #[inline]
     fn sample_point(&self, p: V3) -> V3 {
         if self.nearest {
@@ -198,10 +198,11 @@ impl Slice {
         let Some(p) = self.position(&ctx.view.geom, px, py) else {
             return PixelOut::EMPTY;
         };
-        if let Some(c) = &self.colour {
-            return c.pixel(ctx.view, p, self.nearest);
+        let q = self.sample_point(p);
+        match &self.colour {
+            Some(c) => c.pixel(ctx.view, q),
+            None => self.windowed(sample(ctx.view, q)),
         }
-        self.windowed(sample(ctx.view, self.sample_point(p)))
     }
 
     /// Whether [`Slice::rows`] takes the 8-wide kernel on `view` (a grey volume).
