@@ -390,17 +390,9 @@ fn dicom_huge_element_length_is_refused_before_allocating() {
 /// now refused by the length check.
 #[test]
 fn dicom_misaligned_binary_value_is_refused_before_allocating() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures/bad/fuzz_dicom_sl_short_value_rss.dcm");
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("o.vbk");
-    let (code, kib, err) = peak_kib(&["convert", s(&p), "-o", s(&out), "-q"]);
-    assert_eq!(code, 1, "{err}");
-    assert!(kib < 100 * 1024, "peak resident memory {kib} KiB");
-    assert!(err.contains("fuzz_dicom_sl_short_value_rss.dcm"), "{err}");
+    let err = bad_fixture_refused_within_100_mib("fuzz_dicom_sl_short_value_rss.dcm");
     assert!(err.contains("(0028,0011) Columns"), "{err}");
     assert!(err.contains("4-byte values of its VR SL"), "{err}");
-    assert!(others(dir.path(), &[]).is_empty());
 }
 
 /// Found by fuzzing (the same target): a JPEG 2000 frame of 64 × 64 whose codestream declares
@@ -408,16 +400,24 @@ fn dicom_misaligned_binary_value_is_refused_before_allocating() {
 /// The SIZ marker is now checked against Columns × Rows × SamplesPerPixel before decoding.
 #[test]
 fn dicom_j2k_codestream_size_is_checked_before_decoding() {
-    let p =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/bad/fuzz_dicom_j2k_siz_size_rss.dcm");
+    let err = bad_fixture_refused_within_100_mib("fuzz_dicom_j2k_siz_size_rss.dcm");
+    assert!(err.contains("1376320 × 64"), "{err}");
+}
+
+/// Converts `fixtures/bad/NAME`: exit 1 within 100 MiB of peak resident memory, an error naming
+/// the file, nothing left in the output folder; returns the error output.
+fn bad_fixture_refused_within_100_mib(name: &str) -> String {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/bad")
+        .join(name);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o.vbk");
     let (code, kib, err) = peak_kib(&["convert", s(&p), "-o", s(&out), "-q"]);
     assert_eq!(code, 1, "{err}");
     assert!(kib < 100 * 1024, "peak resident memory {kib} KiB");
-    assert!(err.contains("fuzz_dicom_j2k_siz_size_rss.dcm"), "{err}");
-    assert!(err.contains("1376320 × 64"), "{err}");
+    assert!(err.contains(name), "{err}");
     assert!(others(dir.path(), &[]).is_empty());
+    err
 }
 
 // ---- item 4 -------------------------------------------------------------------------------
