@@ -643,3 +643,84 @@ fn dicom_rle_decoder_panic_is_an_error() {
     assert!(e.contains("decoding frame 0 of the pixel data"), "{e}");
     assert!(e.contains("1.2.840.10008.1.2.5"), "{e}");
 }
+
+/// Runs `f` while another thread watches this process's threads for the ones jpeg-decoder
+/// starts when it runs without rayon: one detached thread per component ("worker thread for
+/// component N", cut to 15 bytes by the kernel), which outlives the decode that started it (a
+/// failed decode's keeps its buffers until it notices; fuzzing reported them as leaks). Returns
+/// the names seen.
+fn jpeg_worker_threads_during(f: impl FnOnce()) -> Vec<String> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|sc| {
+        let watcher = sc.spawn(|| {
+            let mut seen = Vec::new();
+            while !stop.load(Ordering::Relaxed) {
+                for t in std::fs::read_dir("/proc/self/task")
+                    .expect("/proc/self/task")
+                    .flatten()
+                {
+                    if let Ok(n) = std::fs::read_to_string(t.path().join("comm")) {
+                        if n.starts_with("worker thread") && !seen.contains(&n) {
+                            seen.push(n);
+                        }
+                    }
+                }
+            }
+            seen
+        });
+        f();
+        // a thread left running after `f` is seen too
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        stop.store(true, Ordering::Relaxed);
+        watcher.join().unwrap()
+    })
+}
+
+/// A JPEG Baseline frame wider than 128 pixels, where jpeg-decoder decodes in parallel: the
+/// voxels are libjpeg-turbo's decoding of the same JPEG (`djpeg`) to within the IDCT rounding
+/// of two decoders, and neither it nor corrupt copies of it start a thread of jpeg-decoder's
+/// own (it runs on rayon here, whose scoped tasks end with the decode).
+#[test]
+fn jpeg_baseline_decodes_on_rayon_without_leftover_threads() {
+    let dir = root().join("dicom/jpeg_baseline");
+    let src = dir.join("wide_320x240.dcm");
+    let pgm = std::fs::read(dir.join("wide_320x240.pgm")).unwrap();
+    let header = b"P5\n320 240\n255\n";
+    assert!(pgm.starts_with(header), "djpeg's PGM header");
+    let want = &pgm[header.len()..];
+    let bytes = std::fs::read(&src).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let mut failed = 0;
+    let seen = jpeg_worker_threads_during(|| {
+        for _ in 0..10 {
+            let mut s = open(&src, &DicomOptions::default()).unwrap();
+            let h = s.header().clone();
+            assert_eq!((h.dims, h.voxel_type), ([320, 240, 1], VoxelType::U8));
+            let mut got = vec![0u8; h.total_bytes() as usize];
+            s.read_slab(0..1, &mut got).unwrap();
+            let worst = got
+                .iter()
+                .zip(want)
+                .map(|(&a, &b)| (a as i32 - b as i32).abs())
+                .max()
+                .unwrap();
+            assert!(worst <= 2, "largest difference from djpeg: {worst}");
+        }
+        // corrupt copies: bytes of the entropy-coded data flipped (an error naming the file,
+        // or other voxels)
+        for k in 0..24 {
+            let mut b = bytes.clone();
+            let at = bytes.len() / 3 + k * (bytes.len() / 2) / 24;
+            b[at] ^= 0x5a;
+            let p = tmp.path().join(format!("flip{k}.dcm"));
+            std::fs::write(&p, &b).unwrap();
+            if let Err(e) = open_and_read(&p) {
+                assert!(e.contains(&format!("flip{k}.dcm")), "{e}");
+                failed += 1;
+            }
+        }
+    });
+    assert!(failed > 0, "no flip made the decode fail");
+    assert_eq!(seen, Vec::<String>::new(), "jpeg-decoder's own threads");
+}
