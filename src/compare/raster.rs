@@ -252,12 +252,16 @@ fn load_exr(path: &Path) -> Result<Raster, CompareError> {
         });
     }
     drop(meta);
+    // Decompressed on this thread: exr's parallel reader builds a rayon pool per image and drops
+    // it without joining its threads, which outlive the call (the `compare_image` fuzz target's
+    // LeakSanitizer reports of 2026-12-21 were those threads' allocations, docs/reliability.md).
     let img = read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .first_valid_layer()
         .all_attributes()
+        .non_parallel()
         .from_file(path)
         .map_err(bad)?;
     let layer = img.layer_data;
