@@ -89,3 +89,19 @@ fn openexr_pair_matches_numpy() {
     assert_eq!(row("R", 0), want("ref_R_row0"));
     assert_eq!(row("Z", 1), want("ref_Z_row1"));
 }
+
+/// exr decompresses a compressed image on a rayon pool of its own, which it drops without
+/// joining ("OpenEXR Block Decompressor Thread #N"); `compare` reads on the calling thread, so
+/// loading starts none (fuzzing reported those threads' state as leaks; docs/reliability.md).
+#[test]
+fn exr_inputs_start_no_threads_of_their_own() {
+    // both fixtures are ZIP-compressed
+    let seen = volbrick_source::conformance::threads_named_during("OpenEXR Block D", || {
+        for _ in 0..5 {
+            for f in ["rgbaz_ref.exr", "rgbaz_test.exr"] {
+                raster::load(&dir().join(f)).unwrap();
+            }
+        }
+    });
+    assert_eq!(seen, Vec::<String>::new(), "exr's decompressor threads");
+}

@@ -4,7 +4,7 @@ use serde_json::Value;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use volbrick_dicom::{looks_like_dicom, open, scan, DicomOptions};
-use volbrick_source::conformance::{check_geometry, check_source};
+use volbrick_source::conformance::{check_geometry, check_source, threads_named_during};
 use volbrick_source::{VolumeSource, VoxelType};
 
 fn root() -> PathBuf {
@@ -644,39 +644,6 @@ fn dicom_rle_decoder_panic_is_an_error() {
     assert!(e.contains("1.2.840.10008.1.2.5"), "{e}");
 }
 
-/// Runs `f` while another thread watches this process's threads for the ones jpeg-decoder
-/// starts when it runs without rayon: one detached thread per component ("worker thread for
-/// component N", cut to 15 bytes by the kernel), which outlives the decode that started it (a
-/// failed decode's keeps its buffers until it notices; fuzzing reported them as leaks). Returns
-/// the names seen.
-fn jpeg_worker_threads_during(f: impl FnOnce()) -> Vec<String> {
-    use std::sync::atomic::{AtomicBool, Ordering};
-    let stop = AtomicBool::new(false);
-    std::thread::scope(|sc| {
-        let watcher = sc.spawn(|| {
-            let mut seen = Vec::new();
-            while !stop.load(Ordering::Relaxed) {
-                for t in std::fs::read_dir("/proc/self/task")
-                    .expect("/proc/self/task")
-                    .flatten()
-                {
-                    if let Ok(n) = std::fs::read_to_string(t.path().join("comm")) {
-                        if n.starts_with("worker thread") && !seen.contains(&n) {
-                            seen.push(n);
-                        }
-                    }
-                }
-            }
-            seen
-        });
-        f();
-        // a thread left running after `f` is seen too
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        stop.store(true, Ordering::Relaxed);
-        watcher.join().unwrap()
-    })
-}
-
 /// A JPEG Baseline frame wider than 128 pixels, where jpeg-decoder decodes in parallel: the
 /// voxels are libjpeg-turbo's decoding of the same JPEG (`djpeg`) to within the IDCT rounding
 /// of two decoders, and neither it nor corrupt copies of it start a thread of jpeg-decoder's
@@ -692,7 +659,9 @@ fn jpeg_baseline_decodes_on_rayon_without_leftover_threads() {
     let bytes = std::fs::read(&src).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let mut failed = 0;
-    let seen = jpeg_worker_threads_during(|| {
+    // jpeg-decoder's own threads (without rayon): one per component, detached, outliving the
+    // decode that started them ("worker thread for component N")
+    let seen = threads_named_during("worker thread", || {
         for _ in 0..10 {
             let mut s = open(&src, &DicomOptions::default()).unwrap();
             let h = s.header().clone();

@@ -224,3 +224,32 @@ pub fn dtype_values(label: &str, dtype: &str, b: &[u8]) -> Vec<f64> {
         other => panic!("{label}: dtype {other}"),
     }
 }
+
+/// Runs `f` while another thread watches this process's threads (Linux `/proc/self/task`) and
+/// returns the names seen that start with `prefix` (the kernel keeps 15 bytes of a name), also
+/// in the 50 ms after `f` returns. For dependencies that start threads they never join.
+pub fn threads_named_during(prefix: &str, f: impl FnOnce()) -> Vec<String> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|sc| {
+        let watcher = sc.spawn(|| {
+            let mut seen = Vec::new();
+            while !stop.load(Ordering::Relaxed) {
+                let tasks = std::fs::read_dir("/proc/self/task").expect("/proc/self/task");
+                for t in tasks.flatten() {
+                    if let Ok(n) = std::fs::read_to_string(t.path().join("comm")) {
+                        let n = n.trim_end().to_string();
+                        if n.starts_with(prefix) && !seen.contains(&n) {
+                            seen.push(n);
+                        }
+                    }
+                }
+            }
+            seen
+        });
+        f();
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        stop.store(true, Ordering::Relaxed);
+        watcher.join().expect("thread watcher")
+    })
+}
