@@ -317,25 +317,24 @@ fn open_and_read(p: &Path) -> Result<(), String> {
     r.map_err(|e| e.to_string())
 }
 
+/// The error of reading `fixtures/bad/NAME`, which must fail naming the file.
+fn refused(name: &str) -> String {
+    let e = open_and_read(&bad(name)).unwrap_err();
+    assert!(e.contains(name), "{e}");
+    e
+}
+
 #[test]
 fn bad_inputs_fail_clearly() {
     let e = open_and_read(&bad("dicom-nodicom")).unwrap_err();
     assert!(e.contains("no DICOM image found"), "{e}");
     assert!(scan(&bad("dicom-nodicom")).is_err());
-    let e = open_and_read(&bad("dicom-truncated.dcm")).unwrap_err();
-    assert!(e.contains("dicom-truncated.dcm"), "{e}");
-    let e = open_and_read(&bad("dicom-truncated-header.dcm")).unwrap_err();
-    assert!(e.contains("dicom-truncated-header.dcm"), "{e}");
-    let e = open_and_read(&bad("dicom-absurd-dims.dcm")).unwrap_err();
-    assert!(
-        e.contains("dicom-absurd-dims.dcm") && e.contains("limit"),
-        "{e}"
-    );
-    let e = open_and_read(&bad("dicom-absurd-frames.dcm")).unwrap_err();
-    assert!(
-        e.contains("dicom-absurd-frames.dcm") && e.contains("NumberOfFrames"),
-        "{e}"
-    );
+    refused("dicom-truncated.dcm");
+    refused("dicom-truncated-header.dcm");
+    let e = refused("dicom-absurd-dims.dcm");
+    assert!(e.contains("limit"), "{e}");
+    let e = refused("dicom-absurd-frames.dcm");
+    assert!(e.contains("NumberOfFrames"), "{e}");
     // A non-DICOM file given directly.
     let e = open_and_read(&bad("dicom-nodicom/readme.txt")).unwrap_err();
     assert!(e.contains("not a DICOM"), "{e}");
@@ -563,9 +562,7 @@ fn dicom_huge_element_length_is_refused_naming_the_element() {
 /// the pixel data declares. The walk now reads the meta group as dicom-object does.
 #[test]
 fn dicom_off_group_meta_element_huge_length_is_refused() {
-    let name = "fuzz_dicom_meta_off_group_oom.dcm";
-    let e = open_and_read(&bad(name)).unwrap_err();
-    assert!(e.contains(name), "{e}");
+    let e = refused("fuzz_dicom_meta_off_group_oom.dcm");
     // the header at offset 7374 (12 bytes); 9413 - 7386 bytes are left
     assert!(e.contains("(670A,D80D)"), "{e}");
     assert!(e.contains("3087409421"), "{e}");
@@ -577,9 +574,7 @@ fn dicom_off_group_meta_element_huge_length_is_refused() {
 /// 2 bytes early and reads 0xFFFF0000 as a length, which dicom-object allocated (4 GiB).
 #[test]
 fn dicom_binary_value_of_partial_length_is_refused() {
-    let name = "fuzz_dicom_fd_short_value_oom.dcm";
-    let e = open_and_read(&bad(name)).unwrap_err();
-    assert!(e.contains(name), "{e}");
+    let e = refused("fuzz_dicom_fd_short_value_oom.dcm");
     assert!(e.contains("(0028,0107) LargestImagePixelValue"), "{e}");
     assert!(e.contains("length of 2 bytes"), "{e}");
     assert!(e.contains("8-byte values of its VR FD"), "{e}");
@@ -589,9 +584,7 @@ fn dicom_binary_value_of_partial_length_is_refused() {
 /// declares 1 376 320 × 64 samples for a 64 × 64 frame, which OpenJPEG allocated (900 MB).
 #[test]
 fn dicom_j2k_codestream_larger_than_frame_is_refused() {
-    let name = "fuzz_dicom_j2k_siz_size_rss.dcm";
-    let e = open_and_read(&bad(name)).unwrap_err();
-    assert!(e.contains(name), "{e}");
+    let e = refused("fuzz_dicom_j2k_siz_size_rss.dcm");
     assert!(e.contains("PixelData"), "{e}");
     assert!(
         e.contains("declares an image of 1376320 × 64 with 1 components"),
@@ -638,8 +631,7 @@ fn deflated_with_huge_pixel_length(dir: &Path) -> PathBuf {
 /// a panic. The codec call is guarded: an error naming the file and the frame.
 #[test]
 fn dicom_rle_decoder_panic_is_an_error() {
-    let e = open_and_read(&bad("fuzz_dicom_rle_panic.dcm")).unwrap_err();
-    assert!(e.contains("fuzz_dicom_rle_panic.dcm"), "{e}");
+    let e = refused("fuzz_dicom_rle_panic.dcm");
     assert!(e.contains("decoding frame 0 of the pixel data"), "{e}");
     assert!(e.contains("1.2.840.10008.1.2.5"), "{e}");
 }
