@@ -404,6 +404,15 @@ fn dicom_j2k_codestream_size_is_checked_before_decoding() {
     assert!(err.contains("1376320 × 64"), "{err}");
 }
 
+/// Found by fuzzing (the same target, 2026-12-21 evening): a 3.6 KiB JPEG Baseline file of
+/// 100 × 100 × 3 whose SOF0 marker declares 49 252 × 1124 × 3 made jpeg-decoder allocate for the
+/// declared size (178 MB resident in the CLI, 0.9 s). The SOF marker is now checked like SIZ.
+#[test]
+fn dicom_jpeg_frame_header_size_is_checked_before_decoding() {
+    let err = bad_fixture_refused_within_100_mib("fuzz_dicom_jpeg_sof_size_rss.dcm");
+    assert!(err.contains("49252 × 1124"), "{err}");
+}
+
 /// Converts `fixtures/bad/NAME`: exit 1 within 100 MiB of peak resident memory, an error naming
 /// the file, nothing left in the output folder; returns the error output.
 fn bad_fixture_refused_within_100_mib(name: &str) -> String {

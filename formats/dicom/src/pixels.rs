@@ -251,7 +251,7 @@ pub fn frame_shared(fh: &FileHeader, access: &Access) -> Result<(Vec<u8>, bool),
             Ok((planar(frame, fh), false))
         }
         Access::Encapsulated(obj) => {
-            check_j2k_size(fh, obj)?;
+            check_codestream_size(fh, obj)?;
             let what = format!(
                 "decoding frame {} of the pixel data ({}) failed",
                 fh.frame, fh.transfer_syntax
@@ -319,45 +319,135 @@ fn first_fragment<'a>(
     None
 }
 
-/// Checks that the image size a JPEG 2000 codestream declares in its SIZ marker is the frame's
-/// Columns × Rows × SamplesPerPixel, before OpenJPEG allocates for the codestream's size (found
-/// by fuzzing: a 6 KiB file whose codestream declared 1 376 320 × 64 for a 64 × 64 frame made the
-/// decoder take 900 MB).
-fn check_j2k_size(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<(), SourceError> {
-    if !is_j2k(&fh.transfer_syntax) {
-        return Ok(());
+/// JPEG (ISO 10918: Baseline, Extended, Lossless) and JPEG-LS transfer syntaxes.
+fn is_jpeg(ts: &str) -> bool {
+    matches!(
+        ts,
+        "1.2.840.10008.1.2.4.50"
+            | "1.2.840.10008.1.2.4.51"
+            | "1.2.840.10008.1.2.4.57"
+            | "1.2.840.10008.1.2.4.70"
+            | "1.2.840.10008.1.2.4.80"
+            | "1.2.840.10008.1.2.4.81"
+    )
+}
+
+/// The image a codestream says it holds, before any decoder has seen it.
+struct Declared {
+    width: i64,
+    height: i64,
+    components: u16,
+    /// The marker and its fields, for the error.
+    fields: String,
+    /// "JPEG 2000 codestream" or "JPEG stream".
+    what: &'static str,
+}
+
+/// The image size in the SIZ marker of a JPEG 2000 codestream (raw or inside JP2 boxes).
+fn j2k_declared(frag: &[u8]) -> Option<Declared> {
+    // SOC then SIZ: Lsiz Rsiz Xsiz Ysiz XOsiz YOsiz XTsiz YTsiz XTOsiz YTOsiz Csiz (big endian).
+    let i = frag
+        .windows(4)
+        .position(|w| w == [0xFF, 0x4F, 0xFF, 0x51])?;
+    let siz = frag.get(i + 4..i + 4 + 38)?;
+    let u32_at = |o: usize| u32::from_be_bytes([siz[o], siz[o + 1], siz[o + 2], siz[o + 3]]);
+    let (x, y, xo, yo) = (u32_at(4), u32_at(8), u32_at(12), u32_at(16));
+    let c = u16::from_be_bytes([siz[36], siz[37]]);
+    Some(Declared {
+        width: i64::from(x) - i64::from(xo),
+        height: i64::from(y) - i64::from(yo),
+        components: c,
+        fields: format!("SIZ: Xsiz {x}, Ysiz {y}, XOsiz {xo}, YOsiz {yo}"),
+        what: "JPEG 2000 codestream",
+    })
+}
+
+/// The image size in the first frame header (SOF0–SOF15, or JPEG-LS SOF55) of a JPEG stream.
+/// Marker segments are walked from SOI; bytes between segments that are not a marker are
+/// skipped as jpeg-decoder and libjpeg skip them, so both find the same frame header.
+fn jpeg_declared(s: &[u8]) -> Option<Declared> {
+    if s.get(..2)? != [0xFF, 0xD8] {
+        return None;
     }
+    let mut i = 2;
+    loop {
+        while *s.get(i)? != 0xFF {
+            i += 1;
+        }
+        while *s.get(i)? == 0xFF {
+            i += 1;
+        }
+        let m = s[i];
+        i += 1;
+        match m {
+            0x00 | 0x01 | 0xD0..=0xD7 => continue,
+            0xD8 | 0xD9 | 0xDA => return None,
+            _ => {}
+        }
+        let len = usize::from(u16::from_be_bytes([*s.get(i)?, *s.get(i + 1)?]));
+        let sof = matches!(m, 0xC0..=0xCF if m != 0xC4 && m != 0xC8 && m != 0xCC) || m == 0xF7;
+        if sof {
+            // Lf P Y X Nf (big endian)
+            let h = s.get(i..i + 8)?;
+            let y = u16::from_be_bytes([h[3], h[4]]);
+            let x = u16::from_be_bytes([h[5], h[6]]);
+            let nf = h[7];
+            let name = if m == 0xF7 {
+                "SOF55".to_string()
+            } else {
+                format!("SOF{}", m - 0xC0)
+            };
+            return Some(Declared {
+                width: i64::from(x),
+                height: i64::from(y),
+                components: u16::from(nf),
+                fields: format!("{name}: X {x}, Y {y}, Nf {nf}"),
+                what: "JPEG stream",
+            });
+        }
+        i += len.max(2);
+    }
+}
+
+/// Checks that the image size a JPEG 2000 codestream (SIZ) or a JPEG / JPEG-LS stream (SOF)
+/// declares is the frame's Columns × Rows × SamplesPerPixel, before the decoder allocates for
+/// the declared size. Found by fuzzing: a 6 KiB file whose codestream declared 1 376 320 × 64 for
+/// a 64 × 64 frame made OpenJPEG take 900 MB, and a 3.6 KiB file whose SOF0 declared
+/// 49 252 × 1124 × 3 for a 100 × 100 × 3 frame made jpeg-decoder take 178 MB (12.6 GB and 69 s
+/// at 65 535 × 65 535).
+fn check_codestream_size(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<(), SourceError> {
+    let ts = fh.transfer_syntax.as_str();
+    let parse: fn(&[u8]) -> Option<Declared> = if is_j2k(ts) {
+        j2k_declared
+    } else if is_jpeg(ts) {
+        jpeg_declared
+    } else {
+        return Ok(());
+    };
     let Some(e) = obj.get(tags::PIXEL_DATA) else {
         return Ok(());
     };
     let (Some(frags), Some(table)) = (e.value().fragments(), e.value().offset_table()) else {
         return Ok(());
     };
-    let Some(frag) = first_fragment(frags, table, fh.frames, fh.frame) else {
+    let Some(d) = first_fragment(frags, table, fh.frames, fh.frame).and_then(parse) else {
         return Ok(());
     };
-    // SOC then SIZ: Lsiz Rsiz Xsiz Ysiz XOsiz YOsiz XTsiz YTsiz XTOsiz YTOsiz Csiz (big endian).
-    let Some(i) = frag.windows(4).position(|w| w == [0xFF, 0x4F, 0xFF, 0x51]) else {
-        return Ok(());
-    };
-    let siz = &frag[i + 4..];
-    if siz.len() < 38 {
-        return Ok(());
-    }
-    let u32_at = |o: usize| u32::from_be_bytes([siz[o], siz[o + 1], siz[o + 2], siz[o + 3]]);
-    let (x, y, xo, yo) = (u32_at(4), u32_at(8), u32_at(12), u32_at(16));
-    let c = u16::from_be_bytes([siz[36], siz[37]]);
-    let w = x.checked_sub(xo);
-    let h = y.checked_sub(yo);
-    if w != Some(fh.columns) || h != Some(fh.rows) || c != fh.samples {
+    if d.width != i64::from(fh.columns)
+        || d.height != i64::from(fh.rows)
+        || d.components != fh.samples
+    {
         return Err(SourceError::field(
             &fh.path,
             "PixelData",
             format!(
-                "frame {}: the JPEG 2000 codestream declares an image of {} × {} with {c} components (SIZ: Xsiz {x}, Ysiz {y}, XOsiz {xo}, YOsiz {yo}); Columns × Rows × SamplesPerPixel are {} × {} × {}",
+                "frame {}: the {} declares an image of {} × {} with {} components ({}); Columns × Rows × SamplesPerPixel are {} × {} × {}",
                 fh.frame,
-                i64::from(x) - i64::from(xo),
-                i64::from(y) - i64::from(yo),
+                d.what,
+                d.width,
+                d.height,
+                d.components,
+                d.fields,
                 fh.columns,
                 fh.rows,
                 fh.samples

@@ -593,6 +593,20 @@ fn dicom_j2k_codestream_larger_than_frame_is_refused() {
     assert!(e.contains("are 64 × 64 × 1"), "{e}");
 }
 
+/// The fuzzer's input (a 100 × 100 RGB JPEG Baseline file of the seed corpus mutated): its SOF0
+/// marker declares 49 252 × 1124 × 3 samples, for which jpeg-decoder allocated 178 MB (12.6 GB
+/// and 69 s with 65 535 × 65 535 there).
+#[test]
+fn dicom_jpeg_frame_header_larger_than_frame_is_refused() {
+    let e = refused("fuzz_dicom_jpeg_sof_size_rss.dcm");
+    assert!(e.contains("PixelData"), "{e}");
+    assert!(
+        e.contains("the JPEG stream declares an image of 49252 × 1124 with 3 components (SOF0: X 49252, Y 1124, Nf 3)"),
+        "{e}"
+    );
+    assert!(e.contains("are 100 × 100 × 3"), "{e}");
+}
+
 /// pydicom's image_dfl.dcm (deflated explicit VR little endian) with the PixelData length of
 /// its inflated data set set to 0xC0000000, deflated again.
 fn deflated_with_huge_pixel_length(dir: &Path) -> PathBuf {
