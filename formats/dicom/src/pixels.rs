@@ -381,7 +381,8 @@ fn jpeg_declared(s: &[u8]) -> Option<Declared> {
         i += 1;
         match m {
             0x00 | 0x01 | 0xD0..=0xD7 => continue,
-            0xD8 | 0xD9 | 0xDA => return None,
+            // SOI again, EOI, SOS: no frame header before them
+            0xD8..=0xDA => return None,
             _ => {}
         }
         let len = usize::from(u16::from_be_bytes([*s.get(i)?, *s.get(i + 1)?]));
