@@ -5,7 +5,9 @@
 # (default /tmp/volbrick-fuzz-logs), each line prefixed with the seconds since the target started;
 # the last lines give executions and coverage (cov/ft), and the summary printed per target shows
 # the coverage at half time beside the final one (a plateau when they are close). A crash input
-# lands in tests/fuzz/artifacts/TARGET/. Container seeds are written by $VOLBRICK (default
+# lands in tests/fuzz/artifacts/TARGET/. After each run the corpus is replayed with a 32 MB limit
+# on any single allocation ($MALLOC_MB; 1100 MB for tiff_file, see below), which reports inputs that allocate for a size they only
+# claim (the 2048 MB limit of the run does not). Container seeds are written by $VOLBRICK (default
 # target/release/volbrick, built when missing).
 #
 #   bench/fuzz_all.sh [SECONDS] [TARGET...]
@@ -65,4 +67,16 @@ for t in "${targets[@]}"; do
   awk -v h=$((secs / 2)) '/#[0-9]+.*cov:/ { if ($1 + 0 <= h) half = $0; last = $0 }
     END { print "  at " h "s: " half; print "  at end: " last }' "$logs/$t.log" >&2
   grep -E 'stat::number_of_executed_units|stat::peak_rss' "$logs/$t.log" >&2 || true
+  # Amplification check: the corpus replayed with a limit of $MALLOC_MB (default 32) MB on any one
+  # allocation, far below the run's 2048 MB, so a small input that makes a parser allocate for a
+  # size it only claims is reported (out-of-memory artifact in tests/fuzz/artifacts/TARGET/).
+  # The tiff crate reserves a tag's value array for its declared count (bounded by the decoder's
+  # 1 GiB limit) and fills it as values are read, so its reservation is not resident memory.
+  mb=${MALLOC_MB:-32}
+  [ "$t" = tiff_file ] && mb=${MALLOC_MB:-1100}
+  nice -n 19 cargo +nightly fuzz run --fuzz-dir tests/fuzz -O "$t" "$corpus/$t" -- \
+    -runs=0 -malloc_limit_mb="$mb" -rss_limit_mb=4096 -max_len=1048576 \
+    >"$logs/$t.malloc.log" 2>&1 &&
+    echo "  no input allocates more than $mb MB at once" >&2 ||
+    echo "$t: an input allocates more than $mb MB at once (see $logs/$t.malloc.log)" >&2
 done
