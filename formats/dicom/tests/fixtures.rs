@@ -607,6 +607,30 @@ fn dicom_jpeg_frame_header_larger_than_frame_is_refused() {
     assert!(e.contains("are 100 × 100 × 3"), "{e}");
 }
 
+/// The JPEG-LS frame header (SOF55) takes the same check: pydicom's JPEG-LS MR file with its
+/// 64 × 64 frame header patched to 4096 × 4096 is refused naming the marker; unpatched it reads.
+#[test]
+fn dicom_jpeg_ls_frame_header_is_checked_too() {
+    let src = root().join("dicom/pydicom/MR_small_jpeg_ls_lossless.dcm");
+    open_and_read(&src).unwrap();
+    let mut b = std::fs::read(&src).unwrap();
+    let i = b.windows(2).position(|w| w == [0xFF, 0xF7]).unwrap();
+    // Lf(2) P(1) Y(2) X(2) Nf(1)
+    assert_eq!(&b[i + 5..i + 9], &[0, 64, 0, 64]);
+    b[i + 5..i + 9].copy_from_slice(&[0x10, 0, 0x10, 0]);
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("ls_4096.dcm");
+    std::fs::write(&p, &b).unwrap();
+    let e = open_and_read(&p).unwrap_err();
+    assert!(e.contains("ls_4096.dcm"), "{e}");
+    assert!(
+        e.contains(
+            "declares an image of 4096 × 4096 with 1 components (SOF55: X 4096, Y 4096, Nf 1)"
+        ),
+        "{e}"
+    );
+}
+
 /// pydicom's image_dfl.dcm (deflated explicit VR little endian) with the PixelData length of
 /// its inflated data set set to 0xC0000000, deflated again.
 fn deflated_with_huge_pixel_length(dir: &Path) -> PathBuf {
