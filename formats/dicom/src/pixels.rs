@@ -422,16 +422,12 @@ fn check_codestream_size(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<()
         j2k_declared
     } else if is_jpeg(ts) {
         jpeg_declared
+    } else if ts == RLE_LOSSLESS {
+        return check_rle_header(fh, obj);
     } else {
         return Ok(());
     };
-    let Some(e) = obj.get(tags::PIXEL_DATA) else {
-        return Ok(());
-    };
-    let (Some(frags), Some(table)) = (e.value().fragments(), e.value().offset_table()) else {
-        return Ok(());
-    };
-    let Some(d) = first_fragment(frags, table, fh.frames, fh.frame).and_then(parse) else {
+    let Some(d) = frame_fragment(fh, obj).and_then(parse) else {
         return Ok(());
     };
     if d.width != i64::from(fh.columns)
@@ -454,6 +450,43 @@ fn check_codestream_size(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<()
                 fh.samples
             ),
         ));
+    }
+    Ok(())
+}
+
+/// RLE Lossless (PS3.5 Annex G).
+const RLE_LOSSLESS: &str = "1.2.840.10008.1.2.5";
+
+/// The first fragment of the frame `fh` names, where it can be told.
+fn frame_fragment<'a>(fh: &FileHeader, obj: &'a DefaultDicomObject) -> Option<&'a [u8]> {
+    let e = obj.get(tags::PIXEL_DATA)?;
+    let (frags, table) = (e.value().fragments()?, e.value().offset_table()?);
+    first_fragment(frags, table, fh.frames, fh.frame)
+}
+
+/// Checks the 64-byte RLE header of a frame: its segment count must be SamplesPerPixel ×
+/// BitsAllocated / 8 (PS3.5 G.2). dicom-rs allocates the count it reads before checking it
+/// (found by fuzzing: a count of 1 325 400 067 made it allocate 5.3 GB, then index past the
+/// fragment).
+fn check_rle_header(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<(), SourceError> {
+    let Some(frag) = frame_fragment(fh, obj) else {
+        return Ok(());
+    };
+    let bad = |msg: String| {
+        SourceError::field(&fh.path, "PixelData", format!("frame {}: {msg}", fh.frame))
+    };
+    if frag.len() < 64 {
+        return Err(bad(format!(
+            "the RLE header takes 64 bytes; the frame's fragment has {}",
+            frag.len()
+        )));
+    }
+    let n = u32::from_le_bytes([frag[0], frag[1], frag[2], frag[3]]);
+    let want = u32::from(fh.samples) * u32::from(fh.bits_allocated).div_ceil(8);
+    if n != want {
+        return Err(bad(format!(
+            "the RLE header declares {n} segments; SamplesPerPixel × BitsAllocated / 8 is {want}"
+        )));
     }
     Ok(())
 }

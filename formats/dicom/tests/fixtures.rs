@@ -631,6 +631,29 @@ fn dicom_jpeg_ls_frame_header_is_checked_too() {
     );
 }
 
+/// The fuzzer's input (an RGB RLE file of the seed corpus mutated): the RLE header of frame 0
+/// declares 1 325 400 067 segments, for which dicom-rs allocated 5.3 GB before indexing past
+/// the fragment. The count must be SamplesPerPixel × BitsAllocated / 8; the three RLE files of
+/// pydicom still read.
+#[test]
+fn dicom_rle_segment_count_is_checked_before_decoding() {
+    let e = refused("fuzz_dicom_rle_segment_count_oom.dcm");
+    assert!(e.contains("PixelData"), "{e}");
+    assert!(
+        e.contains(
+            "the RLE header declares 1325400067 segments; SamplesPerPixel × BitsAllocated / 8 is 3"
+        ),
+        "{e}"
+    );
+    for f in [
+        "MR_small_RLE.dcm",
+        "SC_rgb_rle.dcm",
+        "SC_rgb_rle_2frame.dcm",
+    ] {
+        open_and_read(&root().join("dicom/pydicom").join(f)).unwrap();
+    }
+}
+
 /// pydicom's image_dfl.dcm (deflated explicit VR little endian) with the PixelData length of
 /// its inflated data set set to 0xC0000000, deflated again.
 fn deflated_with_huge_pixel_length(dir: &Path) -> PathBuf {
