@@ -251,7 +251,7 @@ pub fn frame_shared(fh: &FileHeader, access: &Access) -> Result<(Vec<u8>, bool),
             Ok((planar(frame, fh), false))
         }
         Access::Encapsulated(obj) => {
-            check_codestream_size(fh, obj)?;
+            check_frame_header(fh, obj)?;
             let what = format!(
                 "decoding frame {} of the pixel data ({}) failed",
                 fh.frame, fh.transfer_syntax
@@ -410,46 +410,43 @@ fn jpeg_declared(s: &[u8]) -> Option<Declared> {
     }
 }
 
-/// Checks that the image size a JPEG 2000 codestream (SIZ) or a JPEG / JPEG-LS stream (SOF)
-/// declares is the frame's Columns × Rows × SamplesPerPixel, before the decoder allocates for
-/// the declared size. Found by fuzzing: a 6 KiB file whose codestream declared 1 376 320 × 64 for
-/// a 64 × 64 frame made OpenJPEG take 900 MB, and a 3.6 KiB file whose SOF0 declared
-/// 49 252 × 1124 × 3 for a 100 × 100 × 3 frame made jpeg-decoder take 178 MB (12.6 GB and 69 s
-/// at 65 535 × 65 535).
-fn check_codestream_size(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<(), SourceError> {
+/// Checks the header of a compressed frame against the data set before a decoder sizes its
+/// buffers by it: the image size a JPEG 2000 codestream (SIZ) or a JPEG / JPEG-LS stream (SOF)
+/// declares must be Columns × Rows × SamplesPerPixel, and an RLE header's segment count must fit
+/// the samples. Found by fuzzing: a 6 KiB file whose codestream declared 1 376 320 × 64 for a
+/// 64 × 64 frame made OpenJPEG take 900 MB; a 3.6 KiB file whose SOF0 declared 49 252 × 1124 × 3
+/// for a 100 × 100 × 3 frame made jpeg-decoder take 178 MB (12.6 GB and 69 s at 65 535²); a count
+/// of 1 325 400 067 RLE segments made dicom-rs allocate 5.3 GB before indexing past the fragment.
+fn check_frame_header(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<(), SourceError> {
     let ts = fh.transfer_syntax.as_str();
-    let parse: fn(&[u8]) -> Option<Declared> = if is_j2k(ts) {
-        j2k_declared
-    } else if is_jpeg(ts) {
-        jpeg_declared
-    } else if ts == RLE_LOSSLESS {
-        return check_rle_header(fh, obj);
-    } else {
+    if !(is_j2k(ts) || is_jpeg(ts) || ts == RLE_LOSSLESS) {
+        return Ok(());
+    }
+    let Some(frag) = frame_fragment(fh, obj) else {
         return Ok(());
     };
-    let Some(d) = frame_fragment(fh, obj).and_then(parse) else {
+    let bad = |msg: String| {
+        SourceError::field(&fh.path, "PixelData", format!("frame {}: {msg}", fh.frame))
+    };
+    if ts == RLE_LOSSLESS {
+        return check_rle_header(fh, frag).map_err(bad);
+    }
+    let declared = if is_j2k(ts) {
+        j2k_declared(frag)
+    } else {
+        jpeg_declared(frag)
+    };
+    let Some(d) = declared else {
         return Ok(());
     };
     if d.width != i64::from(fh.columns)
         || d.height != i64::from(fh.rows)
         || d.components != fh.samples
     {
-        return Err(SourceError::field(
-            &fh.path,
-            "PixelData",
-            format!(
-                "frame {}: the {} declares an image of {} × {} with {} components ({}); Columns × Rows × SamplesPerPixel are {} × {} × {}",
-                fh.frame,
-                d.what,
-                d.width,
-                d.height,
-                d.components,
-                d.fields,
-                fh.columns,
-                fh.rows,
-                fh.samples
-            ),
-        ));
+        return Err(bad(format!(
+            "the {} declares an image of {} × {} with {} components ({}); Columns × Rows × SamplesPerPixel are {} × {} × {}",
+            d.what, d.width, d.height, d.components, d.fields, fh.columns, fh.rows, fh.samples
+        )));
     }
     Ok(())
 }
@@ -464,29 +461,21 @@ fn frame_fragment<'a>(fh: &FileHeader, obj: &'a DefaultDicomObject) -> Option<&'
     first_fragment(frags, table, fh.frames, fh.frame)
 }
 
-/// Checks the 64-byte RLE header of a frame: its segment count must be SamplesPerPixel ×
-/// BitsAllocated / 8 (PS3.5 G.2). dicom-rs allocates the count it reads before checking it
-/// (found by fuzzing: a count of 1 325 400 067 made it allocate 5.3 GB, then index past the
-/// fragment).
-fn check_rle_header(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<(), SourceError> {
-    let Some(frag) = frame_fragment(fh, obj) else {
-        return Ok(());
-    };
-    let bad = |msg: String| {
-        SourceError::field(&fh.path, "PixelData", format!("frame {}: {msg}", fh.frame))
-    };
+/// Checks the 64-byte RLE header at the start of a frame's fragment: its segment count must
+/// be SamplesPerPixel × BitsAllocated / 8 (PS3.5 G.2).
+fn check_rle_header(fh: &FileHeader, frag: &[u8]) -> Result<(), String> {
     if frag.len() < 64 {
-        return Err(bad(format!(
+        return Err(format!(
             "the RLE header takes 64 bytes; the frame's fragment has {}",
             frag.len()
-        )));
+        ));
     }
     let n = u32::from_le_bytes([frag[0], frag[1], frag[2], frag[3]]);
-    let want = u32::from(fh.samples) * u32::from(fh.bits_allocated).div_ceil(8);
-    if n != want {
-        return Err(bad(format!(
+    let want = u64::from(fh.samples) * bytes_per_sample(fh) as u64;
+    if u64::from(n) != want {
+        return Err(format!(
             "the RLE header declares {n} segments; SamplesPerPixel × BitsAllocated / 8 is {want}"
-        )));
+        ));
     }
     Ok(())
 }

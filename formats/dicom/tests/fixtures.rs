@@ -584,13 +584,20 @@ fn dicom_binary_value_of_partial_length_is_refused() {
 /// declares 1 376 320 × 64 samples for a 64 × 64 frame, which OpenJPEG allocated (900 MB).
 #[test]
 fn dicom_j2k_codestream_larger_than_frame_is_refused() {
-    let e = refused("fuzz_dicom_j2k_siz_size_rss.dcm");
-    assert!(e.contains("PixelData"), "{e}");
-    assert!(
-        e.contains("declares an image of 1376320 × 64 with 1 components"),
-        "{e}"
+    refused_for_declared_size(
+        "fuzz_dicom_j2k_siz_size_rss.dcm",
+        "declares an image of 1376320 × 64 with 1 components",
+        "are 64 × 64 × 1",
     );
-    assert!(e.contains("are 64 × 64 × 1"), "{e}");
+}
+
+/// Reads `fixtures/bad/NAME`, which must be refused for the `declared` image size of its
+/// codestream against the `frame` size, in `PixelData`.
+fn refused_for_declared_size(name: &str, declared: &str, frame: &str) {
+    let e = refused(name);
+    assert!(e.contains("PixelData"), "{e}");
+    assert!(e.contains(declared), "{e}");
+    assert!(e.contains(frame), "{e}");
 }
 
 /// The fuzzer's input (a 100 × 100 RGB JPEG Baseline file of the seed corpus mutated): its SOF0
@@ -598,13 +605,11 @@ fn dicom_j2k_codestream_larger_than_frame_is_refused() {
 /// and 69 s with 65 535 × 65 535 there).
 #[test]
 fn dicom_jpeg_frame_header_larger_than_frame_is_refused() {
-    let e = refused("fuzz_dicom_jpeg_sof_size_rss.dcm");
-    assert!(e.contains("PixelData"), "{e}");
-    assert!(
-        e.contains("the JPEG stream declares an image of 49252 × 1124 with 3 components (SOF0: X 49252, Y 1124, Nf 3)"),
-        "{e}"
+    refused_for_declared_size(
+        "fuzz_dicom_jpeg_sof_size_rss.dcm",
+        "the JPEG stream declares an image of 49252 × 1124 with 3 components (SOF0: X 49252, Y 1124, Nf 3)",
+        "are 100 × 100 × 3",
     );
-    assert!(e.contains("are 100 × 100 × 3"), "{e}");
 }
 
 /// The JPEG-LS frame header (SOF55) takes the same check: pydicom's JPEG-LS MR file with its
