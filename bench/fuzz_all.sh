@@ -8,7 +8,9 @@
 # lands in tests/fuzz/artifacts/TARGET/. After each run the corpus is replayed with a 32 MB limit
 # on any single allocation ($MALLOC_MB; 1100 MB for tiff_file, see below), which reports inputs that allocate for a size they only
 # claim (the 2048 MB limit of the run does not). Container seeds are written by $VOLBRICK (default
-# target/release/volbrick, built when missing).
+# target/release/volbrick, built when missing). scene_file runs with a dictionary of the scene's
+# keys and values (tests/fuzz/scene_dict.sh, written into $CORPUS), so that it reaches the fields'
+# types instead of spending its time spelling key names.
 #
 #   bench/fuzz_all.sh [SECONDS] [TARGET...]
 #
@@ -39,6 +41,7 @@ seed dicom_file $(find fixtures/dicom -type f -size -200k ! -name '*.py' ! -name
 seed tiff_file fixtures/tiff/*.tif fixtures/bad/*.tif
 seed scene_file $(find fixtures docs examples -name '*.json' -size -64k -o -name '*.toml' -size -64k | head -100)
 seed compare_image fixtures/compare/*.png fixtures/compare/*.exr
+tests/fuzz/scene_dict.sh >"$corpus/scene.dict"
 # containers: written by $VOLBRICK from small fixtures (several codecs), when that target runs
 if [[ " ${targets[*]} " == *" container "* ]]; then
   mkdir -p "$corpus/container"
@@ -59,9 +62,11 @@ stamp() { # prefixes each line with the seconds since the target started
 
 for t in "${targets[@]}"; do
   echo "== $t: ${secs}s" >&2
+  extra=()
+  [ "$t" = scene_file ] && extra=(-dict="$(realpath "$corpus/scene.dict")")
   nice -n 19 cargo +nightly fuzz build --fuzz-dir tests/fuzz -O "$t" # before the clock starts
   nice -n 19 cargo +nightly fuzz run --fuzz-dir tests/fuzz -O "$t" "$corpus/$t" -- \
-    -max_total_time="$secs" -rss_limit_mb=2048 -max_len=1048576 -print_final_stats=1 2>&1 |
+    -max_total_time="$secs" -rss_limit_mb=2048 -max_len=1048576 -print_final_stats=1 "${extra[@]}" 2>&1 |
     stamp >"$logs/$t.log" || echo "$t: libFuzzer exited with an error (see $logs/$t.log)" >&2
   # coverage at half time and at the end: a plateau when they are close
   awk -v h=$((secs / 2)) '/#[0-9]+.*cov:/ { if ($1 + 0 <= h) half = $0; last = $0 }
