@@ -8,9 +8,9 @@
 # lands in tests/fuzz/artifacts/TARGET/. After each run the corpus is replayed with a 32 MB limit
 # on any single allocation ($MALLOC_MB; 1100 MB for tiff_file, see below), which reports inputs that allocate for a size they only
 # claim (the 2048 MB limit of the run does not). Container seeds are written by $VOLBRICK (default
-# target/release/volbrick, built when missing). scene_file runs with a dictionary of the scene's
-# keys and values (tests/fuzz/scene_dict.sh, written into $CORPUS), so that it reaches the fields'
-# types instead of spending its time spelling key names.
+# target/release/volbrick, built when missing). scene_file gets a dictionary of the scene's keys
+# and values and one seed per field and kind of value (tests/fuzz/scene_inputs.py, needs python3),
+# so that it reaches the fields' types instead of spending its time spelling key names.
 #
 #   bench/fuzz_all.sh [SECONDS] [TARGET...]
 #
@@ -41,7 +41,10 @@ seed dicom_file $(find fixtures/dicom -type f -size -200k ! -name '*.py' ! -name
 seed tiff_file fixtures/tiff/*.tif fixtures/bad/*.tif
 seed scene_file $(find fixtures docs examples -name '*.json' -size -64k -o -name '*.toml' -size -64k | head -100)
 seed compare_image fixtures/compare/*.png fixtures/compare/*.exr
-tests/fuzz/scene_dict.sh >"$corpus/scene.dict"
+if [[ " ${targets[*]} " == *" scene_file "* ]]; then
+  tests/fuzz/scene_inputs.py dict >"$corpus/scene.dict"
+  tests/fuzz/scene_inputs.py seeds "$corpus/scene_file"
+fi
 # containers: written by $VOLBRICK from small fixtures (several codecs), when that target runs
 if [[ " ${targets[*]} " == *" container "* ]]; then
   mkdir -p "$corpus/container"
