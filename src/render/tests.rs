@@ -786,6 +786,59 @@ normal = [0.0, 0.0, 1.0]
     assert!(bad.is_err());
 }
 
+/// The scene_file fuzz seeds (tests/fuzz/scene_inputs.py, which reads this crate's scene types)
+/// each load or are refused naming their file; the scene with every field set loads from JSON
+/// and TOML alike with the values the script wrote, and survives a JSON round trip.
+#[test]
+fn fuzz_seeds_from_the_schema_load_or_are_refused() {
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fuzz/scene_inputs.py");
+    let dir = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .arg("seeds")
+        .arg(dir.path())
+        .output()
+        .expect("python3 is needed to run tests/fuzz/scene_inputs.py");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (mut loaded, mut refused) = (0, 0);
+    for e in std::fs::read_dir(dir.path()).unwrap() {
+        let p = e.unwrap().path();
+        match Scene::load(&p) {
+            Ok(_) => loaded += 1,
+            Err(err) => {
+                let msg = err.to_string();
+                assert!(msg.contains(&*p.to_string_lossy()), "{msg}");
+                refused += 1;
+            }
+        }
+    }
+    assert!(
+        loaded > 500 && refused > 500,
+        "{loaded} loaded, {refused} refused"
+    );
+    let full = Scene::load(&dir.path().join("seed_full.json")).unwrap();
+    assert_eq!(
+        full,
+        Scene::load(&dir.path().join("seed_full.toml")).unwrap()
+    );
+    assert_eq!(full.mode, Some(Mode::Dvr));
+    assert_eq!(full.size, Some([2, 2]));
+    assert_eq!(full.camera.fov, Some(0.5));
+    assert_eq!(full.slice.orientation, Some(SliceOrientation::Axial));
+    assert_eq!(full.clip_planes.len(), 1);
+    assert!(matches!(
+        full.tf2d.as_deref(),
+        Some([tf::Widget::Rectangle { opacity, .. }]) if *opacity == 0.5
+    ));
+    let again: Scene = serde_json::from_str(&serde_json::to_string(&full).unwrap()).unwrap();
+    assert_eq!(again, full);
+}
+
 /// PNG (sRGB 8-bit) and EXR (f32 premultiplied + Z) round trips.
 #[test]
 fn png_and_exr_outputs() {

@@ -25,18 +25,35 @@ import sys
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
 SOURCES = ("src/render/scene.rs", "src/render/tf.rs")
 
-# Names the scene's enums and free-text fields accept (serde's lowercase renames, the mode
-# registry, the TF presets and slice interpolations), by type or field name.
-ENUMS = {
-    "Mode": ["dvr", "tf2d", "iso", "clearview", "mip", "slice"],
-    "Projection": ["perspective", "orthographic"],
-    "SliceOrientation": ["axial", "coronal", "sagittal", "arbitrary"],
-    "Layout": ["single", "four"],
-    "ColourValues": ["display", "linear"],
+# Names the scene's string fields accept that are not enums of their own (Lod's `auto`, the TF
+# presets and slice interpolations are matched as strings), by type or field name; the enums'
+# names are read from the sources (`enums`).
+STRINGS = {
     "Lod": ["auto"],
     "preset": ["ct-bone", "ct-skin", "mr", "default"],
     "interpolation": ["nearest", "linear"],
 }
+
+
+def enums():
+    """{enum name: accepted names}: the lowercase-renamed unit enums of the sources, and Mode
+    from the mode registry (src/render/modes.rs) plus `slice`."""
+    out = dict(STRINGS)
+    for rel in SOURCES:
+        text = open(os.path.join(ROOT, rel), encoding="utf-8").read()
+        pat = r'#\[serde\(rename_all = "lowercase"\)\]\npub enum (\w+) \{\n(.*?)^\}'
+        for m in re.finditer(pat, text, re.S | re.M):
+            names = [v.lower() for v in re.findall(r"^    (\w+),$", m.group(2), re.M)]
+            if names:
+                out[m.group(1)] = names
+    modes = open(os.path.join(ROOT, "src/render/modes.rs"), encoding="utf-8").read()
+    out["Mode"] = re.findall(r"^            (\w+) => \w+\(\w+\),$", modes, re.M) + ["slice"]
+    if len(out["Mode"]) < 2 or "Projection" not in out:
+        sys.exit("scene_inputs.py: the modes or the scene's enums were not found")
+    return out
+
+
+ENUMS = enums()
 
 # Each kind of value, as the value of any field.
 KINDS = [None, True, 0, -1, 1.5, 1e308, -0.0, 4294967296, math.nan, math.inf, "x", [], [1],
