@@ -102,6 +102,20 @@ def leaves(types, name="Scene", path=()):
                 yield from leaves(types, sub, here + (step,))
 
 
+def accepted_names(field, ty):
+    """The enumerated names a field of type `ty` accepts (by its type or its name)."""
+    return [n for key, names in ENUMS.items() if key in ty or key == field for n in names]
+
+
+def has_null(v):
+    """Whether a value holds a null anywhere (TOML has none)."""
+    if isinstance(v, dict):
+        return any(has_null(x) for x in v.values())
+    if isinstance(v, list):
+        return any(has_null(x) for x in v)
+    return v is None
+
+
 def valid(types, field, ty):
     """A value the field accepts."""
     inner = re.sub(r"^Option<(.*)>$", r"\1", ty)
@@ -111,9 +125,9 @@ def valid(types, field, ty):
         obj = dict([tag] if tag else [])
         obj.update((f, valid(types, f, t)) for f, t in fields)
         return [obj] if "Vec<" in ty else obj
-    for key, names in ENUMS.items():
-        if key in inner or key == field:
-            return names[0]
+    names = accepted_names(field, ty)
+    if names:
+        return names[0]
     fixed = re.match(r"^\[(\w+); (\d+)\]$", inner)
     if fixed:
         return [valid(types, field, fixed.group(1))] * int(fixed.group(2))
@@ -149,14 +163,14 @@ def toml_value(v):
 
 def to_toml(doc):
     """TOML with inline tables, or None where it holds a null (TOML has none)."""
-    if "null" in json.dumps(doc):
+    if has_null(doc):
         return None
     return "#\n" + "".join("%s = %s\n" % (k, toml_value(v)) for k, v in doc.items())
 
 
 def to_toml_headers(path, value):
     """TOML with a table header for the nesting, then the key; None as for to_toml."""
-    if len(path) == 1 or value is None or "null" in json.dumps(value):
+    if len(path) == 1 or has_null(value):
         return None
     *tables, last = path
     name = ".".join(k for k, _, _ in tables)
@@ -171,7 +185,7 @@ def seeds(types):
     for path, ty in leaves(types):
         name = "_".join(k + ("_" + tag[1] if tag else "") for k, _, tag in path)
         field = path[-1][0]
-        tried = KINDS + [n for key, names in ENUMS.items() if key in ty or key == field for n in names]
+        tried = KINDS + accepted_names(field, ty)
         for i, v in enumerate(tried):
             yield "%s_%02d.json" % (name, i), to_json(nest(path, v))
             yield "%s_%02d.toml" % (name, i), to_toml(nest(path, v))

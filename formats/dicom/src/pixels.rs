@@ -2,7 +2,7 @@
 //! sign extension, planar reordering and the modality rescale into the output type.
 use crate::file::{open_object, FileHeader, EXPLICIT_VR_BE, EXPLICIT_VR_LE, IMPLICIT_VR_LE};
 use dicom_core::value::{PrimitiveValue, Value};
-use dicom_dictionary_std::tags;
+use dicom_dictionary_std::{tags, uids};
 use dicom_encoding::TransferSyntaxIndex;
 use dicom_object::file::ReadPreamble;
 use dicom_object::{DefaultDicomObject, InMemDicomObject, OpenFileOptions};
@@ -343,6 +343,9 @@ struct Declared {
     what: &'static str,
 }
 
+/// Reads the image size a codestream declares from a frame's first fragment.
+type DeclaredParser = fn(&[u8]) -> Option<Declared>;
+
 /// The image size in the SIZ marker of a JPEG 2000 codestream (raw or inside JP2 boxes).
 fn j2k_declared(frag: &[u8]) -> Option<Declared> {
     // SOC then SIZ: Lsiz Rsiz Xsiz Ysiz XOsiz YOsiz XTsiz YTsiz XTOsiz YTOsiz Csiz (big endian).
@@ -419,24 +422,26 @@ fn jpeg_declared(s: &[u8]) -> Option<Declared> {
 /// of 1 325 400 067 RLE segments made dicom-rs allocate 5.3 GB before indexing past the fragment.
 fn check_frame_header(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<(), SourceError> {
     let ts = fh.transfer_syntax.as_str();
-    if !(is_j2k(ts) || is_jpeg(ts) || ts == RLE_LOSSLESS) {
+    // The parser of the declared image size; None for RLE, whose header declares segments.
+    let parse: Option<DeclaredParser> = if is_j2k(ts) {
+        Some(j2k_declared)
+    } else if is_jpeg(ts) {
+        Some(jpeg_declared)
+    } else if ts == uids::RLE_LOSSLESS {
+        None
+    } else {
         return Ok(());
-    }
+    };
     let Some(frag) = frame_fragment(fh, obj) else {
         return Ok(());
     };
     let bad = |msg: String| {
         SourceError::field(&fh.path, "PixelData", format!("frame {}: {msg}", fh.frame))
     };
-    if ts == RLE_LOSSLESS {
+    let Some(parse) = parse else {
         return check_rle_header(fh, frag).map_err(bad);
-    }
-    let declared = if is_j2k(ts) {
-        j2k_declared(frag)
-    } else {
-        jpeg_declared(frag)
     };
-    let Some(d) = declared else {
+    let Some(d) = parse(frag) else {
         return Ok(());
     };
     if d.width != i64::from(fh.columns)
@@ -450,9 +455,6 @@ fn check_frame_header(fh: &FileHeader, obj: &DefaultDicomObject) -> Result<(), S
     }
     Ok(())
 }
-
-/// RLE Lossless (PS3.5 Annex G).
-const RLE_LOSSLESS: &str = "1.2.840.10008.1.2.5";
 
 /// The first fragment of the frame `fh` names, where it can be told.
 fn frame_fragment<'a>(fh: &FileHeader, obj: &'a DefaultDicomObject) -> Option<&'a [u8]> {
