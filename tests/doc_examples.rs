@@ -6,8 +6,8 @@
 //!   example. Each command in it (a line; `\` continues it) runs with `bash` in a temporary
 //!   folder that holds `fixtures/` and a copy of `tests/regress/`; the blocks of one file run
 //!   in order in one folder, so a later example can use what an earlier one wrote.
-//!   `volbrick` is the binary under test; `cargo run --release --` and `target/release/volbrick`
-//!   are run as `volbrick`, and `/tmp/` is the folder's `tmp/`.
+//!   `volbrick` is the binary under test; `cargo run --`, `cargo run --release --` and
+//!   `target/release/volbrick` are run as `volbrick`, and `/tmp/` is the folder's `tmp/`.
 //! - A command must exit 0, or N where its comment starts with `exit N` (`# exit 1: …`).
 //! - In a `console` block, `$ ` starts a command and the lines after it, up to the next one,
 //!   are output it must print (stdout and stderr), in that order, other lines in between
@@ -177,6 +177,7 @@ fn examples(b: &Block) -> Vec<Example> {
 fn as_run(command: &str, dir: &Path) -> String {
     command
         .replace("cargo run --release --", "volbrick")
+        .replace("cargo run -- ", "volbrick ")
         .replace("./target/release/volbrick", "volbrick")
         .replace("target/release/volbrick", "volbrick")
         .replace("/tmp/", &format!("{}/tmp/", dir.display()))
