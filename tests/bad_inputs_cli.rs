@@ -1,7 +1,7 @@
 //! Every file in fixtures/bad, given to the real binary: exit 1, quickly, a message that names
 //! the file, no output and no temporary file left, and no large allocation (peak RSS checked on
 //! Linux through /proc of the child is not portable, so the time bound stands in for it).
-mod common;
+use crate::common;
 use common::*;
 use std::time::{Duration, Instant};
 

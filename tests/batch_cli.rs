@@ -1,7 +1,7 @@
 //! `volbrick batch` and `batch-report` through the binary: discovery over a mixed tree,
 //! byte-identity with `convert`, resume after SIGKILL, reconversion of changed items, shards,
 //! manifests.
-mod common;
+use crate::common;
 
 use common::s;
 use serde_json::Value;

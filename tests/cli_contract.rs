@@ -1,5 +1,5 @@
 //! The names, JSON keys and exit codes that docs/cli-contract.md promises, checked in one place.
-mod common;
+use crate::common;
 use common::*;
 
 fn sample(dir: &std::path::Path) -> std::path::PathBuf {

@@ -1,6 +1,6 @@
 //! The byte-shuffle zstd codec (format 2.0) and the O_DIRECT writer: what each writes, which
 //! version label a file gets, and that the I/O mode never changes a byte.
-mod common;
+use crate::common;
 use common::*;
 use std::path::{Path, PathBuf};
 

@@ -4,7 +4,7 @@
 //! the opacity of the closed-form compositing; a pair picks the regions of its 2D TF; an RGB
 //! slice shows the stored colour.
 
-mod common;
+use crate::common;
 use common::{ok, s};
 use std::path::{Path, PathBuf};
 

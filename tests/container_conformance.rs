@@ -1,6 +1,6 @@
 //! The container reader runs the same conformance suite as every format reader: level 0 and a
 //! region of it, as `VolumeSource`s, deliver the input voxels in any slab pattern.
-mod common;
+use crate::common;
 use common::*;
 use std::sync::Arc;
 use volbrick::container::{ContainerReader, RegionSource};

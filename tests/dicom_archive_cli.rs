@@ -2,7 +2,7 @@
 //! `extract -o X.nii.gz` of a converted series against dcm2niix's NIfTI of the same files; the
 //! dose screens as `skipped-not-volume` in `batch` (success) and `convert` (exit 1); `--keep-2d`;
 //! `--resample-spacing` in `batch` with its warning and provenance.
-mod common;
+use crate::common;
 use common::*;
 use std::path::{Path, PathBuf};
 use volbrick_source::{Header, VolumeSource};

@@ -3,7 +3,7 @@
 //! `extract --level 0` give the voxels and geometry of the references in
 //! fixtures/dicom/scanner/refs (dcm2niix, pydicom's apply_color_lut, the uncompressed originals
 //! of the JPEG-LS files).
-mod common;
+use crate::common;
 use common::*;
 use serde_json::Value;
 use std::io::Read;

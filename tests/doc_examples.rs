@@ -16,7 +16,7 @@
 //!   `_Not run by the doc tests: REASON._` right above it. These are counted and listed.
 //! - Non-shell blocks carry their language (`text`, `toml`, `json`, `yaml`, `csv`, `rust`).
 //!
-//! `cargo test --test doc_examples -- --nocapture` prints how many commands ran and how many
+//! `cargo test --test suite doc_examples:: -- --nocapture` prints how many commands ran and how many
 //! blocks are marked not runnable.
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -394,7 +394,7 @@ fn every_documented_command_runs_as_written() {
 }
 
 /// Paths into the repository that any block names (a CI job's suite, a script, a fixture) exist,
-/// and every `cargo test --test NAME` in the docs and the suite file names a test that exists.
+/// and every `cargo test --test suite NAME::` in the docs and the suite file names a test that exists.
 #[test]
 fn paths_and_test_names_in_the_docs_exist() {
     let mut bad = Vec::new();
@@ -422,11 +422,24 @@ fn paths_and_test_names_in_the_docs_exist() {
             }
             let mut rest = line;
             while let Some(at) = rest.find("cargo test --test ") {
-                let name: String = rest[at + 18..]
-                    .chars()
-                    .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
-                    .collect();
-                if !root().join(format!("tests/{name}.rs")).exists() {
+                let word = |t: &str| -> String {
+                    t.chars()
+                        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                        .collect()
+                };
+                let after = &rest[at + 18..];
+                let name = word(after);
+                if name == "suite" {
+                    // `cargo test --test suite MODULE::…`: a module of tests/main.rs
+                    let module = word(after[5..].trim_start());
+                    let main = std::fs::read_to_string(root().join("tests/main.rs")).unwrap();
+                    if !main.lines().any(|l| l == format!("mod {module};")) {
+                        bad.push(format!(
+                            "{rel}:{}: `cargo test --test suite {module}`: tests/main.rs has no `mod {module};`",
+                            n + 1
+                        ));
+                    }
+                } else if !root().join(format!("tests/{name}.rs")).exists() {
                     bad.push(format!(
                         "{rel}:{}: `cargo test --test {name}`: no tests/{name}.rs",
                         n + 1

@@ -3,7 +3,7 @@
 //! sampling rates 1e-3 and 1e3, 1×1×1 and 1×1×N volumes, extreme anisotropy, 1×1 and the
 //! largest allowed images. Nothing may panic (exit 101) or write a NaN pixel; a request that
 //! cannot be honoured fails with a message naming the field.
-mod common;
+use crate::common;
 use common::{s, volbrick};
 use std::path::{Path, PathBuf};
 

@@ -4,7 +4,7 @@
 //! compressed payload encoding of every reader; a full disk (RLIMIT_FSIZE), a read-only folder
 //! and a missing folder; concurrent commands racing for one output. Trial counts and outcomes
 //! are printed (run with `--nocapture`) and recorded in docs/reliability.md.
-mod common;
+use crate::common;
 use common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};

@@ -1,7 +1,7 @@
 //! Regression tests for the defects of the hardening issue (items 2–6), each named after the
 //! defect it pins down. The fault-injection trials (kills, flips, full disks, races) are in
 //! tests/faults.rs.
-mod common;
+use crate::common;
 use common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -270,34 +270,6 @@ fn film_size_is_limited_by_a_named_limit() {
     assert!(!png.exists());
 }
 
-/// Peak resident memory (KiB) of running volbrick with `args`, from `wait4`.
-fn peak_kib(args: &[&str]) -> (i32, i64, String) {
-    use std::io::Read;
-    // reaped by wait4 below, which also gives its peak memory
-    #[allow(clippy::zombie_processes)]
-    let mut child = Command::new(env!("CARGO_BIN_EXE_volbrick"))
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = String::new();
-    // Read to the end: the pipe closes when the child exits.
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
-    let pid = child.id() as libc::pid_t;
-    let mut status = 0;
-    // SAFETY: an all-zero rusage is a valid value of this plain C struct.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    // SAFETY: pid is our own unwaited child; status and ru are valid for writes.
-    let rc = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
-    assert_eq!(rc, pid);
-    (libc::WEXITSTATUS(status), ru.ru_maxrss, err)
-}
 
 /// A 1 KiB gzip NRRD that claims 11585 × 11585 × 400 f64 (a 1 GiB first slice) fails without
 /// making that slice resident: memory follows the data that arrives (before the fix the

@@ -1,6 +1,6 @@
 //! The container's 1D histogram (level 0, component 0) against a count made here from the input
 //! voxels: every voxel exactly once, ghosts and coarser levels never, for any thread count.
-mod common;
+use crate::common;
 use common::*;
 use std::path::Path;
 use volbrick::container::reader::ContainerReader;

@@ -1,6 +1,6 @@
 //! `inspect --map / --histogram / --html`: pictures checked pixel by pixel against containers
 //! whose bricks and histograms the test knows.
-mod common;
+use crate::common;
 use common::*;
 use std::path::{Path, PathBuf};
 use volbrick::container::ContainerReader;

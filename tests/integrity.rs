@@ -1,5 +1,5 @@
 //! verify, truncation, determinism across thread counts, and bad raw input.
-mod common;
+use crate::common;
 use common::*;
 
 fn make(dir: &std::path::Path, codec: &str, threads: &str, name: &str) -> std::path::PathBuf {

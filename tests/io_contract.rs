@@ -7,7 +7,7 @@
 //! seeded delays (after SIGKILL the next run must succeed and remove the leftovers); and
 //! `/dev/zero`, a FIFO and a directory as each input. Every case must give the documented exit
 //! code, a message naming the path, and leave nothing behind nor change any input.
-mod common;
+use crate::common;
 use std::collections::{BTreeMap, BTreeSet};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};

@@ -2,7 +2,7 @@
 //! describes it through the binary. The bad inputs are made here from fixtures written by
 //! real tools (zarr-python's OME-Zarr stores, dcm_qa_nih's Siemens mosaic, the sample NRRD),
 //! by mutating a copy.
-mod common;
+use crate::common;
 use common::{ok, s, sphere, volbrick};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -76,13 +76,6 @@ fn convert_code(input: &Path, dir: &Path, extra: &[&str], code: i32) -> String {
     e
 }
 
-/// Largest resident set of any child this test process has waited for, in bytes.
-fn children_max_rss() -> u64 {
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    let r = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru) };
-    assert_eq!(r, 0);
-    ru.ru_maxrss as u64 * 1024
-}
 
 // ---- D3: metadata fields sized or shaped by the file ------------------------------------------
 
@@ -248,19 +241,23 @@ fn zeros_frame(n: u64) -> Vec<u8> {
 fn d4_zstd_bomb_chunk_is_stopped_at_the_chunk_size() {
     let t = tempfile::tempdir().unwrap();
     let frame = zeros_frame(1 << 30);
+    let mut peak = 0u64;
     for (name, chunk) in [("v04.ome.zarr", "0/0.0.0"), ("v05.ome.zarr", "0/c/0/0/0")] {
         for frames in [1, 3] {
             let d = t.path().join(format!("{name}-{frames}"));
             let z = zarr_copy(name, &d);
             std::fs::write(z.join(chunk), frame.repeat(frames)).unwrap();
-            let e = convert_code(&z, &d, &[], 1);
+            let out = d.join("out.vbk");
+            let (code, kib, e) = common::peak_kib(&["convert", s(&z), "-o", s(&out), "--quiet"]);
+            assert_eq!(code, 1, "{e}");
+            assert!(!out.exists(), "a failed convert left {}", out.display());
             assert!(e.contains(chunk) && e.contains("chunk [0, 0, 0]"), "{e}");
             if frames == 1 {
                 assert!(e.contains("decodes to more bytes"), "{e}");
             }
+            peak = peak.max(kib as u64 * 1024);
         }
     }
-    let peak = children_max_rss();
     eprintln!("d4: largest convert RSS {:.1} MB", peak as f64 / 1e6);
     assert!(peak < 300 << 20, "a convert peaked at {peak} bytes");
 }

@@ -1,7 +1,7 @@
 //! `render --progressive DIR`: subframes from coarse to final, each the same bytes for 1 and 2
 //! threads and across runs, the last one the plain render's bytes, the error of each logged;
 //! a non-empty folder is refused without --force.
-mod common;
+use crate::common;
 use common::{ok, s, sphere, volbrick};
 
 #[test]

@@ -1,6 +1,6 @@
 //! Levels 1 and 2 against the plainly written reference in tests/common (level rule of
 //! docs/cli-contract.md): odd, prime and singleton dims, type extremes, float specials, components.
-mod common;
+use crate::common;
 use common::*;
 
 /// Converts `bytes` (type `t`, dims `d`, `c` components) and checks every level against the

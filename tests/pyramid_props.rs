@@ -1,6 +1,6 @@
 //! Property tests of the pyramid builder through the library, with an in-memory source and sink:
 //! every brick's core and ghost voxels equal the reference level (ghosts clamped at the border).
-mod common;
+use crate::common;
 use common::*;
 use proptest::prelude::*;
 use std::collections::HashMap;

@@ -1,7 +1,7 @@
 //! End to end through the real binary: fixtures written by other tools (SimpleITK, nibabel,
 //! tifffile, pydicom) → `convert` → `extract --level 0` equals the reference voxels those tools
 //! recorded, and `inspect --json` reports their geometry.
-mod common;
+use crate::common;
 use common::*;
 use serde_json::Value;
 use std::path::Path;

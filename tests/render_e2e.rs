@@ -1,5 +1,5 @@
 //! End to end: a synthetic raw volume → `volbrick convert` → `volbrick render`.
-mod common;
+use crate::common;
 use common::{ok, s, sphere, volbrick};
 use std::path::Path;
 

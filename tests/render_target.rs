@@ -1,7 +1,7 @@
 //! `render --max-error E` and `--budget N` on several scenes: the measured RMSE against the
 //! converged image (level 0, 16 samples per voxel, compared by `volbrick compare`) is at most E
 //! in most cases and never above 2E; a larger budget never predicts more error.
-mod common;
+use crate::common;
 use common::{ok, s, volbrick};
 use std::path::{Path, PathBuf};
 

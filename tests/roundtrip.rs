@@ -1,6 +1,6 @@
 //! Convert, then extract level 0: byte-identical to the input, for every voxel type and both
 //! byte orders (the big-endian file is the byte-swapped little-endian one).
-mod common;
+use crate::common;
 use common::*;
 
 const TYPES: [(&str, usize); 10] = [

@@ -2,7 +2,7 @@
 //! bricks squeezed out afterwards) writes the same file as the brick path (each brick cut into
 //! its own buffer, then appended), for both codecs and any thread count: rows with constant
 //! bricks between noisy ones, float bricks of -0.0, NaN and ±Inf, and a file of several chunks.
-mod common;
+use crate::common;
 use common::MemSource;
 use volbrick::container::{Codec, ContainerWriter, WriterOptions};
 use volbrick::pyramid::{

@@ -1,6 +1,6 @@
 //! `render --tf-file` (ParaView colour map JSON, 3D Slicer `.vp`) against the same transfer
 //! function given as `--tf-point` flags, `--tf-colors linear|display`, and bad files.
-mod common;
+use crate::common;
 use common::{ok, s, sphere, volbrick};
 use std::path::{Path, PathBuf};
 

@@ -1,6 +1,6 @@
 //! `volbrick tradeoff`: rows, reference search, error ordering, Pareto front, plot, and usage
 //! errors, on small volumes.
-mod common;
+use crate::common;
 use common::{ok, s, sphere, volbrick};
 use serde_json::Value;
 use std::path::Path;

@@ -4,7 +4,7 @@
 //! Expectations are closed forms of the ramp: the window's grey `g = (v − lo) / width` in
 //! linear light, the ramp's extremes as the MIP maximum, and where the isosurface and the TF's
 //! opacity can be.
-mod common;
+use crate::common;
 use common::{ok, s};
 use std::path::{Path, PathBuf};
 use volbrick::compare::raster::{load, Raster};

@@ -3,7 +3,7 @@
 //! `(value − low) / width × 255` to ±0.5; `--window-greys linear` keeps the old sRGB-encoded
 //! light; EXR holds the linear light that displays as the PNG's grey.
 
-mod common;
+use crate::common;
 use common::{ok, s};
 
 const NX: usize = 64;

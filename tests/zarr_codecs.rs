@@ -7,7 +7,7 @@
 //! Export: `extract --ngff 0.5` writes `sharding_indexed` arrays, one shard per level by default
 //! here, more with a small `--shard-bytes`; `convert` reads them back voxel for voxel, and the
 //! store is byte-identical for 1 and 4 threads.
-mod common;
+use crate::common;
 use common::{ok, s, volbrick};
 use std::path::{Path, PathBuf};
 

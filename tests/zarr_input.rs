@@ -1,7 +1,7 @@
 //! OME-Zarr input: fixtures written by zarr-python and ome-zarr-py (fixtures/zarr/make_fixtures.py)
 //! converted and checked against the generator's formula and geometry; broken stores fail with
 //! exit 1 naming the file.
-mod common;
+use crate::common;
 use common::{ok, s, volbrick};
 use std::path::{Path, PathBuf};
 

@@ -288,3 +288,34 @@ impl volbrick::source::VolumeSource for MemSource {
         "memory"
     }
 }
+
+/// Exit code, peak resident memory (KiB) and stderr of running volbrick with `args`.
+///
+/// Linux starts a child's peak at its parent's (exec keeps the larger of the old and the new
+/// memory's peak), and the test process holds every test's data, so volbrick runs as the
+/// grandchild of a small python3 process (on the image) that reports `wait4`'s peak for it.
+pub fn peak_kib(args: &[&str]) -> (i32, i64, String) {
+    const WAIT: &str = r#"
+import os, sys
+pid = os.fork()
+if pid == 0:
+    os.execv(sys.argv[2], sys.argv[2:])
+_, st, ru = os.wait4(pid, 0)
+sys.stderr.write("\n%s %d\n" % (sys.argv[1], ru.ru_maxrss))
+sys.exit(os.waitstatus_to_exitcode(st) % 256)
+"#;
+    const TAG: &str = "volbrick-test-peak-kib";
+    let o = std::process::Command::new("python3")
+        .args(["-c", WAIT, TAG, env!("CARGO_BIN_EXE_volbrick")])
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .output()
+        .expect("peak_kib runs volbrick under python3 (part of the machine image)");
+    let mut err = String::from_utf8_lossy(&o.stderr).into_owned();
+    let at = err
+        .rfind(&format!("\n{TAG} "))
+        .unwrap_or_else(|| panic!("python3 did not report the peak: {err}"));
+    let kib = err[at + TAG.len() + 2..].trim().parse().expect("peak KiB");
+    err.truncate(at);
+    (o.status.code().unwrap_or(-1), kib, err)
+}
