@@ -270,7 +270,6 @@ fn film_size_is_limited_by_a_named_limit() {
     assert!(!png.exists());
 }
 
-
 /// A 1 KiB gzip NRRD that claims 11585 × 11585 × 400 f64 (a 1 GiB first slice) fails without
 /// making that slice resident: memory follows the data that arrives (before the fix the
 /// process reached 1.09 GB).

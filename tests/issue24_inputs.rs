@@ -76,7 +76,6 @@ fn convert_code(input: &Path, dir: &Path, extra: &[&str], code: i32) -> String {
     e
 }
 
-
 // ---- D3: metadata fields sized or shaped by the file ------------------------------------------
 
 /// The reproduction: `chunks[0]` (v2) or `chunk_shape[0]` (v3) of 2^63+16. Before, the

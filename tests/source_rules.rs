@@ -269,3 +269,48 @@ fn a_second_copy_is_found_and_comments_are_not_code() {
     assert_eq!(v.len(), 1, "{v:?}");
     assert!(v[0].starts_with("src/render/cull.rs:3:"), "{v:?}");
 }
+
+/// The test files that `cargo test` builds: with `autotests = false` (Cargo.toml), a file in
+/// tests/ is compiled only as a module of tests/main.rs or as a `[[test]]` of its own, so a new
+/// file that is neither would never run.
+fn unbuilt_test_files(main_rs: &str, cargo_toml: &str, files: &[String]) -> Vec<String> {
+    files
+        .iter()
+        .filter(|f| f.as_str() != "main.rs")
+        .filter(|f| {
+            let module = f.trim_end_matches(".rs");
+            !main_rs
+                .lines()
+                .any(|l| l.trim() == format!("mod {module};"))
+                && !cargo_toml
+                    .lines()
+                    .any(|l| l.trim() == format!("path = \"tests/{f}\""))
+        })
+        .cloned()
+        .collect()
+}
+
+#[test]
+fn every_test_file_is_built() {
+    let main_rs = std::fs::read_to_string(root().join("tests/main.rs")).unwrap();
+    let cargo_toml = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    assert!(cargo_toml.contains("autotests = false"));
+    let files: Vec<String> = std::fs::read_dir(root().join("tests"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".rs"))
+        .collect();
+    assert!(files.len() > 40, "{files:?}");
+    let bad = unbuilt_test_files(&main_rs, &cargo_toml, &files);
+    assert!(
+        bad.is_empty(),
+        "tests/{}: neither a `mod` of tests/main.rs nor a [[test]] in Cargo.toml, so never built",
+        bad.join(", tests/")
+    );
+    // and the check itself finds one
+    let with_new = [files.clone(), vec!["new_file.rs".to_string()]].concat();
+    assert_eq!(
+        unbuilt_test_files(&main_rs, &cargo_toml, &with_new),
+        ["new_file.rs"]
+    );
+}
