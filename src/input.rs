@@ -337,7 +337,10 @@ pub fn has_ending(p: &Path, endings: &[&str]) -> bool {
 /// Guesses the format of `path` from [`FORMATS`]: a directory by each reader's directory check,
 /// a file by its first bytes first and by its name second.
 pub fn detect(path: &Path) -> Result<InputFormat, SourceError> {
-    if path.is_dir() || crate::opener::remote::is_folder(path) {
+    if path.is_dir()
+        || crate::opener::remote::is_folder(path)
+        || volbrick_zarr::is_remote_store(path)
+    {
         return FORMATS
             .iter()
             .find(|f| f.sniff_dir.is_some_and(|s| s(path)))

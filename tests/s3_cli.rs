@@ -588,3 +588,110 @@ fn a_regress_case_whose_input_is_an_object_matches_the_golden_rendered_locally()
         "{text}"
     );
 }
+
+/// Puts every file under the local folder `from` below the key prefix `to` (ending in `/`).
+fn put_tree(c: &S3Client, from: &Path, to: &str) {
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        if p.is_dir() {
+            put_tree(c, &p, &format!("{to}{name}/"));
+        } else {
+            put(c, &p, &format!("{to}{name}"));
+        }
+    }
+}
+
+/// `convert` of `local` and of `remote` (the same input in the test bucket) give containers
+/// with the same voxels at levels 0 and 1, and the same `inspect --json` but for provenance.
+fn same_convert(local: &Path, remote: &str, dir: &Path, tag: &str) {
+    let a = dir.join(format!("{tag}-local.vbk"));
+    let b = dir.join(format!("{tag}-remote.vbk"));
+    for (input, out) in [(s(local), &a), (remote, &b)] {
+        ok(&[
+            "convert",
+            input,
+            "-o",
+            s(out),
+            "--quiet",
+            "--brick-size",
+            "16",
+        ]);
+    }
+    for level in ["0", "1"] {
+        assert_eq!(
+            voxels(&a, level, dir),
+            voxels(&b, level, dir),
+            "{tag}: level {level} of the conversion of {remote} differs from the local one"
+        );
+    }
+    let (mut l, mut r) = (inspect_json(s(&a)), inspect_json(s(&b)));
+    for v in [&mut l, &mut r] {
+        for k in ["provenance", "file_bytes"] {
+            v.as_object_mut().unwrap().remove(k);
+        }
+        if let Some(m) = v["source_metadata"].as_object_mut() {
+            m.remove("nifti.data_file");
+        }
+    }
+    assert_eq!(l, r, "{tag}");
+}
+
+#[test]
+#[ignore = "needs the S3 server of tests/s3/run.sh"]
+fn convert_of_tiff_nifti_pair_and_zarr_objects_equals_the_local_convert() {
+    let c = client();
+    let d = tempfile::tempdir().unwrap();
+    let fx = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures");
+    let pre = prefix("more-inputs");
+    // multi-page TIFFs (LZW strips; an ImageJ file) and a folder of slices (a prefix)
+    for name in ["mp_u16_lzw.tif", "ij_u16.tif", "mp_f32_tiled_deflate.tif"] {
+        let local = fx.join("tiff").join(name);
+        let url = put(&c, &local, &format!("{pre}{name}"));
+        same_convert(&local, &url, d.path(), name);
+    }
+    let slices = fx.join("tiff/slices");
+    put_tree(&c, &slices, &format!("{pre}slices/"));
+    same_convert(
+        &slices,
+        &s3_common::url(&format!("{pre}slices/")),
+        d.path(),
+        "tiff slices",
+    );
+    // NIfTI pairs, named by either half
+    for (hdr, img) in [
+        ("nib_pair_i16.hdr", "nib_pair_i16.img"),
+        ("nib_pair_gz.hdr.gz", "nib_pair_gz.img.gz"),
+    ] {
+        for f in [hdr, img] {
+            put(&c, &fx.join("nifti").join(f), &format!("{pre}{f}"));
+        }
+        for f in [hdr, img] {
+            let url = s3_common::url(&format!("{pre}{f}"));
+            same_convert(&fx.join("nifti").join(f), &url, d.path(), f);
+        }
+    }
+    // OME-Zarr stores by zarr-python / ome-zarr-py: NGFF 0.5 sharded (inner chunks read by
+    // range), 0.4 with blosc, a plain v3 gzip array; named with and without a trailing `/`
+    for (store, spelled) in [
+        ("sharded_v05.ome.zarr", "sharded_v05.ome.zarr"),
+        ("blosc_v04.ome.zarr", "blosc_v04.ome.zarr/"),
+        ("v3_gzip.zarr", "v3_gzip.zarr/"),
+    ] {
+        let local = fx.join("zarr/codecs").join(store);
+        put_tree(&c, &local, &format!("{pre}{store}/"));
+        let url = s3_common::url(&format!("{pre}{spelled}"));
+        same_convert(&local, &url, d.path(), store);
+    }
+    // volbrick's own sharded export, converted back from the bucket
+    let (_, vbk) = container(d.path(), 48, 16);
+    let zarr = d.path().join("own.ome.zarr");
+    ok(&["extract", s(&vbk), "-o", s(&zarr), "--ngff", "0.5"]);
+    put_tree(&c, &zarr, &format!("{pre}own.ome.zarr/"));
+    same_convert(
+        &zarr,
+        &s3_common::url(&format!("{pre}own.ome.zarr")),
+        d.path(),
+        "own export",
+    );
+}

@@ -404,7 +404,11 @@ impl Source {
         match self.backing {
             Backing::File(f) => Ok(SourceReader::File(f)),
             Backing::S3 { client, url } => client
-                .reader(url.key())
+                .reader_sized(
+                    url.key(),
+                    self.len.unwrap_or(0),
+                    volbrick_s3::ReaderOptions::default(),
+                )
                 .map(SourceReader::S3)
                 .map_err(|e| remote::remote_error(&url, e)),
         }
@@ -635,7 +639,11 @@ impl Capped {
             Backing::S3 { client, url } => {
                 if self.remote.is_none() {
                     let r = client
-                        .reader(url.key())
+                        .reader_sized(
+                            url.key(),
+                            self.src.len.unwrap_or(0),
+                            volbrick_s3::ReaderOptions::default(),
+                        )
                         .map_err(|e| Error::new(remote::io_kind(&e), e))?;
                     self.remote = Some(r);
                 }
@@ -674,6 +682,67 @@ impl Read for Capped {
         self.left -= got as u64;
         Ok(got)
     }
+}
+
+/// Whether `path` names a folder: a local directory, or an `s3://` URL whose key ends in `/`
+/// (no request is sent).
+pub fn is_dir(path: &Path) -> bool {
+    match remote::s3_url(path) {
+        Ok(Some(u)) => u.is_prefix(),
+        Ok(None) => path.is_dir(),
+        Err(_) => false,
+    }
+}
+
+/// Whether `path` is a regular file (following symlinks), or an existing `s3://` object (one
+/// `HEAD`; any failure reads as "no").
+pub fn is_file(path: &Path) -> bool {
+    match remote::s3_url(path) {
+        Ok(Some(u)) => {
+            !u.is_prefix() && remote::client(&u).is_ok_and(|c| c.exists(u.key()).unwrap_or(false))
+        }
+        Ok(None) => path.is_file(),
+        Err(_) => false,
+    }
+}
+
+/// The files directly inside the folder `dir` (a local directory's regular files, following
+/// symlinks; the objects directly under an `s3://` prefix, listed page by page), sorted by path.
+/// Sub-folders are left out.
+pub fn files_in(dir: &Path) -> Result<Vec<PathBuf>, OpenError> {
+    if let Some(u) = remote::s3_url(dir)? {
+        let folder = if u.is_prefix() {
+            u
+        } else {
+            volbrick_s3::S3Url::new(u.bucket(), &format!("{}/", u.key()))
+                .map_err(|e| remote::remote_error(&u, e))?
+        };
+        let c = remote::client(&folder)?;
+        let (_, objects) = c
+            .list_dir(folder.key())
+            .map_err(|e| remote::remote_error(&folder, e))?;
+        let mut v = Vec::with_capacity(objects.len());
+        for o in objects.iter().filter(|o| !o.key.ends_with('/')) {
+            let url = volbrick_s3::S3Url::new(folder.bucket(), &o.key)
+                .map_err(|e| remote::remote_error(&folder, e))?;
+            v.push(PathBuf::from(url.to_string()));
+        }
+        v.sort();
+        return Ok(v);
+    }
+    let io = |source| OpenError::Io {
+        path: dir.to_path_buf(),
+        source,
+    };
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(io)? {
+        let p = e.map_err(io)?.path();
+        if p.is_file() {
+            v.push(p);
+        }
+    }
+    v.sort();
+    Ok(v)
 }
 
 /// [`open`] for readers that keep the file and name the path in their own errors: the open

@@ -70,6 +70,31 @@ pub fn list_files(url: &S3Url) -> Result<Vec<S3Url>, OpenError> {
         .collect()
 }
 
+/// The keys (relative to the folder `url`, which need not end in `/`) of the first `limit`
+/// objects under its sub-prefix `start` (`""` for all), in key order.
+pub fn first_keys(url: &S3Url, start: &str, limit: usize) -> Result<Vec<String>, OpenError> {
+    let folder = if url.is_prefix() {
+        url.key().to_string()
+    } else {
+        format!("{}/", url.key())
+    };
+    let sub = format!("{folder}{start}");
+    // object_store lists by path segments: list the folder of `sub`, then keep the keys under it
+    let listed = match sub.rfind('/') {
+        Some(i) => &sub[..=i],
+        None => "",
+    };
+    let c = client(url)?;
+    let entries = c
+        .list_first(listed, limit)
+        .map_err(|e| remote_error(url, e))?;
+    Ok(entries
+        .into_iter()
+        .filter(|e| e.key.starts_with(&sub))
+        .filter_map(|e| e.key.strip_prefix(&folder).map(str::to_string))
+        .collect())
+}
+
 /// Whether `path` spells an `s3://` folder (a key ending in `/`, or a bucket's root).
 pub fn is_folder(path: &Path) -> bool {
     matches!(s3_url(path), Ok(Some(u)) if u.is_prefix())

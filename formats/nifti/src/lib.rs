@@ -214,7 +214,7 @@ fn split_pair(path: &Path) -> (PathBuf, Option<PathBuf>) {
                     h.to_string()
                 };
                 let cand = path.with_file_name(format!("{stem}{h}"));
-                if cand.exists() {
+                if volbrick_opener::is_file(&cand) {
                     return (cand, Some(path.to_path_buf()));
                 }
             }
@@ -244,7 +244,7 @@ fn find_img(hdr: &Path) -> Result<PathBuf, SourceError> {
     };
     for ext in [".img", ".img.gz", ".IMG", ".IMG.GZ"] {
         let cand = hdr.with_file_name(format!("{stem}{ext}"));
-        if cand.exists() {
+        if volbrick_opener::is_file(&cand) {
             return Ok(cand);
         }
     }

@@ -21,7 +21,6 @@
 #![deny(missing_docs)]
 
 use std::cmp::Ordering;
-use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -97,13 +96,15 @@ fn trim_zeros(d: &[u8]) -> &[u8] {
 }
 
 /// The `.tif`/`.tiff` files directly inside `dir` (not hidden, not folders), in natural order.
+/// `dir` may be an `s3://` prefix (its objects, listed page by page).
 pub fn list_slices(dir: &Path) -> Result<Vec<PathBuf>, SourceError> {
     let mut files = Vec::new();
-    for entry in std::fs::read_dir(dir).map_err(|e| SourceError::io(dir, e))? {
-        let entry = entry.map_err(|e| SourceError::io(dir, e))?;
-        let p = entry.path();
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if name.starts_with('.') || !has_tiff_extension(&p) || !p.is_file() {
+    for p in volbrick_opener::files_in(dir).map_err(|e| SourceError::io(dir, e.into_io()))? {
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if name.starts_with('.') || !has_tiff_extension(&p) {
             continue;
         }
         files.push((name, p));
@@ -121,7 +122,7 @@ pub fn list_slices(dir: &Path) -> Result<Vec<PathBuf>, SourceError> {
 /// Opens `path`: a folder is read as a stack of 2D slices ([`list_slices`]), a file as a
 /// multi-page TIFF. Every page's tags are checked before anything sized by them is allocated.
 pub fn open(path: &Path, opts: &TiffOptions) -> Result<TiffSource, SourceError> {
-    if path.is_dir() {
+    if volbrick_opener::is_dir(path) {
         let files = list_slices(path)?;
         open_slices(&files, opts)
     } else {
@@ -148,7 +149,7 @@ impl PageInfo {
     }
 }
 
-type Dec = Decoder<BufReader<File>>;
+type Dec = Decoder<BufReader<volbrick_opener::SourceReader>>;
 
 fn limits() -> Limits {
     let mut l = Limits::default();
@@ -171,15 +172,18 @@ fn decoder(path: &Path) -> Result<Dec, SourceError> {
 }
 
 fn decoder_inner(path: &Path) -> Result<Dec, SourceError> {
-    let f = volbrick_opener::open_file(path, volbrick_opener::Kind::Scan)
-        .map_err(|e| SourceError::io(path, e))?;
-    let len = f.metadata().map_err(|e| SourceError::io(path, e))?.len();
-    if len == 0 {
+    // a local file, or an `s3://` object read by ranges (cached 16 MiB ranges, read ahead)
+    let src = volbrick_opener::open(path, volbrick_opener::Kind::Scan)
+        .map_err(|e| SourceError::io(path, e.into_io()))?;
+    if src.len().unwrap_or(0) == 0 {
         return Err(SourceError::malformed(
             path,
             "file is empty (0 bytes); not a TIFF",
         ));
     }
+    let f = src
+        .into_reader()
+        .map_err(|e| SourceError::io(path, e.into_io()))?;
     let d = Decoder::new(BufReader::new(f))
         .map_err(|e| tiff_err(path, "the header or first page", e))?;
     Ok(d.with_limits(limits()))
@@ -608,9 +612,12 @@ fn verify_deflate(
             dec.get_tag_u64_vec(Tag::StripByteCounts).map_err(err)?,
         ),
     };
-    let mut file = volbrick_opener::open_file(path, volbrick_opener::Kind::Scan)
-        .map_err(|e| SourceError::io(path, e))?;
-    let len = file.metadata().map_err(|e| SourceError::io(path, e))?.len();
+    let src = volbrick_opener::open(path, volbrick_opener::Kind::Scan)
+        .map_err(|e| SourceError::io(path, e.into_io()))?;
+    let len = src.len().unwrap_or(0);
+    let mut file = src
+        .into_reader()
+        .map_err(|e| SourceError::io(path, e.into_io()))?;
     for (i, (&off, &count)) in offsets.iter().zip(&counts).enumerate() {
         let bad = |m: String| {
             SourceError::malformed(

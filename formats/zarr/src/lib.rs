@@ -38,20 +38,29 @@ use codec::{is_permutation, BytesCodec, Pipeline, Sharding, BYTES_CODECS, MAX_SH
 
 /// Whether `path` looks like a Zarr store volbrick reads: a directory whose name ends `.zarr`,
 /// or one holding `.zattrs`/`zarr.json` with `multiscales`, or a `.zarray`.
+/// An `s3://` prefix is a folder when its key ends in `/` or `.zarr`.
 pub fn looks_like_zarr(path: &Path) -> bool {
-    if !path.is_dir() {
+    if !(volbrick_opener::is_dir(path) || is_remote_store(path)) {
         return false;
     }
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    if name.ends_with(".zarr") || path.join(".zarray").is_file() {
+    if name.ends_with(".zarr") || volbrick_opener::is_file(&path.join(".zarray")) {
         return true;
     }
     [".zattrs", "zarr.json"].iter().any(|f| {
         volbrick_opener::read_string(&path.join(f), volbrick_opener::Kind::ZarrMeta)
             .is_ok_and(|s| s.contains("multiscales"))
+    })
+}
+
+/// Whether `path` is an `s3://` URL naming a store by its name (`….zarr`, no trailing `/`).
+pub fn is_remote_store(path: &Path) -> bool {
+    path.to_str().is_some_and(|s| {
+        volbrick_opener::backend::s3_url(path).is_ok_and(|u| u.is_some())
+            && s.to_ascii_lowercase().ends_with(".zarr")
     })
 }
 
@@ -304,6 +313,20 @@ impl KeyEncoding {
     /// (stops at the first one found).
     fn any_chunk(&self, dir: &Path, n: usize) -> bool {
         let index = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+        if let Ok(Some(url)) = volbrick_opener::backend::s3_url(dir) {
+            // an object store: the first keys under the array's prefix (in key order, so the
+            // few metadata objects cannot hide every chunk)
+            let start = if self.prefix {
+                format!("c{}", self.sep)
+            } else {
+                String::new()
+            };
+            let keys = volbrick_opener::remote::first_keys(&url, &start, 1000).unwrap_or_default();
+            return keys.iter().any(|rel| {
+                rel.strip_prefix(&start)
+                    .is_some_and(|r| r.split(self.sep).count() == n && r.split(self.sep).all(index))
+            });
+        }
         let entries = |d: &Path| {
             std::fs::read_dir(d)
                 .into_iter()
@@ -783,9 +806,9 @@ const V3_KEYS: &[&str] = &[
 ];
 
 fn array_facts(dir: &Path) -> Result<ArrayFacts, SourceError> {
-    let (file, v3) = if dir.join(".zarray").is_file() {
+    let (file, v3) = if volbrick_opener::is_file(&dir.join(".zarray")) {
         (dir.join(".zarray"), false)
-    } else if dir.join("zarr.json").is_file() {
+    } else if volbrick_opener::is_file(&dir.join("zarr.json")) {
         (dir.join("zarr.json"), true)
     } else {
         return Err(SourceError::malformed(
@@ -954,7 +977,8 @@ pub struct ZarrSource {
     /// One decoded chunk.
     chunk_buf: Vec<u8>,
     /// The indexes of the shards of the current chunk row (sharded arrays; `None`: no shard).
-    shards: std::collections::HashMap<Vec<u64>, Option<ShardIndex>>,
+    /// Each kept open, so that an inner chunk costs one ranged read (no `HEAD` per chunk).
+    shards: std::collections::HashMap<Vec<u64>, Option<(ShardIndex, volbrick_opener::Source)>>,
     chunk: [u64; 3],
     version: &'static str,
 }
@@ -966,12 +990,13 @@ pub fn open(path: &Path) -> Result<ZarrSource, SourceError> {
 
 /// Opens `path` (an OME-Zarr group, or a plain 3D Zarr array directory).
 pub fn open_with(path: &Path, opts: &ZarrOptions) -> Result<ZarrSource, SourceError> {
-    let (ms, array_dir) = if path.join(".zattrs").is_file() && !path.join(".zarray").is_file() {
+    let is_file = |f: &str| volbrick_opener::is_file(&path.join(f));
+    let (ms, array_dir) = if is_file(".zattrs") && !is_file(".zarray") {
         let f = path.join(".zattrs");
         let ms = multiscale(&f, &read_json(&f)?, "OME-NGFF 0.4 (Zarr v2)")?;
         let d = path.join(&ms.path);
         (Some(ms), d)
-    } else if path.join("zarr.json").is_file() {
+    } else if is_file("zarr.json") {
         let f = path.join("zarr.json");
         let g = read_json(&f)?;
         match g.get("node_type").and_then(Value::as_str) {
@@ -1101,8 +1126,12 @@ pub fn open_with(path: &Path, opts: &ZarrOptions) -> Result<ZarrSource, SourceEr
     })
 }
 
-/// Reads the index of the shard at `path` by range (`None` when the shard does not exist).
-fn shard_index(path: &Path, sh: &Sharding) -> Result<Option<ShardIndex>, SourceError> {
+/// Reads the index of the shard at `path` by range (`None` when the shard does not exist); the
+/// shard stays open for its inner chunks.
+fn shard_index(
+    path: &Path,
+    sh: &Sharding,
+) -> Result<Option<(ShardIndex, volbrick_opener::Source)>, SourceError> {
     let file = match volbrick_opener::open(path, volbrick_opener::Kind::ZarrChunk) {
         Ok(s) => s,
         Err(e) if e.is_not_found() => return Ok(None),
@@ -1124,7 +1153,7 @@ fn shard_index(path: &Path, sh: &Sharding) -> Result<Option<ShardIndex>, SourceE
     file.read_at(at, &mut raw)
         .map_err(|e| SourceError::io(path, e.into_io()))?;
     sh.decode_index(raw, len)
-        .map(Some)
+        .map(|i| Some((i, file)))
         .map_err(|e| SourceError::malformed(path, e))
 }
 
@@ -1140,7 +1169,22 @@ impl ZarrSource {
     /// a shard (after that shard's index, read once per chunk row).
     fn read_chunk(&mut self, idx: &[u64]) -> Result<bool, SourceError> {
         let f = &self.facts;
-        let (path, file, offset, len) = match &f.sharding {
+        let want = f.chunk_bytes;
+        let cap = f.pipeline.encoded_bound(want);
+        // refuses a stored chunk larger than the codecs allow, before reading it
+        let check = |path: &Path, what: &str, len: u64| {
+            if len > cap {
+                return Err(SourceError::malformed(
+                    path,
+                    format!(
+                        "{what} is {len} bytes; with the codecs {} a chunk of {want} bytes takes at most {cap}",
+                        f.pipeline.describe()
+                    ),
+                ));
+            }
+            Ok(vec![0u8; len as usize])
+        };
+        let (path, what, enc) = match &f.sharding {
             None => {
                 let path = f.dir.join(f.keys.key(idx));
                 let file = match volbrick_opener::open(&path, volbrick_opener::Kind::ZarrChunk) {
@@ -1148,8 +1192,11 @@ impl ZarrSource {
                     Err(e) if e.is_not_found() => return Ok(false),
                     Err(e) => return Err(SourceError::io(&path, e.into_io())),
                 };
-                let len = file.len().unwrap_or(0);
-                (path, file, 0, len)
+                let what = format!("chunk {idx:?}");
+                let mut enc = check(&path, &what, file.len().unwrap_or(0))?;
+                file.read_at(0, &mut enc)
+                    .map_err(|e| SourceError::io(&path, e.into_io()))?;
+                (path, what, enc)
             }
             Some(sh) => {
                 let shard: Vec<u64> = idx.iter().zip(&sh.ratio).map(|(i, r)| i / r).collect();
@@ -1167,36 +1214,19 @@ impl ZarrSource {
                     }
                     self.shards.insert(shard.clone(), index);
                 }
-                let Some(index) = &self.shards[&shard] else {
+                let Some((index, file)) = &self.shards[&shard] else {
                     return Ok(false);
                 };
                 let Some((offset, len)) = index[local as usize] else {
                     return Ok(false);
                 };
-                let file = volbrick_opener::open(&path, volbrick_opener::Kind::ZarrChunk)
+                let what = format!("inner chunk {idx:?} ({len} bytes at offset {offset})");
+                let mut enc = check(&path, &what, len)?;
+                file.read_at(offset, &mut enc)
                     .map_err(|e| SourceError::io(&path, e.into_io()))?;
-                (path, file, offset, len)
+                (path, what, enc)
             }
         };
-        let want = f.chunk_bytes;
-        let cap = f.pipeline.encoded_bound(want);
-        let what = if f.sharding.is_some() {
-            format!("inner chunk {idx:?} ({len} bytes at offset {offset})")
-        } else {
-            format!("chunk {idx:?}")
-        };
-        if len > cap {
-            return Err(SourceError::malformed(
-                &path,
-                format!(
-                    "{what} is {len} bytes; with the codecs {} a chunk of {want} bytes takes at most {cap}",
-                    f.pipeline.describe()
-                ),
-            ));
-        }
-        let mut enc = vec![0u8; len as usize];
-        file.read_at(offset, &mut enc)
-            .map_err(|e| SourceError::io(&path, e.into_io()))?;
         let vb = f.voxel_type.size();
         f.pipeline
             .decode(enc, &mut self.chunk_buf, want, &f.chunks, vb)

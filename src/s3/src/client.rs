@@ -417,6 +417,32 @@ impl S3Client {
         Ok(out)
     }
 
+    /// The first `limit` objects (in key order) under the folder `prefix`, at any depth: only
+    /// the pages needed are fetched.
+    pub fn list_first(&self, prefix: &str, limit: usize) -> Result<Vec<ListEntry>, S3Error> {
+        let url = self.url(prefix);
+        let inner = &self.inner;
+        let path = if prefix.is_empty() {
+            None
+        } else {
+            Some(inner.path(prefix)?)
+        };
+        block_on(&url, async {
+            let mut s = inner.store.list(path.as_ref());
+            let mut out = Vec::new();
+            inner.count(1, 0, 0);
+            while out.len() < limit {
+                let Some(meta) = s.next().await else { break };
+                let meta = meta.map_err(|e| S3Error::from_store(&url, "list", e))?;
+                out.push(ListEntry {
+                    key: meta.location.to_string(),
+                    size: meta.size,
+                });
+            }
+            Ok(out)
+        })
+    }
+
     /// The sub-folders (as keys ending in `/`) and objects directly under the folder `prefix`.
     pub fn list_dir(&self, prefix: &str) -> Result<(Vec<String>, Vec<ListEntry>), S3Error> {
         let url = self.url(prefix);

@@ -15,9 +15,12 @@ use crate::{S3Client, S3Error, IO_SIZE};
 pub struct ReaderOptions {
     /// Bytes per request (default [`IO_SIZE`]).
     pub chunk: u64,
-    /// Requests kept in flight ahead of the reading position (default 2). Memory stays within
-    /// `(1 + read_ahead) * chunk`, whatever the object's size.
+    /// Requests kept in flight ahead of the reading position (default 2).
     pub read_ahead: usize,
+    /// Ranges read before that are kept for a reader that seeks back (default 2: a TIFF's
+    /// page directories at the end of the file while its pages are read from the start).
+    /// Memory stays within `(1 + read_ahead + keep) * chunk`, whatever the object's size.
+    pub keep: usize,
 }
 
 impl Default for ReaderOptions {
@@ -25,6 +28,7 @@ impl Default for ReaderOptions {
         ReaderOptions {
             chunk: IO_SIZE,
             read_ahead: 2,
+            keep: 2,
         }
     }
 }
@@ -39,6 +43,8 @@ pub struct S3Reader {
     pos: u64,
     opts: ReaderOptions,
     current: Option<(u64, Bytes)>,
+    /// Ranges read before `current`, most recent first (at most `opts.keep`).
+    kept: VecDeque<(u64, Bytes)>,
     ahead: VecDeque<(u64, Fetch)>,
 }
 
@@ -60,6 +66,36 @@ impl S3Client {
 
     /// A sequential reader of the object at `key`.
     pub fn reader_with(&self, key: &str, opts: ReaderOptions) -> Result<S3Reader, S3Error> {
+        self.check_chunk(key, &opts)?;
+        let info = self.head(key)?;
+        self.reader_sized(key, info.size, opts)
+    }
+
+    /// A sequential reader of the object at `key` whose size is known (a `HEAD` already sent).
+    pub fn reader_sized(
+        &self,
+        key: &str,
+        size: u64,
+        opts: ReaderOptions,
+    ) -> Result<S3Reader, S3Error> {
+        self.check_chunk(key, &opts)?;
+        Ok(S3Reader {
+            inner: Arc::clone(&self.inner),
+            key: key.to_string(),
+            size,
+            pos: 0,
+            opts: ReaderOptions {
+                chunk: opts.chunk,
+                read_ahead: opts.read_ahead.min(16),
+                keep: opts.keep.min(16),
+            },
+            current: None,
+            kept: VecDeque::new(),
+            ahead: VecDeque::new(),
+        })
+    }
+
+    fn check_chunk(&self, key: &str, opts: &ReaderOptions) -> Result<(), S3Error> {
         if opts.chunk == 0 || opts.chunk > IO_SIZE * 4 {
             return Err(S3Error::Invalid {
                 url: self.url(key),
@@ -70,19 +106,7 @@ impl S3Client {
                 ),
             });
         }
-        let info = self.head(key)?;
-        Ok(S3Reader {
-            inner: Arc::clone(&self.inner),
-            key: key.to_string(),
-            size: info.size,
-            pos: 0,
-            opts: ReaderOptions {
-                chunk: opts.chunk,
-                read_ahead: opts.read_ahead.min(16),
-            },
-            current: None,
-            ahead: VecDeque::new(),
-        })
+        Ok(())
     }
 }
 
@@ -122,7 +146,16 @@ impl S3Reader {
         if self.current.as_ref().is_some_and(|(i, _)| *i == idx) {
             return Ok(());
         }
-        self.current = None;
+        if let Some(prev) = self.current.take() {
+            self.kept.push_front(prev);
+        }
+        if let Some(k) = self.kept.iter().position(|(i, _)| *i == idx) {
+            // a range read before: no request, and the read-ahead stays as it is
+            self.current = self.kept.remove(k);
+            self.kept.truncate(self.opts.keep);
+            return Ok(());
+        }
+        self.kept.truncate(self.opts.keep);
         let url = self.inner.url(&self.key);
         let handle = match self.ahead.front() {
             Some((i, _)) if *i == idx => self.ahead.pop_front().map(|(_, h)| h),

@@ -244,12 +244,33 @@ fn multipart_upload_of_40_mib_then_sequential_and_ranged_reads() {
             ReaderOptions {
                 chunk: 3 * MIB as u64 + 1,
                 read_ahead: 3,
+                keep: 0,
             },
         )
         .unwrap();
     let mut back = Vec::new();
     r.read_to_end(&mut back).unwrap();
     assert!(back == data);
+    // ranges read before are kept: seeking back and forth between them sends no request
+    let mut r = c
+        .reader_with(
+            &key,
+            ReaderOptions {
+                chunk: MIB as u64,
+                read_ahead: 0,
+                keep: 2,
+            },
+        )
+        .unwrap();
+    let before = c.stats().requests;
+    let end = data.len() as u64;
+    let mut one = [0u8; 1];
+    for at in [0, end - 1, 5, end - 2, 7] {
+        r.seek(SeekFrom::Start(at)).unwrap();
+        r.read_exact(&mut one).unwrap();
+        assert_eq!(one[0], data[at as usize], "at {at}");
+    }
+    assert_eq!(c.stats().requests - before, 2);
 
     // bricks spread over the object: coalesced into at most 16 MiB requests
     let ranges: Vec<_> = (0..160u64)
