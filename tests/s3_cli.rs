@@ -603,7 +603,8 @@ fn put_tree(c: &S3Client, from: &Path, to: &str) {
 }
 
 /// `convert` of `local` and of `remote` (the same input in the test bucket) give containers
-/// with the same voxels at levels 0 and 1, and the same `inspect --json` but for provenance.
+/// with the same voxels at level 0, and the same `inspect --json` (levels and their checksums)
+/// but for provenance.
 fn same_convert(local: &Path, remote: &str, dir: &Path, tag: &str) {
     let a = dir.join(format!("{tag}-local.vbk"));
     let b = dir.join(format!("{tag}-remote.vbk"));
@@ -618,7 +619,7 @@ fn same_convert(local: &Path, remote: &str, dir: &Path, tag: &str) {
             "16",
         ]);
     }
-    for level in ["0", "1"] {
+    for level in ["0"] {
         assert_eq!(
             voxels(&a, level, dir),
             voxels(&b, level, dir),

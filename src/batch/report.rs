@@ -105,7 +105,7 @@ impl ReportLine {
 }
 
 /// An append-only report file, or, on object storage (which cannot append), an object
-/// rewritten whole after each line.
+/// rewritten whole from time to time ([`rewrite_due`]) and at the end ([`ReportWriter::finish`]).
 pub struct ReportWriter {
     path: PathBuf,
     file: Mutex<Appended>,
@@ -113,16 +113,39 @@ pub struct ReportWriter {
 
 enum Appended {
     File(std::fs::File),
-    /// The object's lines so far (an earlier run's first), each append PUT whole.
-    Object(Vec<u8>),
+    /// The object's lines so far (an earlier run's first), PUT whole when [`rewrite_due`].
+    Object(ObjectReport),
+}
+
+struct ObjectReport {
+    lines: Vec<u8>,
+    /// Bytes in `lines` when it was last PUT.
+    put_bytes: usize,
+    /// When it was last PUT (or read back).
+    put_at: std::time::Instant,
 }
 
 /// The largest report object read back to be appended to.
 const MAX_REMOTE_REPORT: u64 = 1 << 30;
 
+/// The longest an `s3://` report goes without a rewrite while lines arrive.
+pub const REPORT_REWRITE_SECONDS: u64 = 5;
+
+/// Whether an `s3://` report of `total` bytes, `pending` of them not yet PUT, `since` seconds
+/// after its last PUT, is rewritten now: once the pending lines are an eighth of the report
+/// (so the bytes PUT over a whole batch stay within about 9 times the final report, not its
+/// square), or after [`REPORT_REWRITE_SECONDS`]. A kill loses at most those pending lines;
+/// the next run redoes their items (or finds their outputs complete).
+pub fn rewrite_due(pending: usize, total: usize, since: std::time::Duration) -> bool {
+    pending > 0
+        && (pending.saturating_mul(8) >= total
+            || since >= std::time::Duration::from_secs(REPORT_REWRITE_SECONDS))
+}
+
 impl ReportWriter {
     /// Opens (creates) `path` for appending; a last line cut by a kill is ended first. An
-    /// `s3://` report is read back and rewritten whole (through the publisher) after each line.
+    /// `s3://` report is read back, then rewritten whole (through the publisher, so each
+    /// version is complete) when [`rewrite_due`] and by [`ReportWriter::finish`].
     pub fn open(path: &Path) -> std::io::Result<ReportWriter> {
         if crate::tempfiles::is_remote(path) {
             let mut lines = crate::tempfiles::object::read_existing(path, MAX_REMOTE_REPORT)
@@ -131,9 +154,14 @@ impl ReportWriter {
             if lines.last().is_some_and(|&b| b != b'\n') {
                 lines.push(b'\n');
             }
+            let put_bytes = lines.len();
             return Ok(ReportWriter {
                 path: path.to_path_buf(),
-                file: Mutex::new(Appended::Object(lines)),
+                file: Mutex::new(Appended::Object(ObjectReport {
+                    lines,
+                    put_bytes,
+                    put_at: std::time::Instant::now(),
+                })),
             });
         }
         let mut file = crate::tempfiles::open_append(path)?;
@@ -157,7 +185,8 @@ impl ReportWriter {
         &self.path
     }
 
-    /// Appends one line and makes it durable (fdatasync).
+    /// Appends one line and makes it durable: fdatasync for a file; for an object, a rewrite
+    /// when [`rewrite_due`] (else at the next one, or at [`ReportWriter::finish`]).
     pub fn append(&self, line: &ReportLine) -> std::io::Result<()> {
         let mut s = serde_json::to_string(line).map_err(std::io::Error::other)?;
         s.push('\n');
@@ -170,11 +199,38 @@ impl ReportWriter {
                 f.write_all(s.as_bytes())?;
                 f.sync_data()
             }
-            Appended::Object(lines) => {
-                lines.extend_from_slice(s.as_bytes());
-                crate::tempfiles::write_new(&self.path, lines, true).map_err(std::io::Error::other)
+            Appended::Object(o) => {
+                o.lines.extend_from_slice(s.as_bytes());
+                let pending = o.lines.len() - o.put_bytes;
+                if rewrite_due(pending, o.lines.len(), o.put_at.elapsed()) {
+                    o.put(&self.path)?;
+                }
+                Ok(())
             }
         }
+    }
+
+    /// Writes what is pending (an `s3://` report's last lines); a file's lines are already
+    /// durable. Every run ends with it, so the final object holds every line.
+    pub fn finish(&self) -> std::io::Result<()> {
+        let mut f = self
+            .file
+            .lock()
+            .map_err(|_| std::io::Error::other("report lock poisoned"))?;
+        match &mut *f {
+            Appended::File(_) => Ok(()),
+            Appended::Object(o) if o.lines.len() > o.put_bytes => o.put(&self.path),
+            Appended::Object(_) => Ok(()),
+        }
+    }
+}
+
+impl ObjectReport {
+    fn put(&mut self, path: &Path) -> std::io::Result<()> {
+        crate::tempfiles::write_new(path, &self.lines, true).map_err(std::io::Error::other)?;
+        self.put_bytes = self.lines.len();
+        self.put_at = std::time::Instant::now();
+        Ok(())
     }
 }
 
@@ -242,18 +298,31 @@ fn item_key(l: &ReportLine) -> String {
     }
 }
 
-/// Reads `batch-plan.jsonl` and every `batch-report*.jsonl` in `out_dir`.
+/// Reads `batch-plan.jsonl` and every `batch-report*.jsonl` in `out_dir` (a folder, or an
+/// `s3://` prefix, listed page by page); or, when `out_dir` names one report file (`.jsonl`,
+/// local or an object), that report and the plan beside it.
 pub fn merge(out_dir: &Path) -> std::io::Result<Merged> {
     let mut m = Merged::default();
-    let mut names: Vec<PathBuf> = std::fs::read_dir(out_dir)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .map(|n| n.to_string_lossy())
-                .is_some_and(|n| n.starts_with("batch-report") && n.ends_with(".jsonl"))
-        })
-        .collect();
-    names.sort();
+    let one_report = out_dir.to_string_lossy().ends_with(".jsonl")
+        && !crate::opener::is_dir(out_dir)
+        && (crate::tempfiles::is_remote(out_dir) || out_dir.is_file());
+    let (names, out_dir) = if one_report {
+        let dir = out_dir.parent().unwrap_or(Path::new(".")).to_path_buf();
+        (vec![out_dir.to_path_buf()], dir)
+    } else {
+        let mut names: Vec<PathBuf> = crate::opener::files_in(out_dir)
+            .map_err(crate::opener::OpenError::into_io)?
+            .into_iter()
+            .filter(|p| {
+                p.file_name()
+                    .map(|n| n.to_string_lossy())
+                    .is_some_and(|n| n.starts_with("batch-report") && n.ends_with(".jsonl"))
+            })
+            .collect();
+        names.sort();
+        (names, out_dir.to_path_buf())
+    };
+    let out_dir = out_dir.as_path();
     let mut last: BTreeMap<String, ReportLine> = BTreeMap::new();
     let mut done: BTreeMap<String, u64> = BTreeMap::new();
     for p in &names {
@@ -325,4 +394,41 @@ pub fn merge(out_dir: &Path) -> std::io::Result<Merged> {
     // always present, 0 included (docs/cli-contract.md lists it)
     m.counts.insert("missing".into(), m.missing.len() as u64);
     Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    #[test]
+    fn an_object_report_is_rewritten_a_bounded_number_of_times() {
+        // n lines of 400 bytes arriving quickly: the rewrites and the bytes they PUT
+        let (line, n) = (400usize, 10_000usize);
+        let (mut total, mut put_bytes, mut puts, mut written) = (0usize, 0usize, 0u64, 0usize);
+        for _ in 0..n {
+            total += line;
+            if rewrite_due(total - put_bytes, total, Duration::ZERO) {
+                puts += 1;
+                written += total;
+                put_bytes = total;
+            }
+        }
+        // the end (`finish`) writes the rest
+        if total > put_bytes {
+            puts += 1;
+            written += total;
+        }
+        // geometric growth: about log(n) / log(9/8) rewrites, at most ~9x the final bytes
+        assert!(puts <= 80, "{puts} rewrites");
+        assert!(written <= 9 * total, "{written} bytes for {total}");
+        // rewritten whole per line, it would have been n rewrites and n²/2 lines
+        assert!(written * 500 < line * n * (n + 1) / 2);
+        // slow items: at most every REPORT_REWRITE_SECONDS, and never with nothing pending
+        let late = Duration::from_secs(REPORT_REWRITE_SECONDS);
+        assert!(!rewrite_due(1, 1000, late - Duration::from_millis(1)));
+        assert!(rewrite_due(1, 1000, late));
+        assert!(!rewrite_due(0, 1000, late));
+        assert!(rewrite_due(1, 1, Duration::ZERO));
+    }
 }

@@ -629,6 +629,8 @@ pub fn run(
         }
     });
     if let Some(e) = io_error.into_inner().ok().flatten() {
+        // what is pending still goes up (the error is the one to report)
+        let _ = report.finish();
         return Err(e);
     }
     // Items `--fail-fast` left: each gets a `not-started` line naming the failure, so the
@@ -647,6 +649,7 @@ pub fn run(
         line.finished = now();
         record(Some(item), line)?;
     }
+    report.finish()?;
     let mut outcome = out.into_inner().unwrap_or_default();
     outcome.not_started = left.len();
     Ok(outcome)
