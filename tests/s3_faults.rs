@@ -514,7 +514,6 @@ fn indexed_job_shards_batch_from_s3_to_s3_as_a_local_batch() {
         }
     }
     // each shard's report (batch-report.K-of-2.jsonl) says its items are done; together all 4
-    // (`batch-report` itself reads a local OUT_DIR only)
     let mut done = Vec::new();
     for k in 0..2 {
         let text = object(&format!("{p}out/batch-report.{k}-of-2.jsonl"));
@@ -527,4 +526,21 @@ fn indexed_job_shards_batch_from_s3_to_s3_as_a_local_batch() {
     }
     done.sort();
     assert_eq!(done, ["d0/v0.vbk", "d0/v2.vbk", "d1/v1.vbk", "d1/v3.vbk"]);
+    // `batch-report` of the prefix merges both reports and the plan; of one report object, it
+    // reads that report (and finds the other shard's items missing)
+    let all: serde_json::Value = serde_json::from_str(&ok(
+        &["batch-report", &url(&format!("{p}out/")), "--json"],
+        &[],
+    ))
+    .unwrap();
+    assert_eq!(all["ok"], true, "{all}");
+    assert_eq!(all["counts"]["done"], 4, "{all}");
+    assert_eq!(all["counts"]["missing"], 0, "{all}");
+    assert_eq!(all["reports"].as_array().unwrap().len(), 2, "{all}");
+    let one_url = url(&format!("{p}out/batch-report.0-of-2.jsonl"));
+    let (o, _) = run(&["batch-report", &one_url, "--json"], &[]);
+    assert_eq!(o.status.code(), Some(1), "items of shard 1 are missing");
+    let one: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(one["counts"]["done"], 2, "{one}");
+    assert_eq!(one["counts"]["missing"], 2, "{one}");
 }
