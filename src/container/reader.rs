@@ -440,7 +440,10 @@ impl ContainerReader {
                     (i / (g[0] as usize * g[1] as usize)) as u32,
                 ]
             };
-            // over object storage, bricks are fetched in batches of about 64 MiB stored
+            // over object storage, bricks are fetched in batches of about 64 MiB stored, the
+            // next batch in flight while the bricks of this one are checked (two batches in
+            // memory at most)
+            let mut batches = Vec::new();
             let mut start = 0;
             while start < n {
                 let mut end = n;
@@ -451,27 +454,53 @@ impl ContainerReader {
                         bytes += self.brick(l, grid_of(end)).map_or(0, |e| e.stored_len);
                         end += 1;
                     }
-                    let grids: Vec<[u32; 3]> = (start..end).map(grid_of).collect();
-                    if let Err(e) = self.prefetch(l, &grids) {
-                        rep.problems.push(e.to_string());
-                        return rep;
-                    }
                 }
-                let bad: Vec<(usize, [u32; 3], String)> = (start..end)
-                    .into_par_iter()
-                    .filter_map(|i| {
-                        let grid = grid_of(i);
-                        match self.read_brick(l, grid) {
-                            Ok(_) => None,
-                            Err(ContainerError::BadBrick { message, .. }) => {
-                                Some((l, grid, message))
-                            }
-                            Err(e) => Some((l, grid, e.to_string())),
-                        }
-                    })
-                    .collect();
-                rep.bad_bricks.extend(bad);
+                batches.push(start..end);
                 start = end;
+            }
+            let fetch = |b: &std::ops::Range<usize>| {
+                let grids: Vec<[u32; 3]> = b.clone().map(grid_of).collect();
+                self.prefetch(l, &grids)
+            };
+            let stopped = std::thread::scope(|scope| {
+                let mut next = None;
+                if self.is_remote() {
+                    next = batches.first().map(|b| scope.spawn(move || fetch(b)));
+                }
+                for (k, b) in batches.iter().enumerate() {
+                    if let Some(h) = next.take() {
+                        let r = h.join().unwrap_or_else(|_| {
+                            Err(ContainerError::Io {
+                                path: self.path.clone(),
+                                source: std::io::Error::other("the brick fetch panicked"),
+                            })
+                        });
+                        if let Err(e) = r {
+                            rep.problems.push(e.to_string());
+                            return true;
+                        }
+                        next = batches.get(k + 1).map(|b| scope.spawn(move || fetch(b)));
+                    }
+                    let bad: Vec<(usize, [u32; 3], String)> = b
+                        .clone()
+                        .into_par_iter()
+                        .filter_map(|i| {
+                            let grid = grid_of(i);
+                            match self.read_brick(l, grid) {
+                                Ok(_) => None,
+                                Err(ContainerError::BadBrick { message, .. }) => {
+                                    Some((l, grid, message))
+                                }
+                                Err(e) => Some((l, grid, e.to_string())),
+                            }
+                        })
+                        .collect();
+                    rep.bad_bricks.extend(bad);
+                }
+                false
+            });
+            if stopped {
+                return rep;
             }
             rep.bricks_checked += n as u64;
         }

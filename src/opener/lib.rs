@@ -414,6 +414,30 @@ impl Source {
         }
     }
 
+    /// Another sequential reader (`Read + Seek`, from the start) of the same input, leaving this
+    /// one as it is: a second handle of the file, or an object's 16 MiB ranges fetched ahead of
+    /// the position (no further `HEAD`).
+    pub fn stream(&self) -> Result<SourceReader, OpenError> {
+        match &self.backing {
+            Backing::File(f) => {
+                f.try_clone()
+                    .map(SourceReader::File)
+                    .map_err(|source| OpenError::Io {
+                        path: self.path.clone(),
+                        source,
+                    })
+            }
+            Backing::S3 { client, url } => client
+                .reader_sized(
+                    url.key(),
+                    self.len.unwrap_or(0),
+                    volbrick_s3::ReaderOptions::default(),
+                )
+                .map(SourceReader::S3)
+                .map_err(|e| remote::remote_error(url, e)),
+        }
+    }
+
     /// The bytes of each of `ranges`, in the order asked (all of each, or an error). From
     /// object storage, neighbouring ranges are coalesced into requests of up to 16 MiB, run
     /// concurrently up to a bound.

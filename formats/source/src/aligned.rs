@@ -52,7 +52,10 @@ pub fn record_read(bytes: u64, aligned: bool) {
 /// Reads arbitrary byte ranges of a file while only ever asking the OS for aligned 16 MiB chunks.
 ///
 /// One chunk is cached, so sequential reads of small pieces cost one request per 16 MiB; a read
-/// that covers whole chunks goes straight into the caller's buffer without a copy.
+/// that covers whole chunks goes straight into the caller's buffer without a copy. From object
+/// storage the chunks come from a sequential reader that keeps the next ranges in flight
+/// ([`volbrick_opener::Source::stream`]: 16 MiB ranges, two ahead), so a scan overlaps its
+/// requests with the work on the bytes before them; memory stays at a few 16 MiB ranges.
 #[derive(Debug)]
 pub struct AlignedReader {
     src: volbrick_opener::Source,
@@ -60,6 +63,8 @@ pub struct AlignedReader {
     file_len: u64,
     chunk: Vec<u8>,
     chunk_index: Option<u64>,
+    /// The read-ahead reader of an object (made on the first chunk).
+    ahead: Option<volbrick_opener::SourceReader>,
 }
 
 impl AlignedReader {
@@ -75,6 +80,7 @@ impl AlignedReader {
             file_len,
             chunk: Vec::new(),
             chunk_index: None,
+            ahead: None,
         })
     }
 
@@ -93,16 +99,34 @@ impl AlignedReader {
         (self.file_len.saturating_sub(start)).min(BULK_ALIGN) as usize
     }
 
-    fn read_chunk_into(&self, index: u64, out: &mut [u8]) -> Result<(), SourceError> {
+    fn read_chunk_into(&mut self, index: u64, out: &mut [u8]) -> Result<(), SourceError> {
         let start = index * BULK_ALIGN;
-        self.src.read_at(start, out).map_err(|e| {
-            let e = e.into_io();
+        let shrank = |e: std::io::Error, path: &Path| {
             if e.kind() == std::io::ErrorKind::UnexpectedEof {
-                SourceError::malformed(&self.path, "file shrank while it was being read")
+                SourceError::malformed(path, "file shrank while it was being read")
             } else {
-                SourceError::io(&self.path, e)
+                SourceError::io(path, e)
             }
-        })?;
+        };
+        if self.src.is_remote() {
+            use std::io::{Read, Seek, SeekFrom};
+            if self.ahead.is_none() {
+                let r = self
+                    .src
+                    .stream()
+                    .map_err(|e| SourceError::io(&self.path, e.into_io()))?;
+                self.ahead = Some(r);
+            }
+            if let Some(r) = self.ahead.as_mut() {
+                r.seek(SeekFrom::Start(start))
+                    .and_then(|_| r.read_exact(out))
+                    .map_err(|e| shrank(e, &self.path))?;
+            }
+        } else {
+            self.src
+                .read_at(start, out)
+                .map_err(|e| shrank(e.into_io(), &self.path))?;
+        }
         record_read(out.len() as u64, true);
         Ok(())
     }
