@@ -11,7 +11,8 @@
 #  (c) with OLD=PATH_TO_AN_OLDER_VOLBRICK, the read-ahead of sequential scans: `convert` of the
 #      raw object s3://…/ct512.raw (512³ u16, 256 MiB) to a local container, and `verify` of
 #      big.vbk, by that binary and by this one.
-# Prints the load average before and after. Not run in CI.
+# PARTS=abc (default) picks the parts to run ((c) needs OLD too). Prints the load average
+# before and after. Not run in CI.
 # usage: bench/s3_targets_bench.sh [WORKDIR] [ROUNDS]   (default /tmp/vbk-s3-targets, 3)
 #   PROFILE=test builds and times the test profile (opt-level 2, target/debug) instead of
 #   release
@@ -33,7 +34,7 @@ if [ "${1:-}" != "--inner" ]; then
         -q -o "$W/ct512.vbk"
     [ -f "$W/big.vbk" ] || "$VOLBRICK" convert "$W/big.raw" --dims 1024,1024,448 --type u16 \
         --codec none -q -o "$W/big.vbk"
-    export VOLBRICK OBJECTS OLD=${OLD:-}
+    export VOLBRICK OBJECTS OLD=${OLD:-} PARTS=${PARTS:-abc}
     exec bash tests/s3/run.sh --exec bash bench/s3_targets_bench.sh --inner "$W" "$ROUNDS"
 fi
 W=$2
@@ -41,8 +42,10 @@ ROUNDS=$3
 V=$VOLBRICK
 B=s3://$VOLBRICK_S3_TEST_BUCKET/targets-$$
 echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
-"$OBJECTS" put "$W/big.vbk" "$B/big.vbk"
-"$OBJECTS" put "$W/ct512.raw" "$B/ct512.raw"
+if [[ $PARTS == *a* || $PARTS == *c* ]]; then
+    "$OBJECTS" put "$W/big.vbk" "$B/big.vbk"
+    "$OBJECTS" put "$W/ct512.raw" "$B/ct512.raw"
+fi
 ls -l "$W/big.vbk" "$W/ct512.vbk"
 # seconds of one command (its output dropped)
 t() {
@@ -50,22 +53,27 @@ t() {
     cat "$W/t.txt"
 }
 rm -f "$W/a.txt" "$W/b.txt" "$W/c.txt"
-echo "(a) round  verify s3 (s)  parallel GET (s)"
+[[ $PARTS == *a* ]] && echo "(a) round  verify s3 (s)  parallel GET (s)"
 for r in $(seq "$ROUNDS"); do
+    [[ $PARTS == *a* ]] || break
     v=$(t "$V" verify "$B/big.vbk")
     g=$("$OBJECTS" get "$B/big.vbk" | cut -d' ' -f1)
     echo "$r $v $g" | tee -a "$W/a.txt"
 done
-echo "(b) round  export local (s)  export s3 (s)"
+[[ $PARTS == *b* ]] && echo "(b) round  export local (s)  export s3 (s)"
 for r in $(seq "$ROUNDS"); do
+    [[ $PARTS == *b* ]] || break
     rm -rf "$W/x.ome.zarr"
     l=$(t "$V" extract "$W/ct512.vbk" -o "$W/x.ome.zarr" --ngff 0.5 -q)
     s=$(t "$V" extract "$W/ct512.vbk" -o "$B/x$r.ome.zarr" --ngff 0.5 -q)
     echo "$r $l $s" | tee -a "$W/b.txt"
 done
-read -r objs bytes level0 <<<"$("$OBJECTS" count "$B/x1.ome.zarr/" "0/")"
-echo "(b) s3 store: $objs objects, $bytes bytes, $level0 under 0/ (local: $(find "$W/x.ome.zarr" -type f | wc -l) files)"
-if [ -n "$OLD" ]; then
+level0=0
+if [[ $PARTS == *b* ]]; then
+    read -r objs bytes level0 <<<"$("$OBJECTS" count "$B/x1.ome.zarr/" "0/")"
+    echo "(b) s3 store: $objs objects, $bytes bytes, $level0 under 0/ (its zarr.json and the shards; local: $(find "$W/x.ome.zarr" -type f | wc -l) files)"
+fi
+if [ -n "$OLD" ] && [[ $PARTS == *c* ]]; then
     echo "(c) round  convert s3 raw: old new (s)  verify s3: old new (s)"
     for r in $(seq "$ROUNDS"); do
         co=$(t "$OLD" convert "$B/ct512.raw" --dims 512,512,512 --type u16 -q --force -o "$W/o.vbk")
@@ -85,14 +93,16 @@ def rows(n):
     return [list(map(float, l.split()[1:])) for l in open(p).read().splitlines()] if os.path.exists(p) else []
 med = lambda rs, i: st.median(r[i] for r in rs)
 a = rows("a.txt")
-v, g = med(a, 0), med(a, 1)
-print(f"(a) verify s3 {big/v/1e6:.0f} MB/s ({v:.2f} s), parallel GET {big/g/1e6:.0f} MB/s ({g:.2f} s): "
-      f"verify at {g/v*100:.0f} % of the download (target >= 70 %)")
+if a:
+    v, g = med(a, 0), med(a, 1)
+    print(f"(a) verify s3 {big/v/1e6:.0f} MB/s ({v:.2f} s), parallel GET {big/g/1e6:.0f} MB/s ({g:.2f} s): "
+          f"verify at {g/v*100:.0f} % of the download (target >= 70 %)")
 b = rows("b.txt")
-l, s = med(b, 0), med(b, 1)
-bound = -(-(512 ** 3 * 2) // (64 << 20))
-print(f"(b) export local {l:.2f} s, to s3 {s:.2f} s: {s/l:.2f}x (target <= 1.5x); level 0 in {level0} "
-      f"objects (bound {bound})")
+if b:
+    l, s = med(b, 0), med(b, 1)
+    bound = -(-(512 ** 3 * 2) // (64 << 20))
+    print(f"(b) export local {l:.2f} s, to s3 {s:.2f} s: {s/l:.2f}x (target <= 1.5x); {level0} objects "
+          f"under level 0's 0/, its zarr.json included (bound: {bound} shards, 1 per 64 MiB)")
 c = rows("c.txt")
 if c:
     co, cn, vo, vn = (med(c, i) for i in range(4))

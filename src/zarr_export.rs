@@ -136,7 +136,9 @@ fn volbrick_attrs(h: &crate::container::ContainerHeader) -> Value {
 /// through the publisher ([`crate::tempfiles::Staged::dir`]): into a hidden directory beside it
 /// (dead writers' leftovers removed first), published by a no-replace rename at the end. An
 /// existing `out` is an error unless `force`; then the new store is swapped in atomically
-/// (`RENAME_EXCHANGE`) and the old one removed — only when `out` is a Zarr store or empty.
+/// (`RENAME_EXCHANGE`) and the old one removed — only when `out` is a Zarr store or empty. An
+/// `s3://` store is written object by object ([`crate::tempfiles::Staged::tree`]), nothing on
+/// local disk.
 pub fn export(
     container: &Path,
     out: &Path,
@@ -158,7 +160,9 @@ pub fn export(
     }
     // the container is checked before anything is staged
     open_single_component(container)?;
-    let stage = crate::tempfiles::Staged::dir(out, force).map_err(publish_err)?;
+    // an `s3://` store: each shard (or chunk) one object, PUT as it is built, nothing staged
+    // on local disk; the metadata at the commit, the root's last
+    let stage = crate::tempfiles::Staged::tree(out, force).map_err(publish_err)?;
     let summary = export_into(container, &stage, out, version, shard_bytes)?;
     stage.commit().map_err(publish_err)?;
     Ok(summary)

@@ -775,6 +775,8 @@ pub struct Staged {
     done: bool,
     /// For an `s3://` target ([`Staged::writer`]): the upload, shared with its [`StageWriter`].
     object: Option<SharedObject>,
+    /// For an `s3://` prefix ([`Staged::tree`]): the objects, PUT as they are put.
+    tree: Option<object::TreeUpload>,
 }
 
 type SharedObject = std::sync::Arc<Mutex<Option<StagedObject>>>;
@@ -842,9 +844,29 @@ impl Staged {
                 shape: Shape::File,
                 done: false,
                 object: None,
+                tree: None,
             },
             f,
         ))
+    }
+
+    /// Stages a tree written only by [`StagedTree::put`] (an OME-Zarr store): [`Staged::dir`]
+    /// for a local target; for an `s3://` prefix, nothing local: each file is one object, PUT
+    /// as it is put (the metadata documents at the commit, the root's last).
+    pub fn tree(target: &Path, force: bool) -> Result<Staged, PublishError> {
+        if !is_remote(target) {
+            return Staged::dir(target, force);
+        }
+        let t = object::TreeUpload::create(target, force)?;
+        Ok(Staged {
+            tmp: PathBuf::new(),
+            target: target.to_path_buf(),
+            force,
+            shape: Shape::Dir,
+            done: false,
+            object: None,
+            tree: Some(t),
+        })
     }
 
     /// Stages a directory-tree output: checks the target, removes dead writers' temporaries,
@@ -862,6 +884,7 @@ impl Staged {
                 shape: Shape::Dir,
                 done: false,
                 object: None,
+                tree: None,
             });
         }
         check_target_dir(target, force).map_err(|e| PublishError::from_io(target, e))?;
@@ -878,6 +901,7 @@ impl Staged {
             shape: Shape::Dir,
             done: false,
             object: None,
+            tree: None,
         })
     }
 
@@ -897,6 +921,7 @@ impl Staged {
             shape: Shape::File,
             done: false,
             object: None,
+            tree: None,
         };
         rename_noreplace(src, &st.tmp).map_err(|source| PublishError::Io {
             path: target.to_path_buf(),
@@ -928,6 +953,7 @@ impl Staged {
                 shape: Shape::File,
                 done: false,
                 object: Some(shared.clone()),
+                tree: None,
             },
             StageWriter::Object(shared),
         ))
@@ -935,6 +961,10 @@ impl Staged {
 
     /// Checks, again before the commit, that the target may still be written.
     fn check(&self) -> Result<(), PublishError> {
+        if self.tree.is_some() {
+            // checked when it was created; its chunks are under the prefix by now
+            return Ok(());
+        }
         if is_remote(&self.target) {
             return object::check_remote(&self.target, self.shape == Shape::Dir, self.force);
         }
@@ -967,6 +997,15 @@ impl Staged {
                 msg: "the upload was already completed or aborted".into(),
             })?;
             o.commit()?;
+            return Ok(self.target.clone());
+        }
+        if let Some(t) = self.tree.take() {
+            let r = t.commit();
+            if r.is_err() {
+                t.discard();
+            }
+            self.done = true;
+            r?;
             return Ok(self.target.clone());
         }
         if self.shape == Shape::Dir && is_remote(&self.target) {
@@ -1004,6 +1043,14 @@ impl StagedTree for Staged {
             path: self.target.join(key),
             source,
         };
+        let bad_key = key.is_empty()
+            || key.starts_with('/')
+            || key
+                .split('/')
+                .any(|c| c.is_empty() || c == "." || c == "..");
+        if let (Some(t), false) = (&self.tree, bad_key) {
+            return t.put(key, bytes);
+        }
         if self.shape != Shape::Dir
             || key.is_empty()
             || key.starts_with('/')
@@ -1032,6 +1079,12 @@ impl StagedTree for Staged {
 
 impl Drop for Staged {
     fn drop(&mut self) {
+        if let Some(t) = self.tree.take() {
+            if !self.done {
+                t.discard();
+            }
+            return;
+        }
         if let Some(shared) = self.object.take() {
             // an upload dropped uncommitted is aborted: no object appears
             if let Some(o) = shared.lock().unwrap_or_else(|p| p.into_inner()).take() {

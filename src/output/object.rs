@@ -381,6 +381,133 @@ fn upload_tree(dir: &Path, target: &Path, force: bool) -> Result<(), PublishErro
     Ok(())
 }
 
+/// A tree of objects written key by key, with nothing staged on local disk ([`crate::Staged::tree`]
+/// for an `s3://` prefix): each chunk or shard is PUT once as it is put; the metadata documents
+/// are held in memory and PUT at the commit, the nodes' first and the root's last, so that a
+/// reader that finds the root metadata finds the whole store. With `force`, the root metadata
+/// of a store already there is deleted before the first PUT (no reader takes the half-replaced
+/// tree for a store) and, at the commit, the objects the new store lacks. Dropped uncommitted,
+/// the objects it PUT are deleted (best effort).
+pub(crate) struct TreeUpload {
+    client: S3Client,
+    prefix: String,
+    target: PathBuf,
+    force: bool,
+    /// Keys (relative to the prefix) put so far.
+    written: Mutex<std::collections::HashSet<String>>,
+    /// Metadata documents, PUT at the commit.
+    meta: Mutex<Vec<(String, Vec<u8>)>>,
+    /// Keys under the prefix before (with `force`).
+    earlier: Vec<String>,
+}
+
+impl std::fmt::Debug for TreeUpload {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TreeUpload")
+            .field("target", &self.target)
+            .finish()
+    }
+}
+
+impl TreeUpload {
+    pub(crate) fn create(target: &Path, force: bool) -> Result<TreeUpload, PublishError> {
+        check_remote(target, true, force)?;
+        let url = s3_target(target).unwrap_or_else(|| {
+            Err(PublishError::Invalid {
+                path: target.to_path_buf(),
+                msg: "not an s3:// URL".into(),
+            })
+        })?;
+        let client = client(&url)?;
+        let prefix = folder_prefix(&url);
+        let earlier: Vec<String> = if force {
+            let keys: Vec<String> = client
+                .list(&prefix)
+                .map_err(remote)?
+                .into_iter()
+                .map(|e| e.key)
+                .collect();
+            for k in &keys {
+                if metadata_rank(k.strip_prefix(&prefix).unwrap_or(k)) == 2 {
+                    client.delete(k).map_err(remote)?;
+                }
+            }
+            keys
+        } else {
+            Vec::new()
+        };
+        Ok(TreeUpload {
+            client,
+            prefix,
+            target: target.to_path_buf(),
+            force,
+            written: Mutex::new(Default::default()),
+            meta: Mutex::new(Vec::new()),
+            earlier,
+        })
+    }
+
+    pub(crate) fn put(&self, key: &str, bytes: &[u8]) -> Result<(), PublishError> {
+        if crate::aborting() {
+            return Err(PublishError::from_io(&self.target, crate::aborted()));
+        }
+        let fresh = self
+            .written
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(key.to_string());
+        if !fresh {
+            return Err(PublishError::Invalid {
+                path: self.target.join(key),
+                msg: "written twice in one tree".into(),
+            });
+        }
+        if metadata_rank(key) > 0 {
+            self.meta
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push((key.to_string(), bytes.to_vec()));
+            return Ok(());
+        }
+        self.client
+            .put(
+                &format!("{}{key}", self.prefix),
+                bytes.to_vec().into(),
+                self.force,
+            )
+            .map_err(remote)
+    }
+
+    pub(crate) fn commit(&self) -> Result<(), PublishError> {
+        let mut meta = std::mem::take(&mut *self.meta.lock().unwrap_or_else(|p| p.into_inner()));
+        meta.sort_by(|a, b| (metadata_rank(&a.0), &a.0).cmp(&(metadata_rank(&b.0), &b.0)));
+        for (key, bytes) in meta {
+            if crate::aborting() {
+                return Err(PublishError::from_io(&self.target, crate::aborted()));
+            }
+            self.client
+                .put(&format!("{}{key}", self.prefix), bytes.into(), self.force)
+                .map_err(remote)?;
+        }
+        let written = self.written.lock().unwrap_or_else(|p| p.into_inner());
+        for k in &self.earlier {
+            let rel = k.strip_prefix(&self.prefix).unwrap_or(k);
+            if !written.contains(rel) {
+                self.client.delete(k).map_err(remote)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Deletes the chunk objects PUT so far (an uncommitted tree), best effort.
+    pub(crate) fn discard(&self) {
+        let written = self.written.lock().unwrap_or_else(|p| p.into_inner());
+        for k in written.iter().filter(|k| metadata_rank(k) == 0) {
+            let _ = self.client.delete(&format!("{}{k}", self.prefix));
+        }
+    }
+}
+
 /// The bytes of the object `target` (at most `max_bytes`), `None` when there is none: what an
 /// output rewritten whole on each change (a batch report on object storage, which cannot be
 /// appended to) held before.
