@@ -11,6 +11,7 @@
 #  (c) with OLD=PATH_TO_AN_OLDER_VOLBRICK, the read-ahead of sequential scans: `convert` of the
 #      raw object s3://…/ct512.raw (512³ u16, 256 MiB) to a local container, and `verify` of
 #      big.vbk, by that binary and by this one.
+# EXPORT_FLAGS (e.g. "--shard-bytes 64M") are added to both exports of (b).
 # PARTS=abc (default) picks the parts to run ((c) needs OLD too). Prints the load average
 # before and after. Not run in CI.
 # usage: bench/s3_targets_bench.sh [WORKDIR] [ROUNDS]   (default /tmp/vbk-s3-targets, 3)
@@ -34,7 +35,7 @@ if [ "${1:-}" != "--inner" ]; then
         -q -o "$W/ct512.vbk"
     [ -f "$W/big.vbk" ] || "$VOLBRICK" convert "$W/big.raw" --dims 1024,1024,448 --type u16 \
         --codec none -q -o "$W/big.vbk"
-    export VOLBRICK OBJECTS OLD=${OLD:-} PARTS=${PARTS:-abc}
+    export VOLBRICK OBJECTS OLD=${OLD:-} PARTS=${PARTS:-abc} EXPORT_FLAGS=${EXPORT_FLAGS:-}
     exec bash tests/s3/run.sh --exec bash bench/s3_targets_bench.sh --inner "$W" "$ROUNDS"
 fi
 W=$2
@@ -64,8 +65,8 @@ done
 for r in $(seq "$ROUNDS"); do
     [[ $PARTS == *b* ]] || break
     rm -rf "$W/x.ome.zarr"
-    l=$(t "$V" extract "$W/ct512.vbk" -o "$W/x.ome.zarr" --ngff 0.5 -q)
-    s=$(t "$V" extract "$W/ct512.vbk" -o "$B/x$r.ome.zarr" --ngff 0.5 -q)
+    l=$(t "$V" extract "$W/ct512.vbk" -o "$W/x.ome.zarr" --ngff 0.5 -q $EXPORT_FLAGS)
+    s=$(t "$V" extract "$W/ct512.vbk" -o "$B/x$r.ome.zarr" --ngff 0.5 -q $EXPORT_FLAGS)
     echo "$r $l $s" | tee -a "$W/b.txt"
 done
 level0=0
@@ -100,9 +101,9 @@ if a:
 b = rows("b.txt")
 if b:
     l, s = med(b, 0), med(b, 1)
-    bound = -(-(512 ** 3 * 2) // (64 << 20))
+    bound = -(-(512 ** 3 * 2) // (64 << 20)) + 1
     print(f"(b) export local {l:.2f} s, to s3 {s:.2f} s: {s/l:.2f}x (target <= 1.5x); {level0} objects "
-          f"under level 0's 0/, its zarr.json included (bound: {bound} shards, 1 per 64 MiB)")
+          f"under level 0's 0/, its zarr.json included (bound: {bound}, 1 shard per 64 MiB and the zarr.json)")
 c = rows("c.txt")
 if c:
     co, cn, vo, vn = (med(c, i) for i in range(4))

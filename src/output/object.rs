@@ -399,7 +399,15 @@ pub(crate) struct TreeUpload {
     meta: Mutex<Vec<(String, Vec<u8>)>>,
     /// Keys under the prefix before (with `force`).
     earlier: Vec<String>,
+    /// PUTs under way (each with its bytes), so that the export builds the next shard meanwhile.
+    uploads: Mutex<Vec<(u64, Upload)>>,
 }
+
+type Upload = std::thread::JoinHandle<Result<(), PublishError>>;
+
+/// PUTs of one tree at once at most, and the most bytes they hold (beyond one PUT of any size).
+const TREE_PUTS: usize = 8;
+const TREE_PUT_BYTES: u64 = 256 << 20;
 
 impl std::fmt::Debug for TreeUpload {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -444,6 +452,7 @@ impl TreeUpload {
             written: Mutex::new(Default::default()),
             meta: Mutex::new(Vec::new()),
             earlier,
+            uploads: Mutex::new(Vec::new()),
         })
     }
 
@@ -469,16 +478,43 @@ impl TreeUpload {
                 .push((key.to_string(), bytes.to_vec()));
             return Ok(());
         }
-        self.client
-            .put(
-                &format!("{}{key}", self.prefix),
-                bytes.to_vec().into(),
-                self.force,
-            )
-            .map_err(remote)
+        // in the background, bounded: the oldest PUTs are waited for first
+        let mut ups = self.uploads.lock().unwrap_or_else(|p| p.into_inner());
+        let n = bytes.len() as u64;
+        while !ups.is_empty()
+            && (ups.len() >= TREE_PUTS || ups.iter().map(|u| u.0).sum::<u64>() + n > TREE_PUT_BYTES)
+        {
+            let (_, h) = ups.remove(0);
+            join(h)?;
+        }
+        let (c, key, force) = (
+            self.client.clone(),
+            format!("{}{key}", self.prefix),
+            self.force,
+        );
+        let data = bytes.to_vec();
+        ups.push((
+            n,
+            std::thread::spawn(move || c.put(&key, data.into(), force).map_err(remote)),
+        ));
+        Ok(())
+    }
+
+    /// Waits for every PUT under way; the first error.
+    fn wait(&self) -> Result<(), PublishError> {
+        let ups = std::mem::take(&mut *self.uploads.lock().unwrap_or_else(|p| p.into_inner()));
+        let mut first = Ok(());
+        for (_, h) in ups {
+            let r = join(h);
+            if first.is_ok() {
+                first = r;
+            }
+        }
+        first
     }
 
     pub(crate) fn commit(&self) -> Result<(), PublishError> {
+        self.wait()?;
         let mut meta = std::mem::take(&mut *self.meta.lock().unwrap_or_else(|p| p.into_inner()));
         meta.sort_by(|a, b| (metadata_rank(&a.0), &a.0).cmp(&(metadata_rank(&b.0), &b.0)));
         for (key, bytes) in meta {
@@ -501,11 +537,21 @@ impl TreeUpload {
 
     /// Deletes the chunk objects PUT so far (an uncommitted tree), best effort.
     pub(crate) fn discard(&self) {
+        let _ = self.wait();
         let written = self.written.lock().unwrap_or_else(|p| p.into_inner());
         for k in written.iter().filter(|k| metadata_rank(k) == 0) {
             let _ = self.client.delete(&format!("{}{k}", self.prefix));
         }
     }
+}
+
+fn join(h: Upload) -> Result<(), PublishError> {
+    h.join().unwrap_or_else(|_| {
+        Err(PublishError::Remote(S3Error::Invalid {
+            url: String::new(),
+            detail: "a PUT of the tree panicked".into(),
+        }))
+    })
 }
 
 /// The bytes of the object `target` (at most `max_bytes`), `None` when there is none: what an
