@@ -342,6 +342,25 @@ fn extract_to_s3_writes_what_a_local_extract_writes() {
         &remote,
     ]);
     assert_eq!(objects(&c, &format!("{p}s.ome.zarr/")), tree(&local04));
+    // nothing is staged on local disk: with no usable temporary folder, a sharded NGFF 0.5
+    // store still goes up (replacing the 0.4 one), the objects of a local export
+    let local05 = dir.path().join("s05.ome.zarr");
+    ok(&["extract", s(&vbk), "-q", "--ngff", "0.5", "-o", s(&local05)]);
+    let o = volbrick_env(
+        &[
+            "extract",
+            s(&vbk),
+            "-q",
+            "--ngff",
+            "0.5",
+            "--force",
+            "-o",
+            &remote,
+        ],
+        &[("TMPDIR", "/nonexistent/volbrick-no-tmp")],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(objects(&c, &format!("{p}s.ome.zarr/")), tree(&local05));
 }
 
 /// An attached NRRD of u16 noise, `n`³.
