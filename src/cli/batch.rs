@@ -80,7 +80,7 @@ pub struct BatchArgs {
 /// Arguments of `batch-report`.
 #[derive(Args, Debug)]
 pub struct BatchReportArgs {
-    /// The batch's output folder.
+    /// The batch's output folder (or `s3://` prefix), or one report file of it (`.jsonl`)
     pub out_dir: PathBuf,
     /// Print the merged report as one JSON object.
     #[arg(long)]
