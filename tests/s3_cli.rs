@@ -619,13 +619,11 @@ fn same_convert(local: &Path, remote: &str, dir: &Path, tag: &str) {
             "16",
         ]);
     }
-    for level in ["0"] {
-        assert_eq!(
-            voxels(&a, level, dir),
-            voxels(&b, level, dir),
-            "{tag}: level {level} of the conversion of {remote} differs from the local one"
-        );
-    }
+    assert_eq!(
+        voxels(&a, "0", dir),
+        voxels(&b, "0", dir),
+        "{tag}: level 0 of the conversion of {remote} differs from the local one"
+    );
     let (mut l, mut r) = (inspect_json(s(&a)), inspect_json(s(&b)));
     for v in [&mut l, &mut r] {
         for k in ["provenance", "file_bytes"] {
