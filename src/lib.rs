@@ -26,6 +26,7 @@ pub mod input;
 pub mod inspect;
 pub mod regress;
 pub mod render;
+pub mod render_front;
 pub mod term;
 pub mod tradeoff;
 pub mod zarr_export;

@@ -192,6 +192,11 @@ fn budget_picks_less_error_for_more_work_and_refuses_too_little() {
         "--sampling-rate",
         "2",
     ]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("sampling_rate"));
+    // two flags that contradict each other: a usage error naming the flag
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--max-error") && err.contains("sampling_rate"),
+        "{err}"
+    );
 }

@@ -116,6 +116,75 @@ const RULES: &[Rule] = &[
         owners: &[],
         why: "the ghost width is `pyramid::plan::GHOST_DEFAULT` (or the layout's `ghost()`)",
     },
+    // the image and its colour encoding: one crate, `volbrick-film`
+    Rule {
+        needle: "12.92",
+        scope: &["src", "formats"],
+        owners: &["src/film/srgb.rs"],
+        why: "the sRGB transfer curves are `volbrick_film::srgb`, used by render and compare",
+    },
+    Rule {
+        needle: "powf(2.4)",
+        scope: &["src", "formats"],
+        owners: &["src/film/srgb.rs"],
+        why: "sRGB decoding is `volbrick_film::srgb::decode` / `to_linear`",
+    },
+    Rule {
+        needle: "struct Film",
+        scope: &["src", "formats"],
+        owners: &["src/film/film.rs"],
+        why: "the rendered image is `volbrick_film::Film`",
+    },
+    Rule {
+        needle: "fn to_srgb8",
+        scope: &["src", "formats"],
+        owners: &["src/film/film.rs"],
+        why: "a film's 8-bit sRGB pixels are `Film::to_srgb8`",
+    },
+    // render's values checked once
+    Rule {
+        needle: "MAX_FRAMES",
+        scope: &["src"],
+        owners: &["src/render/scene_check.rs", "src/render/lib.rs"],
+        why: "the frame count is checked once, by `Scene::check` (`RenderOptions::new`)",
+    },
+    Rule {
+        needle: "film::check_size(",
+        scope: &["src"],
+        owners: &[
+            "src/render/scene_check.rs",
+            "src/render/frame_plan.rs",
+            "src/tradeoff/mod.rs",
+        ],
+        why: "a requested image size is checked by `Scene::check`; the frame plan checks the \
+              size it derives for a slice, `tradeoff` the sizes it sweeps",
+    },
+    Rule {
+        needle: "MAX_SUBFRAMES",
+        scope: &["src"],
+        owners: &["src/render/progressive.rs"],
+        why: "the subframe count is checked by `progressive::check_subframes`",
+    },
+    Rule {
+        needle: "value_parser!(u32).range",
+        scope: &["src/render_front"],
+        owners: &[],
+        why: "render's counts are checked by `RenderRequest::new` / `Scene::check`, so an \
+              error names the flag or the scene field alike",
+    },
+    Rule {
+        needle: ".check()?",
+        scope: &["src/render", "src/render_front", "src/cli", "src/regress"],
+        owners: &["src/render/job.rs", "src/render/frame_plan.rs"],
+        why: "a scene is checked by `RenderOptions::new` (and by the frame plan for library \
+              callers), the same function `Scene::check`",
+    },
+    Rule {
+        needle: "fn goal(",
+        scope: &["src"],
+        owners: &[],
+        why: "`max_error` / `budget` are checked in `Scene::check`",
+    },
 ];
 
 fn root() -> PathBuf {

@@ -1,139 +1,131 @@
 //! `volbrick render`: the offline CPU renderer (scene file + flags overriding each field). The
-//! flags live in [`volbrick::render::args`], shared with `volbrick regress`.
-pub use volbrick::render::args::RenderArgs;
+//! flags → a checked [`RenderRequest`] → the input → one library call; the flags live in
+//! [`volbrick::render_front`], shared with `volbrick regress` and `volbrick tradeoff`.
+use volbrick::render::job;
+use volbrick::render_front::input::{self, Prepared};
+pub use volbrick::render_front::RenderArgs;
+use volbrick::render_front::{RenderRequest, RequestError};
 use volbrick::tempfiles::Output;
 
 /// Runs `render`; returns the exit code.
 pub fn run(a: &RenderArgs) -> anyhow::Result<i32> {
-    if let Err(msg) = a.validate() {
-        return Err(super::usage(format!("volbrick render: {msg}")));
-    }
-    let scene = match a.scene() {
-        Ok(s) => s,
-        Err(e) => {
-            return Err(super::failed(format!("volbrick render: {e}")));
-        }
-    };
+    let req = RenderRequest::new(a).map_err(|e| match e {
+        RequestError::Usage(m) => super::usage(format!("volbrick render: {m}")),
+        RequestError::Scene(m) => super::failed(format!("volbrick render: {m}")),
+    })?;
     if a.print_scene {
-        outln!("{}", serde_json::to_string_pretty(&scene)?);
-    }
-    let frames = scene.frames.unwrap_or(1);
-    if !(1..=volbrick::render::MAX_FRAMES).contains(&frames) {
-        return Err(super::failed(format!(
-            "volbrick render: scene frames {frames} must be 1 to {}",
-            volbrick::render::MAX_FRAMES
-        )));
+        outln!("{}", serde_json::to_string_pretty(req.options.scene())?);
     }
     // Checked before any work by the publisher (and again, without a race, by the no-replace
     // publish of each output): no output is an input or given twice, none exists without
     // --force.
-    let frame_paths: Vec<std::path::PathBuf> =
-        (0..frames).map(|i| a.frame_path(i, frames)).collect();
     let mut inputs: Vec<&std::path::Path> = vec![&a.input];
     inputs.extend(a.scene.as_deref());
     inputs.extend(a.tf_file.as_deref());
-    let mut outs: Vec<Output> = frame_paths
+    let mut outs: Vec<Output> = req
+        .frame_paths
         .iter()
         .map(|p| Output::file("-o", p, a.force))
         .collect();
-    if let Some(dir) = &a.progressive {
+    if let Some((dir, _)) = &req.progressive {
         // whether an existing folder may be replaced is decided next, once it is known not to
         // be an input nor another output
         outs.push(Output::dir("--progressive", dir, true));
     }
     super::check_outputs("render", &inputs, &outs, 1)?;
-    if let Some(dir) = &a.progressive {
+    if let Some((dir, _)) = &req.progressive {
         progressive_replaceable(dir, a.force)
             .map_err(|m| super::failed(format!("volbrick render: --progressive {m}")))?;
     }
     // anything but a container is converted to one held in memory first
-    let prepared = match a.prepare_input() {
+    let prepared = match input::prepare(a) {
         Ok(p) => p,
         Err(msg) => {
             return Err(super::failed(format!("volbrick render: {msg}")));
         }
     };
     // --max-error / --budget: probe renders choose the level and sampling rate
-    let goal = match (scene.max_error, scene.budget) {
-        (Some(e), _) => format!("max_error={e}"),
-        (_, Some(n)) => format!("budget={n}"),
-        _ => String::new(),
+    let goal = {
+        let scene = req.options.scene();
+        match (scene.max_error, scene.budget) {
+            (Some(e), _) => format!("max_error={e}"),
+            (_, Some(n)) => format!("budget={n}"),
+            _ => String::new(),
+        }
     };
-    let (scene, choice) = volbrick::tradeoff::target::resolve_file(&prepared, &scene, a.threads)
-        .map_err(|e| super::failed(format!("volbrick render: {e}")))?;
-    if let Some(c) = &choice {
-        if a.stats {
-            errln!("{}", c.stats_line(&goal));
+    let start = |src: &dyn volbrick::render::volume_info::BrickSource, r: &job::Resolved| {
+        if let Some(c) = &r.choice {
+            if a.stats {
+                errln!("{}", c.stats_line(&goal));
+            }
+            if !c.met {
+                errln!(
+                    "volbrick render: {goal}: no setting is predicted to meet it; rendering the \
+                     most accurate one (level {}, sampling rate {}, predicted RMSE {:.3e})",
+                    c.level,
+                    c.rate,
+                    c.predicted
+                );
+            }
         }
-        if !c.met {
-            errln!(
-                "volbrick render: {goal}: no setting is predicted to meet it; rendering the most \
-                 accurate one (level {}, sampling rate {}, predicted RMSE {:.3e})",
-                c.level,
-                c.rate,
-                c.predicted
-            );
+        if let (Some(w), false) = (r.scene.window, a.quiet) {
+            let warning = Some(src.info().value_range)
+                .filter(|_| input::uses_window(&r.scene))
+                .and_then(|range| input::window_warning(w, range));
+            if let Some(msg) = warning {
+                errln!("volbrick render: warning: {msg}");
+            }
         }
-    }
-    if let (Some(w), false) = (scene.window, a.quiet) {
-        let range = volbrick::render::args::with_source(&prepared, &a.input, true, |src| {
-            Ok(src.info().value_range)
-        });
-        let warning = range
-            .ok()
-            .filter(|_| volbrick::render::args::uses_window(&scene))
-            .and_then(|(r, _)| volbrick::render::args::window_warning(w, r));
-        if let Some(msg) = warning {
-            errln!("volbrick render: warning: {msg}");
-        }
-    }
-    if let Some(dir) = &a.progressive {
-        return progressive(a, &prepared, &scene, dir);
+    };
+    if let Some((dir, n)) = &req.progressive {
+        return progressive(a, &req, &prepared, start, dir, *n);
     }
     // frames are rendered and published one at a time (a film per frame in memory); a failure
     // names the frames already written
     let mut written: Vec<std::path::PathBuf> = Vec::new();
     let remote = matches!(volbrick_opener::backend::s3_url(&a.input), Ok(Some(_)));
-    let result = volbrick::render::args::render_frames(
-        &prepared,
-        &a.input,
-        &scene,
-        a.threads,
-        a.skip_corrupt,
-        |i, film, stats| {
-            let out = &a.frame_path(i, frames);
-            film.write(out, a.depth, a.force)?;
-            written.push(out.clone());
-            if a.stats {
-                for (name, st) in stats {
-                    let panel = if name.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" panel={name}")
-                    };
-                    // a container in object storage: the requests and bytes fetched so far
-                    let remote = if remote {
-                        let s = volbrick_opener::remote::stats();
-                        format!(
-                            " remote_requests={} remote_bytes={}",
-                            s.requests, s.bytes_read
-                        )
-                    } else {
-                        String::new()
-                    };
-                    errln!(
-                        "stats frame={i}{panel} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={} rays={}{remote}",
-                        st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
-                        st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8, st.rays
-                    );
+    let frames = req.frame_paths.len();
+    let result = input::with_source(&prepared, &a.input, a.skip_corrupt, |src| {
+        job::render(
+            src,
+            &req.options,
+            |r| start(src, r),
+            |i, film, stats| {
+                let out = &req.frame_paths[i as usize];
+                film.write(out, a.depth, a.force)?;
+                written.push(out.clone());
+                if a.stats {
+                    for (name, st) in stats {
+                        let panel = if name.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" panel={name}")
+                        };
+                        // a container in object storage: the requests and bytes fetched so far
+                        let remote = if remote {
+                            let s = volbrick_opener::remote::stats();
+                            format!(
+                                " remote_requests={} remote_bytes={}",
+                                s.requests, s.bytes_read
+                            )
+                        } else {
+                            String::new()
+                        };
+                        errln!(
+                            "stats frame={i}{panel} level={} bricks_in_level={} culled={} skipped_empty={} touched={} cache_hits={} read={} decoded={} bytes_read={} evicted={} passes={} cache_bytes={} load_ms={} ms={} simd={} rays={}{remote}",
+                            st.level, st.bricks_in_level, st.culled, st.skipped_empty, st.touched, st.cache_hits,
+                            st.read, st.decoded, st.bytes_read, st.evicted, st.passes, st.cache_bytes, st.load_millis, st.millis, st.simd as u8, st.rays
+                        );
+                    }
                 }
-            }
-            if !a.quiet && frames > 1 {
-                errln!("wrote {}", out.display());
-            }
-            Ok(())
-        },
-    );
+                if !a.quiet && frames > 1 {
+                    errln!("wrote {}", out.display());
+                }
+                Ok(())
+            },
+        )
+    })
+    .map(|r| r.1);
     let already = if written.is_empty() {
         String::new()
     } else {
@@ -213,9 +205,11 @@ fn progressive_replaceable(dir: &std::path::Path, force: bool) -> Result<bool, S
 /// stdout.
 fn progressive(
     a: &RenderArgs,
-    prepared: &volbrick::render::args::Prepared,
-    scene: &volbrick::render::scene::Scene,
+    req: &RenderRequest,
+    prepared: &Prepared,
+    start: impl FnOnce(&dyn volbrick::render::volume_info::BrickSource, &job::Resolved),
     dir: &std::path::Path,
+    n: u32,
 ) -> anyhow::Result<i32> {
     use volbrick::render::progressive;
     let ext = a
@@ -223,7 +217,6 @@ fn progressive(
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    let n = a.subframes.unwrap_or(progressive::DEFAULT_SUBFRAMES);
     let file = |i: u32| format!("subframe_{i}.{ext}");
     let name = |i: u32| dir.join(file(i));
     // The subframes go into a staged folder, published (no-replace, or swapped in over a
@@ -235,7 +228,10 @@ fn progressive(
     // the final image is staged inside the folder's stage too, and both are published at the
     // end: all or, should the second fail, an error that says which one was written
     let final_tmp = stage.path().join(format!(".final.{ext}"));
-    let result = volbrick::render::args::with_source(prepared, &a.input, a.skip_corrupt, |src| {
+    let result = input::with_source(prepared, &a.input, a.skip_corrupt, |src| {
+        let resolved = job::resolve(src, &req.options)?;
+        start(src, &resolved);
+        let scene = &resolved.scene;
         // errors name the published names, not the stage's
         let named = |e: volbrick::render::RenderError,
                      real: &std::path::Path,
@@ -248,10 +244,10 @@ fn progressive(
         progressive::render(src, scene, a.threads, n, |i, film, _| {
             let staged = stage.path().join(file(i));
             film.write(&staged, a.depth, false)
-                .map_err(|e| named(e, &name(i), &staged))?;
+                .map_err(|e| named(e.into(), &name(i), &staged))?;
             if i + 1 == n {
                 film.write(&final_tmp, a.depth, false)
-                    .map_err(|e| named(e, &a.output, &final_tmp))?;
+                    .map_err(|e| named(e.into(), &a.output, &final_tmp))?;
             }
             Ok(())
         })

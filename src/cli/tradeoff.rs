@@ -2,7 +2,7 @@
 //! [`volbrick::tradeoff::run`] → table / JSON / plot.
 use std::io::IsTerminal;
 use std::path::PathBuf;
-use volbrick::render::args::RenderArgs;
+use volbrick::render_front::RenderArgs;
 use volbrick::tradeoff::{self, Knob, TradeoffError};
 
 /// Arguments of `volbrick tradeoff`.

@@ -28,7 +28,7 @@ pub fn srgb8(r: &Raster, domain: Domain) -> Option<Vec<u8>> {
         let e = if encoded {
             v
         } else {
-            volbrick_render::srgb::encode(v)
+            volbrick_film::srgb::encode(v)
         };
         (e * 255.0).round().clamp(0.0, 255.0) as u8
     };

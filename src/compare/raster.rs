@@ -61,7 +61,7 @@ impl Raster {
 
     /// A rendered film's linear premultiplied RGBA as an EXR raster (what `render` writes to
     /// an .exr), without the file.
-    pub fn from_film(f: &volbrick_render::film::Film) -> Raster {
+    pub fn from_film(f: &volbrick_film::film::Film) -> Raster {
         let channels = ["R", "G", "B", "A"]
             .iter()
             .enumerate()
@@ -415,7 +415,7 @@ pub fn harmonize(
                 for c in r.channels.iter_mut().filter(|c| c.name != "A") {
                     c.data
                         .iter_mut()
-                        .for_each(|v| *v = volbrick_render::srgb::to_linear(*v));
+                        .for_each(|v| *v = volbrick_film::srgb::to_linear(*v));
                 }
             }
         }

@@ -392,15 +392,15 @@ fn harmonize_promotes_grey_and_alpha() {
 
 #[test]
 fn srgb_decoding() {
-    assert_eq!(volbrick_render::srgb::to_linear(0.0), 0.0);
-    assert_eq!(volbrick_render::srgb::to_linear(1.0), 1.0);
+    assert_eq!(volbrick_film::srgb::to_linear(0.0), 0.0);
+    assert_eq!(volbrick_film::srgb::to_linear(1.0), 1.0);
     close(
-        f64::from(volbrick_render::srgb::to_linear(0.5)),
+        f64::from(volbrick_film::srgb::to_linear(0.5)),
         0.214_041_140_482_232_5,
         1e-7,
     );
     close(
-        f64::from(volbrick_render::srgb::to_linear(0.04)),
+        f64::from(volbrick_film::srgb::to_linear(0.04)),
         0.04 / 12.92,
         1e-9,
     );
@@ -567,7 +567,7 @@ fn png_against_exr_is_linear() {
     .unwrap();
     let lin: Vec<f32> = codes
         .iter()
-        .map(|&c| volbrick_render::srgb::to_linear(f32::from(c) / 255.0))
+        .map(|&c| volbrick_film::srgb::to_linear(f32::from(c) / 255.0))
         .collect();
     write_exr(
         &exr_p,
@@ -598,8 +598,8 @@ fn png_against_exr_is_linear() {
         ..opts(&[])
     };
     let c = compared(compare_files(&p1, &p2, &o).unwrap());
-    let expected = f64::from(volbrick_render::srgb::to_linear(201.0 / 255.0))
-        - f64::from(volbrick_render::srgb::to_linear(200.0 / 255.0));
+    let expected = f64::from(volbrick_film::srgb::to_linear(201.0 / 255.0))
+        - f64::from(volbrick_film::srgb::to_linear(200.0 / 255.0));
     close(value(&c, Metric::MaxAbs), expected, 1e-7);
     let c = compared(compare_files(&p1, &p2, &opts(&[])).unwrap());
     close(value(&c, Metric::MaxAbs), 1.0 / 255.0, 1e-7);

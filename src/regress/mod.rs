@@ -1,5 +1,5 @@
 //! `volbrick regress`: a regression-render suite runner. A suite file ([`suite`]) lists cases;
-//! each is rendered through the library ([`crate::render::args`]), its new image checked against
+//! each is rendered through the library ([`crate::render::job`]), its new image checked against
 //! its accepted goldens (exact bytes, then identical pixels, then the `compare` checks), and the
 //! results reported as text, JUnit XML, Markdown and a self-contained HTML page ([`report`]).
 //! See docs/regress.md.

@@ -6,8 +6,10 @@ use super::{
 };
 use crate::compare::raster::{self, Mismatch, Raster};
 use crate::compare::{compare_rasters, diff, Outcome};
-use crate::render::args::{render_frames, Prepared};
 use crate::render::film::Film;
+use crate::render::job;
+use crate::render_front::input::{with_source, Prepared};
+use crate::render_front::RenderRequest;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -174,7 +176,7 @@ pub fn run_with_progress(
             .map(|(k, c)| {
                 let mut a = c.render.clone();
                 a.quiet = true;
-                (k, a.prepare_input())
+                (k, crate::render_front::input::prepare(&a))
             })
             .collect()
     });
@@ -342,11 +344,11 @@ fn run_case(
     let mut args = c.render.clone();
     args.output = new_path.clone();
     args.threads = threads;
-    let scene = match args.scene() {
-        Ok(s) => s,
+    let req = match RenderRequest::new(&args) {
+        Ok(r) => r,
         Err(e) => return error_result(c, e.to_string(), t0.elapsed().as_secs_f64()),
     };
-    if scene.frames.is_some_and(|f| f > 1) {
+    if req.frame_paths.len() > 1 {
         return error_result(
             c,
             "scene: frames > 1: a case renders one image".into(),
@@ -357,23 +359,28 @@ fn run_case(
         Ok(p) => p,
         Err(msg) => return error_result(c, msg.clone(), t0.elapsed().as_secs_f64()),
     };
-    let scene = match crate::tradeoff::target::resolve_file(prepared, &scene, threads) {
-        Ok((s, _)) => s,
+    // a target is resolved once; each repeat renders the settings it chose
+    let options = with_source(prepared, &args.input, args.skip_corrupt, |src| {
+        let r = job::resolve(src, &req.options)?;
+        Ok(crate::render::RenderOptions::new(r.scene, threads)?)
+    });
+    let options = match options {
+        Ok((o, _)) => o,
         Err(e) => return error_result(c, format!("render: {e}"), t0.elapsed().as_secs_f64()),
     };
     let mut films: Vec<Film> = Vec::new();
     for _ in 0..opts.repeat {
-        let r = render_frames(
-            prepared,
-            &args.input,
-            &scene,
-            threads,
-            args.skip_corrupt,
-            |_, f, _| {
-                films.push(f);
-                Ok(())
-            },
-        );
+        let r = with_source(prepared, &args.input, args.skip_corrupt, |src| {
+            job::render(
+                src,
+                &options,
+                |_| {},
+                |_, f, _| {
+                    films.push(f);
+                    Ok(())
+                },
+            )
+        });
         if let Err(e) = r {
             return error_result(c, format!("render: {e}"), t0.elapsed().as_secs_f64());
         }

@@ -2,7 +2,7 @@
 //! column. A case's `args` go through `render`'s own parser ([`RenderArgs::parse_args`]).
 use super::RegressError;
 use crate::compare::{Check, Options};
-use crate::render::args::RenderArgs;
+use crate::render_front::RenderArgs;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::ops::Range;

@@ -19,3 +19,9 @@ pub enum RenderError {
     #[error("{0}")]
     Input(String),
 }
+
+impl From<volbrick_film::FilmError> for RenderError {
+    fn from(e: volbrick_film::FilmError) -> RenderError {
+        RenderError::Output(e.0)
+    }
+}

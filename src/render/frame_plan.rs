@@ -175,10 +175,6 @@ impl Integrator {
     }
 }
 
-/// Most turntable frames one render writes (`--frames`, `frames`): a bound on a user-set count;
-/// frames are rendered and written one at a time, so memory does not grow with it.
-pub const MAX_FRAMES: u32 = 100_000;
-
 /// Volume centre and bounding-sphere radius (level 0, world).
 fn bounds(geoms: &[LevelGeom]) -> (V3, f64) {
     let g = &geoms[0];
@@ -253,7 +249,7 @@ pub fn resolve(
     scene: &Scene,
     turn: f64,
 ) -> Result<FramePlan, RenderError> {
-    validate(scene)?;
+    scene.check()?;
     let info = source.info();
     let mapped;
     let scene = if info.value_map.is_identity() {
@@ -447,110 +443,4 @@ pub fn resolve(
         background,
         size: [w, h],
     })
-}
-
-/// Rejects scene values no frame can be made from, naming the field: non-finite numbers
-/// anywhere, a camera distance, orthographic height, lens radius or `fov` out of range, a zero
-/// up vector, an early-termination threshold outside [0, 1), a negative window width, shading
-/// coefficients or exponent below 0. (Sampling rate, opacity unit, light and clip normals and
-/// TF points are checked where they are used.)
-fn validate(sc: &Scene) -> Result<(), RenderError> {
-    let bad = |m: String| Err(RenderError::Scene(m));
-    let finite = |name: &str, v: &[f64]| -> Result<(), RenderError> {
-        match v.iter().find(|x| !x.is_finite()) {
-            Some(x) => bad(format!("{name} {x} is not a finite number")),
-            None => Ok(()),
-        }
-    };
-    let c = &sc.camera;
-    let opt = |v: Option<f64>| v.into_iter().collect::<Vec<_>>();
-    let opt3 = |v: Option<[f64; 3]>| v.map(|a| a.to_vec()).unwrap_or_default();
-    finite("camera.azimuth", &opt(c.azimuth))?;
-    finite("camera.elevation", &opt(c.elevation))?;
-    finite("camera.distance", &opt(c.distance))?;
-    finite("camera.fov", &opt(c.fov))?;
-    finite("camera.ortho_height", &opt(c.ortho_height))?;
-    finite("camera.look_at", &opt3(c.look_at))?;
-    finite("camera.eye", &opt3(c.eye))?;
-    finite("camera.up", &opt3(c.up))?;
-    if let Some(f) = c.fov {
-        if !(f > 0.0 && f < 179.0) {
-            return bad(format!("camera.fov {f} must be in (0, 179) degrees"));
-        }
-    }
-    if let Some(d) = c.distance {
-        if d <= 0.0 {
-            return bad(format!("camera.distance {d} must be > 0"));
-        }
-    }
-    if let Some(h) = c.ortho_height {
-        if h <= 0.0 {
-            return bad(format!("camera.ortho_height {h} must be > 0"));
-        }
-    }
-    if c.up == Some([0.0; 3]) {
-        return bad("camera.up is the zero vector".into());
-    }
-    finite(
-        "background",
-        &sc.background.map(|b| b.to_vec()).unwrap_or_default(),
-    )?;
-    finite("isovalue", &opt(sc.isovalue))?;
-    finite("iso_color", &opt3(sc.iso_color))?;
-    let cv = &sc.clearview;
-    finite("clearview.context_iso", &opt(cv.context_iso))?;
-    finite("clearview.focus_iso", &opt(cv.focus_iso))?;
-    finite("clearview.focus_point", &opt3(cv.focus_point))?;
-    finite("clearview.lens_radius", &opt(cv.lens_radius))?;
-    finite("clearview.curvature_weight", &opt(cv.curvature_weight))?;
-    if let Some(r) = cv.lens_radius {
-        if r <= 0.0 {
-            return bad(format!("clearview.lens_radius {r} must be > 0"));
-        }
-    }
-    if let Some([l, w]) = sc.window {
-        finite("window", &[l, w])?;
-        if w < 0.0 {
-            return bad(format!("window width {w} must be ≥ 0"));
-        }
-    }
-    finite("slice.index", &opt(sc.slice.index))?;
-    if let Some(n) = sc.frames {
-        if !(1..=MAX_FRAMES).contains(&n) {
-            return bad(format!("frames {n} must be 1 to {MAX_FRAMES}"));
-        }
-    }
-    if let Some([w, h]) = sc.size {
-        film::check_size(w, h).map_err(RenderError::Scene)?;
-    }
-    finite("slice.point", &opt3(sc.slice.point))?;
-    finite("slice.normal", &opt3(sc.slice.normal))?;
-    finite("lod_bias", &opt(sc.lod_bias))?;
-    finite("early_termination", &opt(sc.early_termination))?;
-    if let Some(e) = sc.early_termination {
-        if !(0.0..1.0).contains(&e) {
-            return bad(format!("early_termination {e} must be in [0, 1)"));
-        }
-    }
-    let sh = &sc.shading;
-    for (name, v) in [
-        ("shading.ambient", sh.ambient),
-        ("shading.diffuse", sh.diffuse),
-        ("shading.specular", sh.specular),
-        ("shading.shininess", sh.shininess),
-    ] {
-        if let Some(x) = v {
-            if !(x.is_finite() && x >= 0.0) {
-                return bad(format!("{name} {x} must be a finite number ≥ 0"));
-            }
-        }
-    }
-    for l in sc.lights.iter().flatten() {
-        finite("light direction", &opt3(l.direction))?;
-        finite("light color", &opt3(l.color))?;
-    }
-    for p in &sc.clip_planes {
-        finite("clip plane", &[p.point, p.normal].concat())?;
-    }
-    Ok(())
 }

@@ -28,10 +28,10 @@ pub mod colour;
 pub mod container_source;
 pub mod cull;
 pub mod error;
-pub mod film;
 pub mod frame_plan;
 pub mod geometry;
 pub mod integrators;
+pub mod job;
 pub mod kernel;
 pub mod lanes;
 pub mod layout;
@@ -43,10 +43,11 @@ pub mod progressive;
 pub mod renderer;
 pub mod sampler;
 pub mod scene;
+pub mod scene_check;
 pub mod shading;
 pub mod slice;
-pub mod srgb;
 pub mod stats;
+pub mod target;
 pub mod tf;
 pub mod tf_file;
 pub mod tiles;
@@ -58,14 +59,17 @@ pub mod voxel;
 use cache::evict_rank;
 pub use cache::BrickCache;
 pub use error::RenderError;
-pub use frame_plan::{FramePlan, MAX_FRAMES};
+pub use frame_plan::FramePlan;
+pub use job::RenderOptions;
 #[cfg(test)]
 pub(crate) use renderer::simd_available as batch_ok_on_this_cpu;
 pub use renderer::Renderer;
 pub use sampler::pixel_jitter;
 #[cfg(test)]
 pub(crate) use sampler::splitmix;
+pub use scene_check::{SceneError, MAX_FRAMES};
 pub use stats::FrameStats;
+pub use volbrick_film::{film, srgb};
 
 #[cfg(test)]
 mod tests;

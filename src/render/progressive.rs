@@ -25,6 +25,16 @@ pub const DEFAULT_SUBFRAMES: u32 = 4;
 /// Most subframes of one progressive render (the coarsest is then 1/128 of the size).
 pub const MAX_SUBFRAMES: u32 = 8;
 
+/// Checks a subframe count (`--subframes`): 1 to [`MAX_SUBFRAMES`].
+pub fn check_subframes(n: u32) -> Result<(), String> {
+    if !(1..=MAX_SUBFRAMES).contains(&n) {
+        return Err(format!(
+            "progressive subframes {n} must be 1 to {MAX_SUBFRAMES}"
+        ));
+    }
+    Ok(())
+}
+
 /// What one subframe was rendered with, and its estimated error.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Subframe {
@@ -88,11 +98,7 @@ pub fn render(
     n: u32,
     mut each: impl FnMut(u32, &Film, &FrameStats) -> Result<(), RenderError>,
 ) -> Result<Vec<Subframe>, RenderError> {
-    if !(1..=MAX_SUBFRAMES).contains(&n) {
-        return Err(RenderError::Scene(format!(
-            "progressive subframes {n} must be 1 to {MAX_SUBFRAMES}"
-        )));
-    }
+    check_subframes(n).map_err(RenderError::Scene)?;
     if scene.frames.unwrap_or(1) > 1 {
         return Err(RenderError::Scene(
             "progressive rendering makes one frame: frames must be 1".into(),

@@ -69,6 +69,11 @@ impl<'a> Renderer<'a> {
         })
     }
 
+    /// The brick source.
+    pub fn source(&self) -> &'a dyn BrickSource {
+        self.source
+    }
+
     /// Bytes held by the brick cache.
     pub fn cache_bytes(&self) -> u64 {
         self.cache.used()

@@ -45,6 +45,19 @@ pub enum ColourValues {
     Linear,
 }
 
+impl ColourValues {
+    /// The film light of a window's output `g` ∈ [0, 1] in `mip` and `slice`: with
+    /// [`ColourValues::Display`] the linear light whose sRGB encoding is `g` (so the PNG grey is
+    /// `round(255·g)` and an EXR holds light that displays as that grey), with
+    /// [`ColourValues::Linear`] `g` itself.
+    pub fn window_light(self, g: f64) -> f32 {
+        match self {
+            ColourValues::Display => crate::srgb::decode(g) as f32,
+            ColourValues::Linear => g as f32,
+        }
+    }
+}
+
 impl std::str::FromStr for ColourValues {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

@@ -32,7 +32,7 @@ pub struct Slice {
     pub window: [f64; 2],
     /// Nearest-voxel instead of trilinear.
     pub nearest: bool,
-    /// What the window's output is ([`super::film::window_light`]).
+    /// What the window's output is ([`ColourValues::window_light`](crate::scene::ColourValues::window_light)).
     pub greys: ColourValues,
     /// An RGB(A) volume: its colour is shown (the window does not apply).
     pub colour: Option<ColourSlice>,
@@ -184,7 +184,7 @@ impl Slice {
                 let window = self.window;
                 let ww = (window[1] - window[0]).max(f64::MIN_POSITIVE);
                 let g = ((v as f64 - window[0]) / ww).clamp(0.0, 1.0);
-                let gv = super::film::window_light(g, self.greys);
+                let gv = self.greys.window_light(g);
                 PixelOut {
                     rgba: [gv, gv, gv, 1.0],
                     depth: f32::INFINITY,

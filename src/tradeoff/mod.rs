@@ -6,7 +6,6 @@
 //! reference: a given image, or a converged render of the same scene (level 0, the sampling
 //! rate doubled until the next doubling changes the default image's RMSE by less than 1 %).
 pub mod plot;
-pub mod target;
 
 use crate::compare::{self, Check, Metric, Outcome};
 use crate::container::{Codec, ContainerReader};
@@ -329,7 +328,7 @@ fn render_once(
         ms = t.elapsed().as_secs_f64() * 1e3;
         film = f;
     }
-    film.write(out, false, true)?;
+    film.write(out, false, true).map_err(RenderError::from)?;
     Ok((first, ms))
 }
 
@@ -491,7 +490,7 @@ pub fn validate(opts: &Options) -> Result<(), TradeoffError> {
             "the knobs make {rows} combinations (at most {MAX_ROWS}); give fewer values"
         )));
     }
-    let is_container = crate::render::args::is_container(&opts.input);
+    let is_container = crate::render_front::input::is_container(&opts.input);
     if is_container && seen.contains(&"codec") {
         return Err(TradeoffError::Usage(format!(
             "--knob codec needs a scan to convert; {} is already a container",
@@ -522,7 +521,7 @@ pub fn validate(opts: &Options) -> Result<(), TradeoffError> {
 pub fn run(opts: &Options, progress: &dyn Fn(&str)) -> Result<Tradeoff, TradeoffError> {
     validate(opts)?;
     std::fs::create_dir_all(&opts.work).map_err(|e| io(format!("{}: {e}", opts.work.display())))?;
-    let is_container = crate::render::args::is_container(&opts.input);
+    let is_container = crate::render_front::input::is_container(&opts.input);
     // The containers: the input itself, one conversion, or one per codec value.
     let codec_knob = opts.knobs.iter().position(|k| k.name == "codec");
     let mut containers: Vec<(PathBuf, Option<(u64, f64)>)> = Vec::new();

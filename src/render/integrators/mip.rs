@@ -12,7 +12,7 @@ use crate::RenderError;
 pub struct Mip {
     /// Window.
     pub window: [f64; 2],
-    /// What the window's output is ([`crate::film::window_light`]).
+    /// What the window's output is ([`crate::scene::ColourValues::window_light`]).
     pub greys: ColourValues,
 }
 
@@ -111,7 +111,7 @@ impl RayIntegrator for Mip {
         } else {
             0.0
         };
-        let g = crate::film::window_light(gval, self.greys);
+        let g = self.greys.window_light(gval);
         PixelOut {
             rgba: [g, g, g, 1.0],
             depth: if gval > 0.0 {

@@ -1,16 +1,13 @@
-//! The flags of `volbrick render` (a clap parser shared by the CLI and `volbrick regress`, so
-//! a suite case's `args` are read and validated exactly as `render` reads them), and the
-//! library side of a render: scene file + flags → [`Scene`], input → container, frames → films.
-use crate::container::{ContainerReader, MemoryContainer};
-use crate::input::{InputFormat, InputOptions};
-use crate::pyramid::BuildOptions;
-use crate::render::container_source::{ContainerSource, SkippedBrick};
-use crate::render::film::Film;
+//! The flags of `volbrick render`: a clap parser shared by the CLI, `volbrick regress` and
+//! `volbrick tradeoff` (so a suite case's `args` are read exactly as `render` reads them), and
+//! the scene they give (scene file + flags). Their values are checked in one place,
+//! [`super::options::RenderRequest::new`].
+use crate::input::InputFormat;
 use crate::render::scene::{
     ClipPlane, ColourValues, Layout, LightDesc, Lod, Mode, Projection, Scene, SliceOrientation,
 };
 use crate::render::tf::ControlPoint;
-use crate::render::{FrameStats, RenderError, Renderer};
+use crate::render::RenderError;
 use clap::Args;
 use std::path::{Path, PathBuf};
 
@@ -183,7 +180,7 @@ pub struct RenderArgs {
     pub no_simd: bool,
     /// Turntable frames (azimuth advances 360°/N), 1 to 100000, rendered and written one at a
     /// time [default: 1].
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=crate::render::MAX_FRAMES as i64))]
+    #[arg(long)]
     pub frames: Option<u32>,
     /// Brick cache cap in MiB [default: 1024]. A frame whose bricks do not fit is rendered in
     /// passes over groups of tiles: the same image, more brick reads.
@@ -208,8 +205,7 @@ pub struct RenderArgs {
     #[arg(long, value_name = "OUT_DIR")]
     pub progressive: Option<PathBuf>,
     /// Subframes of --progressive, 1 to 8, the last being the final image [default: 4].
-    #[arg(long, value_name = "N", requires = "progressive",
-          value_parser = clap::value_parser!(u32).range(1..=crate::render::progressive::MAX_SUBFRAMES as i64))]
+    #[arg(long, value_name = "N", requires = "progressive")]
     pub subframes: Option<u32>,
     /// With --progressive: the subframe log on stdout as one JSON object.
     #[arg(long, requires = "progressive")]
@@ -252,9 +248,7 @@ fn parse_size(s: &str) -> Result<[u32; 2], String> {
             .ok()
             .ok_or_else(|| format!("size `{s}`: each side must be a whole number"))
     };
-    let (w, h) = (p(w)?, p(h)?);
-    crate::render::film::check_size(w, h)?;
-    Ok([w, h])
+    Ok([p(w)?, p(h)?])
 }
 
 fn nums(s: &str, n: usize) -> Result<Vec<f64>, String> {
@@ -422,6 +416,43 @@ pub fn apply_flags(a: &RenderArgs, mut s: Scene) -> Scene {
     s
 }
 
+/// The flag that set scene field `field` (as [`crate::render::SceneError`] names it), when
+/// that flag was given: an out-of-range value is then an error naming the flag.
+pub fn flag_of(a: &RenderArgs, field: &str) -> Option<&'static str> {
+    let given = |f: bool, flag: &'static str| f.then_some(flag);
+    match field {
+        "frames" => given(a.frames.is_some(), "--frames"),
+        "size" => given(a.size.is_some(), "--size"),
+        "cache_mb" => given(a.cache_mb.is_some(), "--cache-mb"),
+        "max_error" => given(a.max_error.is_some(), "--max-error"),
+        "budget" => given(a.budget.is_some(), "--budget"),
+        "camera.azimuth" => given(a.azimuth.is_some(), "--azimuth"),
+        "camera.elevation" => given(a.elevation.is_some(), "--elevation"),
+        "camera.distance" => given(a.distance.is_some(), "--distance"),
+        "camera.fov" => given(a.fov.is_some(), "--fov"),
+        "camera.ortho_height" => given(a.ortho_height.is_some(), "--ortho-height"),
+        "camera.look_at" => given(a.look_at.is_some(), "--look-at"),
+        "camera.eye" => given(a.eye.is_some(), "--eye"),
+        "camera.up" => given(a.up.is_some(), "--up"),
+        "background" => given(a.background.is_some(), "--background"),
+        "isovalue" => given(a.isovalue.is_some(), "--isovalue"),
+        "clearview.context_iso" => given(a.context_iso.is_some(), "--context-iso"),
+        "clearview.focus_iso" => given(a.focus_iso.is_some(), "--focus-iso"),
+        "clearview.focus_point" => given(a.focus.is_some(), "--focus"),
+        "clearview.lens_radius" => given(a.lens_radius.is_some(), "--lens-radius"),
+        "clearview.curvature_weight" => given(a.curvature_weight.is_some(), "--curvature-weight"),
+        "window" => given(a.window.is_some(), "--window"),
+        "slice.index" => given(a.slice_index.is_some(), "--slice-index"),
+        "slice.point" => given(a.slice_point.is_some(), "--slice-point"),
+        "slice.normal" => given(a.slice_normal.is_some(), "--slice-normal"),
+        "lod_bias" => given(a.lod_bias.is_some(), "--lod-bias"),
+        "early_termination" => given(a.early_termination.is_some(), "--early-termination"),
+        "light direction" => given(!a.light.is_empty(), "--light"),
+        "clip plane" => given(!a.clip.is_empty(), "--clip"),
+        _ => None,
+    }
+}
+
 fn frame_path(out: &Path, i: u32, frames: u32) -> PathBuf {
     if frames <= 1 {
         return out.to_path_buf();
@@ -458,29 +489,6 @@ impl RenderArgs {
         RenderCommand::try_parse_from(argv).map(|c| c.args)
     }
 
-    /// Checks what can be checked before any file is read: the output ends in .png or .exr,
-    /// and `--depth` (a Z channel) goes with EXR only.
-    pub fn validate(&self) -> Result<(), String> {
-        let ext = self
-            .output
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.to_ascii_lowercase());
-        if !matches!(ext.as_deref(), Some("png") | Some("exr")) {
-            return Err(format!(
-                "output {} must end in .png or .exr",
-                self.output.display()
-            ));
-        }
-        if self.depth && ext.as_deref() == Some("png") {
-            return Err(format!(
-                "--depth adds a Z channel to EXR output; PNG has none ({})",
-                self.output.display()
-            ));
-        }
-        Ok(())
-    }
-
     /// The scene: the `--scene` file (or the defaults) with every flag applied on top, and the
     /// `--tf-file` points (colours decoded per `--tf-colors`).
     pub fn scene(&self) -> Result<Scene, RenderError> {
@@ -496,7 +504,7 @@ impl RenderArgs {
                     "--tf-file replaces --tf and --tf-point: give one of them".into(),
                 ));
             }
-            let f = super::tf_file::load(p)
+            let f = crate::render::tf_file::load(p)
                 .map_err(|e| RenderError::Scene(format!("--tf-file {e}")))?;
             for n in &f.notes {
                 errln!("volbrick render: --tf-file {}: {n}", p.display());
@@ -520,210 +528,8 @@ impl RenderArgs {
         Ok(s)
     }
 
-    /// The container to render: the input itself, or a conversion of it held in memory.
-    pub fn prepare_input(&self) -> Result<Prepared, String> {
-        if volbrick_opener::backend::s3_url(&self.input)
-            .map_err(|e| e.to_string())?
-            .is_some()
-        {
-            // object storage: a container, read by range (other inputs go through `convert`)
-            let mut magic = [0u8; 8];
-            let src = volbrick_opener::open(&self.input, volbrick_opener::Kind::Container)
-                .map_err(|e| e.to_string())?;
-            if src.len().unwrap_or(0) >= 8 {
-                src.read_at(0, &mut magic).map_err(|e| e.to_string())?;
-            }
-            if magic != crate::container::format::MAGIC {
-                let input = self.input.display();
-                return Err(format!(
-                    "{input}: not a container; an input in object storage is rendered from a \
-                     container: run `volbrick convert {input} -o X.vbk` and render that"
-                ));
-            }
-            return Ok(Prepared::File(self.input.clone()));
-        }
-        if is_container(&self.input) {
-            Ok(Prepared::File(self.input.clone()))
-        } else {
-            in_memory_container(self).map(|c| Prepared::Memory(Box::new(c)))
-        }
-    }
-
     /// Output path of frame `i` of `frames`.
     pub fn frame_path(&self, i: u32, frames: u32) -> PathBuf {
         frame_path(&self.output, i, frames)
     }
-}
-
-/// The warning for a window (`[level, width]`) that lies wholly outside the volume's value
-/// range `[lo, hi]`: every pixel it shades is then black (the window above the data) or white
-/// (below it). `None` when the window overlaps the range, or the range is unknown.
-pub fn window_warning(window: [f64; 2], range: [f64; 2]) -> Option<String> {
-    let [level, width] = window;
-    let (wlo, whi) = (level - 0.5 * width, level + 0.5 * width);
-    let [lo, hi] = range;
-    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-        return None;
-    }
-    let shade = if wlo > hi {
-        "black"
-    } else if whi < lo {
-        "white"
-    } else {
-        return None;
-    };
-    Some(format!(
-        "window {level},{width} covers values {wlo} to {whi}, wholly outside the volume's value \
-         range {lo} to {hi}: every mip and slice pixel is {shade} (a window that fits: --window \
-         {},{})",
-        0.5 * (lo + hi),
-        hi - lo
-    ))
-}
-
-/// Whether `scene` draws a mip or a slice, the views a window shades.
-pub fn uses_window(scene: &Scene) -> bool {
-    scene.layout == Some(Layout::Four) || matches!(scene.mode, Some(Mode::Mip | Mode::Slice))
-}
-
-/// A container ready to render: the input file itself, or a conversion held in memory.
-#[derive(Debug)]
-pub enum Prepared {
-    /// A `.vbk` file.
-    File(PathBuf),
-    /// Any other input, converted with `convert`'s defaults.
-    Memory(Box<MemoryContainer>),
-}
-
-/// Renders every frame of `scene` from the container `container` with `threads` workers
-/// (0 = all cores), one at a time, handing each film and its per-panel statistics to `each`.
-/// `input` names the file in error messages. With `skip_corrupt`, bricks whose checksum fails
-/// are left out (transparent) instead of failing the frame; the ones left out are returned.
-pub fn render_frames(
-    container: &Prepared,
-    input: &Path,
-    scene: &Scene,
-    threads: usize,
-    skip_corrupt: bool,
-    each: impl FnMut(u32, Film, Vec<(&'static str, FrameStats)>) -> Result<(), RenderError>,
-) -> Result<Vec<SkippedBrick>, RenderError> {
-    with_source(container, input, skip_corrupt, |src| {
-        render_source(src, scene, threads, each)
-    })
-    .map(|r| r.1)
-}
-
-/// Runs `f` on the brick source of `container` (`input` names the file in error messages;
-/// `skip_corrupt` as for [`render_frames`]); returns its result and the bricks left out.
-pub fn with_source<R>(
-    container: &Prepared,
-    input: &Path,
-    skip_corrupt: bool,
-    f: impl FnOnce(&dyn crate::render::volume_info::BrickSource) -> Result<R, RenderError>,
-) -> Result<(R, Vec<SkippedBrick>), RenderError> {
-    match container {
-        Prepared::File(path) => {
-            let reader =
-                ContainerReader::open(path).map_err(|e| RenderError::Input(e.with_file(input)))?;
-            let src = ContainerSource::new(reader)?.skip_corrupt(skip_corrupt);
-            let r = f(&src)?;
-            Ok((r, src.corrupt_bricks()))
-        }
-        Prepared::Memory(c) => {
-            // skipping changes how bricks are held (all f32), so it applies here too
-            let src = ContainerSource::new(&**c)?.skip_corrupt(skip_corrupt);
-            let r = f(&src)?;
-            Ok((r, src.corrupt_bricks()))
-        }
-    }
-}
-
-/// The frames of [`render_frames`] from an open source.
-fn render_source(
-    src: &dyn crate::render::volume_info::BrickSource,
-    scene: &Scene,
-    threads: usize,
-    mut each: impl FnMut(u32, Film, Vec<(&'static str, FrameStats)>) -> Result<(), RenderError>,
-) -> Result<(), RenderError> {
-    let cap = scene.cache_bytes();
-    let mut r = Renderer::new(src, threads, cap)?;
-    let [w, h] = scene.image_size();
-    let frames = scene.frames.unwrap_or(1);
-    if !(1..=crate::render::MAX_FRAMES).contains(&frames) {
-        return Err(RenderError::Scene(format!(
-            "frames {frames} must be 1 to {}",
-            crate::render::MAX_FRAMES
-        )));
-    }
-    let panels = crate::render::layout::panels(&r, scene, w, h)?;
-    for i in 0..frames {
-        let (film, stats) = match &panels {
-            None => {
-                let (film, st) = r.render(scene, i, frames)?;
-                (film, vec![("", st)])
-            }
-            Some(p) => {
-                let bg = scene.background.unwrap_or([0.0, 0.0, 0.0, 1.0]);
-                crate::render::layout::render_four(&mut r, p, bg, w, h, i, frames)?
-            }
-        };
-        each(i, film, stats)?;
-    }
-    Ok(())
-}
-
-/// Whether `p` is a file that starts with the container magic (anything else goes through
-/// [`in_memory_container`]; a damaged container still reports its own error).
-pub fn is_container(p: &Path) -> bool {
-    let mut magic = [0u8; 8];
-    volbrick_opener::open(p, volbrick_opener::Kind::Container)
-        .and_then(|f| f.read_at(0, &mut magic))
-        .is_ok()
-        && magic == crate::container::format::MAGIC
-}
-
-/// Converts `a.input` with `convert`'s defaults ([`BuildOptions::default`]: bricks of 64, mean
-/// filter, automatic halving) into a container held in memory. Errors name the input and say
-/// how to convert it by hand.
-fn in_memory_container(a: &RenderArgs) -> Result<MemoryContainer, String> {
-    let input = a.input.display();
-    if !a.input.exists() {
-        return Err(format!("{input}: no such file or folder"));
-    }
-    if a.format.is_none() && crate::input::detect(&a.input).is_err() {
-        return Err(format!(
-            "{input}: not a container, and its format cannot be told from its content or \
-             extension: give --format, or for raw voxels run `volbrick convert {input} --dims \
-             X,Y,Z --type T -o X.vbk` and render that"
-        ));
-    }
-    if !a.quiet {
-        errln!(
-            "volbrick render: {input} is not a container; converting it in memory \
-             (`volbrick convert {input} -o X.vbk` keeps it for later renders)"
-        );
-    }
-    let input_opts = InputOptions {
-        format: a.format,
-        series: a.series.clone(),
-        timestep: a.timestep,
-        ..Default::default()
-    };
-    // a plain line every 10 % (a large DICOM series takes a while): on a terminal or with
-    // --progress, never with --quiet (docs/cli-contract.md)
-    use std::io::IsTerminal;
-    let show = !a.quiet && (a.progress || std::io::stderr().is_terminal());
-    let last_decile = std::sync::atomic::AtomicU64::new(u64::MAX);
-    let progress = |done: u64, total: u64| {
-        if show {
-            crate::convert::progress_line(&last_decile, done, total);
-        }
-    };
-    crate::convert::convert_to_memory(
-        std::slice::from_ref(&a.input),
-        &input_opts,
-        &BuildOptions::default(),
-        &progress,
-    )
-    .map_err(|e| format!("{input}: not a container, and converting it failed: {e}"))
 }

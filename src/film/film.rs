@@ -1,8 +1,6 @@
 //! The film: premultiplied linear RGBA + depth + measured value per pixel, and its output as PNG
 //! (8-bit sRGB, straight alpha) or OpenEXR (f32 linear premultiplied RGBA, optional Z).
 
-use super::scene::ColourValues;
-use super::RenderError;
 use std::io::Write;
 use std::path::Path;
 
@@ -11,6 +9,11 @@ use std::path::Path;
 pub const MAX_FILM_PIXELS: u64 = 1 << 26;
 /// Longest side of a film.
 pub const MAX_FILM_SIDE: u32 = 16384;
+
+/// Writing a film failed; the message names the output.
+#[derive(Debug, thiserror::Error)]
+#[error("output: {0}")]
+pub struct FilmError(pub String);
 
 /// Checks an image size against [`MAX_FILM_SIDE`] and [`MAX_FILM_PIXELS`]; the error names the
 /// limit.
@@ -87,22 +90,22 @@ impl Film {
     /// Writes PNG or EXR by the extension of `path` (through a [`volbrick_output::Staged`]
     /// file, so nothing partial is left and, without `force`, an output that appeared meanwhile
     /// is not replaced). `depth` adds a Z channel to EXR.
-    pub fn write(&self, path: &Path, depth: bool, force: bool) -> Result<(), RenderError> {
+    pub fn write(&self, path: &Path, depth: bool, force: bool) -> Result<(), FilmError> {
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
             .map(|e| e.to_ascii_lowercase())
             .unwrap_or_default();
         if ext != "png" && ext != "exr" {
-            return Err(RenderError::Output(format!(
+            return Err(FilmError(format!(
                 "{}: output must end in .png or .exr",
                 path.display()
             )));
         }
         // staged by the publisher; errors name the output, not its temporary
         // (an `s3://` target is an upload the commit completes)
-        let (stage, mut w) = volbrick_output::Staged::writer(path, force)
-            .map_err(|e| RenderError::Output(e.to_string()))?;
+        let (stage, mut w) =
+            volbrick_output::Staged::writer(path, force).map_err(|e| FilmError(e.to_string()))?;
         match (ext == "png", &mut w) {
             (true, w) => self.write_png(w, path)?,
             (false, volbrick_output::StageWriter::File(f)) => self.write_exr(f, path, depth)?,
@@ -111,14 +114,14 @@ impl Film {
                 let mut c = std::io::Cursor::new(Vec::new());
                 self.write_exr(&mut c, path, depth)?;
                 w.write_all(c.get_ref())
-                    .map_err(|e| RenderError::Output(format!("{}: {e}", path.display())))?;
+                    .map_err(|e| FilmError(format!("{}: {e}", path.display())))?;
             }
         }
         drop(w);
         stage
             .commit()
             .map(|_| ())
-            .map_err(|e| RenderError::Output(e.to_string()))
+            .map_err(|e| FilmError(e.to_string()))
     }
 
     /// 8-bit sRGB with straight alpha.
@@ -140,9 +143,9 @@ impl Film {
         out
     }
 
-    fn write_png(&self, f: impl std::io::Write, tmp: &Path) -> Result<(), RenderError> {
+    fn write_png(&self, f: impl std::io::Write, tmp: &Path) -> Result<(), FilmError> {
         use image::ImageEncoder;
-        let err = |e: String| RenderError::Output(format!("{}: {e}", tmp.display()));
+        let err = |e: String| FilmError(format!("{}: {e}", tmp.display()));
         let mut w = std::io::BufWriter::new(f);
         image::codecs::png::PngEncoder::new(&mut w)
             .write_image(
@@ -161,7 +164,7 @@ impl Film {
         f: impl std::io::Write + std::io::Seek,
         tmp: &Path,
         depth: bool,
-    ) -> Result<(), RenderError> {
+    ) -> Result<(), FilmError> {
         use exr::prelude::*;
         let ch = |name: &str, k: usize| {
             AnyChannel::new(
@@ -187,7 +190,7 @@ impl Film {
         Image::from_layer(layer)
             .write()
             .to_buffered(std::io::BufWriter::new(f))
-            .map_err(|e| RenderError::Output(format!("{}: {e}", tmp.display())))
+            .map_err(|e| FilmError(format!("{}: {e}", tmp.display())))
     }
 }
 
@@ -197,15 +200,4 @@ impl Film {
 fn composite_ulp_test_hook() -> bool {
     static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ON.get_or_init(|| std::env::var_os("VOLBRICK_TEST_COMPOSITE_ULP").is_some_and(|v| v == "1"))
-}
-
-/// The film light of a window's output `g` ∈ [0, 1] in `mip` and `slice`: with
-/// [`ColourValues::Display`] the linear light whose sRGB encoding is `g` (so the PNG grey is
-/// `round(255·g)` and an EXR holds light that displays as that grey), with
-/// [`ColourValues::Linear`] `g` itself.
-pub fn window_light(g: f64, greys: ColourValues) -> f32 {
-    match greys {
-        ColourValues::Display => crate::srgb::decode(g) as f32,
-        ColourValues::Linear => g as f32,
-    }
 }

@@ -12,16 +12,12 @@
 //! The cost model is deterministic work units, never wall-clock time: `pixels × r × d_L`, with
 //! `d_L` the level's diagonal in voxels (the most samples one ray can take there). Candidates
 //! are the levels the probes fitted and rates 2^(k/2) from 1/2 to 16.
-use crate::compare::metrics::diff_stats;
-use crate::compare::raster::Raster;
-use crate::render::container_source::ContainerSource;
-use crate::render::film::Film;
-use crate::render::scene::{Layout, Lod, Mode, Scene};
-use crate::render::volume_info::BrickSource;
-use crate::render::{RenderError, Renderer};
-
-/// Largest `--budget` accepted (work units).
-pub const MAX_BUDGET: f64 = 1e18;
+use super::film::Film;
+use super::renderer::Renderer;
+use super::scene::{Lod, Scene};
+use super::RenderError;
+use volbrick_compare::metrics::diff_stats;
+use volbrick_compare::raster::Raster;
 
 /// One level's fitted error curve.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -90,56 +86,17 @@ fn candidates_rates() -> impl Iterator<Item = f64> {
     (-2..=8).map(|k| 2f64.powf(k as f64 / 2.0))
 }
 
-/// What the scene asks for, checked: `Some((max_error, budget))` when a target is set.
-/// `(max_error, budget)`, exactly one set.
-type Goal = (Option<f64>, Option<f64>);
-
-fn goal(scene: &Scene) -> Result<Option<Goal>, RenderError> {
-    let (e, n) = (scene.max_error, scene.budget);
-    if e.is_none() && n.is_none() {
-        return Ok(None);
-    }
-    let bad = |m: String| Err(RenderError::Scene(m));
-    if e.is_some() && n.is_some() {
-        return bad("max_error and budget: give one target, not both".into());
-    }
-    if let Some(e) = e {
-        if !(e.is_finite() && e > 0.0) {
-            return bad(format!("max_error {e} must be a positive finite RMSE"));
-        }
-    }
-    if let Some(n) = n {
-        if !(n.is_finite() && (1.0..=MAX_BUDGET).contains(&n)) {
-            return bad(format!("budget {n} must be 1 to {MAX_BUDGET:e} work units"));
-        }
-    }
-    if scene.sampling_rate.is_some() || scene.lod.is_some() || scene.lod_bias.is_some() {
-        return bad(
-            "max_error/budget choose sampling_rate and lod themselves: leave those out".into(),
-        );
-    }
-    if scene.mode == Some(Mode::Slice) {
-        return bad("max_error/budget: slice has no sampling rate or level to choose".into());
-    }
-    if scene.layout == Some(Layout::Four) {
-        return bad("max_error/budget apply to one view, not layout four".into());
-    }
-    Ok(Some((e, n)))
-}
-
 /// Calibrates the model on `src` and returns the scene with `lod` and `sampling_rate` set, and
 /// the choice; the scene unchanged and `None` when it sets no target.
-pub fn resolve(
-    src: &dyn BrickSource,
+pub(crate) fn resolve(
+    r: &mut Renderer,
     scene: &Scene,
-    threads: usize,
 ) -> Result<(Scene, Option<Choice>), RenderError> {
-    let Some((max_error, budget)) = goal(scene)? else {
+    let (max_error, budget) = (scene.max_error, scene.budget);
+    if max_error.is_none() && budget.is_none() {
         return Ok((scene.clone(), None));
-    };
-    let info = src.info();
-    let cap = scene.cache_bytes();
-    let mut r = Renderer::new(src, threads, cap)?;
+    }
+    let info = r.source().info();
     let [w, h] = scene.image_size();
     let mut probe = scene.clone();
     probe.max_error = None;
@@ -153,13 +110,13 @@ pub fn resolve(
         s.sampling_rate = Some(rate);
         Ok(r.render(&s, 0, 1)?.0)
     };
-    let reference = render(&mut r, 0, 8.0 * base)?;
+    let reference = render(r, 0, 8.0 * base)?;
     let mut fits = Vec::new();
     for level in 0..info.plan.levels().len().min(3) {
         // least squares of e = a + b·x, x = 1/rate, over the probe rates; a, b ≥ 0
         let mut pts = Vec::new();
         for rate in PROBE_RATES {
-            let e = film_rmse(&render(&mut r, level, rate * base)?, &reference);
+            let e = film_rmse(&render(r, level, rate * base)?, &reference);
             pts.push((1.0 / rate, e));
         }
         let n = pts.len() as f64;
@@ -223,7 +180,7 @@ pub fn resolve(
                 }
             }
         }
-        (None, None) => unreachable!("goal() returned a target"),
+        (None, None) => unreachable!("a target is set"),
     };
     let ((work, predicted, level, rate), met) = pick;
     let mut out = scene.clone();
@@ -242,25 +199,4 @@ pub fn resolve(
             fits,
         }),
     ))
-}
-
-/// [`resolve`] on a prepared container (a file, or a scan converted in memory).
-pub fn resolve_file(
-    container: &crate::render::args::Prepared,
-    scene: &Scene,
-    threads: usize,
-) -> Result<(Scene, Option<Choice>), RenderError> {
-    if scene.max_error.is_none() && scene.budget.is_none() {
-        return Ok((scene.clone(), None));
-    }
-    match container {
-        crate::render::args::Prepared::File(path) => {
-            let reader = crate::container::ContainerReader::open(path)
-                .map_err(|e| RenderError::Input(e.with_file(path)))?;
-            resolve(&ContainerSource::new(reader)?, scene, threads)
-        }
-        crate::render::args::Prepared::Memory(c) => {
-            resolve(&ContainerSource::new(&**c)?, scene, threads)
-        }
-    }
 }
