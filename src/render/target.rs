@@ -5,7 +5,7 @@
 //! level): `RMSE(L, r) ≈ a_L + b_L / r`, against the converged image (level 0, a high rate), in
 //! the units `tradeoff` and `compare` use (linear premultiplied RGBA). `b_L / r` is the
 //! first-order sampling error of a ray integral; `a_L` is what the level's smoothing costs and
-//! no rate can buy back. Probes: the scene at half the image size, a probe reference at level 0
+//! no rate can buy back. Probes: the scene at an eighth of the image size (at least 32 pixels a side), a probe reference at level 0
 //! and rate 8 (×the scene's rate), and each of the three finest levels at rates 1/2, 1 and 2,
 //! fitted by least squares (`a_L`, `b_L` ≥ 0). About 4 frames of work in all.
 //!
@@ -76,6 +76,13 @@ pub fn film_rmse(a: &Film, b: &Film) -> f64 {
     diff_stats(&Raster::from_film(a), &Raster::from_film(b), 0.0).rmse()
 }
 
+/// The probes' image sides are the image's divided by this (the same camera, so their rays
+/// are an even subsample of the frame's): the RMSE over them estimates the frame's.
+const PROBE_DIVISOR: u32 = 8;
+
+/// ... but no side below this (or the image's own, if smaller).
+const PROBE_MIN_SIDE: u32 = 32;
+
 /// Rates each level is probed at (× the base rate 1).
 const PROBE_RATES: [f64; 3] = [0.5, 1.0, 2.0];
 
@@ -102,7 +109,8 @@ pub(crate) fn resolve(
     probe.max_error = None;
     probe.budget = None;
     probe.frames = None;
-    probe.size = Some([(w / 2).max(32.min(w)), (h / 2).max(32.min(h))]);
+    let side = |n: u32| (n / PROBE_DIVISOR).max(PROBE_MIN_SIDE.min(n));
+    probe.size = Some([side(w), side(h)]);
     let base = 1.0;
     let render = |r: &mut Renderer, level: usize, rate: f64| -> Result<Film, RenderError> {
         let mut s = probe.clone();
@@ -111,8 +119,20 @@ pub(crate) fn resolve(
         Ok(r.render(&s, 0, 1)?.0)
     };
     let reference = render(r, 0, 8.0 * base)?;
-    let mut fits = Vec::new();
-    for level in 0..info.plan.levels().len().min(3) {
+    let levels = info.plan.levels().len().min(3);
+    let diagonal = |level: usize| {
+        let d = info.plan.levels()[level].dims.map(|x| x as f64);
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+    };
+    // each level's fit, probed when first needed
+    let mut fitted: Vec<Option<LevelFit>> = vec![None; levels];
+    let fit = |r: &mut Renderer,
+               fitted: &mut Vec<Option<LevelFit>>,
+               level: usize|
+     -> Result<LevelFit, RenderError> {
+        if let Some(f) = fitted[level] {
+            return Ok(f);
+        }
         // least squares of e = a + b·x, x = 1/rate, over the probe rates; a, b ≥ 0
         let mut pts = Vec::new();
         for rate in PROBE_RATES {
@@ -133,15 +153,49 @@ pub(crate) fn resolve(
             a = 0.0;
             b = sxe / sxx;
         }
-        let d = info.plan.levels()[level].dims.map(|x| x as f64);
-        fits.push(LevelFit {
+        let f = LevelFit {
             level,
             a,
             b,
-            diagonal: (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
-        });
-    }
+            diagonal: diagonal(level),
+        };
+        fitted[level] = Some(f);
+        Ok(f)
+    };
     let pixels = w as f64 * h as f64;
+    // (work, level, rate) of every candidate, level by level; the work needs no probe
+    let cands: Vec<(f64, usize, f64)> = (0..levels)
+        .flat_map(|l| candidates_rates().map(move |rate| (l, rate)))
+        .map(|(l, rate)| (pixels * rate * diagonal(l), l, rate))
+        .collect();
+    // --max-error: the cheapest candidate predicted to meet it. Candidates are tried from the
+    // least work up, a level probed only when one of its candidates is reached, so the levels
+    // finer than needed are never probed; the choice is the one a search over every fitted
+    // candidate makes (least work, then least predicted error, then the first).
+    if let Some(e) = max_error {
+        let mut works: Vec<f64> = cands.iter().map(|c| c.0).collect();
+        works.sort_by(f64::total_cmp);
+        works.dedup();
+        for wk in works {
+            let mut best: Option<(f64, f64, usize, f64)> = None;
+            for &(cw, l, rate) in cands.iter().filter(|c| c.0 == wk) {
+                let f = fit(r, &mut fitted, l)?;
+                let p = f.a + f.b / rate;
+                if p <= e && best.is_none_or(|b| p < b.1) {
+                    best = Some((cw, p, l, rate));
+                }
+            }
+            if let Some((work, predicted, level, rate)) = best {
+                let fits = fitted.iter().flatten().copied().collect();
+                return Ok(chosen(scene, level, rate, predicted, work, true, fits));
+            }
+        }
+    }
+    // otherwise every level is fitted
+    for l in 0..levels {
+        fit(r, &mut fitted, l)?;
+    }
+    let fits: Vec<LevelFit> = fitted.iter().flatten().copied().collect();
     let mut all: Vec<(f64, f64, usize, f64)> = Vec::new(); // (work, predicted, level, rate)
     for f in &fits {
         for rate in candidates_rates() {
@@ -183,12 +237,25 @@ pub(crate) fn resolve(
         (None, None) => unreachable!("a target is set"),
     };
     let ((work, predicted, level, rate), met) = pick;
+    Ok(chosen(scene, level, rate, predicted, work, met, fits))
+}
+
+/// `scene` with the chosen level and rate, and the choice.
+fn chosen(
+    scene: &Scene,
+    level: usize,
+    rate: f64,
+    predicted: f64,
+    work: f64,
+    met: bool,
+    fits: Vec<LevelFit>,
+) -> (Scene, Option<Choice>) {
     let mut out = scene.clone();
     out.max_error = None;
     out.budget = None;
     out.lod = Some(Lod::Level(level));
     out.sampling_rate = Some(rate);
-    Ok((
+    (
         out,
         Some(Choice {
             level,
@@ -198,5 +265,5 @@ pub(crate) fn resolve(
             met,
             fits,
         }),
-    ))
+    )
 }
