@@ -87,6 +87,24 @@ const RULES: &[Rule] = &[
         why: "8-wide code lives in the kernel; everything else is written once over `lanes::Lanes`",
     },
     Rule {
+        needle: "fn lerp",
+        scope: &["src/render"],
+        owners: &["src/render/kernel/lane_math.rs"],
+        why: "the trilinear lerps are written once, `lane_math::lerp3`, for both kernels",
+    },
+    Rule {
+        needle: "as f64) * 0.5",
+        scope: &["src/render/kernel"],
+        owners: &[],
+        why: "a central difference is `lane_math::half_diff`, for both kernels",
+    },
+    Rule {
+        needle: "fn max_sse",
+        scope: &["src/render"],
+        owners: &[],
+        why: "a position is clamped by `lane_math::locate` over `Lanes::max`/`min`",
+    },
+    Rule {
         needle: "fn kept_max",
         scope: &["src/render"],
         owners: &["src/render/integrators/mip.rs"],

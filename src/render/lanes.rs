@@ -1,7 +1,8 @@
-//! Lane-generic f64 arithmetic: the operations batch code (shading) is written in once, for one
-//! lane (`f64`, the scalar kernel and every point query) and for the 8-wide kernel's vectors of
-//! four (`kernel::avx2::F64x4`). Each operation is the same IEEE operation per lane in both, with
-//! the x86 rules for `max` and comparisons, so the values are the same to the bit.
+//! Lane-generic arithmetic: the operations batch code (the kernel's sampling arithmetic in
+//! `kernel::lane_math`, shading, the TF rows) is written in once, for one lane (`f64` and `f32`:
+//! the scalar kernel and every point query) and for the 8-wide kernel's AVX2 vectors
+//! (`kernel::avx2::F64x4`, `F32x8`). Each operation is the same IEEE operation per lane in both,
+//! with the x86 rules for `max` and comparisons, so the values are the same to the bit.
 
 /// A group of f64 lanes.
 pub trait Lanes: Copy {
@@ -9,6 +10,10 @@ pub trait Lanes: Copy {
     const WIDTH: usize;
     /// Per-lane truth values.
     type Mask: Copy;
+    /// Integer lanes (truncated positions).
+    type Int: Copy;
+    /// f32 lanes of the same width.
+    type F32: Copy;
     /// Every lane `x`.
     fn splat(x: f64) -> Self;
     /// Lanes `j..j + WIDTH` of `x`.
@@ -45,12 +50,65 @@ pub trait Lanes: Copy {
     fn powi(self, e: i32) -> Self;
     /// `a^e` ([`f64::powf`] per lane).
     fn powf(self, e: f64) -> Self;
+    /// Truncated toward zero (the floor of a position ≥ 0, which every clamped one is; the
+    /// positions are below 2^30).
+    fn trunc(self) -> Self::Int;
+    /// Integer lanes as f64 (exact).
+    fn from_int(i: Self::Int) -> Self;
+    /// Rounded to f32.
+    fn to_f32(self) -> Self::F32;
+    /// The lane itself where finite, else 0.
+    fn finite_or_zero(self) -> Self;
+}
+
+/// A group of f32 lanes: sampled values.
+pub trait Lanes32: Copy {
+    /// Every lane `x`.
+    fn splat(x: f32) -> Self;
+    /// `a + b`.
+    fn add(self, b: Self) -> Self;
+    /// `a − b`.
+    fn sub(self, b: Self) -> Self;
+    /// `a · b`.
+    fn mul(self, b: Self) -> Self;
+    /// `t == 0 ? a : r` per lane.
+    fn where_zero(t: Self, a: Self, r: Self) -> Self;
+}
+
+/// One lane.
+impl Lanes32 for f32 {
+    #[inline(always)]
+    fn splat(x: f32) -> f32 {
+        x
+    }
+    #[inline(always)]
+    fn add(self, b: f32) -> f32 {
+        self + b
+    }
+    #[inline(always)]
+    fn sub(self, b: f32) -> f32 {
+        self - b
+    }
+    #[inline(always)]
+    fn mul(self, b: f32) -> f32 {
+        self * b
+    }
+    #[inline(always)]
+    fn where_zero(t: f32, a: f32, r: f32) -> f32 {
+        if t == 0.0 {
+            a
+        } else {
+            r
+        }
+    }
 }
 
 /// One lane.
 impl Lanes for f64 {
     const WIDTH: usize = 1;
     type Mask = bool;
+    type Int = i64;
+    type F32 = f32;
     #[inline(always)]
     fn splat(x: f64) -> f64 {
         x
@@ -138,6 +196,26 @@ impl Lanes for f64 {
     #[inline(always)]
     fn powf(self, e: f64) -> f64 {
         f64::powf(self, e)
+    }
+    #[inline(always)]
+    fn trunc(self) -> i64 {
+        self as i64
+    }
+    #[inline(always)]
+    fn from_int(i: i64) -> f64 {
+        i as f64
+    }
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self as f32
+    }
+    #[inline(always)]
+    fn finite_or_zero(self) -> f64 {
+        if self.is_finite() {
+            self
+        } else {
+            0.0
+        }
     }
 }
 

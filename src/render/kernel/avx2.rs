@@ -3,14 +3,18 @@
 //! differences, eight lanes at a time; and [`F64x4`], the lanes that shading
 //! ([`crate::lanes`]) runs in beside it.
 //!
+//! The arithmetic (positions, fractions, the trilinear lerps, central differences) is
+//! [`super::lane_math`], written once for both kernels and run here on AVX2 vectors ([`Pos4`],
+//! [`F32x8`]); what is this file's own is how voxels are read (gathers) and which lanes are masked.
 //! Every lane performs the IEEE operations of the scalar kernel ([`super::lanewise`]) in the same
 //! order, without fused multiply-adds, so the images are the same to the bit; tests render many
 //! scenes both ways. The common case (eight samples in the brick) is decided by a predicted
 //! branch, so the next batch's reads do not wait for this one's.
 
+use super::lane_math::{half_diff, lerp3, locate, ray_t};
 use super::lanewise::lookup_gradients;
 use super::{Batch, BrickView, Kernel, Ray};
-use crate::lanes::{powi_lanes, Lanes};
+use crate::lanes::{powi_lanes, Lanes, Lanes32};
 use crate::volume::LevelView;
 use crate::voxel::{PairKind, Voxel};
 use std::arch::x86_64::*;
@@ -222,23 +226,6 @@ unsafe fn pair<T: Voxel>(v: &[T], idx: __m256i, mask: __m256i) -> (__m256, __m25
     (_mm256_cvtepi32_ps(lo), _mm256_cvtepi32_ps(hi))
 }
 
-/// `l·(1 − t) + h·t` with `g` = 1 − t (the scalar lerp's operations); with `CHECK` (f32
-/// voxels) a lane with t = 0 gives `l` itself, so a NaN or ±Inf `h` of weight 0 stays out, as
-/// in the scalar lerp.
-///
-/// # Safety
-/// AVX2 must be available.
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn lerp<const CHECK: bool>(l: __m256, h: __m256, g: __m256, t: __m256) -> __m256 {
-    let r = _mm256_add_ps(_mm256_mul_ps(l, g), _mm256_mul_ps(h, t));
-    if CHECK {
-        _mm256_blendv_ps(r, l, _mm256_cmp_ps::<_CMP_EQ_OQ>(t, _mm256_setzero_ps()))
-    } else {
-        r
-    }
-}
-
 /// Trilinear interpolation of each lane's stencil at `idx` (the lane order of operations of
 /// [`super::lanewise::trilinear`]).
 ///
@@ -261,32 +248,13 @@ unsafe fn trilinear8<T: Voxel>(
     let (l10, h10) = pair(c.vox, _mm256_add_epi32(idx, sy), mask);
     let (l01, h01) = pair(c.vox, _mm256_add_epi32(idx, sz), mask);
     let (l11, h11) = pair(c.vox, _mm256_add_epi32(idx, _mm256_add_epi32(sy, sz)), mask);
-    let c = [l00, h00, l10, h10, l01, h01, l11, h11];
+    let c = [l00, h00, l10, h10, l01, h01, l11, h11].map(F32x8);
+    let f = [F32x8(fx), F32x8(fy), F32x8(fz)];
     if T::PAIR == PairKind::F32 {
-        lerp3::<true>(c, fx, fy, fz)
+        lerp3::<F32x8, true>(c, f).0
     } else {
-        lerp3::<false>(c, fx, fy, fz)
+        lerp3::<F32x8, false>(c, f).0
     }
-}
-
-/// The seven lerps of a trilinear stencil (corners low/high in x for the four (y, z) rows, in the
-/// order [`trilinear8`] gathers them): x, then y, then z, as the scalar code.
-///
-/// # Safety
-/// AVX2 must be available (only reached from the kernel, which require it).
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn lerp3<const CHECK: bool>(c: [__m256; 8], fx: __m256, fy: __m256, fz: __m256) -> __m256 {
-    let one = _mm256_set1_ps(1.0);
-    let gx = _mm256_sub_ps(one, fx);
-    let c00 = lerp::<CHECK>(c[0], c[1], gx, fx);
-    let c10 = lerp::<CHECK>(c[2], c[3], gx, fx);
-    let c01 = lerp::<CHECK>(c[4], c[5], gx, fx);
-    let c11 = lerp::<CHECK>(c[6], c[7], gx, fx);
-    let gy = _mm256_sub_ps(one, fy);
-    let c0 = lerp::<CHECK>(c00, c10, gy, fy);
-    let c1 = lerp::<CHECK>(c01, c11, gy, fy);
-    lerp::<CHECK>(c0, c1, _mm256_sub_ps(one, fz), fz)
 }
 
 /// [`Kernel::sample`] eight lanes at a time: sets how many leading samples qualified, and as
@@ -308,43 +276,29 @@ unsafe fn sample8<T: Voxel>(
     sure: i64,
     b: &mut Batch<Stencil>,
 ) {
-    let kk = _mm256_set1_pd(k as f64);
-    let uu = _mm256_set1_pd(r.u);
-    let st = _mm256_set1_pd(r.step);
-    // (k + j as f64 + u)·Δ: k + j is exact in f64, as in the scalar marcher
-    let t_lo = _mm256_mul_pd(
-        _mm256_add_pd(_mm256_add_pd(kk, _mm256_set_pd(3.0, 2.0, 1.0, 0.0)), uu),
-        st,
+    let t_lo = ray_t(
+        k as f64,
+        Pos4(_mm256_set_pd(3.0, 2.0, 1.0, 0.0)),
+        r.u,
+        r.step,
     );
-    let t_hi = _mm256_mul_pd(
-        _mm256_add_pd(_mm256_add_pd(kk, _mm256_set_pd(7.0, 6.0, 5.0, 4.0)), uu),
-        st,
+    let t_hi = ray_t(
+        k as f64,
+        Pos4(_mm256_set_pd(7.0, 6.0, 5.0, 4.0)),
+        r.u,
+        r.step,
     );
+    let (t_lo, t_hi) = (t_lo.0, t_hi.0);
     _mm256_storeu_pd(b.t.as_mut_ptr(), t_lo);
     _mm256_storeu_pd(b.t.as_mut_ptr().add(4), t_hi);
     let t1 = _mm256_set1_pd(r.t1);
     let tok = (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(t_lo, t1))
         | (_mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(t_hi, t1)) << 4)) as u32;
-    let zero = _mm256_setzero_pd();
     let mut q = [_mm256_setzero_si256(); 3];
     let mut f = [_mm256_setzero_ps(); 3];
     for a in 0..3 {
-        let o = _mm256_set1_pd(r.oi[a]);
-        let d = _mm256_set1_pd(r.di[a]);
-        let hi = _mm256_set1_pd(view.nm1[a]);
-        // p = oi + di·t, clamped to the voxel centres; trunc = floor for p ≥ 0
-        let p_lo = _mm256_min_pd(
-            _mm256_max_pd(_mm256_add_pd(o, _mm256_mul_pd(d, t_lo)), zero),
-            hi,
-        );
-        let p_hi = _mm256_min_pd(
-            _mm256_max_pd(_mm256_add_pd(o, _mm256_mul_pd(d, t_hi)), zero),
-            hi,
-        );
-        let q_lo = _mm256_cvttpd_epi32(p_lo);
-        let q_hi = _mm256_cvttpd_epi32(p_hi);
-        let f_lo = _mm256_cvtpd_ps(_mm256_sub_pd(p_lo, _mm256_cvtepi32_pd(q_lo)));
-        let f_hi = _mm256_cvtpd_ps(_mm256_sub_pd(p_hi, _mm256_cvtepi32_pd(q_hi)));
+        let (q_lo, f_lo) = locate(r.oi[a], r.di[a], Pos4(t_lo), view.nm1[a]);
+        let (q_hi, f_hi) = locate(r.oi[a], r.di[a], Pos4(t_hi), view.nm1[a]);
         q[a] = _mm256_set_m128i(q_hi, q_lo);
         f[a] = _mm256_set_m128(f_hi, f_lo);
     }
@@ -464,38 +418,191 @@ unsafe fn central_diff8<T: Voxel>(c: &BrickView<T>, b: &Batch<Stencil>) -> [[f64
             b.st.fy,
             b.st.fz,
         );
-        let half = _mm256_set1_pd(0.5);
-        let d_lo = _mm256_mul_pd(
-            _mm256_sub_pd(
-                _mm256_cvtps_pd(_mm256_castps256_ps128(hi)),
-                _mm256_cvtps_pd(_mm256_castps256_ps128(lo)),
-            ),
-            half,
+        // integer voxels never give a non-finite difference
+        let check = T::PAIR == PairKind::F32;
+        let d_lo = half_diff(
+            Pos4(_mm256_cvtps_pd(_mm256_castps256_ps128(hi))),
+            Pos4(_mm256_cvtps_pd(_mm256_castps256_ps128(lo))),
+            check,
         );
-        let d_hi = _mm256_mul_pd(
-            _mm256_sub_pd(
-                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(hi)),
-                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(lo)),
-            ),
-            half,
+        let d_hi = half_diff(
+            Pos4(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(hi))),
+            Pos4(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(lo))),
+            check,
         );
-        let (d_lo, d_hi) = if T::PAIR == PairKind::F32 {
-            // a non-finite difference gives 0 (|d| < inf is false for NaN and ±inf)
-            let fin = |d: __m256d| {
-                let abs = _mm256_andnot_pd(_mm256_set1_pd(-0.0), d);
-                _mm256_and_pd(
-                    d,
-                    _mm256_cmp_pd::<_CMP_LT_OQ>(abs, _mm256_set1_pd(f64::INFINITY)),
-                )
-            };
-            (fin(d_lo), fin(d_hi))
-        } else {
-            (d_lo, d_hi)
-        };
-        _mm256_storeu_pd(out[a].as_mut_ptr(), d_lo);
-        _mm256_storeu_pd(out[a].as_mut_ptr().add(4), d_hi);
+        _mm256_storeu_pd(out[a].as_mut_ptr(), d_lo.0);
+        _mm256_storeu_pd(out[a].as_mut_ptr().add(4), d_hi.0);
     }
     out
+}
+
+/// Four f64 lanes in an AVX register: the [`Lanes`] the 8-wide kernel's own arithmetic
+/// ([`super::lane_math`]: sample positions, central differences) runs in.
+///
+/// Values are made and used only inside this file's `#[target_feature(enable = "avx2")]`
+/// functions, which run only where AVX2 is available ([`Avx2::new`]); every intrinsic below is
+/// register arithmetic (or a load or store of an array it is given), so that is all the
+/// `unsafe` blocks rely on. (Batches are shaded in [`F64x4`], plain arrays that the AVX2 trace
+/// compiles to vector instructions wherever the shading code is inlined.)
+#[derive(Clone, Copy)]
+struct Pos4(__m256d);
+
+impl Pos4 {
+    #[inline(always)]
+    fn lanes(self) -> [f64; 4] {
+        let mut a = [0f64; 4];
+        // SAFETY: see [`Pos4`]; `a` holds four f64
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) };
+        a
+    }
+
+    #[inline(always)]
+    fn of(a: [f64; 4]) -> Pos4 {
+        // SAFETY: see [`Pos4`]; `a` holds four f64
+        unsafe { Pos4(_mm256_loadu_pd(a.as_ptr())) }
+    }
+}
+
+// SAFETY (every block in the impls below): see [`Pos4`].
+impl Lanes for Pos4 {
+    const WIDTH: usize = 4;
+    type Mask = __m256d;
+    type Int = __m128i;
+    type F32 = __m128;
+    #[inline(always)]
+    fn splat(x: f64) -> Pos4 {
+        unsafe { Pos4(_mm256_set1_pd(x)) }
+    }
+    #[inline(always)]
+    fn load(x: &[f64; 8], j: usize) -> Pos4 {
+        Pos4::of(std::array::from_fn(|i| x[j + i]))
+    }
+    #[inline(always)]
+    fn store(self, out: &mut [f64; 8], j: usize) {
+        out[j..j + 4].copy_from_slice(&self.lanes());
+    }
+    #[inline(always)]
+    fn add(self, b: Pos4) -> Pos4 {
+        unsafe { Pos4(_mm256_add_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn sub(self, b: Pos4) -> Pos4 {
+        unsafe { Pos4(_mm256_sub_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn mul(self, b: Pos4) -> Pos4 {
+        unsafe { Pos4(_mm256_mul_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn div(self, b: Pos4) -> Pos4 {
+        unsafe { Pos4(_mm256_div_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Pos4 {
+        unsafe { Pos4(_mm256_sqrt_pd(self.0)) }
+    }
+    #[inline(always)]
+    fn max(self, b: Pos4) -> Pos4 {
+        unsafe { Pos4(_mm256_max_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn min(self, b: Pos4) -> Pos4 {
+        unsafe { Pos4(_mm256_min_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn lt(self, b: Pos4) -> __m256d {
+        unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, b.0) }
+    }
+    #[inline(always)]
+    fn gt(self, b: Pos4) -> __m256d {
+        unsafe { _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, b.0) }
+    }
+    #[inline(always)]
+    fn and(m: __m256d, n: __m256d) -> __m256d {
+        unsafe { _mm256_and_pd(m, n) }
+    }
+    #[inline(always)]
+    fn any(m: __m256d) -> bool {
+        unsafe { _mm256_movemask_pd(m) != 0 }
+    }
+    #[inline(always)]
+    fn select(m: __m256d, a: Pos4, b: Pos4) -> Pos4 {
+        unsafe { Pos4(_mm256_blendv_pd(b.0, a.0, m)) }
+    }
+    #[inline(always)]
+    fn when(m: __m256d, f: impl FnOnce() -> Pos4) -> Pos4 {
+        if Self::any(m) {
+            // the lanes of `m` are all ones or all zeros: `x & m` is `x` or +0
+            unsafe { Pos4(_mm256_and_pd(f().0, m)) }
+        } else {
+            Self::splat(0.0)
+        }
+    }
+    #[inline(always)]
+    fn powi(self, e: i32) -> Pos4 {
+        powi_lanes(self, e)
+    }
+    #[inline(always)]
+    fn powf(self, e: f64) -> Pos4 {
+        Pos4::of(self.lanes().map(|x| x.powf(e)))
+    }
+    #[inline(always)]
+    fn trunc(self) -> __m128i {
+        unsafe { _mm256_cvttpd_epi32(self.0) }
+    }
+    #[inline(always)]
+    fn from_int(i: __m128i) -> Pos4 {
+        unsafe { Pos4(_mm256_cvtepi32_pd(i)) }
+    }
+    #[inline(always)]
+    fn to_f32(self) -> __m128 {
+        unsafe { _mm256_cvtpd_ps(self.0) }
+    }
+    #[inline(always)]
+    fn finite_or_zero(self) -> Pos4 {
+        // |d| < inf is false for NaN and ±inf
+        unsafe {
+            let abs = _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0);
+            Pos4(_mm256_and_pd(
+                self.0,
+                _mm256_cmp_pd::<_CMP_LT_OQ>(abs, _mm256_set1_pd(f64::INFINITY)),
+            ))
+        }
+    }
+}
+
+/// Eight f32 lanes in an AVX register: the [`Lanes32`] of the 8-wide kernel's values (made and
+/// used as [`Pos4`] is).
+#[derive(Clone, Copy)]
+struct F32x8(__m256);
+
+impl Lanes32 for F32x8 {
+    #[inline(always)]
+    fn splat(x: f32) -> F32x8 {
+        unsafe { F32x8(_mm256_set1_ps(x)) }
+    }
+    #[inline(always)]
+    fn add(self, b: F32x8) -> F32x8 {
+        unsafe { F32x8(_mm256_add_ps(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn sub(self, b: F32x8) -> F32x8 {
+        unsafe { F32x8(_mm256_sub_ps(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn mul(self, b: F32x8) -> F32x8 {
+        unsafe { F32x8(_mm256_mul_ps(self.0, b.0)) }
+    }
+    #[inline(always)]
+    fn where_zero(t: F32x8, a: F32x8, r: F32x8) -> F32x8 {
+        unsafe {
+            F32x8(_mm256_blendv_ps(
+                r.0,
+                a.0,
+                _mm256_cmp_ps::<_CMP_EQ_OQ>(t.0, _mm256_setzero_ps()),
+            ))
+        }
+    }
 }
 
 /// Four f64 lanes: the [`Lanes`] the 8-wide kernel's batches are shaded in. Plain arrays, each
@@ -514,6 +621,8 @@ impl F64x4 {
 impl Lanes for F64x4 {
     const WIDTH: usize = 4;
     type Mask = [bool; 4];
+    type Int = [i64; 4];
+    type F32 = [f32; 4];
     #[inline(always)]
     fn splat(x: f64) -> F64x4 {
         F64x4([x; 4])
@@ -590,5 +699,21 @@ impl Lanes for F64x4 {
     #[inline(always)]
     fn powf(self, e: f64) -> F64x4 {
         F64x4(self.0.map(|x| x.powf(e)))
+    }
+    #[inline(always)]
+    fn trunc(self) -> [i64; 4] {
+        self.0.map(|x| x as i64)
+    }
+    #[inline(always)]
+    fn from_int(i: [i64; 4]) -> F64x4 {
+        F64x4(i.map(|x| x as f64))
+    }
+    #[inline(always)]
+    fn to_f32(self) -> [f32; 4] {
+        self.0.map(|x| x as f32)
+    }
+    #[inline(always)]
+    fn finite_or_zero(self) -> F64x4 {
+        F64x4(self.0.map(Lanes::finite_or_zero))
     }
 }

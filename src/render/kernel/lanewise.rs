@@ -1,7 +1,9 @@
-//! The scalar sample kernel: the trilinear stencil and central differences lane by lane, and
+//! The scalar sample kernel: the trilinear stencil and central differences lane by lane (the
+//! arithmetic of [`super::lane_math`] on one lane), and
 //! the point queries (one sample or gradient at a position) that hit refinement, curvature,
 //! iso shading and slices use.
 
+use super::lane_math::{half_diff, lerp3, locate, ray_t};
 use super::{Batch, BrickView, Kernel, Ray};
 use crate::geometry::{mat_vec, V3};
 use crate::volume::{LevelView, Loc};
@@ -26,26 +28,6 @@ pub struct Stencil {
     idx: [usize; 8],
     f: [[f32; 3]; 8],
     mask: u32,
-}
-
-/// `a > b ? a : b`, the x86 `maxpd` rule (the 8-wide kernel's clamp; NaN gives `b`).
-#[inline(always)]
-fn max_sse(a: f64, b: f64) -> f64 {
-    if a > b {
-        a
-    } else {
-        b
-    }
-}
-
-/// `a < b ? a : b`, the x86 `minpd` rule.
-#[inline(always)]
-fn min_sse(a: f64, b: f64) -> f64 {
-    if a < b {
-        a
-    } else {
-        b
-    }
 }
 
 impl<T: Voxel> Kernel<T> for Lanewise<'_> {
@@ -79,16 +61,11 @@ impl<T: Voxel> Kernel<T> for Lanewise<'_> {
         let mut tok = 0u32;
         let mut q = [[0i64; 3]; 8];
         for j in 0..8 {
-            // (k + j + u)·Δ: k + j is exact in f64
-            let t = (k as f64 + j as f64 + r.u) * r.step;
+            let t = ray_t(k as f64, j as f64, r.u, r.step);
             b.t[j] = t;
             tok |= ((t <= r.t1) as u32) << j;
             for a in 0..3 {
-                // p = oi + di·t, clamped to the voxel centres; trunc = floor for p ≥ 0
-                let p = min_sse(max_sse(r.oi[a] + r.di[a] * t, 0.0), view.nm1[a]);
-                let qa = p as i64;
-                q[j][a] = qa;
-                b.st.f[j][a] = (p - qa as f64) as f32;
+                (q[j][a], b.st.f[j][a]) = locate(r.oi[a], r.di[a], t, view.nm1[a]);
             }
         }
         let brick_of = |x: i64| match view.shift {
@@ -246,10 +223,7 @@ pub fn gradient_lookup_index(view: &LevelView, p: V3) -> V3 {
         let (Some(fh), Some(fl)) = (sample(view, hi), sample(view, lo)) else {
             continue;
         };
-        let d = (fh as f64 - fl as f64) * 0.5;
-        if d.is_finite() {
-            *g = d;
-        }
+        *g = half_diff(fh as f64, fl as f64, true);
     }
     gi
 }
@@ -263,10 +237,7 @@ pub fn central_diff<T: Voxel>(v: &[T], base: usize, sy: usize, sz: usize, f: [f3
     for (a, g) in gi.iter_mut().enumerate() {
         let hi = trilinear(v, base + st[a], sy, sz, f);
         let lo = trilinear(v, base - st[a], sy, sz, f);
-        let d = (hi as f64 - lo as f64) * 0.5;
-        if d.is_finite() {
-            *g = d;
-        }
+        *g = half_diff(hi as f64, lo as f64, true);
     }
     gi
 }
@@ -278,68 +249,30 @@ pub fn central_diff<T: Voxel>(v: &[T], base: usize, sy: usize, sz: usize, f: [f3
 #[inline(always)]
 pub fn trilinear<T: Voxel>(v: &[T], base: usize, sy: usize, sz: usize, f: [f32; 3]) -> f32 {
     let s = &v[base..base + sz + sy + 2];
-    #[cfg(target_arch = "x86_64")]
+    let c = [
+        s[0],
+        s[1],
+        s[sy],
+        s[sy + 1],
+        s[sz],
+        s[sz + 1],
+        s[sz + sy],
+        s[sz + sy + 1],
+    ]
+    .map(|x| x.to_f32());
     if T::FINITE {
-        // SSE2 (part of x86_64): the four x-lerps in one vector, then y, then z; every lane does
-        // the scalar operations below in the same order, so the value is the same to the bit
-        use std::arch::x86_64::*;
-        // SAFETY: SSE2 is always available on x86_64; only register arithmetic, no memory access.
-        unsafe {
-            let lo = _mm_set_ps(
-                s[sz + sy].to_f32(),
-                s[sz].to_f32(),
-                s[sy].to_f32(),
-                s[0].to_f32(),
-            );
-            let hi = _mm_set_ps(
-                s[sz + sy + 1].to_f32(),
-                s[sz + 1].to_f32(),
-                s[sy + 1].to_f32(),
-                s[1].to_f32(),
-            );
-            let one = _mm_set1_ps(1.0);
-            let fx = _mm_set1_ps(f[0]);
-            // lanes [c00, c10, c01, c11]
-            let c = _mm_add_ps(_mm_mul_ps(lo, _mm_sub_ps(one, fx)), _mm_mul_ps(hi, fx));
-            // low lanes [c00, c01], high lanes [c10, c11]
-            let c = _mm_shuffle_ps::<0b11_01_10_00>(c, c);
-            let fy = _mm_set1_ps(f[1]);
-            let cy = _mm_add_ps(
-                _mm_mul_ps(c, _mm_sub_ps(one, fy)),
-                _mm_mul_ps(_mm_movehl_ps(c, c), fy),
-            );
-            let c0 = _mm_cvtss_f32(cy);
-            let c1 = _mm_cvtss_f32(_mm_shuffle_ps::<0b01_01_01_01>(cy, cy));
-            return c0 * (1.0 - f[2]) + c1 * f[2];
-        }
-    }
-    #[inline(always)]
-    fn lerp<const CHECK: bool>(a: f32, b: f32, t: f32) -> f32 {
-        if CHECK && t == 0.0 {
-            a
-        } else {
-            a * (1.0 - t) + b * t
-        }
-    }
-    let lerp = if T::FINITE {
-        lerp::<false>
+        lerp3::<f32, false>(c, f)
     } else {
-        lerp::<true>
-    };
-    let c00 = lerp(s[0].to_f32(), s[1].to_f32(), f[0]);
-    let c10 = lerp(s[sy].to_f32(), s[sy + 1].to_f32(), f[0]);
-    let c01 = lerp(s[sz].to_f32(), s[sz + 1].to_f32(), f[0]);
-    let c11 = lerp(s[sz + sy].to_f32(), s[sz + sy + 1].to_f32(), f[0]);
-    let c0 = lerp(c00, c10, f[1]);
-    let c1 = lerp(c01, c11, f[1]);
-    lerp(c0, c1, f[2])
+        lerp3::<f32, true>(c, f)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// Trilinear: the SSE2 path for integer voxels equals the scalar formula to the bit.
+    /// Trilinear: the unchecked lerps of integer voxels equal the checked ones of the same
+    /// values as f32, to the bit.
     #[test]
     fn trilinear_integer_path_equals_scalar_formula() {
         let v: Vec<u8> = (0..27u32).map(|i| (i * 37 % 256) as u8).collect();

@@ -12,6 +12,7 @@
 
 #[cfg(target_arch = "x86_64")]
 pub mod avx2;
+pub mod lane_math;
 pub mod lanewise;
 
 use super::geometry::{add, scale, V3};
