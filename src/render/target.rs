@@ -5,23 +5,19 @@
 //! level): `RMSE(L, r) ≈ a_L + b_L / r`, against the converged image (level 0, a high rate), in
 //! the units `tradeoff` and `compare` use (linear premultiplied RGBA). `b_L / r` is the
 //! first-order sampling error of a ray integral; `a_L` is what the level's smoothing costs and
-//! no rate can buy back. Probes: the scene at half the image size, a probe reference at level 0
+//! no rate can buy back. Probes: the scene at an eighth of the image size (at least 32 pixels a side), a probe reference at level 0
 //! and rate 8 (×the scene's rate), and each of the three finest levels at rates 1/2, 1 and 2,
 //! fitted by least squares (`a_L`, `b_L` ≥ 0). About 4 frames of work in all.
 //!
 //! The cost model is deterministic work units, never wall-clock time: `pixels × r × d_L`, with
 //! `d_L` the level's diagonal in voxels (the most samples one ray can take there). Candidates
 //! are the levels the probes fitted and rates 2^(k/2) from 1/2 to 16.
-use crate::compare::metrics::diff_stats;
-use crate::compare::raster::Raster;
-use crate::render::container_source::ContainerSource;
-use crate::render::film::Film;
-use crate::render::scene::{Layout, Lod, Mode, Scene};
-use crate::render::volume_info::BrickSource;
-use crate::render::{RenderError, Renderer};
-
-/// Largest `--budget` accepted (work units).
-pub const MAX_BUDGET: f64 = 1e18;
+use super::film::Film;
+use super::renderer::Renderer;
+use super::scene::{Lod, Scene};
+use super::RenderError;
+use volbrick_compare::metrics::diff_stats;
+use volbrick_compare::raster::Raster;
 
 /// One level's fitted error curve.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -80,6 +76,13 @@ pub fn film_rmse(a: &Film, b: &Film) -> f64 {
     diff_stats(&Raster::from_film(a), &Raster::from_film(b), 0.0).rmse()
 }
 
+/// The probes' image sides are the image's divided by this (the same camera, so their rays
+/// are an even subsample of the frame's): the RMSE over them estimates the frame's.
+const PROBE_DIVISOR: u32 = 8;
+
+/// ... but no side below this (or the image's own, if smaller).
+const PROBE_MIN_SIDE: u32 = 32;
+
 /// Rates each level is probed at (× the base rate 1).
 const PROBE_RATES: [f64; 3] = [0.5, 1.0, 2.0];
 
@@ -90,62 +93,24 @@ fn candidates_rates() -> impl Iterator<Item = f64> {
     (-2..=8).map(|k| 2f64.powf(k as f64 / 2.0))
 }
 
-/// What the scene asks for, checked: `Some((max_error, budget))` when a target is set.
-/// `(max_error, budget)`, exactly one set.
-type Goal = (Option<f64>, Option<f64>);
-
-fn goal(scene: &Scene) -> Result<Option<Goal>, RenderError> {
-    let (e, n) = (scene.max_error, scene.budget);
-    if e.is_none() && n.is_none() {
-        return Ok(None);
-    }
-    let bad = |m: String| Err(RenderError::Scene(m));
-    if e.is_some() && n.is_some() {
-        return bad("max_error and budget: give one target, not both".into());
-    }
-    if let Some(e) = e {
-        if !(e.is_finite() && e > 0.0) {
-            return bad(format!("max_error {e} must be a positive finite RMSE"));
-        }
-    }
-    if let Some(n) = n {
-        if !(n.is_finite() && (1.0..=MAX_BUDGET).contains(&n)) {
-            return bad(format!("budget {n} must be 1 to {MAX_BUDGET:e} work units"));
-        }
-    }
-    if scene.sampling_rate.is_some() || scene.lod.is_some() || scene.lod_bias.is_some() {
-        return bad(
-            "max_error/budget choose sampling_rate and lod themselves: leave those out".into(),
-        );
-    }
-    if scene.mode == Some(Mode::Slice) {
-        return bad("max_error/budget: slice has no sampling rate or level to choose".into());
-    }
-    if scene.layout == Some(Layout::Four) {
-        return bad("max_error/budget apply to one view, not layout four".into());
-    }
-    Ok(Some((e, n)))
-}
-
 /// Calibrates the model on `src` and returns the scene with `lod` and `sampling_rate` set, and
 /// the choice; the scene unchanged and `None` when it sets no target.
-pub fn resolve(
-    src: &dyn BrickSource,
+pub(crate) fn resolve(
+    r: &mut Renderer,
     scene: &Scene,
-    threads: usize,
 ) -> Result<(Scene, Option<Choice>), RenderError> {
-    let Some((max_error, budget)) = goal(scene)? else {
+    let (max_error, budget) = (scene.max_error, scene.budget);
+    if max_error.is_none() && budget.is_none() {
         return Ok((scene.clone(), None));
-    };
-    let info = src.info();
-    let cap = scene.cache_bytes();
-    let mut r = Renderer::new(src, threads, cap)?;
+    }
+    let info = r.source().info();
     let [w, h] = scene.image_size();
     let mut probe = scene.clone();
     probe.max_error = None;
     probe.budget = None;
     probe.frames = None;
-    probe.size = Some([(w / 2).max(32.min(w)), (h / 2).max(32.min(h))]);
+    let side = |n: u32| (n / PROBE_DIVISOR).max(PROBE_MIN_SIDE.min(n));
+    probe.size = Some([side(w), side(h)]);
     let base = 1.0;
     let render = |r: &mut Renderer, level: usize, rate: f64| -> Result<Film, RenderError> {
         let mut s = probe.clone();
@@ -153,13 +118,25 @@ pub fn resolve(
         s.sampling_rate = Some(rate);
         Ok(r.render(&s, 0, 1)?.0)
     };
-    let reference = render(&mut r, 0, 8.0 * base)?;
-    let mut fits = Vec::new();
-    for level in 0..info.plan.levels().len().min(3) {
+    let reference = render(r, 0, 8.0 * base)?;
+    let levels = info.plan.levels().len().min(3);
+    let diagonal = |level: usize| {
+        let d = info.plan.levels()[level].dims.map(|x| x as f64);
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+    };
+    // each level's fit, probed when first needed
+    let mut fitted: Vec<Option<LevelFit>> = vec![None; levels];
+    let fit = |r: &mut Renderer,
+               fitted: &mut Vec<Option<LevelFit>>,
+               level: usize|
+     -> Result<LevelFit, RenderError> {
+        if let Some(f) = fitted[level] {
+            return Ok(f);
+        }
         // least squares of e = a + b·x, x = 1/rate, over the probe rates; a, b ≥ 0
         let mut pts = Vec::new();
         for rate in PROBE_RATES {
-            let e = film_rmse(&render(&mut r, level, rate * base)?, &reference);
+            let e = film_rmse(&render(r, level, rate * base)?, &reference);
             pts.push((1.0 / rate, e));
         }
         let n = pts.len() as f64;
@@ -176,15 +153,49 @@ pub fn resolve(
             a = 0.0;
             b = sxe / sxx;
         }
-        let d = info.plan.levels()[level].dims.map(|x| x as f64);
-        fits.push(LevelFit {
+        let f = LevelFit {
             level,
             a,
             b,
-            diagonal: (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
-        });
-    }
+            diagonal: diagonal(level),
+        };
+        fitted[level] = Some(f);
+        Ok(f)
+    };
     let pixels = w as f64 * h as f64;
+    // (work, level, rate) of every candidate, level by level; the work needs no probe
+    let cands: Vec<(f64, usize, f64)> = (0..levels)
+        .flat_map(|l| candidates_rates().map(move |rate| (l, rate)))
+        .map(|(l, rate)| (pixels * rate * diagonal(l), l, rate))
+        .collect();
+    // --max-error: the cheapest candidate predicted to meet it. Candidates are tried from the
+    // least work up, a level probed only when one of its candidates is reached, so the levels
+    // finer than needed are never probed; the choice is the one a search over every fitted
+    // candidate makes (least work, then least predicted error, then the first).
+    if let Some(e) = max_error {
+        let mut works: Vec<f64> = cands.iter().map(|c| c.0).collect();
+        works.sort_by(f64::total_cmp);
+        works.dedup();
+        for wk in works {
+            let mut best: Option<(f64, f64, usize, f64)> = None;
+            for &(cw, l, rate) in cands.iter().filter(|c| c.0 == wk) {
+                let f = fit(r, &mut fitted, l)?;
+                let p = f.a + f.b / rate;
+                if p <= e && best.is_none_or(|b| p < b.1) {
+                    best = Some((cw, p, l, rate));
+                }
+            }
+            if let Some((work, predicted, level, rate)) = best {
+                let fits = fitted.iter().flatten().copied().collect();
+                return Ok(chosen(scene, level, rate, predicted, work, true, fits));
+            }
+        }
+    }
+    // otherwise every level is fitted
+    for l in 0..levels {
+        fit(r, &mut fitted, l)?;
+    }
+    let fits: Vec<LevelFit> = fitted.iter().flatten().copied().collect();
     let mut all: Vec<(f64, f64, usize, f64)> = Vec::new(); // (work, predicted, level, rate)
     for f in &fits {
         for rate in candidates_rates() {
@@ -223,15 +234,28 @@ pub fn resolve(
                 }
             }
         }
-        (None, None) => unreachable!("goal() returned a target"),
+        (None, None) => unreachable!("a target is set"),
     };
     let ((work, predicted, level, rate), met) = pick;
+    Ok(chosen(scene, level, rate, predicted, work, met, fits))
+}
+
+/// `scene` with the chosen level and rate, and the choice.
+fn chosen(
+    scene: &Scene,
+    level: usize,
+    rate: f64,
+    predicted: f64,
+    work: f64,
+    met: bool,
+    fits: Vec<LevelFit>,
+) -> (Scene, Option<Choice>) {
     let mut out = scene.clone();
     out.max_error = None;
     out.budget = None;
     out.lod = Some(Lod::Level(level));
     out.sampling_rate = Some(rate);
-    Ok((
+    (
         out,
         Some(Choice {
             level,
@@ -241,26 +265,5 @@ pub fn resolve(
             met,
             fits,
         }),
-    ))
-}
-
-/// [`resolve`] on a prepared container (a file, or a scan converted in memory).
-pub fn resolve_file(
-    container: &crate::render::args::Prepared,
-    scene: &Scene,
-    threads: usize,
-) -> Result<(Scene, Option<Choice>), RenderError> {
-    if scene.max_error.is_none() && scene.budget.is_none() {
-        return Ok((scene.clone(), None));
-    }
-    match container {
-        crate::render::args::Prepared::File(path) => {
-            let reader = crate::container::ContainerReader::open(path)
-                .map_err(|e| RenderError::Input(e.with_file(path)))?;
-            resolve(&ContainerSource::new(reader)?, scene, threads)
-        }
-        crate::render::args::Prepared::Memory(c) => {
-            resolve(&ContainerSource::new(&**c)?, scene, threads)
-        }
-    }
+    )
 }
