@@ -730,9 +730,10 @@ pub fn is_file(path: &Path) -> bool {
     }
 }
 
-/// The files directly inside the folder `dir` (a local directory's regular files, following
-/// symlinks; the objects directly under an `s3://` prefix, listed page by page), sorted by path.
-/// Sub-folders are left out.
+/// The entries directly inside the folder `dir` that are not folders (a local directory's files,
+/// symlinks followed, and also its devices, FIFOs and sockets, so that opening one is refused
+/// naming it rather than passed over; the objects directly under an `s3://` prefix, listed page
+/// by page), sorted by path.
 pub fn files_in(dir: &Path) -> Result<Vec<PathBuf>, OpenError> {
     if let Some(u) = remote::s3_url(dir)? {
         let folder = if u.is_prefix() {
@@ -761,7 +762,7 @@ pub fn files_in(dir: &Path) -> Result<Vec<PathBuf>, OpenError> {
     let mut v = Vec::new();
     for e in std::fs::read_dir(dir).map_err(io)? {
         let p = e.map_err(io)?.path();
-        if p.is_file() {
+        if !p.is_dir() {
             v.push(p);
         }
     }
