@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# convert 512³ u16 (zstd:3, the default codec) local → local against local → S3, in one run on
-# one local S3 server (SeaweedFS, started by tests/s3/run.sh): wall time and peak RSS
-# (/usr/bin/time -v) of each, and their ratios (docs/performance.md); and, as the floor of any
+# convert 512³ u16 (zstd:3, the default codec) local → local against local → S3 and S3 → S3 (the
+# raw input uploaded first, not timed), interleaved in one run on one local S3 server
+# (SeaweedFS, started by tests/s3/run.sh): wall time and peak RSS (/usr/bin/time -f %M) of
+# each, and their ratios (docs/performance.md); and, as the floor of any
 # S3 output on this server, a plain upload of the same container with boto3 (installed from
 # PyPI into target/s3-bench-venv; 16 MiB parts, 2 and 8 at once). Not run in CI.
 # usage: bench/s3_convert_bench.sh [WORKDIR] [ROUNDS]   (default /tmp/vbk-s3-bench, 3 rounds)
@@ -33,15 +34,15 @@ ROUNDS=$3
 V=$VOLBRICK
 B=s3://$VOLBRICK_S3_TEST_BUCKET/bench-$$
 cat "$W/ct512.raw" > /dev/null
-# one run: prints "SECONDS PEAK_RSS_KIB"
-run() {
-    /usr/bin/time -v -o "$W/time.txt" "$V" convert "$W/ct512.raw" --dims 512,512,512 --type u16 \
-        -q --force "$@" > /dev/null
-    awk -F': ' '/Elapsed \(wall clock\)/ { n = split($2, t, ":"); s = 0;
-                    for (i = 1; i <= n; i++) s = s * 60 + t[i]; w = s }
-                /Maximum resident set size/ { m = $2 }
-                END { printf "%.2f %d\n", w, m }' "$W/time.txt"
+# one run of INPUT: prints "SECONDS PEAK_RSS_KIB"
+run_in() {
+    local input=$1
+    shift
+    /usr/bin/time -f "%e %M" -o "$W/time.txt" "$V" convert "$input" --dims 512,512,512 \
+        --type u16 -q --force "$@" > /dev/null
+    tail -n 1 "$W/time.txt"
 }
+run() { run_in "$W/ct512.raw" "$@"; }
 # a plain upload of FILE with boto3, P parts at once: prints its seconds
 upload() {
     "$BOTO/bin/python" - "$1" "$2" "$VOLBRICK_S3_TEST_BUCKET" "bench-$$/floor.bin" <<'PY'
@@ -54,24 +55,38 @@ boto3.client("s3").upload_file(sys.argv[1], sys.argv[3], sys.argv[4], Config=c)
 print(f"{time.time() - t:.2f}")
 PY
 }
+# the S3 → S3 input, uploaded once (not timed)
+"$BOTO/bin/python" - "$W/ct512.raw" "$VOLBRICK_S3_TEST_BUCKET" "bench-$$/ct512.raw" <<'PY'
+import sys, boto3
+boto3.client("s3").upload_file(sys.argv[1], sys.argv[2], sys.argv[3])
+PY
 rm -f "$W/rounds.txt"
-echo "round  local→local (s KiB)  local→local --no-fsync  local→S3  boto3 upload 2|8 at once (s)"
+echo "round  local→local (s KiB)  local→local --no-fsync  local→S3  boto3 upload 2|8 at once (s)" \
+    " S3→S3  local→local again"
 for r in $(seq "$ROUNDS"); do
     a=$(run -o "$W/out.vbk")
     b=$(run --no-fsync -o "$W/out.vbk")
     c=$(run -o "$B/ct512.vbk")
     d="$(upload "$W/out.vbk" 2) $(upload "$W/out.vbk" 8)"
-    echo "$r  $a  $b  $c  $d" | tee -a "$W/rounds.txt"
+    e=$(run_in "$B/ct512.raw" -o "$B/s3s3.vbk")
+    f=$(run -o "$W/out.vbk")
+    echo "$r  $a  $b  $c  $d  $e  $f" | tee -a "$W/rounds.txt"
 done
 ls -l "$W/out.vbk"
 python3 - "$W/rounds.txt" <<'PY'
 import sys, statistics as st
 rows = [list(map(float, l.split()[1:])) for l in open(sys.argv[1]).read().splitlines()]
 med = lambda i: st.median(r[i] for r in rows)
-lt, lm, nt, nm, st_, sm, u2, u8 = (med(i) for i in range(8))
+lt, lm, nt, nm, st_, sm, u2, u8, xt, xm, lt2, lm2 = (med(i) for i in range(12))
+# local → local runs twice a round (before and after the S3 runs): its baseline is the median
+# of all of them
+lt = st.median([r[0] for r in rows] + [r[10] for r in rows])
+lm = st.median([r[1] for r in rows] + [r[11] for r in rows])
 print(f"medians: local→local {lt:.2f} s {lm/1024:.0f} MiB; --no-fsync {nt:.2f} s {nm/1024:.0f} MiB; "
       f"local→S3 {st_:.2f} s {sm/1024:.0f} MiB; boto3 upload {u2:.2f} s (2 at once), {u8:.2f} s (8)")
 print(f"ratios: S3/local time {st_/lt:.2f}× (vs --no-fsync {st_/nt:.2f}×), peak RSS {sm/lm:.2f}×; "
       f"upload alone/local {min(u2, u8)/lt:.2f}×; S3 convert/upload alone {st_/min(u2, u8):.2f}×")
+print(f"S3→S3: {xt:.2f} s {xm/1024:.0f} MiB: time {xt/lt:.2f}× local→local, peak RSS {xm/lm:.2f}×")
 PY
+echo "load average: $(cut -d' ' -f1-3 /proc/loadavg)"
 rm -f "$W/rounds.txt"

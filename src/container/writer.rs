@@ -301,6 +301,9 @@ impl ContainerWriter {
                     force: opts.force,
                     size_hint: None,
                     hold_first_part: true,
+                    // the default: 2 parts up while the next chunk fills (1 saved no peak
+                    // memory in the convert bench, docs/performance.md)
+                    parts_in_flight: 0,
                 },
             )
             .map_err(remote_error)?;
@@ -410,15 +413,15 @@ impl ContainerWriter {
 
     /// Hands `full` (the chunk at `chunk_start`) to the writer thread, or uploads it as the next
     /// part of the object.
-    fn send_chunk(&mut self, mut full: Chunk) -> Result<(), ContainerError> {
+    fn send_chunk(&mut self, full: Chunk) -> Result<(), ContainerError> {
         let len = full.len as u64;
         match &mut self.sink {
             Sink::Object(o) => {
-                use std::io::Write;
+                // the chunk's buffer goes up as the part itself (no copy); the next chunk is new
                 let o = o.as_mut().ok_or_else(|| finished(&self.target))?;
-                o.write_all(full.bytes()).map_err(io(&self.target))?;
-                full.clear();
-                self.spare.push(full);
+                let Chunk { buf, off, len } = full;
+                o.write_owned(buf, off..off + len)
+                    .map_err(io(&self.target))?;
             }
             Sink::Local { chunks, .. } => {
                 let w = chunks.as_ref().expect("chunk writer runs until finish");

@@ -59,6 +59,11 @@ pub enum Kind {
 
 const MIB: u64 = 1 << 20;
 
+/// The range size of [`Source::stream`] from object storage: half the 16 MiB of the other
+/// readers, so that a payload streamed front to back holds less (the convert bench,
+/// docs/performance.md).
+pub const STREAM_CHUNK: u64 = 4 * MIB;
+
 impl Kind {
     /// Every kind, for tables and tests.
     pub const ALL: [Kind; 13] = [
@@ -415,8 +420,10 @@ impl Source {
     }
 
     /// Another sequential reader (`Read + Seek`, from the start) of the same input, leaving this
-    /// one as it is: a second handle of the file, or an object's 16 MiB ranges fetched ahead of
-    /// the position (no further `HEAD`).
+    /// one as it is: a second handle of the file, or an object's [`STREAM_CHUNK`] ranges
+    /// fetched one ahead of the position (no further `HEAD`). For a payload read front to back:
+    /// a range is freed once read to its end and none is kept (a seek back fetches it again),
+    /// so it holds at most 2 ranges, 16 MiB.
     pub fn stream(&self) -> Result<SourceReader, OpenError> {
         match &self.backing {
             Backing::File(f) => {
@@ -431,7 +438,11 @@ impl Source {
                 .reader_sized(
                     url.key(),
                     self.len.unwrap_or(0),
-                    volbrick_s3::ReaderOptions::default(),
+                    volbrick_s3::ReaderOptions {
+                        chunk: STREAM_CHUNK,
+                        read_ahead: 1,
+                        keep: 0,
+                    },
                 )
                 .map(SourceReader::S3)
                 .map_err(|e| remote::remote_error(url, e)),

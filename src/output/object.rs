@@ -113,6 +113,9 @@ pub struct ObjectOptions {
     /// Keep the first part in memory, to be changed by [`StagedObject::patch_first`] until the
     /// commit (a format whose header at offset 0 is written last).
     pub hold_first_part: bool,
+    /// Parts uploaded at once while the next one fills (0: the default, 2; see
+    /// [`WriterOptions::parts_in_flight`]).
+    pub parts_in_flight: usize,
 }
 
 /// A staged object output: written through `Write` (parts go up as they fill), published by
@@ -151,7 +154,7 @@ impl StagedObject {
                 WriterOptions {
                     force: opts.force,
                     size_hint: opts.size_hint,
-                    parts_in_flight: 0,
+                    parts_in_flight: opts.parts_in_flight,
                     hold_first_part: opts.hold_first_part,
                 },
             )
@@ -183,6 +186,20 @@ impl StagedObject {
     /// Overwrites bytes already written in the first part (see [`ObjectOptions::hold_first_part`]).
     pub fn patch_first(&mut self, offset: u64, data: &[u8]) -> Result<(), PublishError> {
         self.writer()?.patch_first(offset, data).map_err(remote)
+    }
+
+    /// Writes `buf[range]`, taking the buffer: a whole part goes up with no copy
+    /// ([`S3Writer::write_owned`]).
+    pub fn write_owned(
+        &mut self,
+        buf: Vec<u8>,
+        range: std::ops::Range<usize>,
+    ) -> std::io::Result<()> {
+        let w = self
+            .writer
+            .as_mut()
+            .ok_or_else(|| std::io::Error::other("the upload was already completed or aborted"))?;
+        w.write_owned(buf, range).map_err(std::io::Error::other)
     }
 
     /// Parts sent or being sent so far.

@@ -19,7 +19,8 @@ pub struct ReaderOptions {
     pub read_ahead: usize,
     /// Ranges read before that are kept for a reader that seeks back (default 2: a TIFF's
     /// page directories at the end of the file while its pages are read from the start).
-    /// Memory stays within `(1 + read_ahead + keep) * chunk`, whatever the object's size.
+    /// Memory stays within `(1 + read_ahead + keep) * chunk`, whatever the object's size; with
+    /// `keep` 0 a range is freed as soon as it is read to its end.
     pub keep: usize,
 }
 
@@ -201,6 +202,10 @@ impl Read for S3Reader {
         let n = buf.len().min(data.len().saturating_sub(off));
         buf[..n].copy_from_slice(&data[off..off + n]);
         self.pos += n as u64;
+        if self.opts.keep == 0 && off + n == data.len() {
+            // read to its end and nothing is kept: free the range now, not at the next read
+            self.current = None;
+        }
         Ok(n)
     }
 }

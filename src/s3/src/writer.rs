@@ -2,6 +2,7 @@
 
 use std::collections::VecDeque;
 use std::io::{self, Write};
+use std::ops::Range;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
@@ -373,27 +374,57 @@ impl S3Writer {
 
     /// Sends the buffer as the next part (or, the first part held back, keeps it).
     fn send_part(&mut self) -> Result<(), S3Error> {
+        let data = std::mem::take(&mut self.buf);
+        self.send_next(Bytes::from(data))
+    }
+
+    /// Sends `data` (a whole part) as the next part, or, the first part held back, keeps it.
+    fn send_next(&mut self, data: Bytes) -> Result<(), S3Error> {
         if self.next_part >= MAX_PARTS {
             return Err(S3Error::Invalid {
                 url: self.url(),
                 detail: format!("the object needs more than {MAX_PARTS} parts"),
             });
         }
-        let data = std::mem::take(&mut self.buf);
         let number = self.next_part;
         self.next_part += 1;
         if number == 0 && self.opts.hold_first_part {
-            self.first = Some(data);
+            // a unique buffer becomes a `Vec` in place (no copy of a whole part)
+            self.first = Some(Vec::from(data));
             return Ok(());
         }
         self.send(number, data)
     }
 
+    /// Writes `buf[range]`, taking the buffer: when it is a whole part and no partial part is
+    /// pending, it goes up as that part with no copy (the bytes are those [`Write::write`]
+    /// would send).
+    pub fn write_owned(&mut self, buf: Vec<u8>, range: Range<usize>) -> Result<(), S3Error> {
+        if self.failed {
+            return Err(S3Error::Invalid {
+                url: self.url(),
+                detail: "an earlier write failed; the upload was aborted".into(),
+            });
+        }
+        let Some(part) = buf.get(range.clone()) else {
+            return Err(S3Error::Invalid {
+                url: self.url(),
+                detail: "the range lies past the buffer".into(),
+            });
+        };
+        let r = if self.buf.is_empty() && part.len() as u64 == self.part_cap() {
+            self.written += part.len() as u64;
+            self.send_next(Bytes::from(buf).slice(range))
+        } else {
+            self.write_inner(part)
+        };
+        r.map_err(|e| self.fail(e))
+    }
+
     /// Uploads `data` as part `number` (0-based), keeping at most
     /// [`WriterOptions::parts_in_flight`] uploads running.
-    fn send(&mut self, number: u32, data: Vec<u8>) -> Result<(), S3Error> {
+    fn send(&mut self, number: u32, data: Bytes) -> Result<(), S3Error> {
         let id = self.ensure_upload()?;
-        let data = Bytes::from(data);
         let inner = Arc::clone(&self.inner);
         let path = self.path.clone();
         let url = self.url();
@@ -471,7 +502,7 @@ impl S3Writer {
             self.send_part()?;
         }
         if let Some(first) = self.first.take() {
-            self.send(0, first)?;
+            self.send(0, Bytes::from(first))?;
         }
         while !self.in_flight.is_empty() {
             self.wait_one()?;

@@ -251,6 +251,13 @@ fn multipart_upload_of_40_mib_then_sequential_and_ranged_reads() {
     let mut back = Vec::new();
     r.read_to_end(&mut back).unwrap();
     assert!(back == data);
+    // nothing kept: a range read to its end is freed, and a seek back fetches it again
+    let before = c.stats().requests;
+    r.seek(SeekFrom::Start(5)).unwrap();
+    let mut six = [0u8; 6];
+    r.read_exact(&mut six).unwrap();
+    assert_eq!(&six[..], &data[5..11]);
+    assert!(c.stats().requests > before);
     // ranges read before are kept: seeking back and forth between them sends no request
     let mut r = c
         .reader_with(
@@ -282,6 +289,60 @@ fn multipart_upload_of_40_mib_then_sequential_and_ranged_reads() {
     for (r, g) in ranges.iter().zip(&got) {
         assert!(g[..] == data[r.start as usize..r.end as usize]);
     }
+}
+
+#[test]
+#[ignore = "needs the S3 server of tests/s3/run.sh"]
+fn owned_parts_go_up_as_they_are_and_match_copied_writes() {
+    let c = client();
+    let key = format!("{}owned.raw", prefix("owned"));
+    let data = pattern(40 * MIB, 5);
+    let p = MIN_PART_SIZE as usize;
+    let mut w = c
+        .writer(
+            &key,
+            WriterOptions {
+                hold_first_part: true,
+                ..WriterOptions::default()
+            },
+        )
+        .unwrap();
+    // a whole part taken from inside a larger buffer (the held first part), a second one,
+    // then a partial one copied
+    let mut first = vec![0u8; 3];
+    first.extend_from_slice(&data[..p]);
+    first.extend_from_slice(&[9; 5]);
+    w.write_owned(first, 3..3 + p).unwrap();
+    w.write_owned(data[p..2 * p].to_vec(), 0..p).unwrap();
+    assert_eq!(w.parts_started(), 2);
+    w.write_owned(data[2 * p..].to_vec(), 0..data.len() - 2 * p)
+        .unwrap();
+    assert!(
+        w.write_owned(vec![0; 4], 2..9).is_err(),
+        "a range past the buffer"
+    );
+    let _ = w.abort();
+    let mut w = c
+        .writer(
+            &key,
+            WriterOptions {
+                hold_first_part: true,
+                ..WriterOptions::default()
+            },
+        )
+        .unwrap();
+    w.write_owned(data[..p].to_vec(), 0..p).unwrap();
+    w.write_owned(data[p..].to_vec(), 0..data.len() - p)
+        .unwrap();
+    w.patch_first(1, &[0xAB, 0xCD]).unwrap();
+    assert_eq!(w.finish().unwrap(), data.len() as u64);
+    let mut want = data.clone();
+    want[1..3].copy_from_slice(&[0xAB, 0xCD]);
+    let got = c.get(&key, data.len() as u64).unwrap();
+    assert!(
+        got[..] == want[..],
+        "the object differs from the bytes written"
+    );
 }
 
 #[test]
