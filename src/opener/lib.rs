@@ -59,8 +59,8 @@ pub enum Kind {
 
 const MIB: u64 = 1 << 20;
 
-/// The range size of [`Source::stream`] from object storage: half the 16 MiB of the other
-/// readers, so that a payload streamed front to back holds less (the convert bench,
+/// The range size of [`Source::stream`] from object storage: a quarter of the 16 MiB of the
+/// other readers, so that a payload streamed front to back holds less (the convert bench,
 /// docs/performance.md).
 pub const STREAM_CHUNK: u64 = 4 * MIB;
 
@@ -423,7 +423,7 @@ impl Source {
     /// one as it is: a second handle of the file, or an object's [`STREAM_CHUNK`] ranges
     /// fetched one ahead of the position (no further `HEAD`). For a payload read front to back:
     /// a range is freed once read to its end and none is kept (a seek back fetches it again),
-    /// so it holds at most 2 ranges, 16 MiB.
+    /// so it holds at most 2 ranges, 8 MiB.
     pub fn stream(&self) -> Result<SourceReader, OpenError> {
         match &self.backing {
             Backing::File(f) => {
