@@ -49,11 +49,28 @@ pub fn downsample_plane<T: Scalar>(
     hx: bool,
     hy: bool,
 ) -> Vec<T> {
+    downsample_plane_into(filter, planes, nx, ny, c, hx, hy, Vec::new())
+}
+
+/// [`downsample_plane`] into `out`, a buffer of an earlier plane (its contents are replaced;
+/// reusing it saves the page faults of a fresh one).
+#[allow(clippy::too_many_arguments)]
+pub fn downsample_plane_into<T: Scalar>(
+    filter: Filter,
+    planes: &[&[T]],
+    nx: usize,
+    ny: usize,
+    c: usize,
+    hx: bool,
+    hy: bool,
+    mut out: Vec<T>,
+) -> Vec<T> {
     let ox = if hx { nx.div_ceil(2) } else { nx };
     let oy = if hy { ny.div_ceil(2) } else { ny };
     let fx = if hx { 2 } else { 1 };
     let fy = if hy { 2 } else { 1 };
-    let mut out = vec![planes[0][0]; ox * oy * c];
+    out.clear();
+    out.resize(ox * oy * c, planes[0][0]);
     let full3d = filter == Filter::Mean && hx && hy && planes.len() == 2 && c == 1;
     out.par_chunks_mut(ox * c)
         .enumerate()

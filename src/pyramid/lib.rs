@@ -291,6 +291,9 @@ pub enum BuildError<E: std::error::Error + 'static> {
     /// The statistics thread failed ("stopped", "panicked").
     #[error("the statistics thread {0}")]
     Stats(&'static str),
+    /// A stage of the pipeline stopped before the end (its own error is returned instead).
+    #[error("the {0} stage stopped")]
+    Stopped(&'static str),
 }
 
 /// Reads `src` once and pushes every brick of every level into `sink`.
@@ -360,18 +363,6 @@ impl<T> Clone for Plane<T> {
     }
 }
 
-impl<T> Plane<T> {
-    /// A plane that owns all of `v`.
-    fn whole(v: Vec<T>) -> Plane<T> {
-        let len = v.len();
-        Plane {
-            buf: Arc::new(Slab { v, back: None }),
-            start: 0,
-            len,
-        }
-    }
-}
-
 impl<T> std::ops::Deref for Plane<T> {
     type Target = [T];
     fn deref(&self) -> &[T] {
@@ -390,17 +381,54 @@ struct LevelState<T> {
     pending: Option<Plane<T>>,
 }
 
-struct Ctx<'a, E> {
+/// What the pyramid thread needs besides the level states.
+#[derive(Clone, Copy)]
+struct Shape {
     layout: BrickLayout,
     filter: Filter,
     c: usize,
-    /// Exact level-0 value counts of 8/16-bit data, made by the brick cutter: key (mask, flip)
-    /// and the table (see `ValueHistogram::direct_key`).
-    counts: Option<((u64, u64), Vec<u64>)>,
-    sink: &'a mut dyn BrickSink<Error = E>,
+}
+
+/// A row of bricks (same level and grid z) ready to be cut, sent from the pyramid thread to the
+/// sink's thread: the planes it needs (shared with the ring, not copied) and where they sit.
+/// While the sink cuts, checksums, compresses and writes it, the pyramid thread goes on reading,
+/// downsampling and counting the next planes.
+struct RowJob<T> {
+    level: usize,
+    k: u64,
+    dims: [u64; 3],
+    grid: [u32; 3],
+    ring: Vec<Plane<T>>,
+    ring_z0: u64,
+}
+
+/// Rows queued between the pyramid thread and the sink besides the one being cut: with it the
+/// pipeline holds at most two rows of planes beyond the rings, whatever the depth.
+const ROWS_IN_FLIGHT: usize = 1;
+
+/// Exact level-0 value counts of 8/16-bit data, made by the brick cutter: key (mask, flip) and
+/// the table (see `ValueHistogram::direct_key`).
+type Counts = Option<((u64, u64), Vec<u64>)>;
+
+/// What the sink's thread learns from the rows it cut.
+struct Tally {
     bricks: u64,
     vmin: f64,
     vmax: f64,
+}
+
+/// Planes of one level that went out of use, kept for the next planes of that level (fresh
+/// buffers cost a page fault per 4 KiB).
+struct Pool<T> {
+    back: std::sync::mpsc::SyncSender<Vec<T>>,
+    spare: std::sync::mpsc::Receiver<Vec<T>>,
+}
+
+impl<T> Pool<T> {
+    fn new(cap: usize) -> Pool<T> {
+        let (back, spare) = std::sync::mpsc::sync_channel(cap);
+        Pool { back, spare }
+    }
 }
 
 /// Slices per read request: about 16 MiB worth, at least one.
@@ -420,7 +448,7 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
     let [nx, ny, nz] = h.dims;
     let (nxu, nyu) = (nx as usize, ny as usize);
     let plane_len = nxu * nyu * c;
-    let mut states: Vec<LevelState<T>> = levels
+    let states: Vec<LevelState<T>> = levels
         .iter()
         .enumerate()
         .map(|(l, p)| LevelState {
@@ -434,17 +462,16 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
         })
         .collect();
     let values = ValueHistogram::new(h.voxel_type, c);
-    let mut ctx = Ctx {
+    let shape = Shape {
         layout: plan.layout(),
         filter: plan.filter(),
         c,
-        counts: values
-            .direct_key()
-            .filter(|_| {
-                (nx as u128) * (ny as u128) * (plan.layout().edge() as u128) < u32::MAX as u128
-            })
-            .map(|(m, f)| ((m, f), vec![0u64; m as usize + 1])),
-        sink,
+    };
+    let mut counts: Counts = values
+        .direct_key()
+        .filter(|_| (nx as u128) * (ny as u128) * (plan.layout().edge() as u128) < u32::MAX as u128)
+        .map(|(m, f)| ((m, f), vec![0u64; m as usize + 1]));
+    let mut tally = Tally {
         bricks: 0,
         vmin: f64::INFINITY,
         vmax: f64::NEG_INFINITY,
@@ -461,16 +488,26 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
         !h.voxel_type.is_float(),
     );
     let mut values = values;
-    let cutter_counts = ctx.counts.is_some();
+    let cutter_counts = counts.is_some();
+    // Planes a level holds at once: its ring, the rows in flight, a pending plane and the
+    // statistics queue.
+    let held = (ROWS_IN_FLIGHT + 2)
+        * (shape.layout.edge() as usize + 2 * shape.layout.ghost() as usize)
+        + 8;
+    let pools: Vec<Pool<T>> = (0..levels.len()).map(|_| Pool::new(held)).collect();
 
     let sb = h.slice_bytes();
     let hz = slab_height(sb, nz);
-    // A reader thread keeps one slab in flight while this thread computes; a statistics thread
-    // folds level-0 planes into the histograms in z order, overlapped with the pyramid.
+    // Four threads in a pipeline: a reader keeps one slab in flight; the pyramid thread makes
+    // the planes of every level and hands each finished row of bricks on; this thread cuts,
+    // checksums, compresses and writes rows (on the rayon pool) in the order they were made,
+    // while the next row is read and downsampled; a statistics thread folds planes into the
+    // histograms in z order.
     let stats_out = std::thread::scope(|scope| -> Result<_, BuildError<E>> {
         let (stx, srx) = std::sync::mpsc::sync_channel::<(usize, Plane<T>)>(4);
         let stats_thread = scope.spawn(move || {
             let mut window: VecDeque<Vec<f32>> = VecDeque::new(); // planes z-1, z for gradients
+            let mut spare: Option<Vec<f32>> = None; // the plane that left the window
             let mut z = 0usize;
             for (level, plane) in srx.iter() {
                 let t = Instant::now();
@@ -481,12 +518,12 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                     phase(1, t);
                     continue;
                 }
-                window.push_back(stats.component0(&plane));
+                window.push_back(stats.component0_into(&plane, spare.take().unwrap_or_default()));
                 drop(plane);
                 // Statistics for the previous plane, now that its upper neighbour exists.
                 if window.len() == 3 {
                     stats.add_plane(&window[0], &window[1], &window[2], 1.0, 1.0);
-                    window.pop_front();
+                    spare = window.pop_front();
                 } else if window.len() == 2 && z == 1 {
                     stats.add_plane(&window[0], &window[0], &window[1], 0.0, 1.0);
                 }
@@ -520,7 +557,11 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                         b.resize(len, T::zeroed());
                         b
                     }
-                    Err(_) => bytemuck::zeroed_vec(len),
+                    Err(_) => {
+                        let mut b = bytemuck::zeroed_vec(len);
+                        volbrick_source::aligned::advise_huge_pages(&mut b);
+                        b
+                    }
                 };
                 let r = src
                     .read_slab(z..z1, bytemuck::cast_slice_mut(&mut buf))
@@ -539,34 +580,60 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                 z = z1;
             }
         });
-        let mut done = 0u64;
-        for msg in rx.iter() {
-            let (z0, buf) = msg?;
-            let nplanes = buf.len() / plane_len;
-            let buf = Arc::new(Slab {
-                v: buf,
-                back: Some(back_tx.clone()),
-            });
-            for i in 0..nplanes {
-                let z = z0 + i as u64;
-                let t = Instant::now();
-                let plane = Plane {
-                    buf: buf.clone(),
-                    start: i * plane_len,
-                    len: plane_len,
-                };
-                phase(0, t);
-                if stx.send((0, plane.clone())).is_err() {
-                    return Err(BuildError::Stats("stopped"));
+        let (jtx, jrx) = std::sync::mpsc::sync_channel::<RowJob<T>>(ROWS_IN_FLIGHT);
+        let pyramid = scope.spawn(move || -> Result<u64, BuildError<E>> {
+            let mut states = states;
+            let mut done = 0u64;
+            for msg in rx.iter() {
+                let (z0, buf) = msg?;
+                let nplanes = buf.len() / plane_len;
+                let buf = Arc::new(Slab {
+                    v: buf,
+                    back: Some(back_tx.clone()),
+                });
+                for i in 0..nplanes {
+                    let z = z0 + i as u64;
+                    let t = Instant::now();
+                    let plane = Plane {
+                        buf: buf.clone(),
+                        start: i * plane_len,
+                        len: plane_len,
+                    };
+                    phase(0, t);
+                    if stx.send((0, plane.clone())).is_err() {
+                        return Err(BuildError::Stats("stopped"));
+                    }
+                    let out = Out {
+                        stats: &stx,
+                        stats_level: l2d,
+                        rows: &jtx,
+                        pools: &pools,
+                    };
+                    push_plane(&mut states, shape, 0, z, plane, &out)?;
                 }
-                push_plane(&mut states, &mut ctx, 0, z, plane, &stx, l2d)?;
+                done = z0 + nplanes as u64;
+                drop(buf);
+                progress(done);
             }
-            done = z0 + nplanes as u64;
-            drop(buf);
-            progress(done);
+            Ok(done)
+        });
+        let mut failed = None;
+        for job in jrx.iter() {
+            if let Err(e) = take_row(&job, shape, &mut *sink, &mut counts, &mut tally) {
+                failed = Some(e);
+                break;
+            }
         }
+        // Stops the pyramid thread if the sink failed (its next row finds no receiver).
+        drop(jrx);
+        let produced = pyramid
+            .join()
+            .unwrap_or_else(|p| std::panic::resume_unwind(p));
         let _ = reader.join();
-        drop(stx);
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        let done = produced?;
         let out = stats_thread
             .join()
             .map_err(|_| BuildError::Stats("panicked"))?;
@@ -578,7 +645,7 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
         Ok(out)
     })?;
     let (mut values, histogram2d) = stats_out;
-    if let Some((_, counts)) = &ctx.counts {
+    if let Some((_, counts)) = &counts {
         values.add_table(counts);
     }
     let (histogram, nan_count, inf_count) = values.finish();
@@ -590,8 +657,8 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
             .collect();
         eprintln!("timings: {}", n.join(", "));
     }
-    let value_range = if ctx.vmin <= ctx.vmax {
-        [ctx.vmin, ctx.vmax]
+    let value_range = if tally.vmin <= tally.vmax {
+        [tally.vmin, tally.vmax]
     } else {
         [f64::NAN, f64::NAN]
     };
@@ -601,27 +668,110 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
         histogram2d,
         nan_count,
         inf_count,
-        bricks: ctx.bricks,
+        bricks: tally.bricks,
     })
 }
 
-/// Adds plane `z` to level `level`, emitting finished brick rows and feeding the next level.
+/// Where the pyramid thread sends what it makes: planes for the statistics, rows for the sink,
+/// and the level pools its planes come from.
+struct Out<'a, T> {
+    stats: &'a std::sync::mpsc::SyncSender<(usize, Plane<T>)>,
+    stats_level: usize,
+    rows: &'a std::sync::mpsc::SyncSender<RowJob<T>>,
+    pools: &'a [Pool<T>],
+}
+
+/// Hands one row to the sink (on the sink's thread) and folds what cutting it learned.
+fn take_row<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
+    job: &RowJob<T>,
+    shape: Shape,
+    sink: &mut dyn BrickSink<Error = E>,
+    counts: &mut Counts,
+    tally: &mut Tally,
+) -> Result<(), BuildError<E>> {
+    let t = Instant::now();
+    let l = job.level;
+    let (layout, c) = (shape.layout, shape.c);
+    let key = if l == 0 {
+        counts.as_ref().map(|(key, _)| *key)
+    } else {
+        None
+    };
+    let cut = move |idx: usize, out: &mut dyn BrickBytes, table: Option<&mut [u32]>| {
+        cut_brick(job, layout, c, idx, out, table.zip(key))
+    };
+    let (gx, gy) = (job.grid[0], job.grid[1]);
+    let k = job.k as u32;
+    let grids: Vec<[u32; 3]> = (0..gy)
+        .flat_map(|y| (0..gx).map(move |x| [x, y, k]))
+        .collect();
+    let dims = grids
+        .iter()
+        .map(|&at| layout.brick_dims(job.dims, at).map(|d| d as u32))
+        .collect();
+    let n = grids.len();
+    let row = RowCut {
+        level: l as u32,
+        grids,
+        dims,
+        voxel_bytes: c * T::SIZE,
+        cut: &cut,
+        infos: (0..n).map(|_| std::sync::OnceLock::new()).collect(),
+        table_len: key.map_or(0, |(mask, _)| mask as usize + 1),
+        tables: std::sync::Mutex::new(Vec::new()),
+    };
+    sink.put_row(&row).map_err(BuildError::Sink)?;
+    phase(2, t);
+    let RowCut { infos, tables, .. } = row;
+    let mut infos_done = Vec::with_capacity(n);
+    for (idx, info) in infos.into_iter().enumerate() {
+        match info.into_inner() {
+            Some(i) => infos_done.push(i),
+            None => {
+                return Err(BuildError::Uncut {
+                    level: l,
+                    index: idx,
+                })
+            }
+        }
+    }
+    if l == 0 {
+        for br in &infos_done {
+            for ch in 0..c {
+                if !br.min[ch].is_nan() {
+                    tally.vmin = tally.vmin.min(br.min[ch]);
+                    tally.vmax = tally.vmax.max(br.max[ch]);
+                }
+            }
+        }
+    }
+    if let Some((_, total)) = counts.as_mut().filter(|_| l == 0) {
+        for t in tables.into_inner().unwrap_or_default() {
+            for (a, &n) in total.iter_mut().zip(&t) {
+                *a += n as u64;
+            }
+        }
+    }
+    tally.bricks += n as u64;
+    Ok(())
+}
+
+/// Adds plane `z` to level `level`, sending finished brick rows on and feeding the next level.
 fn push_plane<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
     states: &mut [LevelState<T>],
-    ctx: &mut Ctx<'_, E>,
+    shape: Shape,
     level: usize,
     z: u64,
     plane: Plane<T>,
-    stats: &std::sync::mpsc::SyncSender<(usize, Plane<T>)>,
-    stats_level: usize,
+    out: &Out<'_, T>,
 ) -> Result<(), BuildError<E>> {
     let mut work = vec![(level, z, plane)];
     while let Some((l, z, plane)) = work.pop() {
-        if l == stats_level && l != 0 && stats.send((l, plane.clone())).is_err() {
+        if l == out.stats_level && l != 0 && out.stats.send((l, plane.clone())).is_err() {
             return Err(BuildError::Stats("stopped"));
         }
-        let b = ctx.layout.edge();
-        let g = ctx.layout.ghost() as u64;
+        let b = shape.layout.edge();
+        let g = shape.layout.ghost() as u64;
         let st = &mut states[l];
         let [nx, ny, nz] = st.dims;
         debug_assert_eq!(st.ring_z0 + st.ring.len() as u64, z);
@@ -635,69 +785,17 @@ fn push_plane<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
             if z + 1 < need_end {
                 break;
             }
-            let t = Instant::now();
-            let (layout, c) = (ctx.layout, ctx.c);
-            let key = if l == 0 {
-                ctx.counts.as_ref().map(|(key, _)| *key)
-            } else {
-                None
+            let job = RowJob {
+                level: l,
+                k,
+                dims: st.dims,
+                grid: st.grid,
+                ring: st.ring.iter().cloned().collect(),
+                ring_z0: st.ring_z0,
             };
-            let stl: &LevelState<T> = st;
-            let cut = move |idx: usize, out: &mut dyn BrickBytes, table: Option<&mut [u32]>| {
-                cut_brick(stl, layout, c, k, idx, out, table.zip(key))
-            };
-            let (gx, gy) = (st.grid[0], st.grid[1]);
-            let grids: Vec<[u32; 3]> = (0..gy)
-                .flat_map(|y| (0..gx).map(move |x| [x, y, k as u32]))
-                .collect();
-            let dims = grids
-                .iter()
-                .map(|&at| layout.brick_dims(st.dims, at).map(|d| d as u32))
-                .collect();
-            let n = grids.len();
-            let row = RowCut {
-                level: l as u32,
-                grids,
-                dims,
-                voxel_bytes: c * T::SIZE,
-                cut: &cut,
-                infos: (0..n).map(|_| std::sync::OnceLock::new()).collect(),
-                table_len: key.map_or(0, |(mask, _)| mask as usize + 1),
-                tables: std::sync::Mutex::new(Vec::new()),
-            };
-            ctx.sink.put_row(&row).map_err(BuildError::Sink)?;
-            phase(2, t);
-            let RowCut { infos, tables, .. } = row;
-            let mut infos_done = Vec::with_capacity(n);
-            for (idx, info) in infos.into_iter().enumerate() {
-                match info.into_inner() {
-                    Some(i) => infos_done.push(i),
-                    None => {
-                        return Err(BuildError::Uncut {
-                            level: l,
-                            index: idx,
-                        })
-                    }
-                }
+            if out.rows.send(job).is_err() {
+                return Err(BuildError::Stopped("sink"));
             }
-            if l == 0 {
-                for br in &infos_done {
-                    for ch in 0..ctx.c {
-                        if !br.min[ch].is_nan() {
-                            ctx.vmin = ctx.vmin.min(br.min[ch]);
-                            ctx.vmax = ctx.vmax.max(br.max[ch]);
-                        }
-                    }
-                }
-            }
-            if let Some((_, total)) = ctx.counts.as_mut().filter(|_| l == 0) {
-                for t in tables.into_inner().unwrap_or_default() {
-                    for (a, &n) in total.iter_mut().zip(&t) {
-                        *a += n as u64;
-                    }
-                }
-            }
-            ctx.bricks += n as u64;
             st.next_row += 1;
             let keep_from = ((k + 1) * b).saturating_sub(g);
             while st.ring_z0 < keep_from && !st.ring.is_empty() {
@@ -723,32 +821,41 @@ fn push_plane<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                 (None, z / 2)
             };
             let inputs: Vec<&[T]> = first.as_deref().into_iter().chain([&plane[..]]).collect();
-            let out = downsample::downsample_plane(
-                ctx.filter,
+            let pool = &out.pools[l + 1];
+            let v = downsample::downsample_plane_into(
+                shape.filter,
                 &inputs,
                 nx as usize,
                 ny as usize,
-                ctx.c,
+                shape.c,
                 hn[0],
                 hn[1],
+                pool.spare.try_recv().unwrap_or_default(),
             );
-            work.push((l + 1, zn, Plane::whole(out)));
+            let len = v.len();
+            let next = Plane {
+                buf: Arc::new(Slab {
+                    v,
+                    back: Some(pool.back.clone()),
+                }),
+                start: 0,
+                len,
+            };
+            work.push((l + 1, zn, next));
         }
         phase(3, t);
     }
     Ok(())
 }
-
-/// Cuts brick `idx` of row `k` (grid z = k) of a level out of its plane ring into `out`: the
+/// Cuts brick `idx` of row `st` out of its planes into `out`: the
 /// voxels as little-endian bytes, x fastest, ghosts clamped to the edge. The brick's range, its
 /// NaN/Inf flags and (floats) whether it is constant are folded in as each row segment is
 /// copied, and with `count` (level 0 of 8/16-bit data: a table and its key) its core voxels are
 /// counted.
 fn cut_brick<T: Scalar>(
-    st: &LevelState<T>,
+    st: &RowJob<T>,
     layout: BrickLayout,
     c: usize,
-    k: u64,
     idx: usize,
     out: &mut dyn BrickBytes,
     mut count: Option<(&mut [u32], (u64, u64))>,
@@ -756,7 +863,7 @@ fn cut_brick<T: Scalar>(
     let b = layout.edge();
     let g = layout.ghost() as i64;
     let [nx, ny, nz] = st.dims;
-    let grid = st.grid;
+    let (grid, k) = (st.grid, st.k);
     let i = (idx % grid[0] as usize) as u64;
     let j = (idx / grid[0] as usize) as u64;
     let at = [i as u32, j as u32, k as u32];

@@ -183,21 +183,26 @@ impl StatsAccumulator {
     /// Component 0 of a plane as f32, the form [`StatsAccumulator::add_plane`] takes (histogram
     /// binning does not need more precision).
     pub fn component0<T: Scalar>(&self, plane: &[T]) -> Vec<f32> {
-        plane
-            .iter()
-            .step_by(self.c)
-            .map(|v| v.to_f64() as f32)
-            .collect()
+        self.component0_into(plane, Vec::new())
+    }
+
+    /// [`StatsAccumulator::component0`] into `out`, the buffer of an earlier plane.
+    pub fn component0_into<T: Scalar>(&self, plane: &[T], mut out: Vec<f32>) -> Vec<f32> {
+        out.clear();
+        out.extend(plane.iter().step_by(self.c).map(|v| v.to_f64() as f32));
+        out
     }
 
     /// Adds plane `cur` (component 0, see [`StatsAccumulator::component0`]) given its neighbours
     /// below and above. At the volume border pass `cur` itself as the missing neighbour with a
     /// distance of 0: differences are then one-sided.
     ///
-    /// Two passes over the plane while it is in cache: gradients with the plane's value and
-    /// gradient range, then (once the bins cover that range, which they do after the first
-    /// planes) one increment per voxel into per-chunk tables that persist across planes, so no
-    /// table is allocated or merged per plane.
+    /// One pass over the plane once the bins exist: each row's gradients are computed and, while
+    /// the row is in the first-level cache, its voxels are counted under the current bins (one
+    /// increment per voxel into per-chunk tables kept across planes) and the plane's value and
+    /// gradient range are taken. Only a plane that the bins do not cover (the first planes, or
+    /// a wider range) is uncounted, the bins widened and the plane counted again, so the counts
+    /// are those of counting every plane under bins that cover it.
     pub fn add_plane(
         &mut self,
         below: &[f32],
@@ -219,13 +224,21 @@ impl StatsAccumulator {
         let inv_dx_mid = (1.0 / (2.0 * sp[0])) as f32;
         let inv_dx_edge = if nx > 1 { (1.0 / sp[0]) as f32 } else { 0.0 };
         let rows_per_chunk = ny.div_ceil(2 * rayon::current_num_threads()).max(4);
+        let nchunks = ny.div_ceil(rows_per_chunk);
+        if self.pending.len() != nchunks || self.pending_n + (nx * ny) as u64 > u32::MAX as u64 {
+            self.fold_pending();
+            self.pending = vec![vec![0u32; HIST2D_VALUE_BINS * HIST2D_GRAD_BINS]; nchunks];
+        }
+        // Count while computing when there are bins to count under.
+        let bins = (self.v2.ready && self.g2.ready).then_some((self.v2, self.g2));
         let mut grad = std::mem::take(&mut self.grad);
         grad.resize(nx * ny, 0.0);
-        // Pass 1: gradients, and the range of finite values and of gradient magnitudes.
+        // Gradients, the range of finite values and of gradient magnitudes, and the counts.
         let ranges: Vec<ChunkOut> = grad
             .par_chunks_mut(rows_per_chunk * nx)
+            .zip(self.pending.par_iter_mut())
             .enumerate()
-            .map(|(ci, gchunk)| {
+            .map(|(ci, (gchunk, h))| {
                 let mut o = ChunkOut::new();
                 for (r, grow) in gchunk.chunks_mut(nx).enumerate() {
                     let y = ci * rows_per_chunk + r;
@@ -258,6 +271,9 @@ impl StatsAccumulator {
                             o.gmax = m;
                         }
                     }
+                    if let Some((v2, g2)) = bins {
+                        count_row(grow, row, &v2, &g2, h, 1);
+                    }
                 }
                 o
             })
@@ -270,9 +286,10 @@ impl StatsAccumulator {
             vmax = vmax.max(c.vmax);
             gmax = gmax.max(c.gmax);
         }
+        self.pending_n += (nx * ny) as u64;
         if vmin > vmax {
             self.grad = grad;
-            return; // nothing finite in this plane
+            return; // nothing finite in this plane (so nothing was counted)
         }
         // Bins that cover the plane (unchanged when they already do; an infinite gradient
         // leaves the gradient axis as it is and such voxels are not counted).
@@ -281,34 +298,45 @@ impl StatsAccumulator {
             vmax as f64,
             if gmax.is_finite() { gmax as f64 } else { 0.0 },
         );
+        let covered = |v2: &Axis, g2: &Axis| vmin >= v2.lo && vmax < v2.hi() && gmax < g2.hi();
+        if bins.is_some_and(|(v2, g2)| covered(&v2, &g2)) {
+            self.grad = grad;
+            return;
+        }
+        if let Some((v2, g2)) = bins {
+            // Take back this plane's counts under the old bins.
+            self.count_plane(&grad, cur, &v2, &g2, rows_per_chunk, -1);
+        }
         let vm = self.v2.cover(vmin, vmax);
         let gm = self.g2.cover(0.0, gmax);
         if !vm.is_empty() || !gm.is_empty() {
             self.fold_pending();
+            self.pending_n = (nx * ny) as u64;
             self.remap_2d(&vm, &gm);
         }
-        let nchunks = ranges.len();
-        if self.pending.len() != nchunks || self.pending_n + (nx * ny) as u64 > u32::MAX as u64 {
-            self.fold_pending();
-            self.pending = vec![vec![0u32; HIST2D_VALUE_BINS * HIST2D_GRAD_BINS]; nchunks];
-        }
-        self.pending_n += (nx * ny) as u64;
-        // Pass 2: count (integer sums: deterministic for any thread count).
         let (v2, g2) = (self.v2, self.g2);
-        let (iv2, ig2) = (1.0 / v2.width, 1.0 / g2.width);
-        let nv2 = HIST2D_VALUE_BINS;
+        self.count_plane(&grad, cur, &v2, &g2, rows_per_chunk, 1);
+        self.grad = grad;
+    }
+
+    /// Adds (`sign` 1) or takes back (`sign` -1) the counts of a plane under bins `v2` × `g2`.
+    fn count_plane(
+        &mut self,
+        grad: &[f32],
+        cur: &[f32],
+        v2: &Axis,
+        g2: &Axis,
+        rows_per_chunk: usize,
+        sign: i32,
+    ) {
+        let nx = self.nx;
         grad.par_chunks(rows_per_chunk * nx)
             .zip(self.pending.par_iter_mut())
             .enumerate()
             .for_each(|(ci, (gchunk, h))| {
                 let base = ci * rows_per_chunk * nx;
-                for (&g, &v) in gchunk.iter().zip(&cur[base..base + gchunk.len()]) {
-                    if v.is_finite() && g.is_finite() {
-                        h[g2.index(g as f64, ig2) * nv2 + v2.index(v as f64, iv2)] += 1;
-                    }
-                }
+                count_row(gchunk, &cur[base..base + gchunk.len()], v2, g2, h, sign);
             });
-        self.grad = grad;
     }
 
     /// Adds the pending per-chunk counts into `h2` and clears them.
@@ -345,6 +373,20 @@ impl StatsAccumulator {
             grad_range: [0.0, self.g2.hi()],
             bins: [HIST2D_VALUE_BINS as u32, HIST2D_GRAD_BINS as u32],
             counts: self.h2,
+        }
+    }
+}
+
+/// Adds `sign` (1 or -1, wrapping) to the bin of each voxel with a finite value and gradient.
+#[inline]
+fn count_row(grad: &[f32], vals: &[f32], v2: &Axis, g2: &Axis, h: &mut [u32], sign: i32) {
+    let (iv2, ig2) = (1.0 / v2.width, 1.0 / g2.width);
+    let nv2 = HIST2D_VALUE_BINS;
+    let d = sign as u32;
+    for (&g, &v) in grad.iter().zip(vals) {
+        if v.is_finite() && g.is_finite() {
+            let b = &mut h[g2.index(g as f64, ig2) * nv2 + v2.index(v as f64, iv2)];
+            *b = b.wrapping_add(d);
         }
     }
 }
