@@ -60,6 +60,10 @@ for round in $(seq 1 "$R"); do
     job u8_1024 dd dd if="$in" of="$W/dd.out" bs=16M iflag=direct oflag=direct status=none
     job u8_1024 none "$V" convert "$in" --dims 1024,1024,1024 --type u8 -q --force --codec none --no-fsync -o "$W/none8.vbk"
     job u8_1024 zstd3 "$V" convert "$in" --dims 1024,1024,1024 --type u8 -q --force -o "$W/z38.vbk"
+    if [ -n "${BASE:-}" ]; then
+      job u8_1024 base-none "$BASE" convert "$in" --dims 1024,1024,1024 --type u8 -q --force --codec none --no-fsync -o "$W/base-none8.vbk"
+      job u8_1024 base-zstd3 "$BASE" convert "$in" --dims 1024,1024,1024 --type u8 -q --force -o "$W/base-z38.vbk"
+    fi
   fi
 done
 rm -f "$W/dd.out"

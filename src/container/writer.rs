@@ -76,7 +76,6 @@ struct Chunk {
 impl Chunk {
     fn new() -> Chunk {
         let mut buf: Vec<u8> = Vec::with_capacity(BULK_ALIGN as usize + DIO_ALIGN);
-        volbrick_source::aligned::advise_huge_pages(buf.spare_capacity_mut());
         let off = buf.as_ptr().align_offset(DIO_ALIGN).min(DIO_ALIGN);
         buf.resize(off, 0);
         Chunk { buf, off, len: 0 }

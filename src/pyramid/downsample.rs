@@ -49,11 +49,13 @@ pub fn downsample_plane<T: Scalar>(
     hx: bool,
     hy: bool,
 ) -> Vec<T> {
-    downsample_plane_into(filter, planes, nx, ny, c, hx, hy, Vec::new())
+    downsample_plane_into(filter, planes, nx, ny, c, hx, hy, Vec::new(), true)
 }
 
 /// [`downsample_plane`] into `out`, a buffer of an earlier plane (its contents are replaced;
-/// reusing it saves the page faults of a fresh one).
+/// reusing it saves the page faults of a fresh one); on the rayon pool when `parallel`, else on
+/// the calling thread (the pyramid thread, while the pool cuts the previous row: work sent to
+/// a busy pool would wait behind that row).
 #[allow(clippy::too_many_arguments)]
 pub fn downsample_plane_into<T: Scalar>(
     filter: Filter,
@@ -64,6 +66,7 @@ pub fn downsample_plane_into<T: Scalar>(
     hx: bool,
     hy: bool,
     mut out: Vec<T>,
+    parallel: bool,
 ) -> Vec<T> {
     let ox = if hx { nx.div_ceil(2) } else { nx };
     let oy = if hy { ny.div_ceil(2) } else { ny };
@@ -72,46 +75,51 @@ pub fn downsample_plane_into<T: Scalar>(
     out.clear();
     out.resize(ox * oy * c, planes[0][0]);
     let full3d = filter == Filter::Mean && hx && hy && planes.len() == 2 && c == 1;
-    out.par_chunks_mut(ox * c)
-        .enumerate()
-        .with_min_len(4)
-        .for_each(|(y, row)| {
-            let mut block = [planes[0][0]; 8];
-            let y0 = y * fy;
-            let y1 = (y0 + fy).min(ny);
-            let mut start = 0;
-            if full3d && y1 == y0 + 2 {
-                // Fast path: complete 2×2×2 blocks of a scalar volume, no index arithmetic per value.
-                let (a, b) = (planes[0], planes[1]);
-                let (r0, r1) = (y0 * nx, (y0 + 1) * nx);
-                let full = nx / 2;
-                T::mean_2x2x2_row(
-                    [
-                        &a[r0..r0 + nx],
-                        &a[r1..r1 + nx],
-                        &b[r0..r0 + nx],
-                        &b[r1..r1 + nx],
-                    ],
-                    &mut row[..full],
-                );
-                start = full;
-            }
-            for x in start..ox {
-                let x0 = x * fx;
-                let x1 = (x0 + fx).min(nx);
-                for ch in 0..c {
-                    let mut k = 0;
-                    for p in planes {
-                        for yy in y0..y1 {
-                            for xx in x0..x1 {
-                                block[k] = p[(yy * nx + xx) * c + ch];
-                                k += 1;
-                            }
+    let one_row = |(y, row): (usize, &mut [T])| {
+        let mut block = [planes[0][0]; 8];
+        let y0 = y * fy;
+        let y1 = (y0 + fy).min(ny);
+        let mut start = 0;
+        if full3d && y1 == y0 + 2 {
+            // Fast path: complete 2×2×2 blocks of a scalar volume, no index arithmetic per value.
+            let (a, b) = (planes[0], planes[1]);
+            let (r0, r1) = (y0 * nx, (y0 + 1) * nx);
+            let full = nx / 2;
+            T::mean_2x2x2_row(
+                [
+                    &a[r0..r0 + nx],
+                    &a[r1..r1 + nx],
+                    &b[r0..r0 + nx],
+                    &b[r1..r1 + nx],
+                ],
+                &mut row[..full],
+            );
+            start = full;
+        }
+        for x in start..ox {
+            let x0 = x * fx;
+            let x1 = (x0 + fx).min(nx);
+            for ch in 0..c {
+                let mut k = 0;
+                for p in planes {
+                    for yy in y0..y1 {
+                        for xx in x0..x1 {
+                            block[k] = p[(yy * nx + xx) * c + ch];
+                            k += 1;
                         }
                     }
-                    row[x * c + ch] = reduce(filter, &block[..k]);
                 }
+                row[x * c + ch] = reduce(filter, &block[..k]);
             }
-        });
+        }
+    };
+    if parallel {
+        out.par_chunks_mut(ox * c)
+            .enumerate()
+            .with_min_len(4)
+            .for_each(one_row);
+    } else {
+        out.chunks_mut(ox * c).enumerate().for_each(one_row);
+    }
     out
 }

@@ -557,11 +557,7 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                         b.resize(len, T::zeroed());
                         b
                     }
-                    Err(_) => {
-                        let mut b = bytemuck::zeroed_vec(len);
-                        volbrick_source::aligned::advise_huge_pages(&mut b);
-                        b
-                    }
+                    Err(_) => bytemuck::zeroed_vec(len),
                 };
                 let r = src
                     .read_slab(z..z1, bytemuck::cast_slice_mut(&mut buf))
@@ -831,6 +827,7 @@ fn push_plane<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                 hn[0],
                 hn[1],
                 pool.spare.try_recv().unwrap_or_default(),
+                false,
             );
             let len = v.len();
             let next = Plane {

@@ -7,7 +7,6 @@
 //! exact (no count moves to a wrong bin). For integer data the width never drops below 1, so 8-bit
 //! data gets one bin per value.
 use super::scalar::Scalar;
-use rayon::prelude::*;
 use serde::Serialize;
 
 /// An adaptive equal-width binning of one axis.
@@ -223,7 +222,9 @@ impl StatsAccumulator {
         let inv_dy_edge = if ny > 1 { (1.0 / sp[1]) as f32 } else { 0.0 };
         let inv_dx_mid = (1.0 / (2.0 * sp[0])) as f32;
         let inv_dx_edge = if nx > 1 { (1.0 / sp[0]) as f32 } else { 0.0 };
-        let rows_per_chunk = ny.div_ceil(2 * rayon::current_num_threads()).max(4);
+        // One chunk, on the statistics thread itself: work sent to the rayon pool would wait
+        // behind the brick rows it cuts.
+        let rows_per_chunk = ny.max(1);
         let nchunks = ny.div_ceil(rows_per_chunk);
         if self.pending.len() != nchunks || self.pending_n + (nx * ny) as u64 > u32::MAX as u64 {
             self.fold_pending();
@@ -235,8 +236,8 @@ impl StatsAccumulator {
         grad.resize(nx * ny, 0.0);
         // Gradients, the range of finite values and of gradient magnitudes, and the counts.
         let ranges: Vec<ChunkOut> = grad
-            .par_chunks_mut(rows_per_chunk * nx)
-            .zip(self.pending.par_iter_mut())
+            .chunks_mut(rows_per_chunk * nx)
+            .zip(self.pending.iter_mut())
             .enumerate()
             .map(|(ci, (gchunk, h))| {
                 let mut o = ChunkOut::new();
@@ -330,8 +331,8 @@ impl StatsAccumulator {
         sign: i32,
     ) {
         let nx = self.nx;
-        grad.par_chunks(rows_per_chunk * nx)
-            .zip(self.pending.par_iter_mut())
+        grad.chunks(rows_per_chunk * nx)
+            .zip(self.pending.iter_mut())
             .enumerate()
             .for_each(|(ci, (gchunk, h))| {
                 let base = ci * rows_per_chunk * nx;

@@ -182,27 +182,3 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
-
-/// Asks the kernel to back the whole 2 MiB pages inside `buf` with transparent huge pages, so
-/// that filling a fresh buffer costs one page fault per 2 MiB instead of one per 4 KiB. A hint
-/// only (the bytes are unchanged, and it does nothing where the kernel or platform has no
-/// such pages); for large buffers not yet touched.
-pub fn advise_huge_pages<T>(buf: &mut [T]) {
-    #[cfg(target_os = "linux")]
-    {
-        const HUGE: usize = 2 << 20;
-        let start = buf.as_mut_ptr() as usize;
-        let end = start + std::mem::size_of_val(buf);
-        let first = start.next_multiple_of(HUGE);
-        if first < end && end - first >= HUGE {
-            let len = (end - first) / HUGE * HUGE;
-            // SAFETY: the range lies inside `buf`, which this call borrows mutably; MADV_HUGEPAGE
-            // changes how its pages are backed, never their contents.
-            unsafe {
-                libc::madvise(first as *mut libc::c_void, len, libc::MADV_HUGEPAGE);
-            }
-        }
-    }
-    #[cfg(not(target_os = "linux"))]
-    let _ = buf;
-}
