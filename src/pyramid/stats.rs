@@ -610,6 +610,57 @@ mod tests {
     use super::*;
     use volbrick_source::VoxelType;
 
+    /// Planes whose value and gradient ranges grow (so bins widen and planes are counted again
+    /// after the bins change) give the counts of binning every voxel under the final bins, with
+    /// gradients computed here voxel by voxel.
+    #[test]
+    fn widening_2d_bins_count_every_voxel_once_under_the_final_bins() {
+        let (nx, ny, nz) = (7usize, 5usize, 6usize);
+        let planes: Vec<Vec<f32>> = (0..nz)
+            .map(|z| {
+                (0..nx * ny)
+                    .map(|i| ((i * 3 + z * 7) % (10 + 90 * z)) as f32 - 5.0 * z as f32)
+                    .collect()
+            })
+            .collect();
+        let mut acc = StatsAccumulator::new(nx, ny, 1, [1.0; 3], true);
+        acc.add_plane(&planes[0], &planes[0], &planes[1], 0.0, 1.0);
+        for z in 1..nz - 1 {
+            acc.add_plane(&planes[z - 1], &planes[z], &planes[z + 1], 1.0, 1.0);
+        }
+        acc.add_plane(&planes[nz - 2], &planes[nz - 1], &planes[nz - 1], 1.0, 0.0);
+        let h = acc.finish();
+        // Central differences, one-sided at the edges: (a - b) / distance.
+        let diff = |at: usize, n: usize, get: &dyn Fn(usize) -> f32| -> f32 {
+            let (lo, hi) = (at.saturating_sub(1), (at + 1).min(n - 1));
+            (get(hi) - get(lo)) * if hi - lo == 2 { 0.5 } else { 1.0 }
+        };
+        let (vw, gw) = (
+            (h.value_range[1] - h.value_range[0]) / 256.0,
+            h.grad_range[1] / 128.0,
+        );
+        let mut want = vec![0u64; 256 * 128];
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let p = &planes[z];
+                    let dx = diff(x, nx, &|i| p[y * nx + i]);
+                    let dy = diff(y, ny, &|j| p[j * nx + x]);
+                    let dz = diff(z, nz, &|k| planes[k][y * nx + x]);
+                    let g = (dx * dx + dy * dy + dz * dz).sqrt() as f64;
+                    let v = p[y * nx + x] as f64;
+                    let (bv, bg) = (
+                        ((v - h.value_range[0]) / vw).floor() as usize,
+                        (g / gw).floor() as usize,
+                    );
+                    want[bg * 256 + bv] += 1;
+                }
+            }
+        }
+        assert!(vw >= 2.0 && gw > 0.0, "the bins widened: {vw} {gw}");
+        assert_eq!(h.counts, want);
+    }
+
     #[test]
     fn direct_and_adaptive_histograms_count_every_voxel_in_its_bin() {
         let vals: Vec<i16> = (0..5000).map(|i| ((i * 37) % 3001) as i16 - 1024).collect();
