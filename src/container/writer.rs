@@ -164,51 +164,117 @@ fn set_direct(file: &File, on: bool) -> std::io::Result<()> {
     Ok(())
 }
 
-/// Writes chunks on a thread of its own, so that the device transfer overlaps the pyramid.
-struct ChunkWriter {
-    tx: std::sync::mpsc::SyncSender<(Chunk, u64)>,
-    recycled: std::sync::mpsc::Receiver<Chunk>,
-    handle: std::thread::JoinHandle<(File, bool, std::io::Result<()>)>,
+/// Writes `chunk` at `at`; `direct`: the file is open with `O_DIRECT`. On the first `EINVAL` (a
+/// file system that takes the flag at open but not the request) the flag is cleared and the
+/// write goes on buffered; the bytes written are the same either way.
+fn write_chunk(file: &File, direct: &mut bool, chunk: &mut Chunk, at: u64) -> std::io::Result<()> {
+    let r = if *direct {
+        file.write_all_at(chunk.padded(), at)
+    } else {
+        file.write_all_at(chunk.bytes(), at)
+    };
+    if *direct && matches!(&r, Err(e) if e.raw_os_error() == Some(libc::EINVAL)) {
+        *direct = false;
+        return set_direct(file, false).and_then(|_| file.write_all_at(chunk.bytes(), at));
+    }
+    r
+}
+
+/// Writes chunks on a thread of its own, so that the device transfer overlaps the pyramid. The
+/// thread starts with the first full chunk: a container that fits one chunk is written on the
+/// calling thread when it is published (no thread, no hand-off for a small volume).
+enum ChunkWriter {
+    /// No chunk sent yet: the file and whether `O_DIRECT` holds.
+    Idle(File, bool),
+    /// The writer thread.
+    Running {
+        tx: std::sync::mpsc::SyncSender<(Chunk, u64)>,
+        recycled: std::sync::mpsc::Receiver<Chunk>,
+        handle: std::thread::JoinHandle<(File, bool, std::io::Result<()>)>,
+    },
+    /// The last chunk, written on the calling thread, failed.
+    Failed(File, bool, std::io::Error),
+    /// Between states (only while switching).
+    Gone,
 }
 
 impl ChunkWriter {
-    /// `direct`: the file was opened with `O_DIRECT`. On the first `EINVAL` (a file system that
-    /// takes the flag at open but not the request) the writer clears the flag and goes on
-    /// buffered; the bytes written are the same either way.
-    fn start(file: File, mut direct: bool) -> ChunkWriter {
+    /// `direct`: the file was opened with `O_DIRECT` (see [`write_chunk`]).
+    fn start(file: File, direct: bool) -> ChunkWriter {
+        ChunkWriter::Idle(file, direct)
+    }
+
+    /// Starts the thread if it is not running.
+    fn run(&mut self) {
+        let ChunkWriter::Idle(file, mut direct) = std::mem::replace(self, ChunkWriter::Gone) else {
+            return;
+        };
         let (tx, rx) = std::sync::mpsc::sync_channel::<(Chunk, u64)>(1);
         let (back_tx, recycled) = std::sync::mpsc::sync_channel::<Chunk>(4);
         let handle = std::thread::spawn(move || {
             for (mut chunk, at) in rx.iter() {
-                let mut r = if direct {
-                    file.write_all_at(chunk.padded(), at)
-                } else {
-                    file.write_all_at(chunk.bytes(), at)
-                };
-                if direct && matches!(&r, Err(e) if e.raw_os_error() == Some(libc::EINVAL)) {
-                    direct = false;
-                    r = set_direct(&file, false).and_then(|_| file.write_all_at(chunk.bytes(), at));
-                }
-                if let Err(e) = r {
+                if let Err(e) = write_chunk(&file, &mut direct, &mut chunk, at) {
                     return (file, direct, Err(e));
                 }
                 let _ = back_tx.try_send(chunk);
             }
             (file, direct, Ok(()))
         });
-        ChunkWriter {
+        *self = ChunkWriter::Running {
             tx,
             recycled,
             handle,
+        };
+    }
+
+    /// Queues `chunk` for offset `at`; `last`: no chunk follows, so with no thread running it is
+    /// written here. False when the thread stopped on an error ([`ChunkWriter::finish`] has it).
+    fn send(&mut self, mut chunk: Chunk, at: u64, last: bool) -> bool {
+        if let ChunkWriter::Idle(file, direct) = self {
+            if last {
+                return match write_chunk(file, direct, &mut chunk, at) {
+                    Ok(()) => true,
+                    Err(e) => {
+                        let ChunkWriter::Idle(file, direct) =
+                            std::mem::replace(self, ChunkWriter::Gone)
+                        else {
+                            return false;
+                        };
+                        // Reported by `finish`, as the thread would.
+                        *self = ChunkWriter::Failed(file, direct, e);
+                        false
+                    }
+                };
+            }
+        }
+        self.run();
+        match self {
+            ChunkWriter::Running { tx, .. } => tx.send((chunk, at)).is_ok(),
+            _ => false,
+        }
+    }
+
+    /// A chunk the thread has written, for reuse.
+    fn recycled(&self) -> Option<Chunk> {
+        match self {
+            ChunkWriter::Running { recycled, .. } => recycled.try_recv().ok(),
+            _ => None,
         }
     }
 
     /// Waits for every queued chunk and gives the file back, with whether `O_DIRECT` held.
     fn finish(self) -> (File, bool, std::io::Result<()>) {
-        drop(self.tx);
-        match self.handle.join() {
-            Ok(r) => r,
-            Err(_) => panic!("chunk writer thread panicked"),
+        match self {
+            ChunkWriter::Idle(file, direct) => (file, direct, Ok(())),
+            ChunkWriter::Failed(file, direct, e) => (file, direct, Err(e)),
+            ChunkWriter::Running { tx, handle, .. } => {
+                drop(tx);
+                match handle.join() {
+                    Ok(r) => r,
+                    Err(_) => panic!("chunk writer thread panicked"),
+                }
+            }
+            ChunkWriter::Gone => unreachable!("the chunk writer is never left between states"),
         }
     }
 }
@@ -400,7 +466,7 @@ impl ContainerWriter {
             .or_else(|| match &self.sink {
                 Sink::Local {
                     chunks: Some(w), ..
-                } => w.recycled.try_recv().ok(),
+                } => w.recycled(),
                 _ => None,
             })
             .unwrap_or_else(Chunk::new);
@@ -410,7 +476,7 @@ impl ContainerWriter {
 
     /// Hands `full` (the chunk at `chunk_start`) to the writer thread, or uploads it as the next
     /// part of the object.
-    fn send_chunk(&mut self, mut full: Chunk) -> Result<(), ContainerError> {
+    fn send_chunk(&mut self, mut full: Chunk, last: bool) -> Result<(), ContainerError> {
         let len = full.len as u64;
         match &mut self.sink {
             Sink::Object(o) => {
@@ -421,8 +487,8 @@ impl ContainerWriter {
                 self.spare.push(full);
             }
             Sink::Local { chunks, .. } => {
-                let w = chunks.as_ref().expect("chunk writer runs until finish");
-                if w.tx.send((full, self.chunk_start)).is_err() {
+                let w = chunks.as_mut().expect("chunk writer runs until finish");
+                if !w.send(full, self.chunk_start, last) {
                     // The thread stopped on an error: collect it.
                     let (_, _, r) = chunks.take().expect("chunk writer").finish();
                     r.map_err(io(&self.target))?;
@@ -445,7 +511,23 @@ impl ContainerWriter {
         }
         let next = self.fresh_chunk();
         let full = std::mem::replace(&mut self.chunk, next);
-        self.send_chunk(full)
+        self.send_chunk(full, false)
+    }
+
+    /// Sends the last, partial chunk (nothing is appended after it).
+    fn flush_last(&mut self) -> Result<(), ContainerError> {
+        if self.chunk.len == 0 {
+            return Ok(());
+        }
+        let full = std::mem::replace(
+            &mut self.chunk,
+            Chunk {
+                buf: Vec::new(),
+                off: 0,
+                len: 0,
+            },
+        );
+        self.send_chunk(full, true)
     }
 
     fn pad_to(&mut self, align: u64) -> Result<(), ContainerError> {
@@ -525,7 +607,7 @@ impl ContainerWriter {
         let meta_off = self.pos;
         self.append(&mb)?;
         let file_len = self.pos;
-        self.flush_chunk()?;
+        self.flush_last()?;
         let sb = Superblock {
             major: header.format_major,
             minor: format::VERSION_MINOR,
@@ -948,7 +1030,7 @@ impl ContainerWriter {
             let cs = base + j as u64 * BULK_ALIGN;
             c.len = q.saturating_sub(cs).min(BULK_ALIGN) as usize;
             if c.len == BULK_ALIGN as usize {
-                self.send_chunk(c)?;
+                self.send_chunk(c, false)?;
             } else {
                 current = Some(c);
                 break;

@@ -57,7 +57,8 @@ pub fn downsample_plane<T: Scalar>(
     let full3d = filter == Filter::Mean && hx && hy && planes.len() == 2 && c == 1;
     out.par_chunks_mut(ox * c)
         .enumerate()
-        .with_min_len(4)
+        // Pieces of at least PAR_MIN_VALUES: a small plane stays on the calling thread.
+        .with_min_len(crate::PAR_MIN_VALUES.div_ceil(ox * c).max(4))
         .for_each(|(y, row)| {
             let mut block = [planes[0][0]; 8];
             let y0 = y * fy;

@@ -403,6 +403,13 @@ struct Ctx<'a, E> {
     vmax: f64,
 }
 
+/// Fewest values a parallel piece of a plane holds (downsampling, statistics): a smaller plane
+/// is done on the calling thread, without a hand-off to the pool.
+pub const PAR_MIN_VALUES: usize = 4096;
+
+/// Largest volume (bytes) whose stages all run on the calling thread ([`build`]).
+pub const INLINE_MAX_BYTES: u64 = 4 << 20;
+
 /// Slices per read request: about 16 MiB worth, at least one.
 fn slab_height(slice_bytes: u64, nz: u64) -> u64 {
     (volbrick_source::aligned::BULK_ALIGN / slice_bytes.max(1)).clamp(1, nz.max(1))
@@ -465,11 +472,18 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
 
     let sb = h.slice_bytes();
     let hz = slab_height(sb, nz);
+    // A small volume (one slab of at most INLINE_MAX_BYTES) runs every stage on this thread: a
+    // thread hand-off costs more than such a volume's whole pyramid, and on a loaded machine
+    // each wake-up waits for a core. The stages and their order of work are the same.
+    let inline = nz <= hz && (nz as u128) * (sb as u128) <= INLINE_MAX_BYTES as u128;
     // A reader thread keeps one slab in flight while this thread computes; a statistics thread
     // folds level-0 planes into the histograms in z order, overlapped with the pyramid.
     let stats_out = std::thread::scope(|scope| -> Result<_, BuildError<E>> {
-        let (stx, srx) = std::sync::mpsc::sync_channel::<(usize, Plane<T>)>(4);
-        let stats_thread = scope.spawn(move || {
+        // Inline, the statistics run after the pyramid, so their queue holds every plane sent
+        // (level 0 and the statistics level: at most 2 × nz + 2 of a small volume).
+        let stats_queue = if inline { 2 * nz as usize + 2 } else { 4 };
+        let (stx, srx) = std::sync::mpsc::sync_channel::<(usize, Plane<T>)>(stats_queue);
+        let stats_body = move || {
             let mut window: VecDeque<Vec<f32>> = VecDeque::new(); // planes z-1, z for gradients
             let mut z = 0usize;
             for (level, plane) in srx.iter() {
@@ -500,11 +514,16 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                 _ => {}
             }
             (values, stats.finish())
-        });
+        };
+        let (stats_thread, stats_inline) = if inline {
+            (None, Some(stats_body))
+        } else {
+            (Some(scope.spawn(stats_body)), None)
+        };
         let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<T>), SourceError>>(1);
         // A slab buffer goes back to the reader when no plane of it is held any more (`Slab`).
         let (back_tx, back_rx) = std::sync::mpsc::sync_channel::<Vec<T>>(4);
-        let reader = scope.spawn(move || {
+        let mut reader_body = move || {
             let mut z = 0;
             while z < nz {
                 let z1 = (z + hz).min(nz);
@@ -538,7 +557,15 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                 }
                 z = z1;
             }
-        });
+        };
+        // Inline, the one slab fits the reader's queue: read it now.
+        let reader = if inline {
+            reader_body();
+            drop(reader_body); // closes the queue behind the slab
+            None
+        } else {
+            Some(scope.spawn(reader_body))
+        };
         let mut done = 0u64;
         for msg in rx.iter() {
             let (z0, buf) = msg?;
@@ -565,11 +592,15 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
             drop(buf);
             progress(done);
         }
-        let _ = reader.join();
+        if let Some(reader) = reader {
+            let _ = reader.join();
+        }
         drop(stx);
-        let out = stats_thread
-            .join()
-            .map_err(|_| BuildError::Stats("panicked"))?;
+        let out = match (stats_thread, stats_inline) {
+            (Some(t), _) => t.join().map_err(|_| BuildError::Stats("panicked"))?,
+            (None, Some(body)) => body(),
+            (None, None) => return Err(BuildError::Stats("stopped")),
+        };
         if done != nz {
             return Err(BuildError::Source(SourceError::BadRequest(format!(
                 "the reader stopped after {done} of {nz} slices"

@@ -218,7 +218,10 @@ impl StatsAccumulator {
         let inv_dy_edge = if ny > 1 { (1.0 / sp[1]) as f32 } else { 0.0 };
         let inv_dx_mid = (1.0 / (2.0 * sp[0])) as f32;
         let inv_dx_edge = if nx > 1 { (1.0 / sp[0]) as f32 } else { 0.0 };
-        let rows_per_chunk = ny.div_ceil(2 * rayon::current_num_threads()).max(4);
+        let rows_per_chunk = ny
+            .div_ceil(2 * rayon::current_num_threads())
+            .max(4)
+            .max(crate::PAR_MIN_VALUES.div_ceil(nx.max(1)));
         let mut grad = std::mem::take(&mut self.grad);
         grad.resize(nx * ny, 0.0);
         // Pass 1: gradients, and the range of finite values and of gradient magnitudes.

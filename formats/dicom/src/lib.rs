@@ -157,6 +157,14 @@ impl Headers {
     }
 }
 
+/// Fewest files whose headers one parallel task reads: a small series is read on the calling
+/// thread (a hand-off to the pool costs more than a few headers).
+const HEADERS_PER_TASK: usize = 32;
+
+/// Fewest decoded bytes per parallel task of a slab: small slices are decoded on the calling
+/// thread.
+const DECODE_BYTES_PER_TASK: usize = 1 << 20;
+
 /// Reads every header under `path` (a folder, recursively, or one file), in parallel: the images,
 /// and the DICOM objects without one.
 fn read_headers(path: &Path) -> Result<Headers, SourceError> {
@@ -169,8 +177,11 @@ fn read_headers(path: &Path) -> Result<Headers, SourceError> {
     } else {
         vec![path.to_path_buf()]
     };
-    let results: Vec<Result<Option<Object>, SourceError>> =
-        files.par_iter().map(|f| file::read_header(f)).collect();
+    let results: Vec<Result<Option<Object>, SourceError>> = files
+        .par_iter()
+        .with_min_len(HEADERS_PER_TASK)
+        .map(|f| file::read_header(f))
+        .collect();
     let mut out = Vec::new();
     let mut others = Vec::new();
     for r in results {
@@ -1202,11 +1213,14 @@ impl DicomSource {
     fn decode(&mut self, z: Range<u64>, sb: usize, buf: &mut [u8]) -> Result<(), SourceError> {
         let vt = self.header.voxel_type;
         let slices = &self.slices[z.start as usize..z.end as usize];
+        // Slices per parallel piece: small slices are decoded on the calling thread.
+        let per_task = DECODE_BYTES_PER_TASK.div_ceil(sb.max(1)).max(1);
         if !self.multiframe {
             // One file per slice: open, decode and convert each in parallel.
             return buf
                 .par_chunks_mut(sb)
                 .zip(slices.par_iter())
+                .with_min_len(per_task)
                 .try_for_each(|(out, s)| pixels::decode_slice(&s.header, vt, s.rescale, out));
         }
         // Frames of one file: open it once for this slab.
@@ -1218,6 +1232,7 @@ impl DicomSource {
                     .collect::<Result<Vec<_>, _>>()?;
                 buf.par_chunks_mut(sb)
                     .zip(slices.par_iter().zip(raws.par_iter()))
+                    .with_min_len(per_task)
                     .try_for_each(|(out, (s, (raw, codec)))| {
                         pixels::convert(&s.header, raw, *codec, vt, s.rescale, out)
                     })
@@ -1225,6 +1240,7 @@ impl DicomSource {
             access => buf
                 .par_chunks_mut(sb)
                 .zip(slices.par_iter())
+                .with_min_len(per_task)
                 .try_for_each(|(out, s)| {
                     let (raw, codec) = pixels::frame_shared(&s.header, &access)?;
                     pixels::convert(&s.header, &raw, codec, vt, s.rescale, out)
