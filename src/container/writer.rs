@@ -206,6 +206,9 @@ impl ChunkWriter {
 
     /// Starts the thread if it is not running.
     fn run(&mut self) {
+        if !matches!(self, ChunkWriter::Idle(..)) {
+            return;
+        }
         let ChunkWriter::Idle(file, mut direct) = std::mem::replace(self, ChunkWriter::Gone) else {
             return;
         };
