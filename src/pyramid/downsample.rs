@@ -116,7 +116,8 @@ pub fn downsample_plane_into<T: Scalar>(
     if parallel {
         out.par_chunks_mut(ox * c)
             .enumerate()
-            .with_min_len(4)
+            // Pieces of at least PAR_MIN_VALUES: a small plane stays on the calling thread.
+            .with_min_len(crate::PAR_MIN_VALUES.div_ceil(ox * c).max(4))
             .for_each(one_row);
     } else {
         out.chunks_mut(ox * c).enumerate().for_each(one_row);

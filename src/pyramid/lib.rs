@@ -431,6 +431,13 @@ impl<T> Pool<T> {
     }
 }
 
+/// Fewest values a parallel piece of a plane holds (downsampling, statistics): a smaller plane
+/// is done on the calling thread, without a hand-off to the pool.
+pub const PAR_MIN_VALUES: usize = 4096;
+
+/// Largest volume (bytes) whose stages all run on the calling thread ([`build`]).
+pub const INLINE_MAX_BYTES: u64 = 4 << 20;
+
 /// Slices per read request: about 16 MiB worth, at least one.
 fn slab_height(slice_bytes: u64, nz: u64) -> u64 {
     (volbrick_source::aligned::BULK_ALIGN / slice_bytes.max(1)).clamp(1, nz.max(1))
@@ -503,9 +510,21 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
     // checksums, compresses and writes rows (on the rayon pool) in the order they were made,
     // while the next row is read and downsampled; a statistics thread folds planes into the
     // histograms in z order.
+    // A small volume (one slab of at most INLINE_MAX_BYTES) runs the same stages in the same
+    // order on this thread, one after the other: a thread hand-off costs more than such a
+    // volume's whole pyramid, and on a loaded machine each wake-up waits for a core.
+    let inline = nz <= hz && (nz as u128) * (sb as u128) <= INLINE_MAX_BYTES as u128;
+    // Inline, each queue holds all that its stage makes: the statistics' every plane sent (level
+    // 0 and the statistics level: at most 2 × nz + 2), the rows every row of every level.
+    let stats_queue = if inline { 2 * nz as usize + 2 } else { 4 };
+    let rows_queue = if inline {
+        levels.iter().map(|p| p.brick_grid[2] as usize).sum()
+    } else {
+        ROWS_IN_FLIGHT
+    };
     let stats_out = std::thread::scope(|scope| -> Result<_, BuildError<E>> {
-        let (stx, srx) = std::sync::mpsc::sync_channel::<(usize, Plane<T>)>(4);
-        let stats_thread = scope.spawn(move || {
+        let (stx, srx) = std::sync::mpsc::sync_channel::<(usize, Plane<T>)>(stats_queue);
+        let stats_body = move || {
             let mut window: VecDeque<Vec<f32>> = VecDeque::new(); // planes z-1, z for gradients
             let mut spare: Option<Vec<f32>> = None; // the plane that left the window
             let mut z = 0usize;
@@ -537,11 +556,16 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                 _ => {}
             }
             (values, stats.finish())
-        });
+        };
+        let (stats_thread, stats_inline) = if inline {
+            (None, Some(stats_body))
+        } else {
+            (Some(scope.spawn(stats_body)), None)
+        };
         let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<T>), SourceError>>(1);
         // A slab buffer goes back to the reader when no plane of it is held any more (`Slab`).
         let (back_tx, back_rx) = std::sync::mpsc::sync_channel::<Vec<T>>(4);
-        let reader = scope.spawn(move || {
+        let mut reader_body = move || {
             let mut z = 0;
             while z < nz {
                 let z1 = (z + hz).min(nz);
@@ -575,9 +599,17 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                 }
                 z = z1;
             }
-        });
-        let (jtx, jrx) = std::sync::mpsc::sync_channel::<RowJob<T>>(ROWS_IN_FLIGHT);
-        let pyramid = scope.spawn(move || -> Result<u64, BuildError<E>> {
+        };
+        // Inline, the one slab fits the reader's queue: read it now.
+        let reader = if inline {
+            reader_body();
+            drop(reader_body); // closes the queue behind the slab
+            None
+        } else {
+            Some(scope.spawn(reader_body))
+        };
+        let (jtx, jrx) = std::sync::mpsc::sync_channel::<RowJob<T>>(rows_queue);
+        let pyramid_body = move || -> Result<u64, BuildError<E>> {
             let mut states = states;
             let mut done = 0u64;
             for msg in rx.iter() {
@@ -612,7 +644,13 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
                 progress(done);
             }
             Ok(done)
-        });
+        };
+        // Inline, every row is queued before the first is cut (the queue holds them all).
+        let (pyramid, produced_inline) = if inline {
+            (None, Some(pyramid_body()))
+        } else {
+            (Some(scope.spawn(pyramid_body)), None)
+        };
         let mut failed = None;
         for job in jrx.iter() {
             if let Err(e) = take_row(&job, shape, &mut *sink, &mut counts, &mut tally) {
@@ -622,17 +660,23 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
         }
         // Stops the pyramid thread if the sink failed (its next row finds no receiver).
         drop(jrx);
-        let produced = pyramid
-            .join()
-            .unwrap_or_else(|p| std::panic::resume_unwind(p));
-        let _ = reader.join();
+        let produced = match (pyramid, produced_inline) {
+            (Some(p), _) => p.join().unwrap_or_else(|p| std::panic::resume_unwind(p)),
+            (None, Some(r)) => r,
+            (None, None) => Err(BuildError::Stats("stopped")),
+        };
+        if let Some(reader) = reader {
+            let _ = reader.join();
+        }
         if let Some(e) = failed {
             return Err(e);
         }
         let done = produced?;
-        let out = stats_thread
-            .join()
-            .map_err(|_| BuildError::Stats("panicked"))?;
+        let out = match (stats_thread, stats_inline) {
+            (Some(t), _) => t.join().map_err(|_| BuildError::Stats("panicked"))?,
+            (None, Some(body)) => body(),
+            (None, None) => return Err(BuildError::Stats("stopped")),
+        };
         if done != nz {
             return Err(BuildError::Source(SourceError::BadRequest(format!(
                 "the reader stopped after {done} of {nz} slices"
