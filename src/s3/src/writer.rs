@@ -113,6 +113,26 @@ static IN_FLIGHT: Mutex<Vec<Registered>> = Mutex::new(Vec::new());
 static NEXT_TOKEN: AtomicU64 = AtomicU64::new(1);
 /// Set by [`abort_in_flight_uploads`]: no upload may start after it.
 static CLOSED: AtomicBool = AtomicBool::new(false);
+/// Part uploads of this process under way (counted by [`PartCount`]).
+static PARTS_UNDER_WAY: AtomicU64 = AtomicU64::new(0);
+/// How long the signal path waits for part uploads under way to end before it aborts again.
+const PART_SETTLE: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// Counts one part upload while it lives (its task is dropped when it ends or is cancelled).
+struct PartCount;
+
+impl PartCount {
+    fn new() -> PartCount {
+        PARTS_UNDER_WAY.fetch_add(1, Ordering::SeqCst);
+        PartCount
+    }
+}
+
+impl Drop for PartCount {
+    fn drop(&mut self) {
+        PARTS_UNDER_WAY.fetch_sub(1, Ordering::SeqCst);
+    }
+}
 
 fn registry() -> std::sync::MutexGuard<'static, Vec<Registered>> {
     IN_FLIGHT.lock().unwrap_or_else(|p| p.into_inner())
@@ -128,8 +148,20 @@ pub fn abort_in_flight_uploads() -> usize {
         r.drain(..).collect()
     };
     let n = all.len();
-    for r in all {
+    for r in &all {
         let _ = abort_upload(&r.inner, &r.key, &r.id);
+    }
+    // A part whose upload was under way can still land after the abort and bring the upload
+    // back (S3 documents that an abort may have to be repeated while part uploads finish): once
+    // they ended (or after a bounded wait), abort again.
+    if n > 0 && PARTS_UNDER_WAY.load(Ordering::SeqCst) > 0 {
+        let t = std::time::Instant::now();
+        while PARTS_UNDER_WAY.load(Ordering::SeqCst) > 0 && t.elapsed() < PART_SETTLE {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        for r in &all {
+            let _ = abort_upload(&r.inner, &r.key, &r.id);
+        }
     }
     n
 }
@@ -428,7 +460,9 @@ impl S3Writer {
         let inner = Arc::clone(&self.inner);
         let path = self.path.clone();
         let url = self.url();
+        let under_way = PartCount::new();
         let task = spawn(&url.clone(), async move {
+            let _under_way = under_way;
             inner.count(1, 0, data.len() as u64);
             inner
                 .store
