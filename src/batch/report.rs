@@ -310,7 +310,8 @@ pub fn merge(out_dir: &Path) -> std::io::Result<Merged> {
         let dir = out_dir.parent().unwrap_or(Path::new(".")).to_path_buf();
         (vec![out_dir.to_path_buf()], dir)
     } else {
-        let mut names: Vec<PathBuf> = crate::opener::files_in(out_dir)
+        // sorted by path (files_in)
+        let names: Vec<PathBuf> = crate::opener::files_in(out_dir)
             .map_err(crate::opener::OpenError::into_io)?
             .into_iter()
             .filter(|p| {
@@ -319,7 +320,6 @@ pub fn merge(out_dir: &Path) -> std::io::Result<Merged> {
                     .is_some_and(|n| n.starts_with("batch-report") && n.ends_with(".jsonl"))
             })
             .collect();
-        names.sort();
         (names, out_dir.to_path_buf())
     };
     let out_dir = out_dir.as_path();

@@ -387,32 +387,13 @@ impl S3Client {
     /// Every object under the folder `prefix` (a key ending in `/`, or empty for the whole
     /// bucket), at any depth, sorted by key. Pages of the listing are fetched one after another.
     pub fn list(&self, prefix: &str) -> Result<Vec<ListEntry>, S3Error> {
-        let url = self.url(prefix);
-        let inner = &self.inner;
-        let path = if prefix.is_empty() {
-            None
-        } else {
-            Some(inner.path(prefix)?)
-        };
-        let mut out: Vec<ListEntry> = block_on(&url, async {
-            let mut s = inner.store.list(path.as_ref());
-            let mut out = Vec::new();
-            inner.count(1, 0, 0);
-            while let Some(meta) = s.next().await {
-                let meta = meta.map_err(|e| S3Error::from_store(&url, "list", e))?;
-                if out.len() >= MAX_LIST_ENTRIES {
-                    return Err(S3Error::Invalid {
-                        url: url.clone(),
-                        detail: format!("more than {MAX_LIST_ENTRIES} objects under the prefix"),
-                    });
-                }
-                out.push(ListEntry {
-                    key: meta.location.to_string(),
-                    size: meta.size,
-                });
-            }
-            Ok(out)
-        })?;
+        let mut out = self.list_up_to(prefix, MAX_LIST_ENTRIES + 1)?;
+        if out.len() > MAX_LIST_ENTRIES {
+            return Err(S3Error::Invalid {
+                url: self.url(prefix),
+                detail: format!("more than {MAX_LIST_ENTRIES} objects under the prefix"),
+            });
+        }
         out.sort_by(|a, b| a.key.cmp(&b.key));
         Ok(out)
     }
@@ -420,6 +401,12 @@ impl S3Client {
     /// The first `limit` objects (in key order) under the folder `prefix`, at any depth: only
     /// the pages needed are fetched.
     pub fn list_first(&self, prefix: &str, limit: usize) -> Result<Vec<ListEntry>, S3Error> {
+        self.list_up_to(prefix, limit)
+    }
+
+    /// At most `limit` objects under `prefix`, in the server's (key) order, fetching pages
+    /// only until `limit` are found.
+    fn list_up_to(&self, prefix: &str, limit: usize) -> Result<Vec<ListEntry>, S3Error> {
         let url = self.url(prefix);
         let inner = &self.inner;
         let path = if prefix.is_empty() {
