@@ -258,13 +258,13 @@ pub use volbrick::convert::progress_line;
 
 pub use volbrick::term::{parse_threads, say, say_err};
 
-/// Sets the rayon pool size (`--threads`); 0 means all cores.
+/// Sets the rayon pool size (`--threads`); 0 means all cores. Its threads are named
+/// `vb-pool-N` (in `perf`, `top -H` and core dumps).
 pub fn set_threads(n: usize) {
-    if n > 0 {
-        let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global();
-    }
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .thread_name(|i| format!("vb-pool-{i}"))
+        .build_global();
 }
 
 /// Human-readable bytes (B, KiB, MiB, GiB).

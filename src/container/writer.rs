@@ -214,7 +214,7 @@ impl ChunkWriter {
         };
         let (tx, rx) = std::sync::mpsc::sync_channel::<(Chunk, u64)>(1);
         let (back_tx, recycled) = std::sync::mpsc::sync_channel::<Chunk>(4);
-        let handle = std::thread::spawn(move || {
+        let body = move || {
             for (mut chunk, at) in rx.iter() {
                 if let Err(e) = write_chunk(&file, &mut direct, &mut chunk, at) {
                     return (file, direct, Err(e));
@@ -222,7 +222,12 @@ impl ChunkWriter {
                 let _ = back_tx.try_send(chunk);
             }
             (file, direct, Ok(()))
-        });
+        };
+        let handle = std::thread::Builder::new()
+            .name("vb-write".into())
+            .spawn(body)
+            // as `std::thread::spawn` does when the system has no thread to give
+            .unwrap_or_else(|e| panic!("failed to spawn thread vb-write: {e}"));
         *self = ChunkWriter::Running {
             tx,
             recycled,

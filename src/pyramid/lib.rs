@@ -439,6 +439,19 @@ pub const PAR_MIN_VALUES: usize = 4096;
 pub const INLINE_MAX_BYTES: u64 = 4 << 20;
 
 /// Slices per read request: about 16 MiB worth, at least one.
+/// `scope.spawn` with a thread name (seen in `perf`, `top -H` and core dumps).
+fn spawn_named<'s, 'e, T: Send + 's>(
+    scope: &'s std::thread::Scope<'s, 'e>,
+    name: &str,
+    f: impl FnOnce() -> T + Send + 's,
+) -> std::thread::ScopedJoinHandle<'s, T> {
+    std::thread::Builder::new()
+        .name(name.to_string())
+        .spawn_scoped(scope, f)
+        // as `scope.spawn` does when the system has no thread to give
+        .unwrap_or_else(|e| panic!("failed to spawn thread {name}: {e}"))
+}
+
 fn slab_height(slice_bytes: u64, nz: u64) -> u64 {
     (volbrick_source::aligned::BULK_ALIGN / slice_bytes.max(1)).clamp(1, nz.max(1))
 }
@@ -560,7 +573,7 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
         let (stats_thread, stats_inline) = if inline {
             (None, Some(stats_body))
         } else {
-            (Some(scope.spawn(stats_body)), None)
+            (Some(spawn_named(scope, "vb-stats", stats_body)), None)
         };
         let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(u64, Vec<T>), SourceError>>(1);
         // A slab buffer goes back to the reader when no plane of it is held any more (`Slab`).
@@ -606,7 +619,7 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
             drop(reader_body); // closes the queue behind the slab
             None
         } else {
-            Some(scope.spawn(reader_body))
+            Some(spawn_named(scope, "vb-read", reader_body))
         };
         let (jtx, jrx) = std::sync::mpsc::sync_channel::<RowJob<T>>(rows_queue);
         let pyramid_body = move || -> Result<u64, BuildError<E>> {
@@ -649,7 +662,7 @@ fn build_typed<T: Scalar, E: std::error::Error + Send + Sync + 'static>(
         let (pyramid, produced_inline) = if inline {
             (None, Some(pyramid_body()))
         } else {
-            (Some(scope.spawn(pyramid_body)), None)
+            (Some(spawn_named(scope, "vb-pyramid", pyramid_body)), None)
         };
         let mut failed = None;
         for job in jrx.iter() {
