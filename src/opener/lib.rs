@@ -59,10 +59,10 @@ pub enum Kind {
 
 const MIB: u64 = 1 << 20;
 
-/// The range size of [`Source::stream`] from object storage: a quarter of the 16 MiB of the
-/// other readers, so that a payload streamed front to back holds less (the convert bench,
-/// docs/performance.md).
-pub const STREAM_CHUNK: u64 = 4 * MIB;
+/// The range size of [`Source::stream`] from object storage: the 16 MiB I/O size. Smaller
+/// ranges cost the server more per byte: SeaweedFS spent 1.3 CPU-s serving 256 MiB in 4 MiB
+/// ranges against 0.96 in 16 MiB ones (docs/performance.md).
+pub const STREAM_CHUNK: u64 = 16 * MIB;
 
 impl Kind {
     /// Every kind, for tables and tests.
@@ -420,10 +420,11 @@ impl Source {
     }
 
     /// Another sequential reader (`Read + Seek`, from the start) of the same input, leaving this
-    /// one as it is: a second handle of the file, or an object's [`STREAM_CHUNK`] ranges
-    /// fetched one ahead of the position (no further `HEAD`). For a payload read front to back:
-    /// a range is freed once read to its end and none is kept (a seek back fetches it again),
-    /// so it holds at most 2 ranges, 8 MiB.
+    /// one as it is: a second handle of the file, or an object's [`STREAM_CHUNK`] ranges, one
+    /// GET at a time (no further `HEAD`). For a payload read front to back by the builder's
+    /// reader thread, which itself runs ahead of the pyramid (the read-ahead): a range is freed
+    /// once read to its end and none is kept (a seek back fetches it again), so it holds at
+    /// most one range, 16 MiB.
     pub fn stream(&self) -> Result<SourceReader, OpenError> {
         match &self.backing {
             Backing::File(f) => {
@@ -440,7 +441,7 @@ impl Source {
                     self.len.unwrap_or(0),
                     volbrick_s3::ReaderOptions {
                         chunk: STREAM_CHUNK,
-                        read_ahead: 1,
+                        read_ahead: 0,
                         keep: 0,
                     },
                 )

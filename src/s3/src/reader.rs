@@ -169,6 +169,15 @@ impl S3Reader {
             Some(h) => h,
             None => self.fetch(idx)?,
         };
+        // The read-ahead is topped up before waiting, so that `read_ahead` requests stay in
+        // flight behind the one waited for (not one fewer while waiting).
+        let last = self.size.div_ceil(self.opts.chunk);
+        let mut next = self.ahead.back().map_or(idx + 1, |(i, _)| i + 1);
+        while self.ahead.len() < self.opts.read_ahead && next < last {
+            let h = self.fetch(next)?;
+            self.ahead.push_back((next, h));
+            next += 1;
+        }
         let data = block_on(&url, async {
             handle.await.map_err(|e| S3Error::Remote {
                 url: url.clone(),
@@ -177,13 +186,6 @@ impl S3Reader {
             })?
         })?;
         self.current = Some((idx, data));
-        let last = self.size.div_ceil(self.opts.chunk);
-        let mut next = self.ahead.back().map_or(idx + 1, |(i, _)| i + 1);
-        while self.ahead.len() < self.opts.read_ahead && next < last {
-            let h = self.fetch(next)?;
-            self.ahead.push_back((next, h));
-            next += 1;
-        }
         Ok(())
     }
 }
