@@ -1009,3 +1009,89 @@ fn fail_fast_stops_starting_items_after_a_failure() {
     // At most one other item was in flight beside the broken one.
     assert!(not_started >= 4, "{lines:?}");
 }
+
+/// Copies the folder `from` (under fixtures/) to `to`, recursively.
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let dest = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_tree(&p, &dest);
+        } else {
+            std::fs::copy(&p, &dest).unwrap();
+        }
+    }
+}
+
+/// Zarr stores in a tree: a folder named `….zarr`, an OME-Zarr store in a folder of another
+/// name, a sharded v3 array. Each is one item and nothing inside one is listed; each output
+/// holds the voxels zarr-python wrote (the fixture's expected/NAME.raw).
+#[test]
+fn zarr_stores_are_one_item_each_with_the_voxels_zarr_python_wrote() {
+    let t = tempfile::tempdir().unwrap();
+    let codecs = Path::new(FIX).join("fixtures/zarr/codecs");
+    let root = t.path().join("tree");
+    let stores = [
+        ("v3_sharded.zarr", "a/v3_sharded.zarr", "a/v3_sharded.vbk"),
+        ("blosc_v04.ome.zarr", "b/scan", "b/scan.vbk"),
+        ("v2_gzip.zarr", "v2_gzip.zarr", "v2_gzip.vbk"),
+    ];
+    for (name, at, _) in stores {
+        copy_tree(&codecs.join(name), &root.join(at));
+    }
+    let out = t.path().join("out");
+    let o = run(&["batch", s(&root), "-o", s(&out), "-q"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let lines = report_lines(&out.join("batch-report.jsonl"));
+    let got: BTreeMap<String, String> = lines
+        .iter()
+        .map(|l| {
+            (
+                l["output"].as_str().unwrap_or_default().to_string(),
+                l["status"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    let want: BTreeMap<String, String> = stores
+        .iter()
+        .map(|(_, _, o)| (o.to_string(), "done".to_string()))
+        .collect();
+    assert_eq!(got, want, "{lines:?}");
+    for (name, at, output) in stores {
+        let l = lines.iter().find(|l| l["output"] == output).unwrap();
+        assert_eq!(l["input"].as_str().unwrap(), s(&root.join(at)));
+        let raw = t.path().join("level0.raw");
+        let e = run(&[
+            "extract",
+            s(&out.join(output)),
+            "--level",
+            "0",
+            "-o",
+            s(&raw),
+            "--force",
+        ]);
+        assert!(e.status.success(), "{}", text(&e));
+        let expected = std::fs::read(codecs.join("expected").join(format!("{name}.raw"))).unwrap();
+        assert!(
+            std::fs::read(&raw).unwrap() == expected,
+            "{output}: voxels differ from {name}"
+        );
+    }
+    // the dry run lists the same three, as zarr
+    let d = run(&[
+        "batch",
+        s(&root),
+        "-o",
+        s(&t.path().join("dry")),
+        "--dry-run",
+        "--json",
+    ]);
+    assert!(d.status.success(), "{}", text(&d));
+    let listed: Vec<Value> = String::from_utf8_lossy(&d.stdout)
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .collect();
+    assert_eq!(listed.len(), 3, "{listed:?}");
+    assert!(listed.iter().all(|v| v["format"] == "zarr"), "{listed:?}");
+}

@@ -521,7 +521,19 @@ fn batch_of_an_s3_root_and_of_a_manifest_of_s3_urls_equals_the_local_batch() {
     for z in 0..5 {
         std::fs::write(root.join(format!("series/s{z}.dcm")), dicom_slice(z)).unwrap();
     }
+    // two Zarr stores: a folder named `….zarr` and an OME-Zarr store in a folder of another name
+    let codecs = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/zarr/codecs");
+    let stores = [
+        ("v3_sharded.zarr", "z/v3_sharded.zarr"),
+        ("blosc_v04.ome.zarr", "scan"),
+    ];
+    for (name, at) in stores {
+        copy_tree(&codecs.join(name), &root.join(at));
+    }
     let pre = format!("{}root/", prefix("batch"));
+    for (_, at) in stores {
+        put_tree(&c, &root.join(at), &format!("{pre}{at}/"));
+    }
     for rel in [
         "a.nrrd",
         "b.nii",
@@ -540,11 +552,15 @@ fn batch_of_an_s3_root_and_of_a_manifest_of_s3_urls_equals_the_local_batch() {
     let local = batch_outputs(&lo, d.path());
     assert_eq!(
         local.len(),
-        3,
+        5,
         "{:?}",
         local.iter().map(|x| &x.0).collect::<Vec<_>>()
     );
     assert_eq!(local, batch_outputs(&ro, d.path()));
+    // nothing inside a store is listed as an input of its own
+    let report = std::fs::read_to_string(ro.join("batch-report.jsonl")).unwrap();
+    assert!(!report.contains("skipped-unknown"), "{report}");
+    assert_eq!(report.lines().count(), 5, "{report}");
     // a manifest whose inputs are URLs
     let m = d.path().join("m.csv");
     std::fs::write(
@@ -590,6 +606,20 @@ fn a_regress_case_whose_input_is_an_object_matches_the_golden_rendered_locally()
 }
 
 /// Puts every file under the local folder `from` below the key prefix `to` (ending in `/`).
+/// Copies the local folder `from` to `to`, recursively.
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let dest = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_tree(&p, &dest);
+        } else {
+            std::fs::copy(&p, &dest).unwrap();
+        }
+    }
+}
+
 fn put_tree(c: &S3Client, from: &Path, to: &str) {
     for e in std::fs::read_dir(from).unwrap() {
         let p = e.unwrap().path();

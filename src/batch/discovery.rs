@@ -8,6 +8,10 @@
 //!   an `.nhdr`, `.img` beside an `.hdr`) are then not counted again;
 //! - `.tif`/`.tiff`: a folder with two or more is one stack (slices in natural name order), a
 //!   lone one is a (multi-page) file;
+//! - a Zarr store (OME-Zarr or a plain array: a folder `convert` reads as Zarr, by the rule of
+//!   [`volbrick_zarr::looks_like_zarr`]) is one item, and nothing inside it is walked; under an
+//!   `s3://` ROOT the candidates are the folders of the listing named `….zarr` or holding Zarr
+//!   metadata, shallowest first;
 //! - anything that starts like DICOM: grouped by SeriesInstanceUID (then orientation and
 //!   size) over the whole tree, whatever the folder layout; one item per series part;
 //! - everything else is skipped with the reason.
@@ -103,6 +107,79 @@ fn file_bytes(files: &[PathBuf]) -> u64 {
         .iter()
         .map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0))
         .sum()
+}
+
+/// The bytes of the files under the folder `dir` (a Zarr store's size).
+fn tree_bytes(dir: &Path) -> u64 {
+    walkdir::WalkDir::new(dir)
+        .follow_links(false)
+        .into_iter()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_file())
+        .filter_map(|e| e.metadata().ok())
+        .map(|m| m.len())
+        .sum()
+}
+
+/// Zarr metadata files: a folder holding one may be a store.
+const ZARR_META: [&str; 3] = ["zarr.json", ".zattrs", ".zarray"];
+
+/// Splits the listing of an `s3://` ROOT (object URLs) into the Zarr stores under it and the
+/// other objects. Candidates are the folders named `….zarr` and those holding Zarr metadata;
+/// shallowest first, each that [`volbrick_zarr::looks_like_zarr`] accepts is a store (unless
+/// it lies inside one already), and every object inside a store belongs to it.
+fn remote_stores(root: &Path, listed: Vec<PathBuf>) -> (Vec<PathBuf>, Vec<PathBuf>) {
+    let base = format!("{}/", root.display().to_string().trim_end_matches('/'));
+    let rel_of = |p: &PathBuf| -> Option<String> {
+        p.to_str()
+            .and_then(|s| s.strip_prefix(&base))
+            .map(str::to_string)
+    };
+    // candidate folders, relative to ROOT ("" is ROOT itself)
+    let mut candidates: Vec<String> = Vec::new();
+    for p in &listed {
+        let Some(r) = rel_of(p) else { continue };
+        let parts: Vec<&str> = r.split('/').collect();
+        for i in 0..parts.len().saturating_sub(1) {
+            if parts[i].to_ascii_lowercase().ends_with(".zarr") {
+                candidates.push(parts[..=i].join("/"));
+            }
+        }
+        if parts.last().is_some_and(|n| ZARR_META.contains(n)) {
+            candidates.push(parts[..parts.len() - 1].join("/"));
+        }
+    }
+    candidates.sort_by(|a, b| {
+        let depth = |s: &str| {
+            if s.is_empty() {
+                0
+            } else {
+                s.matches('/').count() + 1
+            }
+        };
+        depth(a).cmp(&depth(b)).then_with(|| a.cmp(b))
+    });
+    candidates.dedup();
+    let inside = |r: &str, store: &str| store.is_empty() || r.starts_with(&format!("{store}/"));
+    let mut stores: Vec<String> = Vec::new();
+    for c in candidates {
+        if stores.iter().any(|s| inside(&c, s)) {
+            continue;
+        }
+        let url = PathBuf::from(format!("{base}{c}/"));
+        if volbrick_zarr::looks_like_zarr(&url) {
+            stores.push(c);
+        }
+    }
+    let rest = listed
+        .into_iter()
+        .filter(|p| rel_of(p).is_none_or(|r| !stores.iter().any(|s| inside(&r, s))))
+        .collect();
+    let stores = stores
+        .into_iter()
+        .map(|s| PathBuf::from(format!("{base}{s}").trim_end_matches('/').to_string()))
+        .collect();
+    (stores, rest)
 }
 
 /// Opens a file item's input with its reader (headers only) and fills in what it says.
@@ -231,6 +308,8 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
             }
         }
     };
+    // Zarr stores: one item each; the walk does not enter them.
+    let mut stores: Vec<PathBuf> = Vec::new();
     let walker = (!remote)
         .then(|| {
             walkdir::WalkDir::new(root)
@@ -238,10 +317,20 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
                 .sort_by_file_name()
                 .into_iter()
                 .filter_entry(|e| {
-                    !(e.file_type().is_dir()
-                        && out_canon.as_ref().is_some_and(|oc| {
-                            std::fs::canonicalize(e.path()).is_ok_and(|c| &c == oc)
-                        }))
+                    if !e.file_type().is_dir() {
+                        return true;
+                    }
+                    if out_canon
+                        .as_ref()
+                        .is_some_and(|oc| std::fs::canonicalize(e.path()).is_ok_and(|c| &c == oc))
+                    {
+                        return false;
+                    }
+                    if volbrick_zarr::looks_like_zarr(e.path()) {
+                        stores.push(e.path().to_path_buf());
+                        return false;
+                    }
+                    true
                 })
         })
         .into_iter()
@@ -260,6 +349,13 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
         }
         visit(entry.into_path());
     }
+    let listed = if remote {
+        let (found, rest) = remote_stores(root, listed);
+        stores.extend(found);
+        rest
+    } else {
+        listed
+    };
     for p in listed {
         visit(p);
     }
@@ -302,6 +398,35 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
             dir: rel_dir(root, p),
             name: naming::stem(p),
             format: "tiff".into(),
+            ..Default::default()
+        };
+        it.output = name_for(o, &fields, false);
+        items.push(it);
+    }
+    for store in &stores {
+        // an `s3://` folder is a key prefix ending in `/`
+        let input = if remote {
+            PathBuf::from(format!("{}/", store.display()))
+        } else {
+            store.clone()
+        };
+        let key = match rel(root, store) {
+            k if k.is_empty() => naming::stem(store),
+            k => k,
+        };
+        let mut it = base(vec![input], key);
+        it.flags.format = Some(InputFormat::Zarr);
+        probe(&mut it);
+        if it.format.is_empty() {
+            it.format = "zarr".into();
+        }
+        if !remote {
+            it.input_bytes = tree_bytes(store);
+        }
+        let fields = Fields {
+            dir: rel_dir(root, store),
+            name: naming::stem(store),
+            format: it.format.clone(),
             ..Default::default()
         };
         it.output = name_for(o, &fields, false);

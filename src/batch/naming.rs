@@ -122,7 +122,18 @@ pub fn stem(p: &Path) -> String {
         .unwrap_or_default();
     let lower = n.to_ascii_lowercase();
     for ext in [
-        ".nii.gz", ".nrrd", ".nhdr", ".mha", ".mhd", ".nii", ".hdr", ".tiff", ".tif", ".raw",
+        ".ome.zarr",
+        ".zarr",
+        ".nii.gz",
+        ".nrrd",
+        ".nhdr",
+        ".mha",
+        ".mhd",
+        ".nii",
+        ".hdr",
+        ".tiff",
+        ".tif",
+        ".raw",
         ".dcm",
     ] {
         if lower.ends_with(ext) && lower.len() > ext.len() {
@@ -157,5 +168,7 @@ mod tests {
         assert_eq!(expand(DEFAULT_FILE_TEMPLATE, &g), PathBuf::from("x.vbk"));
         assert!(check_template("{dir}/{bogus}").is_err());
         assert_eq!(stem(Path::new("d/a.nii.gz")), "a");
+        assert_eq!(stem(Path::new("d/cells.ome.zarr")), "cells");
+        assert_eq!(stem(Path::new("d/plain.ZARR")), "plain");
     }
 }
