@@ -30,6 +30,16 @@ pub(crate) fn uri_encode(s: &str, keep_slash: bool) -> String {
     out
 }
 
+/// Whether an answer with `status` is worth sending again: 5xx and 429, but not 501 Not
+/// Implemented or 505 HTTP Version Not Supported, which say the same every time (a server
+/// without ListMultipartUploads answered 501 five times over 3.1 s of backoff before).
+fn retryable_status(status: StatusCode) -> bool {
+    (status.is_server_error()
+        && status != StatusCode::NOT_IMPLEMENTED
+        && status != StatusCode::HTTP_VERSION_NOT_SUPPORTED)
+        || status == StatusCode::TOO_MANY_REQUESTS
+}
+
 impl Inner {
     fn base(&self) -> String {
         match &self.settings.endpoint {
@@ -104,7 +114,7 @@ impl Inner {
                 Err(e) => Err(crate::error::chain(&e)),
             };
             let retryable = match &outcome {
-                Ok((s, _)) => s.is_server_error() || *s == StatusCode::TOO_MANY_REQUESTS,
+                Ok((s, _)) => retryable_status(*s),
                 Err(_) => true,
             };
             let delay = Duration::from_millis(100 << attempt.min(4)).min(Duration::from_secs(2));
@@ -316,6 +326,17 @@ mod tests {
         assert_eq!(uri_encode("a b/c+d~e", true), "a%20b/c%2Bd~e");
         assert_eq!(uri_encode("a/b", false), "a%2Fb");
         assert_eq!(uri_encode("é", true), "%C3%A9");
+    }
+
+    #[test]
+    fn only_answers_that_may_change_are_retried() {
+        let retried: Vec<u16> = (100..600)
+            .filter(|&c| retryable_status(StatusCode::from_u16(c).unwrap()))
+            .collect();
+        let want: Vec<u16> = std::iter::once(429)
+            .chain((500..600).filter(|c| *c != 501 && *c != 505))
+            .collect();
+        assert_eq!(retried, want);
     }
 
     #[test]
