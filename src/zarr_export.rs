@@ -208,6 +208,9 @@ fn replaceable_store(p: &Path) -> bool {
         .any(|f| p.join(f).is_file())
 }
 
+/// Inner chunks of a shard encoded at once (in parallel) before they are written out.
+const SHARD_BATCH: usize = 64;
+
 /// The default `--shard-bytes` of an NGFF 0.5 export: 256 MiB of decoded voxels per shard.
 pub const DEFAULT_SHARD_BYTES: u64 = 256 << 20;
 
@@ -425,38 +428,58 @@ fn write_store(
                 objects += written;
             }
             Some(_) => {
-                // Shards one after another, each built in memory from its chunks (encoded in
-                // parallel, assembled in C order) and put once: memory stays at one shard.
+                // Shards one after another, each written out as it is built: its chunks in C
+                // order, encoded SHARD_BATCH at a time in parallel, each batch appended to the
+                // shard's file (on object storage: the parts of its upload go up meanwhile),
+                // then the index. A shard of fill values only is not stored. Memory: one batch
+                // and the upload's parts in flight.
                 let sg = [
                     grid[0].div_ceil(k[0]),
                     grid[1].div_ceil(k[1]),
                     grid[2].div_ceil(k[2]),
                 ];
+                let inner = (k[0] * k[1] * k[2]) as usize;
                 for sz in 0..sg[2] {
                     for sy in 0..sg[1] {
                         for sx in 0..sg[0] {
-                            let inner = (k[0] * k[1] * k[2]) as usize;
-                            let parts: Vec<Option<Vec<u8>>> = (0..inner)
-                                .into_par_iter()
-                                .map(|j| {
-                                    let j = j as u64;
-                                    let c = [
-                                        sx * k[0] + j % k[0],
-                                        sy * k[1] + (j / k[0]) % k[1],
-                                        sz * k[2] + j / (k[0] * k[1]),
-                                    ];
-                                    if c[0] >= grid[0] || c[1] >= grid[1] || c[2] >= grid[2] {
-                                        return Ok(None);
-                                    }
-                                    encode([c[0] as u32, c[1] as u32, c[2] as u32])
-                                })
-                                .collect::<Result<_, ExtractError>>()?;
-                            if parts.iter().all(Option::is_none) {
-                                continue;
+                            let mut index = volbrick_zarr::ShardIndexWriter::new(inner);
+                            let mut file: Option<Box<dyn volbrick_output::TreeFile + '_>> = None;
+                            for start in (0..inner).step_by(SHARD_BATCH) {
+                                let end = (start + SHARD_BATCH).min(inner);
+                                let parts: Vec<Option<Vec<u8>>> = (start..end)
+                                    .into_par_iter()
+                                    .map(|j| {
+                                        let j = j as u64;
+                                        let c = [
+                                            sx * k[0] + j % k[0],
+                                            sy * k[1] + (j / k[0]) % k[1],
+                                            sz * k[2] + j / (k[0] * k[1]),
+                                        ];
+                                        if c[0] >= grid[0] || c[1] >= grid[1] || c[2] >= grid[2] {
+                                            return Ok(None);
+                                        }
+                                        encode([c[0] as u32, c[1] as u32, c[2] as u32])
+                                    })
+                                    .collect::<Result<_, ExtractError>>()?;
+                                for part in &parts {
+                                    index.push(part.as_ref().map(Vec::len));
+                                    let Some(bytes) = part else { continue };
+                                    let f = match &mut file {
+                                        Some(f) => f,
+                                        None => file.insert(
+                                            stage
+                                                .open(&key([sz, sy, sx]), None)
+                                                .map_err(publish_err)?,
+                                        ),
+                                    };
+                                    f.write(bytes).map_err(publish_err)?;
+                                }
                             }
-                            let shard = volbrick_zarr::encode_shard(&parts);
-                            stage.put(&key([sz, sy, sx]), &shard).map_err(publish_err)?;
-                            objects += 1;
+                            if let Some(mut f) = file {
+                                f.write(&index.finish()).map_err(publish_err)?;
+                                f.finish().map_err(publish_err)?;
+                                objects += 1;
+                            }
                         }
                     }
                 }

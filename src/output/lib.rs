@@ -1032,32 +1032,67 @@ impl Staged {
 pub trait StagedTree: Sync {
     /// Writes `bytes` as the file `key` of the tree (a key already written is an error).
     fn put(&self, key: &str, bytes: &[u8]) -> Result<(), PublishError>;
+
+    /// Opens the file `key` of the tree to be written piece by piece, for a large file (a
+    /// shard) whose start can be written while its rest is still being made. On object
+    /// storage it is a multipart upload whose parts go up as they fill, and the object exists
+    /// only after [`TreeFile::finish`]; dropped unfinished, it is aborted (an object) or left
+    /// in the stage, which is removed uncommitted. `size_hint` sizes the parts.
+    fn open(
+        &self,
+        key: &str,
+        size_hint: Option<u64>,
+    ) -> Result<Box<dyn TreeFile + '_>, PublishError>;
 }
 
-impl StagedTree for Staged {
+/// One file of a staged tree written piece by piece ([`StagedTree::open`]).
+pub trait TreeFile: Send {
+    /// Appends `data`.
+    fn write(&mut self, data: &[u8]) -> Result<(), PublishError>;
+    /// Ends the file (on object storage: completes the upload, so that the object exists).
+    fn finish(self: Box<Self>) -> Result<(), PublishError>;
+}
+
+/// Whether `key` is a key inside a tree: `/`-separated, no empty, `.` or `..` segment.
+fn is_tree_key(key: &str) -> bool {
+    !(key.is_empty()
+        || key.starts_with('/')
+        || key
+            .split('/')
+            .any(|c| c.is_empty() || c == "." || c == ".."))
+}
+
+/// A file of a local staged tree ([`StagedTree::open`] of [`Staged`]).
+struct LocalTreeFile {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl TreeFile for LocalTreeFile {
+    fn write(&mut self, data: &[u8]) -> Result<(), PublishError> {
+        use std::io::Write;
+        self.file
+            .write_all(data)
+            .map_err(|source| PublishError::Io {
+                path: self.path.clone(),
+                source,
+            })
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), PublishError> {
+        Ok(())
+    }
+}
+
+impl Staged {
     /// Creates the key's folders and the file (`O_EXCL`) inside the staged directory, under the
     /// [`write_gate`] so that an interrupt never removes the stage in the middle of it.
-    fn put(&self, key: &str, bytes: &[u8]) -> Result<(), PublishError> {
-        use std::io::Write;
+    fn create_tree_file(&self, key: &str) -> Result<std::fs::File, PublishError> {
         let err = |source: Error| PublishError::Io {
             path: self.target.join(key),
             source,
         };
-        let bad_key = key.is_empty()
-            || key.starts_with('/')
-            || key
-                .split('/')
-                .any(|c| c.is_empty() || c == "." || c == "..");
-        if let (Some(t), false) = (&self.tree, bad_key) {
-            return t.put(key, bytes);
-        }
-        if self.shape != Shape::Dir
-            || key.is_empty()
-            || key.starts_with('/')
-            || key
-                .split('/')
-                .any(|c| c.is_empty() || c == "." || c == "..")
-        {
+        if self.shape != Shape::Dir || !is_tree_key(key) {
             return Err(err(Error::new(
                 ErrorKind::InvalidInput,
                 "not a key inside a staged tree",
@@ -1068,12 +1103,41 @@ impl StagedTree for Staged {
         if let Some(parent) = path.parent() {
             std::fs::create_dir_all(parent).map_err(err)?;
         }
-        let mut f = std::fs::OpenOptions::new()
+        std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)
             .open(&path)
-            .map_err(err)?;
-        f.write_all(bytes).map_err(err)
+            .map_err(err)
+    }
+}
+
+impl StagedTree for Staged {
+    fn put(&self, key: &str, bytes: &[u8]) -> Result<(), PublishError> {
+        use std::io::Write;
+        if let (Some(t), true) = (&self.tree, is_tree_key(key)) {
+            return t.put(key, bytes);
+        }
+        self.create_tree_file(key)?
+            .write_all(bytes)
+            .map_err(|source| PublishError::Io {
+                path: self.target.join(key),
+                source,
+            })
+    }
+
+    fn open(
+        &self,
+        key: &str,
+        size_hint: Option<u64>,
+    ) -> Result<Box<dyn TreeFile + '_>, PublishError> {
+        if let (Some(t), true) = (&self.tree, is_tree_key(key)) {
+            return t.open(key, size_hint);
+        }
+        let file = self.create_tree_file(key)?;
+        Ok(Box::new(LocalTreeFile {
+            file,
+            path: self.target.join(key),
+        }))
     }
 }
 

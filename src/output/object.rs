@@ -422,6 +422,27 @@ pub(crate) struct TreeUpload {
 
 type Upload = std::thread::JoinHandle<Result<(), PublishError>>;
 
+/// One object of a [`TreeUpload`] written piece by piece.
+struct TreeObject<'a> {
+    tree: &'a TreeUpload,
+    object: StagedObject,
+}
+
+impl crate::TreeFile for TreeObject<'_> {
+    fn write(&mut self, data: &[u8]) -> Result<(), PublishError> {
+        self.object
+            .write_all(data)
+            .map_err(|e| PublishError::from_io(self.object.target(), e))
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), PublishError> {
+        let TreeObject { tree, object } = *self;
+        // what is left to send: the part being filled and the parts in flight, at most
+        let held = 3 * volbrick_s3::MIN_PART_SIZE;
+        tree.queue(held, move || object.commit().map(|_| ()))
+    }
+}
+
 /// PUTs of one tree at once at most, and the most bytes they hold (beyond one PUT of any size).
 const TREE_PUTS: usize = 8;
 const TREE_PUT_BYTES: u64 = 256 << 20;
@@ -495,26 +516,73 @@ impl TreeUpload {
                 .push((key.to_string(), bytes.to_vec()));
             return Ok(());
         }
-        // in the background, bounded: the oldest PUTs are waited for first
-        let mut ups = self.uploads.lock().unwrap_or_else(|p| p.into_inner());
-        let n = bytes.len() as u64;
-        while !ups.is_empty()
-            && (ups.len() >= TREE_PUTS || ups.iter().map(|u| u.0).sum::<u64>() + n > TREE_PUT_BYTES)
-        {
-            let (_, h) = ups.remove(0);
-            join(h)?;
-        }
         let (c, key, force) = (
             self.client.clone(),
             format!("{}{key}", self.prefix),
             self.force,
         );
         let data = bytes.to_vec();
-        ups.push((
-            n,
-            std::thread::spawn(move || c.put(&key, data.into(), force).map_err(remote)),
-        ));
+        self.queue(bytes.len() as u64, move || {
+            c.put(&key, data.into(), force).map_err(remote)
+        })
+    }
+
+    /// Runs `job` (an upload holding `n` bytes) in the background, bounded: while
+    /// [`TREE_PUTS`] jobs run or they hold more than [`TREE_PUT_BYTES`], the oldest is waited
+    /// for first.
+    fn queue(
+        &self,
+        n: u64,
+        job: impl FnOnce() -> Result<(), PublishError> + Send + 'static,
+    ) -> Result<(), PublishError> {
+        let mut ups = self.uploads.lock().unwrap_or_else(|p| p.into_inner());
+        while !ups.is_empty()
+            && (ups.len() >= TREE_PUTS || ups.iter().map(|u| u.0).sum::<u64>() + n > TREE_PUT_BYTES)
+        {
+            let (_, h) = ups.remove(0);
+            join(h)?;
+        }
+        ups.push((n, std::thread::spawn(job)));
         Ok(())
+    }
+
+    /// [`crate::StagedTree::open`] on object storage: a multipart upload of the object, its
+    /// parts going up as they fill; [`crate::TreeFile::finish`] completes it in the background
+    /// (the commit waits for it).
+    pub(crate) fn open(
+        &self,
+        key: &str,
+        size_hint: Option<u64>,
+    ) -> Result<Box<dyn crate::TreeFile + '_>, PublishError> {
+        if crate::aborting() {
+            return Err(PublishError::from_io(&self.target, crate::aborted()));
+        }
+        if metadata_rank(key) > 0 {
+            return Err(PublishError::Invalid {
+                path: self.target.join(key),
+                msg: "metadata documents are put whole".into(),
+            });
+        }
+        let fresh = self
+            .written
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(key.to_string());
+        if !fresh {
+            return Err(PublishError::Invalid {
+                path: self.target.join(key),
+                msg: "written twice in one tree".into(),
+            });
+        }
+        let object = StagedObject::create(
+            &self.target.join(key),
+            ObjectOptions {
+                force: self.force,
+                size_hint,
+                ..Default::default()
+            },
+        )?;
+        Ok(Box::new(TreeObject { tree: self, object }))
     }
 
     /// Waits for every PUT under way; the first error.

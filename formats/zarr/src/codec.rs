@@ -384,29 +384,66 @@ pub fn encode_zstd(raw: &[u8], level: i32) -> std::io::Result<Vec<u8>> {
     Ok(v)
 }
 
-/// Builds one shard (the writer's side of [`Sharding`]): the encoded inner chunks in C order
-/// (`None` for one that is all fill value and not stored), then the index, little-endian, with a
-/// crc32c checksum (`index_codecs` `bytes` + `crc32c`, `index_location: end`).
+/// The index of a shard being written chunk by chunk (the writer's side of [`Sharding`]):
+/// [`ShardIndexWriter::push`] each inner chunk in C order as its bytes are appended to the shard,
+/// then append [`ShardIndexWriter::finish`] (`index_codecs` `bytes` + `crc32c`, `index_location:
+/// end`), so that a shard can be written out while its later chunks are still being encoded.
+#[derive(Debug, Default)]
+pub struct ShardIndexWriter {
+    index: Vec<u8>,
+    at: u64,
+}
+
+impl ShardIndexWriter {
+    /// An index for `chunks` inner chunks.
+    pub fn new(chunks: usize) -> ShardIndexWriter {
+        ShardIndexWriter {
+            index: Vec::with_capacity(chunks * 16 + 4),
+            at: 0,
+        }
+    }
+
+    /// Records the next inner chunk: `Some(len)` for one whose `len` bytes follow the ones
+    /// recorded so far, `None` for one that is all fill value and not stored.
+    pub fn push(&mut self, len: Option<usize>) {
+        let (off, n) = match len {
+            Some(n) => {
+                let off = self.at;
+                self.at += n as u64;
+                (off, n as u64)
+            }
+            None => (MISSING, MISSING),
+        };
+        self.index.extend_from_slice(&off.to_le_bytes());
+        self.index.extend_from_slice(&n.to_le_bytes());
+    }
+
+    /// The bytes of chunk data recorded so far.
+    pub fn data_bytes(&self) -> u64 {
+        self.at
+    }
+
+    /// The index with its checksum: the shard's last bytes.
+    pub fn finish(mut self) -> Vec<u8> {
+        let sum = crc32c::crc32c(&self.index);
+        self.index.extend_from_slice(&sum.to_le_bytes());
+        self.index
+    }
+}
+
+/// Builds one shard whole: the encoded inner chunks in C order (`None` for one that is all
+/// fill value and not stored), then their [`ShardIndexWriter`].
 pub fn encode_shard(chunks: &[Option<Vec<u8>>]) -> Vec<u8> {
     let data: usize = chunks.iter().flatten().map(Vec::len).sum();
     let mut out = Vec::with_capacity(data + chunks.len() * 16 + 4);
-    let mut index = Vec::with_capacity(chunks.len() * 16 + 4);
+    let mut index = ShardIndexWriter::new(chunks.len());
     for c in chunks {
-        match c {
-            Some(b) => {
-                index.extend_from_slice(&(out.len() as u64).to_le_bytes());
-                index.extend_from_slice(&(b.len() as u64).to_le_bytes());
-                out.extend_from_slice(b);
-            }
-            None => {
-                index.extend_from_slice(&MISSING.to_le_bytes());
-                index.extend_from_slice(&MISSING.to_le_bytes());
-            }
+        index.push(c.as_ref().map(Vec::len));
+        if let Some(b) = c {
+            out.extend_from_slice(b);
         }
     }
-    let sum = crc32c::crc32c(&index);
-    index.extend_from_slice(&sum.to_le_bytes());
-    out.extend_from_slice(&index);
+    out.extend_from_slice(&index.finish());
     out
 }
 

@@ -33,7 +33,7 @@ use volbrick_source::endian::Endian;
 use volbrick_source::{Header, SequentialCursor, SourceError, VolumeSource, VoxelType};
 
 mod codec;
-pub use codec::{encode_shard, encode_zstd};
+pub use codec::{encode_shard, encode_zstd, ShardIndexWriter};
 use codec::{is_permutation, BytesCodec, Pipeline, Sharding, BYTES_CODECS, MAX_SHARD_ENTRIES};
 
 /// Whether `path` looks like a Zarr store volbrick reads: a directory whose name ends `.zarr`,
