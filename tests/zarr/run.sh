@@ -59,6 +59,26 @@ grep -q "shards" msg.txt || { echo "no shard count in: $(cat msg.txt)" >&2; exit
 "$py" "$here/check.py" vs.ome.zarr info.json raw sharded
 shards=$(find vs.ome.zarr/0/c -type f | wc -l)
 [ "$shards" -gt 1 ] || { echo "--shard-bytes 16K wrote $shards shard(s) at level 0" >&2; exit 1; }
+# one shard of more inner chunks than the export encodes at once (64): 100×90×40 in bricks of
+# 16³ gives 7×6×3 = 126 at level 0, written out in two batches
+"$py" - <<'PY'
+import numpy as np
+z, y, x = np.meshgrid(np.arange(40), np.arange(90), np.arange(100), indexing="ij")
+v = (x + 100 * y + 9000 * z).astype("<u4")
+hdr = ("NRRD0004\ntype: uint32\ndimension: 3\nsizes: 100 90 40\n"
+       "endian: little\nencoding: raw\n\n")
+open("w.nrrd", "wb").write(hdr.encode() + v.tobytes())
+PY
+"$vb" convert w.nrrd -o w.vbk --brick-size 16 --quiet
+"$vb" inspect w.vbk --json > infow.json
+levelsw=$("$py" -c "import json; print(len(json.load(open('infow.json'))['levels']))")
+mkdir raww
+for ((l = 0; l < levelsw; l++)); do
+  "$vb" extract w.vbk --level "$l" -o "raww/l$l.raw" 2>/dev/null
+done
+"$vb" extract w.vbk -o w.ome.zarr --ngff 0.5 2>/dev/null
+"$py" "$here/check.py" w.ome.zarr infow.json raww sharded
+[ "$(find w.ome.zarr/0/c -type f | wc -l)" = 1 ] || { echo "100×90×40: level 0 is not one shard" >&2; exit 1; }
 "$vb" extract v.vbk -o vu.ome.zarr --ngff 0.5 --shard-bytes 0 2>/dev/null
 "$py" "$here/check.py" vu.ome.zarr info.json raw unsharded >/dev/null
 # no overwrite without --force, and nothing left beside the output
