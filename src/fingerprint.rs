@@ -47,7 +47,8 @@ fn mtime_ns(m: &std::fs::Metadata) -> i128 {
 
 impl Fingerprint {
     /// Computes the fingerprint of `command` (canonical, see
-    /// [`crate::convert::canonical_command`]) over `files`. A file that cannot be stat'ed
+    /// [`crate::convert::canonical_command`]) over `files`: each file's size and modification
+    /// time, each object's size and entity tag. A file that cannot be stat'ed
     /// counts with size 0 and time 0 (its conversion fails anyway).
     pub fn compute(command: &[String], files: &[PathBuf]) -> Fingerprint {
         let mut files: Vec<&Path> = files.iter().map(PathBuf::as_path).collect();
@@ -62,9 +63,15 @@ impl Fingerprint {
         h.update(b"\x01");
         let mut total = 0u64;
         for f in &files {
-            let (len, t) = std::fs::metadata(f)
-                .map(|m| (m.len(), mtime_ns(&m)))
-                .unwrap_or((0, 0));
+            // an object: its size and entity tag; a file: its size and modification time
+            let (len, t) = match volbrick_opener::backend::s3_url(f) {
+                Ok(Some(url)) => volbrick_opener::remote::identity(&url)
+                    .map(|(len, etag)| (len, format!("etag {etag}")))
+                    .unwrap_or((0, String::new())),
+                _ => std::fs::metadata(f)
+                    .map(|m| (m.len(), mtime_ns(&m).to_string()))
+                    .unwrap_or((0, "0".into())),
+            };
             total = total.saturating_add(len);
             h.update(f.as_os_str().as_encoded_bytes());
             h.update(format!("\0{len}\0{t}\0").as_bytes());

@@ -574,6 +574,44 @@ fn batch_of_an_s3_root_and_of_a_manifest_of_s3_urls_equals_the_local_batch() {
     assert_eq!(got.len(), 2);
     assert!(local.iter().any(|x| x.1 == got[0].1), "a.nrrd");
     assert!(local.iter().any(|x| x.1 == got[1].1), "the series");
+    // run again: every item is complete; then one input object changes (same size, other
+    // bytes, so another entity tag): that item alone is converted again
+    // the report gains a line per item and run: the last run's are its last 5
+    let statuses = || -> Vec<(String, String)> {
+        let text = std::fs::read_to_string(ro.join("batch-report.jsonl")).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        let mut v: Vec<(String, String)> = lines[lines.len().saturating_sub(5)..]
+            .iter()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .map(|l| {
+                let input = l["input"].as_str().unwrap().to_string();
+                (input, l["status"].as_str().unwrap().to_string())
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    ok(&["batch", &url, "-o", s(&ro), "--quiet"]);
+    let again = statuses();
+    assert_eq!(again.len(), 5, "{again:?}");
+    assert!(
+        again.iter().all(|(_, st)| st == "skipped-complete"),
+        "{again:?}"
+    );
+    let mut changed = std::fs::read(root.join("a.nrrd")).unwrap();
+    *changed.last_mut().unwrap() ^= 0x5a;
+    c.put(&format!("{pre}a.nrrd"), changed.into(), true)
+        .unwrap();
+    ok(&["batch", &url, "-o", s(&ro), "--quiet"]);
+    let after = statuses();
+    for (input, st) in &after {
+        let want = if input.ends_with("a.nrrd") {
+            "done"
+        } else {
+            "skipped-complete"
+        };
+        assert_eq!(st, want, "{input}: {after:?}");
+    }
 }
 
 #[test]

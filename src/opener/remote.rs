@@ -57,17 +57,52 @@ pub fn stats() -> S3Stats {
     })
 }
 
+/// Size and entity tag of the objects listings found, by URL (for [`identity`]).
+fn identities() -> &'static Mutex<HashMap<String, (u64, String)>> {
+    static IDS: std::sync::OnceLock<Mutex<HashMap<String, (u64, String)>>> =
+        std::sync::OnceLock::new();
+    IDS.get_or_init(Default::default)
+}
+
 /// Every object under the folder `url` (a key ending in `/`), at any depth, sorted by key; the
-/// listing follows the server's pages to the end.
+/// listing follows the server's pages to the end. Each object's size and entity tag are kept
+/// for [`identity`].
 pub fn list_files(url: &S3Url) -> Result<Vec<S3Url>, OpenError> {
     let c = client(url)?;
     let entries = c.list(url.key()).map_err(|e| remote_error(url, e))?;
+    let mut ids = identities().lock().unwrap_or_else(|e| e.into_inner());
     entries
         .iter()
         // a zero-length object named like a folder is a folder marker, not a file
         .filter(|e| !e.key.ends_with('/'))
-        .map(|e| S3Url::new(url.bucket(), &e.key).map_err(|err| remote_error(url, err)))
+        .map(|e| {
+            let u = S3Url::new(url.bucket(), &e.key).map_err(|err| remote_error(url, err))?;
+            ids.insert(u.to_string(), (e.size, e.etag.clone().unwrap_or_default()));
+            Ok(u)
+        })
         .collect()
+}
+
+/// What tells a change of the object `url` for the completion fingerprint: its size and entity
+/// tag (empty when the server gives none), from the listing that found it or else a `HEAD`.
+pub fn identity(url: &S3Url) -> Result<(u64, String), OpenError> {
+    let key = url.to_string();
+    if let Some(id) = identities()
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .get(&key)
+    {
+        return Ok(id.clone());
+    }
+    let info = client(url)?
+        .head(url.key())
+        .map_err(|e| remote_error(url, e))?;
+    let id = (info.size, info.etag.unwrap_or_default());
+    identities()
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .insert(key, id.clone());
+    Ok(id)
 }
 
 /// The keys (relative to the folder `url`, which need not end in `/`) of the first `limit`

@@ -38,6 +38,8 @@ pub struct ListEntry {
     pub key: String,
     /// The size in bytes.
     pub size: u64,
+    /// Its entity tag, when the server gave one.
+    pub etag: Option<String>,
 }
 
 /// Counters of the requests this client sent (a retry is not counted again, and a listing
@@ -424,6 +426,7 @@ impl S3Client {
                 out.push(ListEntry {
                     key: meta.location.to_string(),
                     size: meta.size,
+                    etag: meta.e_tag,
                 });
             }
             Ok(out)
@@ -454,6 +457,7 @@ impl S3Client {
             .map(|m| ListEntry {
                 key: m.location.to_string(),
                 size: m.size,
+                etag: m.e_tag,
             })
             .collect();
         Ok((dirs, objects))
