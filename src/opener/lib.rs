@@ -333,14 +333,21 @@ fn open_s3(url: volbrick_s3::S3Url, kind: Kind) -> Result<Source, OpenError> {
         });
     }
     let client = remote::client(&url)?;
-    let info = client
-        .head(url.key())
-        .map_err(|e| remote::remote_error(&url, e))?;
+    // an object a listing found needs no HEAD (a ranged GET past a changed object's end fails)
+    let size = match remote::listed_size(&url) {
+        Some(n) => n,
+        None => {
+            client
+                .head(url.key())
+                .map_err(|e| remote::remote_error(&url, e))?
+                .size
+        }
+    };
     Ok(Source {
         backing: Backing::S3 { client, url },
         path,
         kind,
-        len: Some(info.size),
+        len: Some(size),
     })
 }
 

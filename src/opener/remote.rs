@@ -83,6 +83,15 @@ pub fn list_files(url: &S3Url) -> Result<Vec<S3Url>, OpenError> {
         .collect()
 }
 
+/// The size of the object `url` as a listing (or [`identity`]) of this process found it.
+pub(crate) fn listed_size(url: &S3Url) -> Option<u64> {
+    identities()
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .get(&url.to_string())
+        .map(|id| id.0)
+}
+
 /// What tells a change of the object `url` for the completion fingerprint: its size and entity
 /// tag (empty when the server gives none), from the listing that found it or else a `HEAD`.
 pub fn identity(url: &S3Url) -> Result<(u64, String), OpenError> {
