@@ -1010,20 +1010,6 @@ fn fail_fast_stops_starting_items_after_a_failure() {
     assert!(not_started >= 4, "{lines:?}");
 }
 
-/// Copies the folder `from` (under fixtures/) to `to`, recursively.
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dest = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_tree(&p, &dest);
-        } else {
-            std::fs::copy(&p, &dest).unwrap();
-        }
-    }
-}
-
 /// Zarr stores in a tree: a folder named `….zarr`, an OME-Zarr store in a folder of another
 /// name, a sharded v3 array. Each is one item and nothing inside one is listed; each output
 /// holds the voxels zarr-python wrote (the fixture's expected/NAME.raw).
@@ -1038,7 +1024,7 @@ fn zarr_stores_are_one_item_each_with_the_voxels_zarr_python_wrote() {
         ("v2_gzip.zarr", "v2_gzip.zarr", "v2_gzip.vbk"),
     ];
     for (name, at, _) in stores {
-        copy_tree(&codecs.join(name), &root.join(at));
+        common::copy_tree(&codecs.join(name), &root.join(at));
     }
     let out = t.path().join("out");
     let o = run(&["batch", s(&root), "-o", s(&out), "-q"]);

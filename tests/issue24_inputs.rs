@@ -18,20 +18,8 @@ fn err(o: &Output) -> String {
 
 /// A copy of `fixtures/zarr/NAME` at `dir/NAME`.
 fn zarr_copy(name: &str, dir: &Path) -> PathBuf {
-    fn copy_tree(from: &Path, to: &Path) {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let e = e.unwrap();
-            let t = to.join(e.file_name());
-            if e.file_type().unwrap().is_dir() {
-                copy_tree(&e.path(), &t);
-            } else {
-                std::fs::copy(e.path(), &t).unwrap();
-            }
-        }
-    }
     let to = dir.join(name);
-    copy_tree(&root().join("fixtures/zarr").join(name), &to);
+    common::copy_tree(&root().join("fixtures/zarr").join(name), &to);
     to
 }
 

@@ -528,7 +528,7 @@ fn batch_of_an_s3_root_and_of_a_manifest_of_s3_urls_equals_the_local_batch() {
         ("blosc_v04.ome.zarr", "scan"),
     ];
     for (name, at) in stores {
-        copy_tree(&codecs.join(name), &root.join(at));
+        common::copy_tree(&codecs.join(name), &root.join(at));
     }
     let pre = format!("{}root/", prefix("batch"));
     for (_, at) in stores {
@@ -644,20 +644,6 @@ fn a_regress_case_whose_input_is_an_object_matches_the_golden_rendered_locally()
 }
 
 /// Puts every file under the local folder `from` below the key prefix `to` (ending in `/`).
-/// Copies the local folder `from` to `to`, recursively.
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dest = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_tree(&p, &dest);
-        } else {
-            std::fs::copy(&p, &dest).unwrap();
-        }
-    }
-}
-
 fn put_tree(c: &S3Client, from: &Path, to: &str) {
     for e in std::fs::read_dir(from).unwrap() {
         let p = e.unwrap().path();

@@ -494,7 +494,8 @@ impl TreeUpload {
         })
     }
 
-    pub(crate) fn put(&self, key: &str, bytes: &[u8]) -> Result<(), PublishError> {
+    /// Records `key` as written (each once), unless an interrupt began.
+    fn claim(&self, key: &str) -> Result<(), PublishError> {
         if crate::aborting() {
             return Err(PublishError::from_io(&self.target, crate::aborted()));
         }
@@ -509,6 +510,11 @@ impl TreeUpload {
                 msg: "written twice in one tree".into(),
             });
         }
+        Ok(())
+    }
+
+    pub(crate) fn put(&self, key: &str, bytes: &[u8]) -> Result<(), PublishError> {
+        self.claim(key)?;
         if metadata_rank(key) > 0 {
             self.meta
                 .lock()
@@ -554,26 +560,13 @@ impl TreeUpload {
         key: &str,
         size_hint: Option<u64>,
     ) -> Result<Box<dyn crate::TreeFile + '_>, PublishError> {
-        if crate::aborting() {
-            return Err(PublishError::from_io(&self.target, crate::aborted()));
-        }
         if metadata_rank(key) > 0 {
             return Err(PublishError::Invalid {
                 path: self.target.join(key),
                 msg: "metadata documents are put whole".into(),
             });
         }
-        let fresh = self
-            .written
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .insert(key.to_string());
-        if !fresh {
-            return Err(PublishError::Invalid {
-                path: self.target.join(key),
-                msg: "written twice in one tree".into(),
-            });
-        }
+        self.claim(key)?;
         let object = StagedObject::create(
             &self.target.join(key),
             ObjectOptions {

@@ -5,6 +5,20 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+/// Copies the folder `from` to `to`, recursively.
+pub fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let dest = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_tree(&p, &dest);
+        } else {
+            std::fs::copy(&p, &dest).unwrap();
+        }
+    }
+}
+
 /// Runs the volbrick binary with `args`.
 pub fn volbrick(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_volbrick"))
