@@ -1080,4 +1080,15 @@ fn zarr_stores_are_one_item_each_with_the_voxels_zarr_python_wrote() {
         .collect();
     assert_eq!(listed.len(), 3, "{listed:?}");
     assert!(listed.iter().all(|v| v["format"] == "zarr"), "{listed:?}");
+    // ROOT itself a store: one item, its output straight in OUT_DIR
+    let one = t.path().join("one");
+    let o = run(&["batch", s(&root.join("v2_gzip.zarr")), "-o", s(&one), "-q"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(
+        files_under(&one),
+        ["batch-plan.jsonl", "batch-report.jsonl", "v2_gzip.vbk"]
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<BTreeSet<_>>()
+    );
 }

@@ -410,9 +410,12 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
         } else {
             store.clone()
         };
-        let key = match rel(root, store) {
-            k if k.is_empty() => naming::stem(store),
-            k => k,
+        // ROOT itself may be the store: its output goes straight into OUT_DIR
+        let at_root = rel(root, store).is_empty();
+        let key = if at_root {
+            naming::stem(store)
+        } else {
+            rel(root, store)
         };
         let mut it = base(vec![input], key);
         it.flags.format = Some(InputFormat::Zarr);
@@ -424,7 +427,11 @@ pub fn discover(o: &DiscoveryOptions) -> Result<WorkList, BatchError> {
             it.input_bytes = tree_bytes(store);
         }
         let fields = Fields {
-            dir: rel_dir(root, store),
+            dir: if at_root {
+                String::new()
+            } else {
+                rel_dir(root, store)
+            },
             name: naming::stem(store),
             format: it.format.clone(),
             ..Default::default()
