@@ -561,6 +561,27 @@ fn batch_of_an_s3_root_and_of_a_manifest_of_s3_urls_equals_the_local_batch() {
     let report = std::fs::read_to_string(ro.join("batch-report.jsonl")).unwrap();
     assert!(!report.contains("skipped-unknown"), "{report}");
     assert_eq!(report.lines().count(), 5, "{report}");
+    // each file item's input_bytes, as the local batch counts them
+    let input_bytes = |dir: &Path| -> Vec<(String, u64)> {
+        let mut v: Vec<(String, u64)> = std::fs::read_to_string(dir.join("batch-report.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .filter(|l| !l["key"].as_str().unwrap().contains(".zarr") && l["key"] != "scan")
+            .map(|l| {
+                (
+                    l["output"].as_str().unwrap().to_string(),
+                    l["input_bytes"].as_u64().unwrap(),
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let local_bytes = input_bytes(&lo);
+    assert_eq!(local_bytes.len(), 3, "{local_bytes:?}");
+    assert!(local_bytes.iter().all(|(_, n)| *n > 0), "{local_bytes:?}");
+    assert_eq!(input_bytes(&ro), local_bytes);
     // a manifest whose inputs are URLs
     let m = d.path().join("m.csv");
     std::fs::write(

@@ -102,10 +102,19 @@ fn common_dir(files: &[PathBuf]) -> PathBuf {
     base
 }
 
+/// The bytes of `files`: each file's size, each object's size as its listing gave it (or a
+/// `HEAD`); 0 for one that cannot be read (its conversion fails anyway) and for a folder of
+/// objects.
 fn file_bytes(files: &[PathBuf]) -> u64 {
     files
         .iter()
-        .map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0))
+        .map(|f| match crate::opener::backend::s3_url(f) {
+            Ok(Some(url)) if !url.is_prefix() => crate::opener::remote::identity(&url)
+                .map(|(len, _)| len)
+                .unwrap_or(0),
+            Ok(Some(_)) => 0,
+            _ => std::fs::metadata(f).map(|m| m.len()).unwrap_or(0),
+        })
         .sum()
 }
 
