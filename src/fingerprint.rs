@@ -45,6 +45,22 @@ fn mtime_ns(m: &std::fs::Metadata) -> i128 {
     }
 }
 
+/// The size of an input and what tells that it changed: a file's modification time in
+/// nanoseconds, an object's `etag TAG` (from the listing or open that found it, else a
+/// `HEAD`). `(0, "0")` for a file that cannot be stat'ed, `(0, "")` for an object that cannot
+/// be reached or a folder of objects (their conversion fails or has its own files).
+pub fn stat(f: &Path) -> (u64, String) {
+    match volbrick_opener::backend::s3_url(f) {
+        Ok(Some(url)) if !url.is_prefix() => volbrick_opener::remote::identity(&url)
+            .map(|(len, etag)| (len, format!("etag {etag}")))
+            .unwrap_or((0, String::new())),
+        Ok(Some(_)) => (0, String::new()),
+        _ => std::fs::metadata(f)
+            .map(|m| (m.len(), mtime_ns(&m).to_string()))
+            .unwrap_or((0, "0".into())),
+    }
+}
+
 impl Fingerprint {
     /// Computes the fingerprint of `command` (canonical, see
     /// [`crate::convert::canonical_command`]) over `files`: each file's size and modification
@@ -63,15 +79,7 @@ impl Fingerprint {
         h.update(b"\x01");
         let mut total = 0u64;
         for f in &files {
-            // an object: its size and entity tag; a file: its size and modification time
-            let (len, t) = match volbrick_opener::backend::s3_url(f) {
-                Ok(Some(url)) => volbrick_opener::remote::identity(&url)
-                    .map(|(len, etag)| (len, format!("etag {etag}")))
-                    .unwrap_or((0, String::new())),
-                _ => std::fs::metadata(f)
-                    .map(|m| (m.len(), mtime_ns(&m).to_string()))
-                    .unwrap_or((0, "0".into())),
-            };
+            let (len, t) = stat(f);
             total = total.saturating_add(len);
             h.update(f.as_os_str().as_encoded_bytes());
             h.update(format!("\0{len}\0{t}\0").as_bytes());

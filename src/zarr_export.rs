@@ -467,9 +467,7 @@ fn write_store(
                                     let f = match &mut file {
                                         Some(f) => f,
                                         None => file.insert(
-                                            stage
-                                                .open(&key([sz, sy, sx]), None)
-                                                .map_err(publish_err)?,
+                                            stage.open(&key([sz, sy, sx])).map_err(publish_err)?,
                                         ),
                                     };
                                     f.write(bytes).map_err(publish_err)?;

@@ -102,20 +102,9 @@ fn common_dir(files: &[PathBuf]) -> PathBuf {
     base
 }
 
-/// The bytes of `files`: each file's size, each object's size as its listing gave it (or a
-/// `HEAD`); 0 for one that cannot be read (its conversion fails anyway) and for a folder of
-/// objects.
+/// The bytes of `files` ([`super::fingerprint::stat`]: a file's size, an object's listed size).
 fn file_bytes(files: &[PathBuf]) -> u64 {
-    files
-        .iter()
-        .map(|f| match crate::opener::backend::s3_url(f) {
-            Ok(Some(url)) if !url.is_prefix() => crate::opener::remote::identity(&url)
-                .map(|(len, _)| len)
-                .unwrap_or(0),
-            Ok(Some(_)) => 0,
-            _ => std::fs::metadata(f).map(|m| m.len()).unwrap_or(0),
-        })
-        .sum()
+    files.iter().map(|f| super::fingerprint::stat(f).0).sum()
 }
 
 /// The bytes of the files under the folder `dir` (a Zarr store's size).
@@ -144,34 +133,31 @@ fn remote_stores(root: &Path, listed: Vec<PathBuf>) -> (Vec<PathBuf>, Vec<PathBu
             .and_then(|s| s.strip_prefix(&base))
             .map(str::to_string)
     };
-    // candidate folders, relative to ROOT ("" is ROOT itself)
-    let mut candidates: Vec<String> = Vec::new();
+    // candidate folders relative to ROOT ("" is ROOT itself), shallowest first
+    let depth = |s: &str| {
+        if s.is_empty() {
+            0
+        } else {
+            s.matches('/').count() + 1
+        }
+    };
+    let mut candidates: std::collections::BTreeSet<(usize, String)> = Default::default();
     for p in &listed {
         let Some(r) = rel_of(p) else { continue };
         let parts: Vec<&str> = r.split('/').collect();
         for i in 0..parts.len().saturating_sub(1) {
             if parts[i].to_ascii_lowercase().ends_with(".zarr") {
-                candidates.push(parts[..=i].join("/"));
+                candidates.insert((i + 1, parts[..=i].join("/")));
             }
         }
         if parts.last().is_some_and(|n| ZARR_META.contains(n)) {
-            candidates.push(parts[..parts.len() - 1].join("/"));
+            let dir = parts[..parts.len() - 1].join("/");
+            candidates.insert((depth(&dir), dir));
         }
     }
-    candidates.sort_by(|a, b| {
-        let depth = |s: &str| {
-            if s.is_empty() {
-                0
-            } else {
-                s.matches('/').count() + 1
-            }
-        };
-        depth(a).cmp(&depth(b)).then_with(|| a.cmp(b))
-    });
-    candidates.dedup();
     let inside = |r: &str, store: &str| store.is_empty() || r.starts_with(&format!("{store}/"));
     let mut stores: Vec<String> = Vec::new();
-    for c in candidates {
+    for (_, c) in candidates {
         if stores.iter().any(|s| inside(&c, s)) {
             continue;
         }

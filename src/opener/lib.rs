@@ -333,14 +333,16 @@ fn open_s3(url: volbrick_s3::S3Url, kind: Kind) -> Result<Source, OpenError> {
         });
     }
     let client = remote::client(&url)?;
-    // an object a listing found needs no HEAD (a ranged GET past a changed object's end fails)
-    let size = match remote::listed_size(&url) {
-        Some(n) => n,
+    // An object a listing found needs no HEAD (a ranged GET past a changed object's end
+    // fails); a HEAD's answer is kept for the completion fingerprint (`remote::identity`).
+    let size = match remote::known(&url) {
+        Some((n, _)) => n,
         None => {
-            client
+            let info = client
                 .head(url.key())
-                .map_err(|e| remote::remote_error(&url, e))?
-                .size
+                .map_err(|e| remote::remote_error(&url, e))?;
+            remote::remember(&url, (info.size, info.etag.unwrap_or_default()));
+            info.size
         }
     };
     Ok(Source {

@@ -83,34 +83,34 @@ pub fn list_files(url: &S3Url) -> Result<Vec<S3Url>, OpenError> {
         .collect()
 }
 
-/// The size of the object `url` as a listing (or [`identity`]) of this process found it.
-pub(crate) fn listed_size(url: &S3Url) -> Option<u64> {
+/// Size and entity tag of the object `url`, as a listing or a `HEAD` of this process found them.
+pub(crate) fn known(url: &S3Url) -> Option<(u64, String)> {
     identities()
         .lock()
         .unwrap_or_else(|e| e.into_inner())
         .get(&url.to_string())
-        .map(|id| id.0)
+        .cloned()
+}
+
+/// Keeps what a `HEAD` of `url` said (size, entity tag), for [`identity`].
+pub(crate) fn remember(url: &S3Url, id: (u64, String)) {
+    identities()
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .insert(url.to_string(), id);
 }
 
 /// What tells a change of the object `url` for the completion fingerprint: its size and entity
-/// tag (empty when the server gives none), from the listing that found it or else a `HEAD`.
+/// tag (empty when the server gives none), from the listing or open that found it, else a `HEAD`.
 pub fn identity(url: &S3Url) -> Result<(u64, String), OpenError> {
-    let key = url.to_string();
-    if let Some(id) = identities()
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .get(&key)
-    {
-        return Ok(id.clone());
+    if let Some(id) = known(url) {
+        return Ok(id);
     }
     let info = client(url)?
         .head(url.key())
         .map_err(|e| remote_error(url, e))?;
     let id = (info.size, info.etag.unwrap_or_default());
-    identities()
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .insert(key, id.clone());
+    remember(url, id.clone());
     Ok(id)
 }
 

@@ -1037,12 +1037,8 @@ pub trait StagedTree: Sync {
     /// shard) whose start can be written while its rest is still being made. On object
     /// storage it is a multipart upload whose parts go up as they fill, and the object exists
     /// only after [`TreeFile::finish`]; dropped unfinished, it is aborted (an object) or left
-    /// in the stage, which is removed uncommitted. `size_hint` sizes the parts.
-    fn open(
-        &self,
-        key: &str,
-        size_hint: Option<u64>,
-    ) -> Result<Box<dyn TreeFile + '_>, PublishError>;
+    /// in the stage, which is removed uncommitted.
+    fn open(&self, key: &str) -> Result<Box<dyn TreeFile + '_>, PublishError>;
 }
 
 /// One file of a staged tree written piece by piece ([`StagedTree::open`]).
@@ -1125,13 +1121,9 @@ impl StagedTree for Staged {
             })
     }
 
-    fn open(
-        &self,
-        key: &str,
-        size_hint: Option<u64>,
-    ) -> Result<Box<dyn TreeFile + '_>, PublishError> {
+    fn open(&self, key: &str) -> Result<Box<dyn TreeFile + '_>, PublishError> {
         if let (Some(t), true) = (&self.tree, is_tree_key(key)) {
-            return t.open(key, size_hint);
+            return t.open(key);
         }
         let file = self.create_tree_file(key)?;
         Ok(Box::new(LocalTreeFile {

@@ -555,11 +555,7 @@ impl TreeUpload {
     /// [`crate::StagedTree::open`] on object storage: a multipart upload of the object, its
     /// parts going up as they fill; [`crate::TreeFile::finish`] completes it in the background
     /// (the commit waits for it).
-    pub(crate) fn open(
-        &self,
-        key: &str,
-        size_hint: Option<u64>,
-    ) -> Result<Box<dyn crate::TreeFile + '_>, PublishError> {
+    pub(crate) fn open(&self, key: &str) -> Result<Box<dyn crate::TreeFile + '_>, PublishError> {
         if metadata_rank(key) > 0 {
             return Err(PublishError::Invalid {
                 path: self.target.join(key),
@@ -571,7 +567,6 @@ impl TreeUpload {
             &self.target.join(key),
             ObjectOptions {
                 force: self.force,
-                size_hint,
                 ..Default::default()
             },
         )?;
