@@ -438,13 +438,25 @@ fn batch_to_s3_killed_and_resumed_writes_what_a_local_batch_writes() {
     }
     child.kill().unwrap(); // SIGKILL: no handler runs
     child.wait().unwrap();
-    let first: Vec<String> = c
-        .list(&p)
-        .unwrap()
-        .into_iter()
-        .filter(|e| e.key.ends_with(".vbk"))
-        .map(|e| e.key)
-        .collect();
+    // A completion the killed process had sent may still land on a busy server: list until
+    // two listings half a second apart agree (at most 10 s).
+    let vbks = || -> Vec<String> {
+        c.list(&p)
+            .unwrap()
+            .into_iter()
+            .filter(|e| e.key.ends_with(".vbk"))
+            .map(|e| e.key)
+            .collect()
+    };
+    let mut first = vbks();
+    for _ in 0..20 {
+        std::thread::sleep(Duration::from_millis(500));
+        let again = vbks();
+        if again == first {
+            break;
+        }
+        first = again;
+    }
     assert!(
         (2..6).contains(&first.len()),
         "the kill came midway: {first:?}"
